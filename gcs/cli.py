@@ -17,6 +17,7 @@ from battery.errors import BatteryInputError
 from gcs import __version__
 from gcs.errors import UserError
 from planner.errors import PlanError
+from planner.geo import NUMBER_LIST_PATTERN, parse_bounds, parse_latlon
 
 COMMAND_MODULES = (
     "gcs.commands.battery",
@@ -32,8 +33,46 @@ COMMAND_MODULES = (
 USER_ERRORS = (UserError, BatteryInputError, PlanError, OSError)
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, but a value made of numbers and commas ("-33.86,151.2") is a value.
+
+    argparse reads every word starting with '-' as an option unless it is a bare negative
+    number, so `--from -33.86,151.2` (the southern or western hemisphere) failed with
+    "expected one argument". Subcommand parsers are built from this class too.
+    """
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = NUMBER_LIST_PATTERN
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        # one line like every other user error, not usage + message
+        self.exit(2, f"eepp: error: {' '.join(message.split())} (see `{self.prog} --help`)\n")
+
+
+def latlon_type(with_alt: bool = False):
+    """An argparse `type=` for LAT,LON (or LAT,LON,ALT): planner.geo.parse_latlon's checks."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            return parse_latlon(text, with_alt=with_alt, what="")
+        except PlanError as exc:  # argparse adds "argument --from: "
+            raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+    parse.__name__ = "LAT,LON,ALT" if with_alt else "LAT,LON"
+    return parse
+
+
+def bounds_type(text: str) -> tuple[float, float, float, float]:
+    """An argparse `type=` for S,W,N,E in degrees."""
+    try:
+        return parse_bounds(text, what="")
+    except PlanError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="eepp",
         description="Plan shortest (SPP) and energy-efficient (EEPP) drone routes, fly them "
         "over MAVLink, estimate per-cell battery SOC/SOP live, analyse recorded flights. "
@@ -60,7 +99,10 @@ def _open_app(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version or a bad option: the code argparse chose
+        return exc.code if isinstance(exc.code, int) else 2
     func = getattr(args, "func", _open_app)
     try:
         return int(func(args) or 0)

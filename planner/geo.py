@@ -7,6 +7,9 @@ the GPS -> xyz -> GPS round trip is exact to well under 1 mm over 10 km.
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
 from pyproj import Proj
 
@@ -44,3 +47,68 @@ class LocalFrame:
         arr = np.asarray(xy, dtype=float).reshape(-1, 2)
         lat, lon = self.to_gps(arr[:, 0], arr[:, 1])
         return np.column_stack([lat, lon])
+
+
+# Altitudes (m AMSL) a takeoff point can have: the Dead Sea shore is at about -430 m, and
+# nothing a multirotor of ours flies from is above 10 km; beyond that a value is a typo.
+ALT_RANGE_M = (-500.0, 10_000.0)
+
+# A command-line value made only of numbers and commas ("-33.86,151.2", "-1e-3,5"): argparse
+# takes anything starting with '-' for an option unless it is a bare negative number, so the
+# parsers of `eepp` and `python -m sitl` use this to let negative coordinates through.
+NUMBER_LIST_PATTERN = re.compile(
+    r"^-\s*\d*\.?\d+(?:[eE][-+]?\d+)?(?:\s*,\s*[-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)*$"
+)
+
+
+def parse_numbers(text: str, count: int, what: str) -> tuple[float, ...]:
+    """`count` finite comma-separated numbers, or a PlanError naming `what` (e.g. "--from")."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise PlanError(f"{what} {text!r}: expected {count} comma-separated finite numbers")
+    return values
+
+
+def parse_latlon(text: str, *, with_alt: bool = False, what: str = "coordinates"
+                 ) -> tuple[float, float] | tuple[float, float, float]:
+    """"LAT,LON" (or "LAT,LON,ALT" with `with_alt`) in degrees (and m) -> a range-checked tuple.
+
+    The one parser of typed coordinates (planner, the CLI, the app, the built-in vehicle).
+    Raises PlanError with a message naming `what` (the option or field) and the value.
+    """
+    shape = "LAT,LON,ALT" if with_alt else "LAT,LON"
+    try:
+        values = parse_numbers(text, 3 if with_alt else 2, what)
+    except PlanError:
+        raise PlanError(f"{what} {text!r}: expected {shape} in degrees"
+                        f"{' and metres' if with_alt else ''}, e.g. -33.8568,151.2153"
+                        f"{',20' if with_alt else ''}") from None
+    lat, lon = values[0], values[1]
+    if not -90.0 <= lat <= 90.0:
+        raise PlanError(f"{what} {text!r}: latitude {lat:g} is outside -90..90")
+    if not -180.0 <= lon <= 180.0:
+        raise PlanError(f"{what} {text!r}: longitude {lon:g} is outside -180..180")
+    if not with_alt:
+        return lat, lon
+    alt = values[2]
+    lo, hi = ALT_RANGE_M
+    if not lo <= alt <= hi:
+        raise PlanError(f"{what} {text!r}: altitude {alt:g} m is outside {lo:g}..{hi:g} m")
+    return lat, lon, alt
+
+
+def parse_bounds(text: str, what: str = "--bounds") -> tuple[float, float, float, float]:
+    """"S,W,N,E" in degrees -> (south, west, north, east), range-checked, south < north."""
+    try:
+        s, w, n, e = parse_numbers(text, 4, what)
+    except PlanError:
+        raise PlanError(f"{what} {text!r}: expected S,W,N,E in degrees, e.g. -33.86,151.20,-33.85,151.22") from None
+    if not (-90.0 <= s < n <= 90.0):
+        raise PlanError(f"{what} {text!r}: needs -90 <= south < north <= 90")
+    if not (-180.0 <= w < e <= 180.0):
+        raise PlanError(f"{what} {text!r}: needs -180 <= west < east <= 180")
+    return s, w, n, e

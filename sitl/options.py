@@ -6,6 +6,8 @@ import argparse
 import math
 from collections.abc import Sequence
 
+from planner.errors import PlanError
+from planner.geo import NUMBER_LIST_PATTERN, parse_latlon
 from sitl.powertrain import BATTERY_MODELS
 
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
@@ -18,6 +20,11 @@ class OptionError(ValueError):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # "--home -33.86,151.2,20": a list of numbers is a value, not an option
+        self._negative_number_matcher = NUMBER_LIST_PATTERN
+
     def error(self, message: str) -> None:  # one line, not usage + message
         raise OptionError(message)
 
@@ -51,13 +58,12 @@ def _non_negative(name: str):
 
 
 def _home(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"--home '{text}': expected LAT,LON,ALT")
-    lat, lon, alt = (_float("--home", p) for p in parts)
-    if not -90 <= lat <= 90 or not -180 <= lon <= 180:
-        raise argparse.ArgumentTypeError(f"--home '{text}': latitude or longitude out of range")
-    return lat, lon, alt
+    # planner's one coordinate parser: its range checks keep the altitude inside what the
+    # MAVLink position fields can carry (1e9 m overflowed GPS_RAW_INT after "ready").
+    try:
+        return parse_latlon(text, with_alt=True, what="")  # type: ignore[return-value]
+    except PlanError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip()) from None
 
 
 def _speed(text: str) -> float:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from gcs.cli import latlon_type
 from gcs.errors import UserError
 from gcs.output import format_table, print_json
 
@@ -33,8 +34,8 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("mission", nargs="?", help="mission file: QGC WPL 110 (.txt/.waypoints) or .plan")
     p.add_argument("--map", help="obstacle map (GeoJSON, KML, image) to plan a route on")
-    p.add_argument("--from", dest="start", metavar="LAT,LON", help="takeoff point (with --map)")
-    p.add_argument("--to", dest="goal", metavar="LAT,LON", help="landing point (with --map)")
+    p.add_argument("--from", dest="start", type=latlon_type(), metavar="LAT,LON", help="takeoff point (with --map)")
+    p.add_argument("--to", dest="goal", type=latlon_type(), metavar="LAT,LON", help="landing point (with --map)")
     p.add_argument("--route", choices=("spp", "eepp"), default="eepp", help="which route to fly")
     p.add_argument("--connect", metavar="URL", help="vehicle URL, e.g. udpin://0.0.0.0:14540")
     p.add_argument("--speed", type=float, default=1.0,
@@ -48,16 +49,10 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _latlon(text: str | None, option: str) -> tuple[float, float]:
-    if text is None:
+def _latlon(value: tuple[float, float] | None, option: str) -> tuple[float, float]:
+    if value is None:  # parsed and range-checked by gcs.cli.latlon_type
         raise UserError(f"{option} LAT,LON is needed with --map")
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise UserError(f"{option} {text!r}: expected LAT,LON in degrees, e.g. 47.397,8.545") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-        raise UserError(f"{option} {text!r}: not a latitude, longitude")
-    return lat, lon
+    return value
 
 
 def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, Any]]:

@@ -12,6 +12,7 @@ import argparse
 import math
 from pathlib import Path
 
+from gcs.cli import bounds_type, latlon_type
 from gcs.errors import UserError
 from gcs.output import format_table, print_json
 
@@ -27,8 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "print their comparison and write QGC WPL, .plan, GeoJSON and KML files.",
     )
     p.add_argument("map", metavar="MAP", help="map file (.geojson, .kml, .png/.jpg) or 'demo'")
-    p.add_argument("--from", dest="start", metavar="LAT,LON", help="takeoff point (default: the map's takeoff)")
-    p.add_argument("--to", dest="goal", metavar="LAT,LON", help="landing point (default: the map's landing)")
+    p.add_argument("--from", dest="start", type=latlon_type(), metavar="LAT,LON", help="takeoff point (default: the map's takeoff)")
+    p.add_argument("--to", dest="goal", type=latlon_type(), metavar="LAT,LON", help="landing point (default: the map's landing)")
     p.add_argument("--model", choices=MODELS, default="physics", help="energy model (default physics)")
     p.add_argument("--profile", metavar="FILE", help="vehicle profile TOML (default: the F450)")
     p.add_argument("--safety-radius", type=float, metavar="M", help="buffer zone radius, m (default: the profile's)")
@@ -36,34 +37,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-files", action="store_true", help="print the figures, write nothing")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     img = p.add_argument_group("georeferenced image maps")
-    img.add_argument("--bounds", metavar="S,W,N,E", help="image extent in degrees (else a world file beside it)")
+    img.add_argument("--bounds", type=bounds_type, metavar="S,W,N,E", help="image extent in degrees (else a world file beside it)")
     img.add_argument("--color", metavar="#RRGGBB", help="obstacle colour in the image (default #ffff00)")
     img.add_argument("--tolerance", type=float, metavar="N", help="colour distance accepted, 0-441 (default 60)")
     img.add_argument("--image-crs", metavar="CRS", help="CRS of the world file (default EPSG:4326)")
     p.set_defaults(func=run)
 
 
-def parse_latlon(text: str, option: str) -> tuple[float, float]:
-    parts = text.replace(" ", "").split(",")
-    try:
-        lat, lon = float(parts[0]), float(parts[1])
-        if len(parts) != 2:
-            raise ValueError
-    except (ValueError, IndexError):
-        raise UserError(f"{option} {text!r}: expected LAT,LON in degrees, e.g. 35.0536,126.7203") from None
-    if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
-        raise UserError(f"{option} {text!r}: latitude must be in -90..90 and longitude in -180..180")
-    return lat, lon
-
-
 def _image_options(args: argparse.Namespace) -> dict:
     opts = {}
     if args.bounds:
-        try:
-            s, w, n, e = (float(v) for v in args.bounds.split(","))
-        except ValueError:
-            raise UserError(f"--bounds {args.bounds!r}: expected S,W,N,E in degrees") from None
-        opts["bounds"] = (s, w, n, e)
+        opts["bounds"] = args.bounds
     if args.color:
         opts["color"] = args.color
     if args.tolerance is not None:
@@ -85,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--safety-radius {args.safety_radius}: must be a distance >= 0")
         profile = profile.with_flight(safety_radius_m=args.safety_radius)
     obstacle_map = load_map(args.map, **_image_options(args))
-    start = parse_latlon(args.start, "--from") if args.start else obstacle_map.takeoff
-    goal = parse_latlon(args.goal, "--to") if args.goal else obstacle_map.landing
+    start = args.start or obstacle_map.takeoff
+    goal = args.goal or obstacle_map.landing
     if start is None or goal is None:
         missing = "--from" if start is None else "--to"
         raise UserError(f"{args.map}: the map has no default takeoff/landing point: give {missing} LAT,LON")

@@ -16,6 +16,9 @@ from gcs.cli import main
         (["experiment", "--map", "/nonexistent/site.geojson"], "cannot read the map"),
         (["calibrate", "/nonexistent/flight.tlog"], "no such file"),
         (["calibrate", "--fit", "mass_kg", "x.tlog"], "--fit: 'mass_kg' is not a fittable"),
+        (["fly", "--map", "demo", "--from", "-91,0", "--to", "1,1"], "--from: '-91,0': latitude -91 is outside -90..90"),
+        (["fly", "--map", "demo", "--from", "1,1", "--to", "1,x"], "--to: '1,x': expected LAT,LON"),
+        (["plan", "demo", "--nope"], "unrecognized arguments: --nope"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):
@@ -23,6 +26,14 @@ def test_bad_input_is_one_line_and_exit_2(argv, says, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("eepp: error: ") and says in err[-1]
     assert not any("Traceback" in line for line in err)
+
+
+def test_fly_accepts_negative_coordinates():
+    # "--from -33.86,151.2" was "argument --from: expected one argument"
+    from gcs.cli import build_parser
+
+    args = build_parser().parse_args(["fly", "--map", "demo", "--from", "-33.86,151.2", "--to", "-33.85,-0.5"])
+    assert args.start == (-33.86, 151.2) and args.goal == (-33.85, -0.5)
 
 
 def test_calibrate_refuses_a_log_that_is_not_a_flight(tmp_path, capsys):

@@ -81,7 +81,12 @@ def _image_map(tmp_path):
         (lambda t: ["demo", "--to", "35.06,126.72"], "goal .* outside the map boundary"),
         (lambda t: [str(_wall_map(t)), "--from", "35.0531,126.7201", "--to", "35.0554,126.7229"], "no route"),
         (lambda t: [str(_image_map(t)), "--from", "35.0531,126.7201", "--to", "35.0554,126.7229"], "image without georeference"),
-        (lambda t: ["demo", "--from", "north"], "--from 'north': expected LAT,LON"),
+        (lambda t: ["demo", "--from", "north"], "--from: 'north': expected LAT,LON"),
+        (lambda t: ["demo", "--from", "91,126.72"], "--from: '91,126.72': latitude 91 is outside -90..90"),
+        (lambda t: ["demo", "--to", "35.05,-181"], "--to: '35.05,-181': longitude -181 is outside -180..180"),
+        (lambda t: ["demo", "--from", "nan,126.72"], "--from: 'nan,126.72': expected LAT,LON"),
+        (lambda t: [str(_image_map(t)), "--bounds", "-1,2,3", "--from", "-1,2"], "--bounds: '-1,2,3': expected S,W,N,E"),
+        (lambda t: ["demo", "--from", "-33.86,151.2"], "start -33.8600000, 151.2000000 is outside the map boundary"),
         (lambda t: [str(t / "missing.geojson"), "--from", "1,2", "--to", "1,3"], "cannot read the map"),
     ],
 )
@@ -95,6 +100,42 @@ def test_bad_input_one_line_exit_2_no_files(tmp_path, capsys, make_args, message
     assert err.count("\n") == 1 and err.startswith("eepp: error: ")
     assert re.search(message, err), err
     assert not out.exists()
+
+
+def _sydney_map(tmp_path):
+    """A field in the southern hemisphere (Sydney): negative latitudes."""
+    path = tmp_path / "sydney.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"role": "boundary"}, "geometry": {"type": "Polygon", "coordinates": [[
+            [151.2000, -33.8700], [151.2030, -33.8700], [151.2030, -33.8675], [151.2000, -33.8675], [151.2000, -33.8700]]]}},
+        {"type": "Feature", "properties": {"name": "hall"}, "geometry": {"type": "Polygon", "coordinates": [[
+            [151.2010, -33.8692], [151.2020, -33.8692], [151.2020, -33.8683], [151.2010, -33.8683], [151.2010, -33.8692]]]}},
+    ]}))
+    return path
+
+
+@pytest.mark.parametrize("style", ["space", "equals"])
+def test_negative_coordinates_can_be_typed(tmp_path, capsys, style):
+    # argparse took "-33.8699,..." for an option: "argument --from: expected one argument"
+    path = _sydney_map(tmp_path)
+    start, goal = "-33.8699,151.2001", "-33.8676,151.2029"
+    opts = (["--from", start, "--to", goal] if style == "space"
+            else [f"--from={start}", f"--to={goal}"])
+    assert main(["plan", str(path), *opts, "--no-files", "--json"]) == 0, capsys.readouterr().err
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["from"] == [-33.8699, 151.2001] and doc["to"] == [-33.8676, 151.2029]
+    assert doc["routes"]["eepp"]["distance_m"] > 300
+
+
+def test_negative_image_bounds_can_be_typed(tmp_path, capsys):
+    path = tmp_path / "west.png"
+    img = Image.new("RGB", (60, 50), (80, 120, 80))
+    img.paste((250, 250, 10), (25, 20, 35, 30))
+    img.save(path)
+    code = main(["plan", str(path), "--bounds", "-12.0005,-77.0006,-12.0,-77.0", "--from", "-12.0004,-77.0005",
+                 "--to", "-12.0001,-77.0001", "--no-files", "--json"])
+    assert code == 0, capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out)["visibility_lower_bound_m"] > 40
 
 
 def test_exported_geojson_and_kml_load_back_as_the_same_map(tmp_path, capsys):

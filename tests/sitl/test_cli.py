@@ -22,7 +22,9 @@ def run_sitl(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess
 
 @pytest.mark.parametrize("args, message", [
     (["--speed", "0"], "--speed must be > 0"),
-    (["--home", "95,8,400"], "out of range"),
+    (["--home", "95,8,400"], "--home: '95,8,400': latitude 95 is outside -90..90"),
+    (["--home", "35,126,1e9"], "--home: '35,126,1e9': altitude 1e+09 m is outside -500..10000 m"),
+    (["--home", "35,126"], "expected LAT,LON,ALT"),
     (["--connect", "tcp://127.0.0.1:5760"], "use udpout://HOST:PORT or udpin://HOST:PORT"),
     (["--loss", "1.5"], "--loss must be in [0, 1]"),
     (["--battery", "lead"], "invalid choice"),
@@ -53,6 +55,15 @@ def test_the_real_command_prints_one_line_for_a_bad_option():
     result = run_sitl("--speed", "0")
     assert result.returncode == 2
     assert result.stderr.strip() == "sitl: error: argument --speed: --speed must be > 0 (or 'max'), got 0"
+
+
+def test_a_home_in_the_southern_and_western_hemispheres_can_be_typed():
+    # "--home -33.45,-70.66,570" was read as an unknown option
+    port = free_udp_port()
+    result = run_sitl("--home", "-33.45,-70.66,570", "--connect", f"udpout://127.0.0.1:{port}",
+                      "--speed", "max", "--duration", "0.5")
+    assert result.returncode == 0, result.stderr
+    assert "sitl: ready" in result.stdout
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
