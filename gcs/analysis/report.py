@@ -14,7 +14,7 @@ from typing import Any
 from gcs.analysis.compare import Comparison
 from gcs.analysis.flight import FlightAnalysis
 from gcs.errors import UserError
-from gcs.logs.atomic import atomic_write
+from planner.formats.atomic import atomic_write_bytes as atomic_write
 
 FORMATS = ("html", "md")
 # (figure key, label) of the per-flight summary table.

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 from gcs.cli import bounds_type, latlon_type
@@ -57,12 +58,26 @@ def _image_options(args: argparse.Namespace) -> dict:
     return opts
 
 
+def _check_out(out: Path) -> None:
+    """--out must be a folder we can write in (or one we can create): say so before planning."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file, not a folder")
+    if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: the folder is not writable")
+    parent = next((p for p in out.parents if p.exists()), Path("."))
+    if not out.exists() and not parent.is_dir():
+        raise UserError(f"--out {out}: {parent} is a file, not a folder")
+
+
 def run(args: argparse.Namespace) -> int:
     from gcs.planning import compare, write_outputs
+    from planner.formats.atomic import atomic_set
     from planner.maps import load_map
     from planner.plan import plan_routes
     from planner.profile import load_profile
 
+    if not args.no_files:
+        _check_out(Path(args.out))
     profile = load_profile(args.profile)
     if args.safety_radius is not None:
         if not (math.isfinite(args.safety_radius) and args.safety_radius >= 0):
@@ -79,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
     files: dict[str, str] = {}
     if not args.no_files:
         stem = "demo" if args.map == "demo" else Path(args.map).stem
-        files = write_outputs(result, profile, args.out, stem)
+        with atomic_set():  # the six files appear together or none does (Ctrl-C included)
+            files = write_outputs(result, profile, args.out, stem)
     if args.json:
         print_json({"map": str(args.map), "from": list(start), "to": list(goal), **figures, "files": files})
         return 0

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from gcs.errors import UserError
-from gcs.logs.atomic import atomic_write
 from gcs.logs.series import (
     BatterySamples,
     Damage,
@@ -26,6 +25,7 @@ from gcs.logs.series import (
     ModeSamples,
     PositionSamples,
 )
+from planner.formats.atomic import atomic_write_bytes as atomic_write
 
 MAGIC = "# eepp-flight-series 1 "
 BATTERY_COLUMNS = ("pack_voltage_v", "current_a", "remaining_pct", "consumed_mah", "consumed_wh")

@@ -1,12 +1,18 @@
 """Mission and map file formats: QGC WPL 110, QGC .plan, GeoJSON and KML exports.
 
-Every writer is atomic (temporary file in the same folder, then rename), so an error
-never leaves a half-written file behind.
+Every writer is atomic (planner.formats.atomic: temporary file in the same folder, fsync,
+rename), so an error never leaves a half-written file behind; inside `atomic_set()` a set of
+files appears together or not at all.
 """
 
 from pathlib import Path
 
-from planner.formats.atomic import atomic_write_text
+from planner.formats.atomic import (
+    atomic_set,
+    atomic_write_bytes,
+    atomic_write_text,
+    atomic_write_with,
+)
 from planner.formats.plan import read_plan, write_plan
 from planner.formats.wpl import read_wpl, write_wpl
 from planner.mission import Mission
@@ -17,4 +23,4 @@ def read_mission(path: str | Path) -> Mission:
     return read_plan(path) if Path(path).suffix.lower() == ".plan" else read_wpl(path)
 
 
-__all__ = ["atomic_write_text", "read_mission", "read_plan", "read_wpl", "write_plan", "write_wpl"]
+__all__ = ["atomic_set", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "read_mission", "read_plan", "read_wpl", "write_plan", "write_wpl"]

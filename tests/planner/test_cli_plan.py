@@ -166,3 +166,40 @@ def test_plan_an_image_map(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["routes"]["spp"]["distance_m"] >= doc["visibility_lower_bound_m"] > 130
     assert doc["files"] == {}
+
+
+def test_a_set_that_fails_mid_way_writes_no_file(tmp_path, capsys):
+    # the KML (the last file) cannot be written: the five before it used to stay
+    out = tmp_path / "out"
+    (out / "demo-routes.kml").mkdir(parents=True)
+    assert main(["plan", "demo", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("eepp: error: ") and "demo-routes.kml: is a folder" in err and err.count("\n") == 1
+    assert [p.name for p in out.iterdir()] == ["demo-routes.kml"]
+
+
+def test_ctrl_c_while_writing_the_set_writes_no_file(tmp_path, capsys, monkeypatch):
+    # Ctrl-C cannot be timed for real between two writes: raise it where the KML is made
+    import planner.formats.kml as kml
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(kml, "kml_document", interrupted)
+    out = tmp_path / "out"
+    assert main(["plan", "demo", "--out", str(out)]) == 130
+    assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("make_out, message", [
+    (lambda t: (t / "a-file").write_text("") or t / "a-file", r"--out .*a-file: is a file, not a folder"),
+    (lambda t: (t / "a-file").write_text("") or t / "a-file" / "sub", r"--out .*sub: .*a-file is a file, not a folder"),
+    (lambda t: "/sys", r"/sys: permission denied, cannot write demo-spp.waypoints there"),  # read-only even for root
+])
+def test_a_bad_out_folder_is_one_clear_line(tmp_path, capsys, make_out, message):
+    import re
+
+    assert main(["plan", "demo", "--out", str(make_out(tmp_path))]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(message, err), err
+    assert ".tmp" not in err and "Errno" not in err

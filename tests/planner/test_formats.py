@@ -6,6 +6,7 @@ import asyncio
 import json
 import math
 import os
+import stat
 import threading
 import time
 
@@ -191,3 +192,49 @@ def test_nan_params_written_as_null(mission, tmp_path):
     doc = json.loads(write_plan(mission, tmp_path / "m.plan").read_text())
     assert doc["mission"]["items"][0]["params"][3] is None
     assert math.isnan(read_plan(tmp_path / "m.plan").items[0].params[3])
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_atomic_files_get_the_umask_mode_not_0600(tmp_path, umask):
+    from planner.formats.atomic import atomic_write_bytes, atomic_write_with
+
+    old = os.umask(umask)
+    try:
+        a = atomic_write_text(tmp_path / "a.txt", "x")
+        b = atomic_write_bytes(tmp_path / "b.bin", b"x")
+        c = atomic_write_with(tmp_path / "c.bin", lambda p: p.write_bytes(b"y"))
+    finally:
+        os.umask(old)
+    for path in (a, b, c):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask, path
+    assert c.read_bytes() == b"y"
+
+
+def test_atomic_set_is_all_or_nothing(tmp_path):
+    from planner.formats.atomic import atomic_set
+
+    (tmp_path / "f.txt").mkdir()  # the last file of the set cannot be written
+    with pytest.raises(PlanError, match="f.txt: is a folder"):
+        with atomic_set():
+            for name in "abcde":
+                atomic_write_text(tmp_path / f"{name}.txt", name)
+            atomic_write_text(tmp_path / "f.txt", "f")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt"]  # no file, no temporary
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_set():
+            atomic_write_text(tmp_path / "a.txt", "a")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt"]
+    with atomic_set():
+        atomic_write_text(tmp_path / "a.txt", "a")
+        atomic_write_text(tmp_path / "b.txt", "b")
+        assert not (tmp_path / "a.txt").exists()  # staged until the set is complete
+    assert (tmp_path / "a.txt").read_text() + (tmp_path / "b.txt").read_text() == "ab"
+
+
+def test_atomic_write_says_which_folder_is_wrong(tmp_path):
+    (tmp_path / "file").write_text("")
+    with pytest.raises(PlanError, match=r"file: is a file, not a folder \(writing x.txt\)"):
+        atomic_write_text(tmp_path / "file" / "x.txt", "x")
+    with pytest.raises(PlanError, match="no such folder"):
+        atomic_write_text(tmp_path / "nope" / "x.txt", "x")
