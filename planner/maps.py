@@ -13,6 +13,7 @@ Polygons are shapely geometries in (lon, lat) order, as GeoJSON and KML write th
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from importlib import resources
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import shapely
+import shapely.errors
 from shapely.geometry import Polygon, shape
 from shapely.validation import explain_validity
 
@@ -87,7 +89,7 @@ def parse_geojson(text: str, source: str) -> ObstacleMap:
             raise PlanError(f"{where}: not a GeoJSON Feature with a geometry")
         fprops = feat.get("properties") or {}
         role = fprops.get("role", "obstacle")
-        name = str(fprops.get("name", f"obstacle {i}"))
+        name = str(fprops.get("name", "boundary" if role == "boundary" else f"obstacle {i}"))
         gtype = feat["geometry"].get("type")
         if role in EXPORT_ONLY_ROLES:
             continue  # routes and buffer zones of our own export: not part of the map
@@ -101,9 +103,10 @@ def parse_geojson(text: str, source: str) -> ObstacleMap:
             continue
         if gtype not in ("Polygon", "MultiPolygon"):
             raise PlanError(f"{where}: {gtype} is not a polygon (obstacles and the boundary are polygons)")
+        _check_rings(feat["geometry"].get("coordinates"), gtype, f"{where} ({name})")
         try:
             geom = shape(feat["geometry"])
-        except (ValueError, TypeError, AttributeError, IndexError) as exc:
+        except (ValueError, TypeError, AttributeError, IndexError, shapely.errors.GEOSException) as exc:
             raise PlanError(f"{where}: unparsable polygon ({exc})") from exc
         polys = _valid_polygons(geom, f"{where} ({name})")
         if role == "boundary":
@@ -177,7 +180,7 @@ def _kml_coord(token: str, where: str) -> tuple[float, float]:
         lon, lat = float(parts[0]), float(parts[1])
     except (ValueError, IndexError) as exc:
         raise PlanError(f"{where}: bad KML coordinate '{token.strip()}' (lon,lat[,alt])") from exc
-    if not (-180 <= lon <= 180 and -90 <= lat <= 90):
+    if not (-180 <= lon <= 180 and -90 <= lat <= 90):  # NaN fails this too
         raise PlanError(f"{where}: coordinate '{token.strip()}' outside longitude/latitude range")
     return lon, lat
 
@@ -187,6 +190,33 @@ def _kml_ring(text: str | None, where: str) -> list[tuple[float, float]]:
     if len(points) < 3:
         raise PlanError(f"{where}: a polygon ring needs at least 3 points")
     return points
+
+
+def _check_rings(coords: Any, gtype: str, where: str) -> None:
+    """Every vertex a finite [lon, lat(, alt)] in range, before shapely sees it.
+
+    shapely turns a NaN in a ring's first vertex into "ring not closed" deep inside GEOS
+    (an internal error to the user); checking here names the feature, ring and vertex.
+    """
+    polygons = [coords] if gtype == "Polygon" else coords
+    if not isinstance(polygons, list):
+        raise PlanError(f"{where}: {gtype} coordinates must be a list")
+    for p, rings in enumerate(polygons):
+        if not isinstance(rings, list) or not rings:
+            raise PlanError(f"{where}: polygon {p}: expected a list of rings")
+        for r, ring in enumerate(rings):
+            if not isinstance(ring, list):
+                raise PlanError(f"{where}: polygon {p} ring {r}: expected a list of [lon, lat]")
+            for v, pos in enumerate(ring):
+                at = f"{where}: polygon {p} ring {r} vertex {v}"
+                if not (isinstance(pos, list) and 2 <= len(pos) <= 3
+                        and all(isinstance(c, int | float) and not isinstance(c, bool) for c in pos)):
+                    raise PlanError(f"{at}: expected [lon, lat], got {json.dumps(pos)[:40]}")
+                if not all(math.isfinite(c) for c in pos):
+                    raise PlanError(f"{at}: {pos} is not a finite number")
+                lon, lat = pos[0], pos[1]
+                if not (-180 <= lon <= 180 and -90 <= lat <= 90):
+                    raise PlanError(f"{at}: {lon}, {lat} is outside longitude/latitude range (lon, lat order?)")
 
 
 def _valid_polygons(geom: Any, where: str) -> list[Polygon]:
