@@ -1,0 +1,201 @@
+"""PyBaMM as the independent truth: an electrochemical cell, not our ECM.
+
+The cell is PyBaMM's SPMe (single particle model with electrolyte) with the published
+Chen2020 parameter set: an LG M50 21700 cell, NMC811 / graphite-SiOx, 5 Ah nominal
+(C.-H. Chen et al., "Development of Experimental Techniques for Parameterization of
+Multi-scale Lithium-ion Battery Models", J. Electrochem. Soc. 167, 080534, 2020; shipped
+with PyBaMM as `pybamm.ParameterValues("Chen2020")`). Its OCV curve and its dynamics
+(solid diffusion with time constants of 20 min to 2 h, electrolyte polarisation,
+Butler-Volmer kinetics) are not those of our 2-RC table, which is the point.
+
+The true SOC is the stoichiometry window PyBaMM itself uses for `initial_soc` (the cell's
+OCV between its 2.5 V and 4.2 V limits): SOC = z0 - charge / capacity_ah, with
+capacity_ah = (x_100 - x_0) Q_negative from `get_min_max_stoichiometries`.
+
+Every run is cached for the session (lru_cache): the runs take about a second each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pybamm
+
+PARAMETER_SET = "Chen2020"
+CUTOFF_V = (2.5, 4.2)
+
+
+@dataclass(frozen=True)
+class CellRun:
+    """A run of one cell: every array has one row per output time."""
+
+    t_s: np.ndarray
+    current_a: np.ndarray  # discharge positive
+    voltage_v: np.ndarray
+    soc: np.ndarray  # the true SOC (fraction)
+    capacity_ah: float
+
+    def noisy(self, seed: int, voltage_sigma_v: float = 0.0, current_sigma_a: float = 0.0,
+              current_offset_a: float = 0.0, current_gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """What a sensor would read: (current, voltage) with seeded noise, offset and gain
+        (the measured current is gain x true + offset)."""
+        rng = np.random.default_rng(seed)
+        i = current_gain * self.current_a + current_offset_a
+        i = i + current_sigma_a * rng.standard_normal(i.size)
+        v = self.voltage_v + voltage_sigma_v * rng.standard_normal(self.voltage_v.size)
+        return i, v
+
+
+@lru_cache(maxsize=1)
+def parameter_values() -> pybamm.ParameterValues:
+    return pybamm.ParameterValues(PARAMETER_SET)
+
+
+@lru_cache(maxsize=1)
+def _window() -> tuple[float, float, float, float, float]:
+    """x_0, x_100, y_100, y_0 and the capacity (Ah) between them."""
+    p = parameter_values()
+    x0, x100, y100, y0 = (float(v) for v in pybamm.lithium_ion.get_min_max_stoichiometries(p))
+    q_neg = float(p.evaluate(pybamm.LithiumIonParameters().n.prim.Q_init))
+    return x0, x100, y100, y0, (x100 - x0) * q_neg
+
+
+def capacity_ah() -> float:
+    return _window()[4]
+
+
+def ocv(soc: np.ndarray) -> np.ndarray:
+    """The cell's true open-circuit voltage U_p(y) - U_n(x) at SOC `soc` (25 degC)."""
+    p = parameter_values()
+    x0, x100, y100, y0, _ = _window()
+    z = np.atleast_1d(np.asarray(soc, dtype=float))
+    x = pybamm.Array(x0 + z * (x100 - x0))
+    y = pybamm.Array(y0 - z * (y0 - y100))
+    u_p = p.evaluate(p["Positive electrode OCP [V]"](y))
+    u_n = p.evaluate(p["Negative electrode OCP [V]"](x))
+    return np.asarray(u_p - u_n, dtype=float).ravel()
+
+
+@lru_cache(maxsize=1)
+def _sim_parameters() -> pybamm.ParameterValues:
+    """The set the runs use: the SOC window is taken (above) from the published cut-offs;
+    a start at SOC 1 sits exactly on the 4.2 V one, which PyBaMM would read as an event."""
+    p = parameter_values().copy()
+    p["Upper voltage cut-off [V]"] = 4.4
+    return p
+
+
+def _model() -> pybamm.BaseModel:
+    return pybamm.lithium_ion.SPMe()
+
+
+def _run(solution: pybamm.Solution, soc0: float) -> CellRun:
+    t = solution["Time [s]"].entries
+    i = solution["Current [A]"].entries
+    v = solution["Voltage [V]"].entries
+    # charge drawn, integrated by PyBaMM itself (exact for its current)
+    q = solution["Discharge capacity [A.h]"].entries
+    t, keep = np.unique(t, return_index=True)  # experiment steps repeat their boundary time
+    return CellRun(t, i[keep], v[keep], soc0 - q[keep] / capacity_ah(), capacity_ah())
+
+
+@lru_cache(maxsize=4)
+def bench_discharge(rate_c: float = 1.0, pulse_soc: float = 0.05, rest_min: float = 30.0,
+                    soc0: float = 1.0) -> CellRun:
+    """A GITT-like bench discharge: rest, then pulses of `pulse_soc` at `rate_c` each
+    followed by `rest_min` of rest, down to the 2.5 V cut-off (the last pulse ends there).
+    Sampled every second under load, every 5 s at rest (what a battery tester logs)."""
+    q = capacity_ah()
+    pulse_min = 60.0 * pulse_soc / rate_c
+    steps = ["Rest for 10 minutes (5 second period)"]
+    pulse = (f"Discharge at {rate_c * q:.6f} A for {pulse_min:.6f} minutes or until "
+             f"{CUTOFF_V[0]} V (1 second period)")
+    for _ in range(int(np.ceil(soc0 / pulse_soc))):
+        steps += [pulse, f"Rest for {rest_min:g} minutes (5 second period)"]
+    experiment = pybamm.Experiment(steps)
+    sim = pybamm.Simulation(_model(), parameter_values=_sim_parameters(), experiment=experiment)
+    return _run(sim.solve(initial_soc=soc0), soc0)
+
+
+def flight_current(seed: int, minutes: float, dt_s: float = 0.1, hover_c: float = 1.2,
+                   rest_s: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """A multirotor-like cell current (A): on the ground for `rest_s`, then a hover near
+    `hover_c` that wanders slowly, with seeded climbs and dashes up to ~2.6C and
+    descents down to ~0.6C (the shapes of battery.flights, in C-rates of this cell)."""
+    rng = np.random.default_rng(seed)
+    q = capacity_ah()
+    t = np.arange(0.0, rest_s + 60.0 * minutes + dt_s / 2, dt_s)
+    c = np.full(t.size, hover_c)
+    # slow wander of the hover load (wind, attitude): a smoothed random walk
+    walk = np.cumsum(rng.standard_normal(t.size)) * np.sqrt(dt_s) * 0.01
+    c += walk - np.convolve(walk, np.ones(600) / 600, mode="same")
+    k = int(rest_s / dt_s) + int(20.0 / dt_s)
+    while k < t.size:
+        length = int(rng.uniform(4.0, 25.0) / dt_s)
+        level = rng.choice([rng.uniform(1.8, 2.6), rng.uniform(0.6, 0.9)])
+        c[k:k + length] = level + 0.05 * rng.standard_normal(min(length, t.size - k))
+        k += length + int(rng.uniform(15.0, 60.0) / dt_s)
+    c[t < rest_s] = 0.0
+    return t, c * q
+
+
+@lru_cache(maxsize=8)
+def flight(seed: int, minutes: float = 10.0, soc0: float = 1.0, dt_s: float = 0.1,
+           hover_c: float = 1.2, rest_s: float = 20.0) -> CellRun:
+    """A flight of one cell from rest at `soc0` (see flight_current), sampled every dt_s."""
+    t, i = flight_current(seed, minutes, dt_s, hover_c, rest_s)
+    return _solve_current(t, i, soc0)
+
+
+def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
+    """i[k] held from t[k] to t[k + 1] (a zero-order hold, as our ECM and a real
+    current sensor's samples see it), as a PyBaMM current function."""
+    tt = np.repeat(t, 2)[1:]
+    ii = np.repeat(i, 2)[:-1]
+    tt[1::2] -= 1e-6
+    return pybamm.Interpolant(tt, ii, pybamm.t, interpolator="linear")
+
+
+def _solve_current(t: np.ndarray, i: np.ndarray, soc0: float,
+                   model: pybamm.BaseModel | None = None) -> CellRun:
+    p = _sim_parameters().copy()
+    p["Current function [A]"] = held_current(t, i)
+    sim = pybamm.Simulation(model or _model(), parameter_values=p,
+                            solver=pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8))
+    sol = sim.solve(t_eval=[float(t[0]), float(t[-1])], t_interp=t, initial_soc=soc0)
+    return _run(sol, soc0)
+
+
+def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_min: float,
+                    i_hi: float) -> tuple[float, float]:
+    """After `flight(seed, minutes, soc0)`: the largest constant current the cell holds for
+    `horizon_s` without its voltage falling below `v_min`, and the voltage at the end of
+    the horizon (bisection over PyBaMM runs started from the flight's final state)."""
+    t, i = flight_current(seed, minutes)
+    p = _sim_parameters().copy()
+    p["Current function [A]"] = held_current(t, i)
+    sim = pybamm.Simulation(_model(), parameter_values=p)
+    first = sim.solve(t_eval=[float(t[0]), float(t[-1])], initial_soc=soc0)
+
+    def hold(current: float) -> tuple[float, float]:
+        model = _model().set_initial_conditions_from(first, inplace=False)
+        q = _sim_parameters().copy()
+        q["Current function [A]"] = current
+        q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
+        s = pybamm.Simulation(model, parameter_values=q).solve(
+            t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201))
+        v = s["Voltage [V]"].entries
+        return float(v.min()), float(v[-1])
+
+    lo, hi = 0.0, i_hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if hold(mid)[0] >= v_min:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-3 * max(lo, 1.0):
+            break
+    return lo, hold(lo)[1]
