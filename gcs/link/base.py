@@ -7,8 +7,9 @@ Screens never call MAVSDK: they hold a `VehicleLink`.
 
 from __future__ import annotations
 
+import re
 from abc import ABC, abstractmethod
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +34,25 @@ class CommandRefused(LinkError):
         self.command = command
         self.result = result
         self.status_text = status_text
+
+
+_URL = re.compile(r"^(udpin|udpout|udp|tcpin|tcpout|tcp)://([^:/]*):(\d{1,5})$|^serial://.+$")
+
+
+def check_url(url: str) -> str:
+    """The connection URL as MAVSDK takes it, or LinkError saying what is wrong with it
+    (checked before any socket or recording is opened)."""
+    m = _URL.match(url)
+    if not m:
+        raise LinkError(
+            f"connection URL {url!r} is not valid: use udpin://HOST:PORT (listen), "
+            "udpout://HOST:PORT, tcpout://HOST:PORT or serial:///dev/DEVICE:BAUD"
+        )
+    if m.group(3) is not None and not 1 <= int(m.group(3)) <= 65535:
+        raise LinkError(f"connection URL {url!r}: port {int(m.group(3))} is out of range (1-65535)")
+    if url.startswith("udpin://:"):
+        url = "udpin://0.0.0.0:" + url.rsplit(":", 1)[1]  # MAVSDK rejects an empty host
+    return url
 
 
 @dataclass(frozen=True)
@@ -101,6 +121,12 @@ class VehicleLink(ABC):
 
     @abstractmethod
     async def disarm(self) -> None: ...
+
+    @abstractmethod
+    async def read_parameters(self, names: Sequence[str]) -> dict[str, float]:
+        """The vehicle's values of the named parameters (e.g. PX4's MPC_XY_CRUISE), ints as
+        floats. A name the vehicle does not have is left out of the result (firmware versions
+        differ: the caller says which defaults it used instead); any other failure raises."""
 
     @abstractmethod
     def events(self) -> AsyncIterator[TelemetryEvent]:

@@ -8,8 +8,9 @@ stamp the recorder writes.
 
 from __future__ import annotations
 
+import logging
 import os
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 1 otherwise
@@ -22,45 +23,16 @@ from gcs.mavlink_battery import (  # noqa: E402
     battery_status_fields,
     sys_status_fields,
 )
+from gcs.px4_modes import px4_mode_name  # noqa: E402,F401 - re-exported
 from gcs.vehicle_clock import TIMESTAMPED_TYPES, VehicleClock  # noqa: E402
 
-# PX4's custom_mode: main mode in bits 16-23, sub mode (for AUTO) in bits 24-31.
-PX4_MAIN_MODES = {
-    1: "MANUAL",
-    2: "ALTCTL",
-    3: "POSCTL",
-    4: "AUTO",
-    5: "ACRO",
-    6: "OFFBOARD",
-    7: "STABILIZED",
-    8: "RATTITUDE",
-    9: "TERMINATION",
-}
-PX4_AUTO_SUB_MODES = {
-    1: "READY",
-    2: "TAKEOFF",
-    3: "LOITER",
-    4: "MISSION",
-    5: "RTL",
-    6: "LAND",
-    8: "FOLLOW_TARGET",
-    9: "PRECLAND",
-    10: "VTOL_TAKEOFF",
-}
+log = logging.getLogger(__name__)
+
 LANDED_STATES = {0: "undefined", 1: "on_ground", 2: "in_air", 3: "takeoff", 4: "landing"}
 
 _SYS_STATUS_FALLBACK_S = 5.0  # use SYS_STATUS only if no BATTERY_STATUS came this long
-
-
-def px4_mode_name(base_mode: int, custom_mode: int) -> str:
-    if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return "UNKNOWN"
-    main = (custom_mode >> 16) & 0xFF
-    sub = (custom_mode >> 24) & 0xFF
-    name = PX4_MAIN_MODES.get(main, f"MAIN{main}")
-    if main == 4:
-        return f"AUTO.{PX4_AUTO_SUB_MODES.get(sub, f'SUB{sub}')}"
-    return name
+# Clock messages stamped in microseconds since boot instead of `time_boot_ms`.
+_USEC_CLOCK_TYPES = frozenset({"HIGHRES_IMU"})
 
 
 def _battery_event(
@@ -127,9 +99,25 @@ class TelemetryDecoder:
         self._mission_current: int | None = None
         self._last_battery_status_wall: float | None = None
         self.recent_status: deque[ev.StatusText] = deque(maxlen=20)
+        self.decode_errors: Counter[str] = Counter()  # frames by type that could not be used
 
     def decode(self, msg: mavlink.MAVLink_message, wall_s: float) -> list[ev.TelemetryEvent]:
-        """Events for one frame (often none: a frame may only move the clock)."""
+        """Events for one frame (often none: a frame may only move the clock).
+
+        Never raises: a frame this decoder cannot use (a field out of range, a message
+        variant it does not know) is counted in `decode_errors` by type and reported once
+        in the log, and the frame is still forwarded and recorded by the caller."""
+        try:
+            return self._decode(msg, wall_s)
+        except Exception as exc:  # noqa: BLE001 - one odd frame must not stop the link
+            mtype = _type_name(msg)
+            self.decode_errors[mtype] += 1
+            if self.decode_errors[mtype] == 1:
+                log.warning("cannot decode %s frames (%s: %s); they are still recorded",
+                            mtype, type(exc).__name__, exc)
+            return []
+
+    def _decode(self, msg: mavlink.MAVLink_message, wall_s: float) -> list[ev.TelemetryEvent]:
         sysid = msg.get_srcSystem()
         if sysid == self.ground_sysid:
             return []
@@ -147,7 +135,8 @@ class TelemetryDecoder:
         self.last_frame_wall_s = wall_s
         self.seq.see(sysid, msg.get_srcComponent(), msg.get_seq())
         if mtype in TIMESTAMPED_TYPES:
-            self.clock.observe(int(msg.time_boot_ms), wall_s)
+            boot_ms = msg.time_usec // 1000 if mtype in _USEC_CLOCK_TYPES else msg.time_boot_ms
+            self.clock.observe(int(boot_ms), wall_s)
         handler = _HANDLERS.get(mtype)
         if handler is None:
             return []
@@ -310,6 +299,7 @@ class TelemetryDecoder:
             last_frame_age_s=age(self.last_frame_wall_s),
             received_packets=self.seq.received,
             lost_packets=self.seq.lost,
+            decode_errors=sum(self.decode_errors.values()),
         )
 
     def status_since(self, wall_s: float) -> str | None:
@@ -319,6 +309,13 @@ class TelemetryDecoder:
             return None
         worst = min(near, key=lambda s: (s.severity, -s.wall_s))
         return worst.text
+
+
+def _type_name(msg: object) -> str:
+    try:
+        return str(msg.get_type())  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - not even a MAVLink message
+        return type(msg).__name__
 
 
 _HANDLERS = {

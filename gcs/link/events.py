@@ -136,7 +136,8 @@ class LinkHealth(TelemetryEvent):
 
     `heartbeat_age_s` and `last_frame_age_s` are wall seconds since the vehicle's last
     HEARTBEAT / last frame of any kind; `lost_packets` counts gaps in the vehicle's MAVLink
-    sequence numbers since connecting.
+    sequence numbers (per sending system and component) since connecting;
+    `decode_errors` counts vehicle frames the decoder could not use (still recorded).
     """
 
     connected: bool
@@ -144,6 +145,7 @@ class LinkHealth(TelemetryEvent):
     last_frame_age_s: float | None
     received_packets: int
     lost_packets: int
+    decode_errors: int = 0
 
     @property
     def loss_pct(self) -> float:

@@ -14,10 +14,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import re
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -30,6 +29,7 @@ from gcs.link.base import (
     UploadReport,
     VehicleInfo,
     VehicleLink,
+    check_url,
 )
 from gcs.link.decode import TelemetryDecoder
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 
 GROUND_SYSID = 245
 UPLOAD_ATTEMPTS = 2
-_URL = re.compile(r"^(udpin|udpout|udp|tcpin|tcpout|tcp)://[^:/]*:\d{1,5}$|^serial://.+$")
+PARAM_TIMEOUT_S = 10.0
 FrameListener = Callable[[int, bytes], Any]
 
 # MAVSDK's own log goes to Python logging; its warnings are kept to explain a failure.
@@ -74,14 +74,20 @@ class _Tap(asyncio.DatagramProtocol):
         wall_us = time.time_ns() // 1000
         try:
             msgs = self.parser.parse_buffer(data) or []
-        except mavlink.MAVError:
+        except Exception:  # noqa: BLE001 - MAVError, or struct errors from a malformed frame
             self.link._bad_frames += 1
             return
         for msg in msgs:
             if isinstance(msg, mavlink.MAVLink_bad_data):
                 self.link._bad_frames += 1
                 continue
-            self.link._on_frame(wall_us, msg)
+            try:
+                self.link._on_frame(wall_us, msg)
+            except Exception:  # noqa: BLE001 - as in UdpProxy._hand_over: counted, reported once
+                self.link._frame_errors += 1
+                if self.link._frame_errors == 1:
+                    log.exception("handling a %s frame failed (further failures are only counted)",
+                                  msg.get_type())
 
 
 class MavsdkLink(VehicleLink):
@@ -92,6 +98,7 @@ class MavsdkLink(VehicleLink):
         self._system: Any = None
         self._action: Any = None
         self._mission: Any = None
+        self._param: Any = None
         self._tap_transport: asyncio.DatagramTransport | None = None
         self._health_task: asyncio.Task | None = None
         self._hub = EventHub()
@@ -102,6 +109,7 @@ class MavsdkLink(VehicleLink):
         self.watch = LinkWatch(self.decoder)
         self.info: VehicleInfo | None = None
         self._bad_frames = 0
+        self._frame_errors = 0
         self._proxy: UdpProxy | None = None
 
     @property
@@ -109,16 +117,20 @@ class MavsdkLink(VehicleLink):
         """Datagrams or frames that were not MAVLink (garbage on the port)."""
         return self._bad_frames + (self._proxy.bad_frames if self._proxy is not None else 0)
 
+    @property
+    def frame_errors(self) -> int:
+        """Frames whose handling (recording, events) raised: reported once in the log."""
+        return self._frame_errors + (self._proxy.sink_errors if self._proxy is not None else 0)
+
+    @property
+    def decode_errors(self) -> dict[str, int]:
+        """Vehicle frames, by message type, the decoder could not use (still recorded)."""
+        return dict(self.decoder.decode_errors)
+
     # -- connection ---------------------------------------------------------------------------
 
     async def connect(self, url: str, timeout_s: float = 10.0) -> VehicleInfo:
-        if not _URL.match(url):
-            raise LinkError(
-                f"connection URL {url!r} is not valid: use udpin://HOST:PORT (listen), "
-                "udpout://HOST:PORT, tcpout://HOST:PORT or serial:///dev/DEVICE:BAUD"
-            )
-        if url.startswith("udpin://:"):
-            url = "udpin://0.0.0.0:" + url.rsplit(":", 1)[1]  # MAVSDK rejects an empty host
+        url = check_url(url)
         from mavsdk.asyncio import (
             ComponentType,
             Configuration,
@@ -157,10 +169,12 @@ class MavsdkLink(VehicleLink):
             raise LinkError(why)
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
 
         self._system = system
         self._action = ActionAsync(system)
         self._mission = MissionRawAsync(system)
+        self._param = ParamAsync(system)
         # The forwarding tap may lag MAVSDK by a frame or two: wait for its first heartbeat.
         deadline = loop.time() + 3.0
         while self.decoder.vehicle_sysid is None and loop.time() < deadline:
@@ -337,6 +351,32 @@ class MavsdkLink(VehicleLink):
     async def clear(self) -> None:
         await self._run("clear mission", self._mission.clear_mission)
 
+    # -- parameters ------------------------------------------------------------------------
+
+    async def read_parameters(self, names: Sequence[str]) -> dict[str, float]:
+        """PARAM_REQUEST_READ per name through MAVSDK's Param plugin (float first, then int:
+        MAVSDK answers WRONG_TYPE for the other one)."""
+        from mavsdk.asyncio.plugins.param import ParamError, ParamResult
+
+        self._require_vehicle()
+        values: dict[str, float] = {}
+        for name in names:
+            for getter in (self._param.get_param_float, self._param.get_param_int):
+                try:
+                    # MAVSDK retries and times out by itself; this only bounds a stuck call
+                    value = await asyncio.wait_for(getter(name), PARAM_TIMEOUT_S)
+                except ParamError as exc:
+                    if exc.result in (ParamResult.WRONG_TYPE, ParamResult.TYPE_MISMATCH):
+                        continue
+                    if exc.result == ParamResult.DOES_NOT_EXIST:
+                        break
+                    raise self._refusal(f"read parameter {name}", exc.result.name, time.time()) from None
+                except TimeoutError:
+                    raise LinkError(f"read parameter {name}: no answer within {PARAM_TIMEOUT_S:g} s") from None
+                values[name] = float(value)
+                break
+        return values
+
     # -- commands --------------------------------------------------------------------------
 
     async def arm(self) -> None:
@@ -397,7 +437,7 @@ class MavsdkLink(VehicleLink):
             await asyncio.gather(self._health_task, return_exceptions=True)
         if self._uploading and self._mission is not None:
             await self._cancel_upload()
-        for plugin in (self._action, self._mission):
+        for plugin in (self._action, self._mission, self._param):
             if plugin is not None:
                 plugin.destroy()
         if self._mavsdk is not None:

@@ -63,7 +63,7 @@ def raw_items(mission: Any) -> list[RawItem]:
         rows.append(
             RawItem(
                 seq=seq,
-                frame=int(item.frame),
+                frame=int(item.frame) if int(item.command) in POSITION_COMMANDS else MAV_FRAME_MISSION,
                 command=int(item.command),
                 current=1 if seq == 0 else 0,
                 autocontinue=1 if getattr(item, "autocontinue", True) else 0,
@@ -79,22 +79,69 @@ def raw_items(mission: Any) -> list[RawItem]:
     return rows
 
 
+# A frame and its *_INT twin mean the same thing: PX4 hands items back in the _INT frames
+# (an item uploaded in frame 3 is read back in frame 6).
+_FRAME_MEANING = {0: 0, 5: 0, 3: 3, 6: 3, 10: 10, 11: 10}
+# Commands whose x/y/z are a position (NAV_WAYPOINT ... VTOL_LAND, DO_REPOSITION,
+# DO_SET_HOME, DO_SET_ROI(_LOCATION), fence and rally points). For every other command (DO_*,
+# RTL, CONDITION_*) the frame means nothing and MAVLink says MAV_FRAME_MISSION; PX4 refuses
+# them in a global frame (UNSUPPORTED, with no STATUSTEXT), as Mission Planner writes them.
+POSITION_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 82, 84, 85, 179, 192, 195, 201,
+                               5000, 5001, 5002, 5003, 5004, 5100})
+MAV_FRAME_MISSION = 2
+# Commands whose param4 is a yaw in degrees: PX4 keeps radians wrapped to [0, 2 pi), so
+# -90 comes back as 270.
+_YAW_PARAM4 = frozenset({16, 17, 21, 22, 82, 84, 85})
+# LOITER_TURNS / LOITER_TIME / LOITER_TO_ALT: param4 is "exit on the cross-track line", a
+# flag PX4 keeps as (param4 > 0) and returns as 0 or 1.
+_XTRACK_PARAM4 = frozenset({18, 19, 31})
+_LATLON_UNITS = 1  # 1e-7 degree = 1.1 cm: PX4 holds lat/lon as doubles, and may round
+
+
 def _same_float(a: float, b: float) -> bool:
     if math.isnan(a) and math.isnan(b):
         return True
     return math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-4)  # float32 on the wire
 
 
+def _same_angle_deg(a: float, b: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    d = (a - b + 180.0) % 360.0 - 180.0
+    return abs(d) < 1e-3  # degrees -> radians -> degrees in float32
+
+
 def compare_items(sent: list[RawItem], got: list[Any]) -> list[str]:
-    """Differences between what was uploaded and what the vehicle sent back (empty: same)."""
+    """Differences in MEANING between what was uploaded and what the vehicle sent back
+    (empty: same). A frame equals its *_INT twin, lat/lon agree to 1e-7 degree, a yaw agrees
+    modulo 360 degrees, and the frame and position of a command without a position are not
+    compared."""
     if len(sent) != len(got):
         return [f"vehicle holds {len(got)} items, {len(sent)} were uploaded"]
     problems = []
     for a, b in zip(sent, got, strict=True):
-        for name in ("frame", "command", "x", "y"):
-            if int(getattr(a, name)) != int(getattr(b, name)):
-                problems.append(f"item {a.seq}: {name} {getattr(a, name)} != {getattr(b, name)}")
-        for name in ("param1", "param2", "param3", "param4", "z"):
+        where = f"item {a.seq}"
+        if int(a.command) != int(b.command):
+            problems.append(f"{where}: command {a.command} != {b.command}")
+            continue
+        params = ["param1", "param2", "param3", "param4"]
+        if int(a.command) in POSITION_COMMANDS:
+            fa, fb = int(a.frame), int(b.frame)
+            if _FRAME_MEANING.get(fa, fa) != _FRAME_MEANING.get(fb, fb):
+                problems.append(f"{where}: frame {fa} != {fb}")
+            for name in ("x", "y"):
+                if abs(int(getattr(a, name)) - int(getattr(b, name))) > _LATLON_UNITS:
+                    problems.append(f"{where}: {name} {getattr(a, name)} != {getattr(b, name)}")
+            params.append("z")
+        if int(a.command) in _YAW_PARAM4:
+            params.remove("param4")
+            if not _same_angle_deg(float(a.param4), float(b.param4)):
+                problems.append(f"{where}: yaw (param4) {a.param4} != {b.param4}")
+        if int(a.command) in _XTRACK_PARAM4:
+            params.remove("param4")
+            if (float(a.param4) > 0) != (float(b.param4) > 0):
+                problems.append(f"{where}: cross-track flag (param4) {a.param4} != {b.param4}")
+        for name in params:
             if not _same_float(float(getattr(a, name)), float(getattr(b, name))):
-                problems.append(f"item {a.seq}: {name} {getattr(a, name)} != {getattr(b, name)}")
+                problems.append(f"{where}: {name} {getattr(a, name)} != {getattr(b, name)}")
     return problems

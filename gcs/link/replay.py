@@ -10,12 +10,19 @@ from __future__ import annotations
 
 import asyncio
 import os
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from gcs.link import events as ev
-from gcs.link.base import LinkError, ProgressCallback, UploadReport, VehicleInfo, VehicleLink
+from gcs.link.base import (
+    CommandRefused,
+    LinkError,
+    ProgressCallback,
+    UploadReport,
+    VehicleInfo,
+    VehicleLink,
+)
 from gcs.link.decode import TelemetryDecoder
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mavsdk_link import GROUND_SYSID, _autopilot_name, _vehicle_type_name
@@ -122,8 +129,29 @@ class ReplayLink(VehicleLink):
             self._reader.close()
             self._reader = None
 
-    def _refuse(self, what: str) -> LinkError:
-        return LinkError(f"{what}: {self.path.name} is a recording, it cannot be commanded")
+    def _refuse(self, what: str) -> CommandRefused:
+        # the same error type a vehicle's refusal raises, so callers handle one kind
+        return CommandRefused(what, "UNSUPPORTED", f"{self.path.name} is a recording, it cannot be commanded")
+
+    async def read_parameters(self, names: Sequence[str]) -> dict[str, float]:
+        """The parameter values the recording holds (PARAM_VALUE frames the session read),
+        the last value of each; names it never saw are left out."""
+        from pymavlink import mavutil
+
+        wanted = set(names)
+        found: dict[str, float] = {}
+        try:
+            reader = mavutil.mavlink_connection(str(self.path), robust_parsing=True)
+        except OSError as exc:
+            raise LinkError(f"{self.path}: cannot read: {exc.strerror}") from None
+        try:
+            while (msg := reader.recv_match(type="PARAM_VALUE")) is not None:
+                name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+                if name in wanted:
+                    found[name] = float(_param_value(msg))
+        finally:
+            reader.close()
+        return found
 
     async def upload(self, mission: Any, progress: ProgressCallback | None = None) -> UploadReport:
         raise self._refuse("upload")
@@ -157,3 +185,17 @@ class ReplayLink(VehicleLink):
 
 
 
+
+
+def _param_value(msg: Any) -> float:
+    """PARAM_VALUE's float field carries an integer parameter's bytes (PX4 and MAVSDK use
+    the bytewise encoding), so reinterpret it for the integer types."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    ints = {mavlink.MAV_PARAM_TYPE_INT32: "<i", mavlink.MAV_PARAM_TYPE_UINT32: "<I"}  # PX4's two
+    fmt = ints.get(msg.param_type)
+    if fmt is None:
+        return float(msg.param_value)
+    return float(struct.unpack(fmt, struct.pack("<f", msg.param_value))[0])

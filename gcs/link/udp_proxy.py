@@ -14,6 +14,7 @@ with its arrival time, in both directions.
 from __future__ import annotations
 
 import asyncio
+import logging
 import socket
 import time
 from collections.abc import Callable
@@ -22,6 +23,8 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.link.builtin import free_udp_port
+
+log = logging.getLogger(__name__)
 
 # (wall_us, frame, from_vehicle)
 FrameSink = Callable[[int, Any, bool], None]
@@ -49,6 +52,7 @@ class UdpProxy:
         self.sink = sink
         self.errors: list[str] = []
         self.bad_frames = 0
+        self.sink_errors = 0  # frames whose handling raised (reported once, see _hand_over)
         self.datagrams_in = 0
         self._outer: asyncio.DatagramTransport | None = None
         self._inner: asyncio.DatagramTransport | None = None
@@ -84,7 +88,7 @@ class UdpProxy:
     def _frames(self, parser: Any, data: bytes) -> list:
         try:
             msgs = parser.parse_buffer(data) or []
-        except mavlink.MAVError:
+        except Exception:  # noqa: BLE001 - MAVError, or struct errors from a malformed frame
             self.bad_frames += 1
             return []
         good = [m for m in msgs if not isinstance(m, mavlink.MAVLink_bad_data)]
@@ -96,19 +100,31 @@ class UdpProxy:
         if self._vehicle_addr is None or addr != self._vehicle_addr:
             self._vehicle_addr = addr  # udpin: answer whoever talks to us (the latest)
         wall_us = time.time_ns() // 1000
-        for msg in self._frames(self._parse_vehicle, data):
-            self.sink(wall_us, msg, True)
+        # Relay first: whatever happens to our copy, MAVSDK gets the datagram unchanged.
         if self._inner is not None and self._mavsdk_addr is not None:
             self._inner.sendto(data, self._mavsdk_addr)
+        self._hand_over(wall_us, self._frames(self._parse_vehicle, data), True)
 
     def _from_mavsdk(self, data: bytes, addr: Any) -> None:
         self._mavsdk_addr = addr
         if self._vehicle_addr is None or self._outer is None:
             return  # nobody to send to yet (udpin before the vehicle spoke)
         wall_us = time.time_ns() // 1000
-        for msg in self._frames(self._parse_ground, data):
-            self.sink(wall_us, msg, False)
         self._outer.sendto(data, self._vehicle_addr)
+        self._hand_over(wall_us, self._frames(self._parse_ground, data), False)
+
+    def _hand_over(self, wall_us: int, msgs: list, from_vehicle: bool) -> None:
+        """Each frame to the sink on its own: an exception there must not escape the
+        datagram handler (asyncio would print a traceback per datagram) nor cost the
+        datagram's other frames."""
+        for msg in msgs:
+            try:
+                self.sink(wall_us, msg, from_vehicle)
+            except Exception:  # noqa: BLE001 - counted and reported once, never per frame
+                self.sink_errors += 1
+                if self.sink_errors == 1:
+                    log.exception("handling a %s frame failed (further failures are only counted)",
+                                  msg.get_type())
 
     def close(self) -> None:
         for transport in (self._outer, self._inner):

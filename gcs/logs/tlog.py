@@ -32,6 +32,7 @@ from gcs.logs.series import (  # noqa: E402
     ModeSamples,
 )
 from gcs.mavlink_battery import BatteryFields, battery_status_fields, sys_status_fields  # noqa: E402
+from gcs.px4_modes import px4_mode_name  # noqa: E402
 from gcs.vehicle_clock import VehicleClock  # noqa: E402
 
 MSG = mavlink
@@ -176,7 +177,10 @@ def _take(vehicle: _Vehicle, msgid: int, msg, wall_s: float, compid: int) -> Non
             return
         vehicle.is_vehicle = True
         armed = bool(msg.base_mode & MSG.MAV_MODE_FLAG_SAFETY_ARMED)
-        vehicle.modes.rows.append((wall_s, t, boot, mavutil.mode_string_v10(msg), armed))
+        # PX4 modes under the names the live link shows (gcs.px4_modes); others as pymavlink names them
+        mode = (px4_mode_name(msg.base_mode, msg.custom_mode) if msg.autopilot == MSG.MAV_AUTOPILOT_PX4
+                else mavutil.mode_string_v10(msg))
+        vehicle.modes.rows.append((wall_s, t, boot, mode, armed))
     elif msgid == MISSION_CURRENT:
         total = int(getattr(msg, "total", 0) or 0)
         vehicle.mission.rows.append(

@@ -5,7 +5,8 @@ big-endian count of microseconds since the Unix epoch, then the raw frame. The f
 flushed at least once a second, so a crash loses under a second. The sidecar
 `<name>.json` holds what the frames do not: the mission uploaded, the vehicle profile, the
 planner's prediction, the app version, and the link-loss gaps. It is rewritten atomically
-(temporary file + rename), so it is never half-written.
+(temporary file + rename), so it is never half-written. A session that ends without a
+single frame leaves neither file behind.
 """
 
 from __future__ import annotations
@@ -114,7 +115,12 @@ class Recorder:
             self.flush()
 
     def close(self, **final: Any) -> None:
+        """Finish the recording; one without a single frame (a session aborted before it
+        reached a vehicle: Ctrl-C, a bad option, an unreachable URL) leaves no files."""
         if self._file.closed:
+            return
+        if self.frames_written == 0:
+            self.discard()
             return
         self._file.close()
         self.meta.update(_jsonable(final))

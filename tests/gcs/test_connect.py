@@ -37,3 +37,21 @@ def test_ground_station_sends_first_udpout(udp_port):
         info, seen = asyncio.run(asyncio.wait_for(_first_events(f"udpout://127.0.0.1:{listen_port}"), 60))
     assert info.system_id == 1 and info.autopilot == "px4"
     assert ev.Battery in seen
+
+
+@pytest.mark.parametrize("url", ["udpin://0.0.0.0:99999", "udpin://0.0.0.0:0", "udp:/x:1"])
+def test_a_bad_connection_url_is_one_line_and_leaves_no_recording(tmp_path, url):
+    import subprocess
+    import sys
+
+    from tests.gcs.helpers import REPO
+
+    plan = tmp_path / "m.plan"
+    plan.write_text((REPO / "tests" / "px4" / "data" / "qgc-mixed-frames.plan").read_text())
+    rec = tmp_path / "rec"
+    r = subprocess.run([sys.executable, "-m", "gcs", "fly", str(plan), "--connect", url,
+                        "--record-dir", str(rec)], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith("eepp: error: ") and r.stderr.count("\n") == 1, r.stderr
+    assert url in r.stderr
+    assert not rec.exists() or list(rec.iterdir()) == []

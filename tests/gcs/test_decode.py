@@ -103,3 +103,42 @@ def test_lost_frames_counted_from_sequence_gaps():
     MAV.seq = (MAV.seq + 5) % 256  # five frames "lost" on the way
     d.decode(battery([4000] * 4), 100.0)
     assert d.seq.lost == 5
+
+
+def test_highres_imu_moves_the_clock_from_its_microsecond_stamp():
+    """PX4 sends HIGHRES_IMU (time_usec, no time_boot_ms): it once raised per frame."""
+    d = decoder_with_vehicle()
+    imu = frame(mavlink.MAVLink_highres_imu_message(
+        9_000_000, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 1013, 0, 0, 20, 0))  # fmt: skip
+    assert d.decode(imu, 104.0) == []
+    assert d.clock.now(104.0) == 9.0
+    assert not d.decode_errors
+
+
+def test_a_frame_the_decoder_cannot_use_is_counted_once_by_type_and_never_raises(caplog):
+    d = decoder_with_vehicle()
+    bad = frame(mavlink.MAVLink_vfr_hud_message(1, 2, 3, 4, 5, 6))
+    bad.throttle = None  # float(None) raises inside the VFR_HUD handler
+    for k in range(50):
+        assert d.decode(bad, 101.0 + k) == []
+    assert d.decode_errors == {"VFR_HUD": 50}
+    assert len([r for r in caplog.records if "VFR_HUD" in r.getMessage()]) == 1
+    assert d.health(200.0, True).decode_errors == 50
+    assert d.decode(heartbeat(custom_mode=4 << 16 | 3 << 24), 200.0)  # still decoding
+
+
+def test_packet_loss_is_counted_per_system_and_component():
+    """Two components of one vehicle interleave their own sequence numbers: no loss."""
+    d = decoder_with_vehicle()
+    cam = mavlink.MAVLink(None, srcSystem=1, srcComponent=100)
+    parse = mavlink.MAVLink(None)
+    for k in range(300):
+        d.decode(heartbeat(), 101.0 + k)
+        data = mavlink.MAVLink_heartbeat_message(30, 8, 0, 0, 4, 3).pack(cam)
+        cam.seq = (cam.seq + 1) % 256
+        d.decode(parse.parse_buffer(data)[0], 101.0 + k)
+    h = d.health(500.0, True)
+    assert h.received_packets == 602 and h.lost_packets == 0 and h.loss_pct == 0.0
+    MAV.seq = (MAV.seq + 5) % 256  # five frames of the autopilot lost on the way
+    d.decode(heartbeat(), 501.0)
+    assert d.health(502.0, True).lost_packets == 5

@@ -56,6 +56,7 @@ def test_gaps_and_notes_in_the_sidecar(tmp_path):
                              last_frame_age_s=age, received_packets=1, lost_packets=0)  # fmt: skip
 
     rec.note("mission", {"items": [1, 2]})
+    rec.write_frame(99_000_000, _frames(1)[0])
     rec.on_event(health(100.0, False, 2.5))
     rec.on_event(health(104.0, True, 0.0))
     rec.close()
@@ -69,6 +70,15 @@ def test_never_overwrites_and_discard_leaves_nothing(tmp_path):
     a = Recorder.open(tmp_path, name="same")
     b = Recorder.open(tmp_path, name="same")
     assert a.tlog_path != b.tlog_path
+    a.write_frame(1_000_000, _frames(1)[0])
     a.close()
     b.discard()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["same.json", "same.tlog"]
+
+
+def test_a_session_that_recorded_nothing_leaves_no_files(tmp_path):
+    """Ctrl-C before connecting, a bad option, an unreachable vehicle: no empty .tlog."""
+    rec = Recorder.open(tmp_path, name="aborted")
+    rec.note("url", "udpin://0.0.0.0:14540")
+    rec.close(summary={"outcome": "interrupted"})
+    assert list(tmp_path.iterdir()) == []
