@@ -14,6 +14,7 @@ map boundary.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,14 @@ from shapely.validation import explain_validity
 
 from planner.errors import PlanError
 from planner.maps import ObstacleMap
+
+# Largest image read, in pixels (50 Mpx, e.g. 7000 x 7000: 7 km square at 1 m per pixel).
+# Reading costs about 10 bytes per pixel at its peak (PIL's decoded image, our RGB bytes, the
+# mask, int32 labels; it was ~92 with float arrays), so this bounds it at about 500 MB; a
+# bigger map should be cropped or resampled first. Checked from the image header, before
+# anything is decoded.
+MAX_PIXELS = 50_000_000
+MASK_ROWS = 512  # rows per block when comparing colours: bounds the temporary arrays
 
 WORLD_SUFFIXES = {".png": (".pgw", ".pngw", ".wld"), ".jpg": (".jgw", ".jpgw", ".wld"), ".jpeg": (".jgw", ".jpegw", ".wld")}
 MIN_PIXELS = 4
@@ -35,6 +44,41 @@ def parse_color(text: str) -> np.ndarray:
         return np.array([int(t[i:i + 2], 16) for i in (0, 2, 4)], dtype=float)
     except ValueError:
         raise PlanError(f"colour {text!r}: expected #RRGGBB hexadecimal") from None
+
+
+def _too_big(path: Path, pixels: int, size: tuple[int, int] | None = None) -> str:
+    dims = f"{size[0]} x {size[1]} = " if size else ""
+    return (f"{path}: image of {dims}{pixels / 1e6:.0f} Mpx is larger than the "
+            f"{MAX_PIXELS / 1e6:.0f} Mpx limit: crop or resample it")
+
+
+def _check_size(path: Path, w: int, h: int) -> None:
+    if w * h > MAX_PIXELS:
+        raise PlanError(_too_big(path, w * h, (w, h)))
+
+
+def _bomb_pixels(exc: Exception) -> int | None:
+    # "Image size (225000000 pixels) exceeds limit ...": PIL gives the count, not w x h
+    import re
+
+    m = re.search(r"\((\d+) pixels\)", str(exc))
+    return int(m.group(1)) if m else None
+
+
+def colour_mask(rgb: np.ndarray, target: np.ndarray, tolerance: float) -> np.ndarray:
+    """Pixels within `tolerance` (Euclidean RGB distance) of `target`, block by block.
+
+    Integer squared distances on blocks of MASK_ROWS rows: the whole-image float arrays
+    of before cost about 80 bytes per pixel.
+    """
+    h = rgb.shape[0]
+    mask = np.empty(rgb.shape[:2], dtype=bool)
+    t = np.asarray(target, dtype=np.int32)
+    limit = tolerance * tolerance
+    for r in range(0, h, MASK_ROWS):
+        d = rgb[r:r + MASK_ROWS].astype(np.int32) - t
+        mask[r:r + MASK_ROWS] = np.einsum("ijk,ijk->ij", d, d) <= limit
+    return mask
 
 
 def read_world_file(path: Path) -> np.ndarray:
@@ -92,15 +136,17 @@ def _world_transform(path: Path, world: np.ndarray, crs: str):
 
 def extract_polygons(mask: np.ndarray, tolerance_px: float = 0.25) -> list[np.ndarray]:
     """Outlines (row, col) of the mask's connected components, one array per component."""
-    from skimage.measure import approximate_polygon, find_contours, label, regionprops
+    from scipy import ndimage
+    from skimage.measure import approximate_polygon, find_contours, regionprops
 
-    labels = label(mask, connectivity=1)
+    # 4-connected components; int32 labels (skimage's label makes int64: 8 bytes per pixel)
+    labels, _ = ndimage.label(mask, structure=ndimage.generate_binary_structure(2, 1), output=np.int32)
     outlines = []
     for region in regionprops(labels):
         if region.area < MIN_PIXELS:
             continue
         r0, c0, r1, c1 = region.bbox
-        sub = np.pad(labels[r0:r1, c0:c1] == region.label, 1).astype(float)
+        sub = np.pad(labels[r0:r1, c0:c1] == region.label, 1).astype(np.float32)
         contours = find_contours(sub, 0.5, fully_connected="low")
         if not contours:
             continue
@@ -120,19 +166,29 @@ def load_image_map(
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
-    try:
-        with Image.open(path) as im:
-            rgb = np.asarray(im.convert("RGB"), dtype=float)
-    except FileNotFoundError as exc:
-        raise PlanError(f"{path}: no such image") from exc
-    except (UnidentifiedImageError, OSError) as exc:
-        raise PlanError(f"{path}: not a readable PNG/JPEG image ({exc})") from exc
-    to_latlon = _georeference(path, rgb.shape[:2], bounds, crs or "EPSG:4326")
     target = parse_color(color or "#ffff00")
     tol = 60.0 if tolerance is None else float(tolerance)
     if not 0 <= tol <= 442:
         raise PlanError(f"colour tolerance {tol} must be in 0..442")
-    mask = np.linalg.norm(rgb - target, axis=2) <= tol
+    try:
+        with warnings.catch_warnings():  # PIL warns above 89 Mpx; our own limit is lower
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(path)  # reads the header only
+        with im:
+            _check_size(path, *im.size)
+            # uint8, 3 bytes per pixel (PIL holds 4); no extra copy when it is RGB already
+            rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"))
+    except FileNotFoundError as exc:
+        raise PlanError(f"{path}: no such image") from exc
+    except Image.DecompressionBombError as exc:  # PIL's own limit, above ours: same message
+        pixels = _bomb_pixels(exc)
+        raise PlanError(_too_big(path, pixels) if pixels else f"{path}: image too large ({exc})") from None
+    except (UnidentifiedImageError, OSError) as exc:
+        raise PlanError(f"{path}: not a readable PNG/JPEG image ({exc})") from exc
+    del im  # free PIL's copy of the pixels
+    to_latlon = _georeference(path, rgb.shape[:2], bounds, crs or "EPSG:4326")
+    mask = colour_mask(rgb, target, tol)
+    del rgb
     h, w = mask.shape
     edge_r = np.array([-0.5, -0.5, h - 0.5, h - 0.5])
     edge_c = np.array([-0.5, w - 0.5, w - 0.5, -0.5])

@@ -183,3 +183,39 @@ def test_world_file_in_a_projected_crs(tmp_path):
     assert len(m.obstacles) == len(shapes)
     with pytest.raises(PlanError, match="unknown CRS"):
         load_map(path, crs="EPSG:999999")
+
+
+def _png_header_only(path, width, height):
+    """A PNG whose header says width x height, with no pixel data: costs nothing to make."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    return path
+
+
+@pytest.mark.parametrize("width, height, says", [
+    # 100 Mpx: was a MemoryError (about 95 bytes per pixel) after decoding
+    (10000, 10000, r"huge.png: image of 10000 x 10000 = 100 Mpx is larger than the 50 Mpx limit"),
+    # 225 Mpx: PIL's own DecompressionBombError, now the same one line
+    (15000, 15000, r"huge.png: image of 225 Mpx is larger than the 50 Mpx limit"),
+])
+def test_an_image_too_large_is_refused_from_its_header(tmp_path, width, height, says):
+    path = _png_header_only(tmp_path / "huge.png", width, height)
+    with pytest.raises(PlanError, match=says):
+        load_map(path, bounds=(35.0, 126.7, 35.01, 126.71))
+
+
+def test_colour_mask_matches_the_float_distance():
+    from planner.imagemap import MASK_ROWS, colour_mask
+
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(0, 256, size=(MASK_ROWS + 37, 20, 3), dtype=np.uint8)  # more than one block
+    target = np.array([200.0, 180.0, 20.0])
+    for tol in (0.0, 60.0, 150.5, 442.0):
+        want = np.linalg.norm(rgb.astype(float) - target, axis=2) <= tol
+        assert np.array_equal(colour_mask(rgb, target, tol), want)
