@@ -57,6 +57,22 @@ class FreeSpace:
         fs._prepare()
         return fs
 
+    def grown(self, margin_m: float) -> FreeSpace:
+        """The same map with every buffer grown and the boundary shrunk by `margin_m` (again
+        circumscribing: every edge at least `margin_m` further in); the raw obstacles and
+        names are kept, `safety_radius_m` is the total."""
+        if margin_m <= 0:
+            return self
+        grow = margin_m * CIRCUMSCRIBE
+        boundary = self.boundary.buffer(-grow, quad_segs=QUAD_SEGS)
+        if boundary.geom_type != "Polygon":  # a narrow waist splits the area: keep its largest part
+            boundary = max(getattr(boundary, "geoms", [boundary]), key=lambda g: g.area, default=Polygon())
+        merged = self.obstacles.buffer(grow, quad_segs=QUAD_SEGS) if not self.obstacles.is_empty else self.obstacles
+        pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
+        fs = FreeSpace(self.frame, boundary, merged, pieces, self.raw, self.names, self.safety_radius_m + margin_m)
+        fs._prepare()
+        return fs
+
     def _prepare(self) -> None:
         self._inner = self.obstacles.buffer(-TOUCH_M) if not self.obstacles.is_empty else self.obstacles
         self._outer = self.boundary.buffer(TOUCH_M)

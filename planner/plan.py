@@ -1,4 +1,9 @@
-"""plan_routes: the whole pipeline from a map and two GPS points to SPP and EEPP routes."""
+"""plan_routes: the whole pipeline from a map and two GPS points to SPP and EEPP routes.
+
+Two methods: `optimal` (the default, planner.optimal: SPP the shortest path through free
+space, EEPP the cheapest safe route found there, with a lower bound of any route's energy)
+and `paper` (the paper's Voronoi roadmap routes, exactly as the paper plans them).
+"""
 
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ from planner.search import DirectedEdges, energy_optimal_path, join, shortest_pa
 from planner.visibility import visibility_path
 
 MIN_TRIP_M = 1.0
+METHODS = ("optimal", "paper")
 
 
 @dataclass
@@ -35,10 +41,39 @@ class PlanResult:
     model: EnergyModel
     profile: VehicleProfile
     timings_s: dict[str, float] = field(default_factory=dict)
+    method: str = "paper"
+    # `optimal` only: the paper's routes it compared against, the energy of every candidate
+    # it priced (J), the free space its routes keep (buffers grown for cut corners) and the
+    # lower bound of any collision-free route's energy at cruise altitude (J).
+    paper: dict[str, Route] = field(default_factory=dict)
+    candidates_j: dict[str, float] = field(default_factory=dict)
+    corner_free: FreeSpace | None = None
+    lower_bound_route_j: float | None = None
+    eepp_from: str = ""  # the candidate EEPP was optimised from
 
     @property
     def frame(self) -> LocalFrame:
         return self.free.frame
+
+    @property
+    def lower_bound_mission_j(self) -> float | None:
+        """No collision-free mission (climb, route, landing) can cost less (None: no bound
+        for this energy model, or the `paper` method)."""
+        if self.lower_bound_route_j is None:
+            return None
+        return self.lower_bound_route_j + self.eepp.vertical_energy_j()
+
+    def mission_energy_j(self, route: Route) -> float:
+        """The model's energy of the route plus climb and landing (the same for every route)."""
+        return route.energy_j + route.vertical_energy_j()
+
+    @property
+    def gap_pct(self) -> float | None:
+        """How much more EEPP's mission is predicted to cost than the lower bound, in %."""
+        bound = self.lower_bound_mission_j
+        if not bound:
+            return None
+        return 100.0 * (self.mission_energy_j(self.eepp) - bound) / bound
 
     @property
     def saving_pct(self) -> float:
@@ -51,6 +86,7 @@ class PlanResult:
             out["spp_smoothed"] = self.spp_smoothed
         if self.eepp_smoothed is not None:
             out["eepp_smoothed"] = self.eepp_smoothed
+        out.update(self.paper)
         return out
 
 
@@ -63,12 +99,15 @@ def plan_routes(
     smooth: bool = True,
     spacing_m: float | None = None,
     safety_radius_m: float | None = None,
+    method: str = "optimal",
 ) -> PlanResult:
-    """Plan SPP and EEPP (plus the visibility lower bound and smoothed variants).
+    """Plan SPP and EEPP (plus the visibility lower bound and, for `paper`, smoothed variants).
 
-    Raises PlanError when an endpoint is outside the boundary or in a buffer zone, or
-    when no route exists.
+    Raises PlanError when an endpoint is outside the boundary or in a buffer zone, when no
+    route exists, or for an unknown method.
     """
+    if method not in METHODS:
+        raise PlanError(f"unknown planning method '{method}' (use {' or '.join(METHODS)})")
     clock = _Clock()
     energy = model if isinstance(model, EnergyModel) else make_model(model, profile)
     radius = profile.flight.safety_radius_m if safety_radius_m is None else safety_radius_m
@@ -91,6 +130,9 @@ def plan_routes(
     alt = profile.flight.cruise_alt_m
     spp = Route("spp", join(edges, spp_path), alt, frame, energy)
     eepp = Route("eepp", join(edges, eepp_path), alt, frame, energy)
+    if method == "optimal":
+        return _plan_optimal(spp, eepp, fs, start, goal, (start_latlon, goal_latlon), clock,
+                             PlanResult(spp, eepp, spp, None, None, obstacle_map, fs, rm, edges, energy, profile))
     spp_s = eepp_s = None
     if smooth:
         spp_s = Route("spp_smoothed", shortcut(spp.xy, fs), alt, frame, energy)
@@ -102,6 +144,59 @@ def plan_routes(
     clock.mark("visibility")
     timings = clock.timings()
     return PlanResult(spp, eepp, vis, spp_s, eepp_s, obstacle_map, fs, rm, edges, energy, profile, timings)
+
+
+def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.ndarray, goal: np.ndarray,
+                  ends_latlon: tuple, clock: _Clock, result: PlanResult) -> PlanResult:
+    """The `optimal` method (planner.optimal), given the paper's roadmap routes as candidates."""
+    from planner import optimal
+
+    energy, profile, frame = result.model, result.profile, fs.frame
+    flight = profile.flight
+    alt = flight.cruise_alt_m
+    r_acc = 0.0 if flight.corner_speed_rule == "stop" else flight.acceptance_radius_m
+    corner_fs = fs.grown(optimal.corner_allowance_m(flight))
+    for what, xy, latlon in (("start", start, ends_latlon[0]), ("goal", goal, ends_latlon[1])):
+        if not corner_fs.points_free(xy)[0] and fs.points_free(xy)[0]:
+            raise PlanError(
+                f"{what} {latlon[0]:.7f}, {latlon[1]:.7f} is within {corner_fs.safety_radius_m:.2f} m of an "
+                f"obstacle: the default method keeps {corner_fs.safety_radius_m - fs.safety_radius_m:.2f} m more "
+                "than the safety radius so that corners cut inside the acceptance radius stay clear "
+                "(move the point, or plan with --method paper)")
+    check = optimal._Checker(corner_fs, fs, r_acc)
+    papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy}
+    known = [np.hypot(*np.diff(xy, axis=0).T).sum() for xy in papers.values() if corner_fs.polyline_ok(xy)]
+    clock.mark("corner_space")
+    spp_xy = visibility_path(corner_fs, start, goal, min(known) if known else None)
+    clock.mark("spp_search")
+    spp_len = float(np.hypot(*np.diff(spp_xy, axis=0).T).sum())
+    vis = Route("visibility", visibility_path(fs, start, goal, spp_len), alt, frame, energy)
+    clock.mark("visibility")
+    smoothed = {f"{k}_smoothed": shortcut(xy, corner_fs) for k, xy in papers.items()}
+    candidates = {"spp": spp_xy, **papers, **smoothed, "visibility": vis.xy}
+    name, eepp_xy, priced = optimal.best_route(candidates, check, energy)
+    clock.mark("eepp_search")
+    spp = Route("spp", spp_xy, alt, frame, energy)
+    eepp = Route("eepp", eepp_xy, alt, frame, energy)
+    for route in (spp, eepp):
+        bad = optimal.route_violations(route.xy, fs, flight)
+        if bad:  # never hand out a route that cuts into a buffer (a bug if it happens)
+            raise PlanError(f"the {route.name.upper()} route found {bad[0]}: refusing it")
+    paper_eepp_s = Route("paper_eepp_smoothed", shortcut(paper_eepp.xy, fs), alt, frame, energy)
+    paper = {"paper_spp": _renamed(paper_spp, "paper_spp"), "paper_eepp": _renamed(paper_eepp, "paper_eepp"),
+             "paper_eepp_smoothed": paper_eepp_s}
+    result.spp, result.eepp, result.visibility = spp, eepp, vis
+    result.method, result.paper, result.corner_free = "optimal", paper, corner_fs
+    result.candidates_j, result.eepp_from = priced, name
+    result.lower_bound_route_j = optimal.lower_bound_route_j(energy, vis.distance_m)
+    clock.mark("smoothing")
+    result.timings_s = clock.timings(spp=("corner_space", "spp_search"), eepp=None)
+    return result
+
+
+def _renamed(route: Route, name: str) -> Route:
+    route.name = name
+    return route
 
 
 class _Clock:
@@ -117,13 +212,16 @@ class _Clock:
         self.phases[phase] = (now[0] - self._last[0], now[1] - self._last[1])
         self._last = now
 
-    def timings(self) -> dict[str, float]:
+    def timings(self, spp: tuple[str, ...] = ("roadmap", "spp_search"),
+                eepp: tuple[str, ...] | None = ("roadmap", "eepp_search")) -> dict[str, float]:
+        """Every phase, plus `spp_s` and `eepp_s` (the phases each route needs; eepp=None:
+        all of them) and `total_s`."""
         out: dict[str, float] = {}
         for which, prefix in ((0, ""), (1, "cpu_")):
             ph = {name: v[which] for name, v in self.phases.items()}
             out.update({f"{prefix}{name}_s": v for name, v in ph.items()})
-            out[f"{prefix}spp_s"] = ph["roadmap"] + ph["spp_search"]
-            out[f"{prefix}eepp_s"] = ph["roadmap"] + ph["eepp_search"]
+            out[f"{prefix}spp_s"] = sum(ph[k] for k in spp)
+            out[f"{prefix}eepp_s"] = sum(ph[k] for k in eepp) if eepp else sum(ph.values())
             out[f"{prefix}total_s"] = sum(ph.values())
         return out
 

@@ -18,6 +18,7 @@ from gcs.errors import UserError
 from gcs.output import format_table, print_json
 
 MODELS = ("physics", "paper")
+METHODS = ("optimal", "paper")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--from", dest="start", type=latlon_type(), metavar="LAT,LON", help="takeoff point (default: the map's takeoff)")
     p.add_argument("--to", dest="goal", type=latlon_type(), metavar="LAT,LON", help="landing point (default: the map's landing)")
     p.add_argument("--model", choices=MODELS, default="physics", help="energy model (default physics)")
+    p.add_argument("--method", choices=METHODS, default="optimal",
+                   help="optimal (default): the shortest and the cheapest safe route in free space, with a "
+                   "lower bound of any route's energy; paper: the paper's Voronoi roadmap routes")
     p.add_argument("--profile", metavar="FILE", help="vehicle profile TOML (default: the F450)")
     p.add_argument("--safety-radius", type=float, metavar="M", help="buffer zone radius, m (default: the profile's)")
     p.add_argument("--out", metavar="DIR", default=".", help="folder for the files written (default: .)")
@@ -89,8 +93,8 @@ def run(args: argparse.Namespace) -> int:
     if start is None or goal is None:
         missing = "--from" if start is None else "--to"
         raise UserError(f"{args.map}: the map has no default takeoff/landing point: give {missing} LAT,LON")
-    result = plan_routes(obstacle_map, start, goal, profile, model=args.model)
-    figures = compare(result, profile)
+    result = plan_routes(obstacle_map, start, goal, profile, model=args.model, method=args.method)
+    figures = {**compare(result, profile), **bound_figures(result)}
     files: dict[str, str] = {}
     if not args.no_files:
         stem = "demo" if args.map == "demo" else Path(args.map).stem
@@ -101,6 +105,19 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(render(figures, files))
     return 0
+
+
+def bound_figures(result) -> dict:
+    """The method, and how close EEPP is to the best any collision-free route could do."""
+    bound = result.lower_bound_mission_j
+    out = {"method": result.method,
+           "lower_bound_energy_wh": bound / 3600.0 if bound is not None else None,
+           "lower_bound_route_energy_wh": result.lower_bound_route_j / 3600.0 if bound is not None else None,
+           "eepp_mission_energy_wh": result.mission_energy_j(result.eepp) / 3600.0,
+           "gap_pct": result.gap_pct}
+    if result.method == "optimal":
+        out["eepp_optimised_from"] = result.eepp_from
+    return out
 
 
 def render(fig: dict, files: dict[str, str]) -> str:
@@ -128,6 +145,15 @@ def render(fig: dict, files: dict[str, str]) -> str:
         if r:
             lines.append(f"{name.replace('_', ' ')} (shortcut, not flown by default): {r['distance_m']:.1f} m, "
                          f"{r['time_s']:.0f} s, {r['energy_wh']:.2f} Wh")
+    for name in ("paper_eepp", "paper_eepp_smoothed", "visibility"):
+        r = fig["routes"].get(name) if fig.get("method") == "optimal" else None
+        if r:
+            lines.append(f"{name.replace('_', ' ')} (compared, not flown): {r['distance_m']:.1f} m, "
+                         f"{r['energy_wh']:.2f} Wh, mission {r['mission_energy_wh']:.2f} Wh")
+    if fig.get("lower_bound_energy_wh") is not None:
+        lines.append(f"Lower bound of any collision-free mission: {fig['lower_bound_energy_wh']:.2f} Wh "
+                     f"(EEPP {fig['eepp_mission_energy_wh']:.2f} Wh is within {fig['gap_pct']:.1f} % of the best possible)")
+    lines.append(f"Method: {fig.get('method', 'paper')}")
     t = fig["planning_time_s"]
     lines.append(f"Planning time: SPP {t['spp_s'] * 1000:.0f} ms, EEPP {t['eepp_s'] * 1000:.0f} ms "
                  f"(roadmap {t['roadmap_s'] * 1000:.0f} ms, {fig['roadmap']['nodes']} nodes, {fig['roadmap']['edges']} edges)")

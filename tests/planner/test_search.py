@@ -32,7 +32,7 @@ def _plan(obstacles, model="physics", rule=None, radius=3.0, v_min=0.0):
     m, frame = local_map(box(0, 0, 100, 100), [box(*b) for b in obstacles])
     try:
         return plan_routes(m, latlon(frame, 6, 6), latlon(frame, 94, 94), profile, model,
-                           spacing_m=6.0, safety_radius_m=radius)
+                           spacing_m=6.0, safety_radius_m=radius, method="paper")
     except PlanError:
         assume(False)
 
@@ -81,7 +81,7 @@ def test_demo_map_routes():
     from planner.maps import load_map
 
     m = load_map("demo")
-    result = plan_routes(m, m.takeoff, m.landing, PROFILE)
+    result = plan_routes(m, m.takeoff, m.landing, PROFILE, method="paper")
     assert 190 < result.visibility.distance_m <= result.spp.distance_m < 320
     assert result.eepp.energy_j <= result.spp.energy_j
     gps = result.eepp.gps
@@ -89,7 +89,7 @@ def test_demo_map_routes():
     assert gps[-1, :2] == pytest.approx(m.landing, abs=1e-9)
     assert np.all(gps[:, 2] == PROFILE.flight.cruise_alt_m)
     for model in ("physics", "paper"):
-        r = plan_routes(m, m.takeoff, m.landing, PROFILE, model)
+        r = plan_routes(m, m.takeoff, m.landing, PROFILE, model, method="paper")
         spp_path, length = shortest_path(r.edges)
         assert length == pytest.approx(r.spp.distance_m)
         # networkx's own Dijkstra on the same roadmap agrees

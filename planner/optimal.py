@@ -1,0 +1,307 @@
+"""The default planner: the cheapest safe route found in free space, and how close it is to
+the best possible.
+
+The paper's routes follow the Voronoi roadmap, midway between obstacles; a route a pilot
+clicks round the obstacles is shorter, and with the speed profile a route with few, long,
+gently turning legs is cheaper still. This module finds such routes:
+
+1. Free space for corners (`corner_free_space`). PX4 turns inside the acceptance radius
+   (the fillet of `corner_speed_rule = "fillet"`), so the flown track cuts every corner by
+   up to r_acc sin(turn / 2) towards the inside of the bend. A route that bends round a
+   buffer polygon's vertex turns at most by that vertex's exterior angle, 30 degrees with
+   round joins of 3 segments per quarter circle (planner.freespace), so buffers grown by
+   delta = r_acc sin(15 deg) more (and the boundary shrunk by delta) keep the flown track
+   out of the user's buffer zone at every such corner. Corners that turn more are checked
+   directly: the chord between the points at r_acc before and after the vertex must stay in
+   the user's free space (`route_violations` checks the finished route with shapely).
+2. SPP = the Euclidean shortest path through that free space (the visibility graph,
+   planner.visibility): the true shortest collision-free route.
+3. EEPP: candidates (the shortest path, the paper's roadmap routes and their shortcuts),
+   each simplified (a run of vertices wrapping an obstacle replaced by the single point
+   where its first and last legs meet, where that is collision-free) and then locally
+   optimised (`optimise`): a pattern search over waypoint positions and removals, moves
+   kept only where every leg and corner chord stays clear, priced with the energy model's
+   public `route_cost` (so the turns, stops and the speed profile count as they will be
+   flown). The cheapest candidate under `route_cost` wins, so EEPP is never predicted to
+   cost more than any candidate that keeps the buffer.
+4. `lower_bound_route_j`: no route of at least the visibility length L, flown from rest to
+   rest within v_max and a_max, can cost less than the integral over its length of the
+   least energy per metre the power model allows at the highest speed it can have there
+   (sqrt(2 a s) from the start, sqrt(2 a (L - s)) before the end, v_max between), with any
+   acceleration within +-a_max. Climb and landing are the same for every route and are
+   added by the caller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+
+from planner.energy import EnergyModel, PhysicsModel
+from planner.freespace import QUAD_SEGS, FreeSpace
+from planner.profile import FlightLimits
+
+# The largest turn a shortest path makes at one vertex of a buffer polygon (round joins).
+BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
+# Pattern search: first step (metres, scaled by the route's length), last step, sweeps.
+FIRST_STEP_FRACTION = 0.02
+LAST_STEP_M = 0.05
+MAX_SWEEPS_PER_STEP = 6
+DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
+DIRECTIONS[4:] /= math.sqrt(2.0)
+TOLERANCE_M = 2e-3
+POLISH_TOP = 2
+
+
+def corner_allowance_m(flight: FlightLimits) -> float:
+    """How far the flown track may cut inside a corner the shortest path makes at a buffer
+    vertex (0 when the vehicle stops at every waypoint)."""
+    if flight.corner_speed_rule == "stop":
+        return 0.0
+    return flight.acceptance_radius_m * math.sin(BUFFER_VERTEX_TURN_RAD / 2.0)
+
+
+def corner_chords(xy: np.ndarray, r_acc: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): at each interior vertex, the points r_acc before and after it (at most half
+    of each leg): the chord a -> b bounds where the vehicle cuts the corner."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 3 or r_acc <= 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    d = np.diff(xy, axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    unit = d / np.maximum(length, 1e-12)[:, None]
+    r_in = np.minimum(r_acc, 0.5 * length[:-1])
+    r_out = np.minimum(r_acc, 0.5 * length[1:])
+    v = xy[1:-1]
+    return v - unit[:-1] * r_in[:, None], v + unit[1:] * r_out[:, None]
+
+
+def flown_envelope(xy: np.ndarray, r_acc: float) -> shapely.Geometry:
+    """Everywhere the vehicle may be along the route: the legs and, at each corner, the
+    triangle between the vertex and its chord (the fillet lies inside it)."""
+    xy = np.asarray(xy, dtype=float)
+    parts: list[shapely.Geometry] = [LineString(xy)]
+    a, b = corner_chords(xy, r_acc)
+    for p, v, q in zip(a, xy[1:-1], b, strict=True):
+        tri = Polygon([p, v, q])
+        parts.append(tri if tri.area > 1e-9 else LineString([p, q]))
+    return shapely.union_all(parts)
+
+
+def route_violations(xy: np.ndarray, free: FreeSpace, flight: FlightLimits) -> list[str]:
+    """Where the flown route (corners cut within the acceptance radius) leaves the boundary
+    or comes closer than the safety radius to an obstacle as drawn; empty when safe."""
+    r_acc = 0.0 if flight.corner_speed_rule == "stop" else flight.acceptance_radius_m
+    env = flown_envelope(xy, r_acc)
+    out = []
+    if not free.boundary.buffer(TOLERANCE_M).covers(env):
+        out.append("leaves the map boundary")
+    if free.raw:
+        tree = shapely.STRtree(free.raw)
+        near = tree.query(env, predicate="dwithin", distance=free.safety_radius_m - TOLERANCE_M)
+        for i in near.tolist():
+            gap = env.distance(free.raw[i])
+            out.append(f"comes {gap:.2f} m from obstacle '{free.names[i]}' "
+                       f"(safety radius {free.safety_radius_m:g} m)")
+    return out
+
+
+class _Checker:
+    """Is a change of a route safe? Legs in the corner free space, chords in the user's."""
+
+    def __init__(self, corner_fs: FreeSpace, user_fs: FreeSpace, r_acc: float) -> None:
+        self.corner_fs, self.user_fs, self.r_acc = corner_fs, user_fs, r_acc
+
+    def legs_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.corner_fs.segments_ok(a, b)
+
+    def chords_ok(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """Vectorised over rows: the chord at v between legs prev -> v -> nxt."""
+        prev, v, nxt = np.broadcast_arrays(np.atleast_2d(prev), np.atleast_2d(v), np.atleast_2d(nxt))
+        if self.r_acc <= 0:
+            return np.ones(len(v), dtype=bool)
+        d_in, d_out = v - prev, nxt - v
+        l_in = np.hypot(d_in[:, 0], d_in[:, 1])
+        l_out = np.hypot(d_out[:, 0], d_out[:, 1])
+        a = v - d_in / np.maximum(l_in, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_in)[:, None]
+        b = v + d_out / np.maximum(l_out, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_out)[:, None]
+        return self.user_fs.segments_ok(a, b)
+
+    def route_ok(self, xy: np.ndarray) -> bool:
+        if not self.corner_fs.polyline_ok(xy):
+            return False
+        return len(xy) < 3 or bool(np.all(self.chords_ok(xy[:-2], xy[1:-1], xy[2:])))
+
+
+def _window_cost(model: EnergyModel, xy: np.ndarray, k: int) -> float:
+    """Energy of the terms a move of vertex k changes (the per-vertex terms of the vertices
+    next to it): route_cost of the two vertices either side. Differences of this window are
+    the differences of the whole route's cost."""
+    lo, hi = max(0, k - 2), min(len(xy), k + 3)
+    return model.route_cost(xy[lo:hi])[1]
+
+
+def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel) -> np.ndarray:
+    """Replace runs of vertices wrapping an obstacle by the point where the run's first and
+    last legs meet, where that is safe and cheaper."""
+    xy = np.asarray(xy, dtype=float)
+    out = [xy[0]]
+    i = 1
+    while i < len(xy) - 1:
+        p0, p1 = out[-1], xy[i]
+        best_j, best_x = None, None
+        for j in range(min(len(xy) - 2, i + 12), i, -1):
+            x = _meet(p0, p1, xy[j], xy[j + 1])
+            if x is None:
+                continue
+            trial = np.array([p0, x, xy[j + 1]])
+            if check.legs_ok(trial[:-1], trial[1:]).all():
+                best_j, best_x = j, x
+                break
+        if best_j is not None:
+            cand = np.array([*out, best_x, *xy[best_j + 1:]])
+            old = np.array([*out, *xy[i:]])
+            if check.route_ok(cand[max(0, len(out) - 2):len(out) + 3]) and \
+                    model.route_cost(cand)[1] < model.route_cost(old)[1]:
+                out.append(best_x)
+                i = best_j + 1
+                continue
+        out.append(xy[i])
+        i += 1
+    out.append(xy[-1])
+    return np.array(out)
+
+
+def _meet(p0, p1, q0, q1) -> np.ndarray | None:
+    """Where the ray p0 -> p1 (beyond p1) meets the ray q1 -> q0 (beyond q0), if it does."""
+    d1, d2 = p1 - p0, q0 - q1
+    den = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(den) < 1e-12 * (np.hypot(*d1) * np.hypot(*d2) + 1e-12):
+        return None
+    w = q1 - p0
+    t = (w[0] * d2[1] - w[1] * d2[0]) / den
+    s = (w[0] * d1[1] - w[1] * d1[0]) / den
+    if t < 1.0 or s < 1.0:
+        return None
+    return p0 + t * d1
+
+
+def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: float | None = None) -> np.ndarray:
+    """Local optimisation of the waypoints: remove a vertex or move it by the current step
+    in one of 8 directions when that is cheaper and every affected leg and chord stays
+    safe; halve the step when no move helps."""
+    xy = np.array(xy, dtype=float)
+    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+    h = first_step_m if first_step_m is not None else max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
+    while h >= LAST_STEP_M:
+        for _ in range(MAX_SWEEPS_PER_STEP):
+            moved = False
+            k = 1
+            while k < len(xy) - 1:
+                if _try_remove(xy, k, check, model):
+                    xy = np.delete(xy, k, axis=0)
+                    moved = True
+                    continue
+                if _try_move(xy, k, h, check, model):
+                    moved = True
+                k += 1
+            if not moved:
+                break
+        h /= 2.0
+    return xy
+
+
+def _try_remove(xy: np.ndarray, k: int, check: _Checker, model: EnergyModel) -> bool:
+    if not check.legs_ok(xy[k - 1], xy[k + 1])[0]:
+        return False
+    trial = np.delete(xy, k, axis=0)
+    lo, hi = max(0, k - 2), min(len(trial), k + 2)
+    if len(trial) > 2 and not check.route_ok(trial[max(0, k - 2):min(len(trial), k + 2)]):
+        return False
+    new = model.route_cost(trial[max(0, lo - 1):hi + 1])[1]
+    old = model.route_cost(xy[max(0, lo - 1):min(len(xy), hi + 2)])[1]
+    return new < old - 1e-9
+
+
+def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyModel) -> bool:
+    """Move vertex k to its cheapest safe neighbour at distance h, if cheaper (in place)."""
+    cand = xy[k] + h * DIRECTIONS
+    ok = check.legs_ok(np.repeat(xy[k - 1][None], len(cand), 0), cand)
+    ok &= check.legs_ok(cand, np.repeat(xy[k + 1][None], len(cand), 0))
+    if not ok.any():
+        return False
+    base = _window_cost(model, xy, k)
+    trial = xy.copy()
+    costs = np.full(len(cand), math.inf)
+    for i in np.flatnonzero(ok):
+        trial[k] = cand[i]
+        costs[i] = _window_cost(model, trial, k)
+    for i in np.argsort(costs):
+        if not costs[i] < base - 1e-9:
+            return False
+        trial[k] = cand[i]
+        if _chords_near_ok(trial, k, check):
+            xy[k] = cand[i]
+            return True
+    return False
+
+
+def _chords_near_ok(xy: np.ndarray, k: int, check: _Checker) -> bool:
+    """Chords at the vertices k-1, k, k+1 (those whose legs a move of k changes)."""
+    idx = [j for j in (k - 1, k, k + 1) if 1 <= j <= len(xy) - 2]
+    idx_a = np.array(idx)
+    return bool(np.all(check.chords_ok(xy[idx_a - 1], xy[idx_a], xy[idx_a + 1])))
+
+
+def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: EnergyModel,
+               polish_top: int = POLISH_TOP) -> tuple[str, np.ndarray, dict[str, float]]:
+    """The cheapest safe route from the candidates: each is priced as it is and simplified,
+    and the `polish_top` cheapest simplified ones are optimised (the optimisation is the
+    costly part and rarely changes which starting point wins).
+
+    Returns (name of the winner, its polyline, energy in J of every route priced); a
+    candidate that is not safe (legs or corner chords) is left out."""
+    priced: dict[str, tuple[float, np.ndarray]] = {}
+    simplified: list[tuple[float, str, np.ndarray]] = []
+    for name, xy in candidates.items():
+        xy = np.asarray(xy, dtype=float)
+        if not check.route_ok(xy):
+            continue
+        priced[name] = (model.route_cost(xy)[1], xy)
+        line = simplify(xy, check, model)
+        e = model.route_cost(line)[1]
+        priced[f"{name}+simplified"] = (e, line)
+        if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
+            simplified.append((e, name, line))
+    if not priced:
+        raise ValueError("no safe candidate route")
+    for _, name, line in sorted(simplified, key=lambda c: c[0])[:polish_top]:
+        line = optimise(line, check, model)
+        priced[f"{name}+optimised"] = (model.route_cost(line)[1], line)
+    best = min(priced, key=lambda k: priced[k][0])
+    return best, priced[best][1], {k: v[0] for k, v in priced.items()}
+
+
+def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = 2001) -> float | None:
+    """Least energy (J) of any route of at least `length_m` flown from rest to rest within
+    v_max and a_max, at cruise altitude (None for a model without a power model)."""
+    if not isinstance(model, PhysicsModel) or length_m <= 0:
+        return None if not isinstance(model, PhysicsModel) else 0.0
+    f = model.flight
+    a, vmax = f.a_max_mps2, f.v_max_mps
+    v = np.linspace(0.0, vmax, points)[1:]
+    power = np.minimum.reduce([model.power.flight_power_w(v, acc) for acc in (0.0, a, -a)])
+    per_m = np.minimum.accumulate(power / v)  # least J/m at any speed up to v
+    # At the cap speed v the least energy per metre is per_m(v). Along the ramps
+    # (s = v^2 / 2a, ds = v/a dv) the integral of per_m(v) ds is the integral of
+    # per_m(v) v / a dv; v * per_m(v) stays finite at v -> 0 (it is at most the power).
+    v_top = min(vmax, math.sqrt(a * length_m))
+    upto = v <= v_top
+    vv, pm = np.concatenate([[0.0], v[upto]]), np.concatenate([[power[0]], (per_m * v)[upto]])
+    ramp = float(np.trapezoid(pm, vv)) / a
+    ramp_len = v_top * v_top / (2 * a)
+    top_per_m = float(np.interp(v_top, v, per_m))
+    return 2.0 * ramp + max(length_m - 2.0 * ramp_len, 0.0) * top_per_m
