@@ -41,6 +41,11 @@ class CellParameters:
     ecm: np.ndarray  # (5, m): R0, R1, C1, R2, C2 at ecm_soc
     chemistry: str = ""
     source_path: Path | None = field(default=None, compare=False)
+    # how well the OCV curve is known (1-sigma, V): a published table for a cell of the
+    # same type, or a table measured on this very cell (`eepp battery fit`). None: the
+    # filter's default (battery.ekf.EkfNoise.ocv_sigma_v).
+    ocv_sigma_v: float | None = None
+    fit: dict | None = field(default=None, compare=False)  # provenance of a fitted set
 
 
 def load_cell_parameters(name_or_path: str | Path) -> CellParameters:
@@ -57,8 +62,14 @@ def load_cell_parameters(name_or_path: str | Path) -> CellParameters:
 def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
     where = str(path)
     strict_section(where, doc, ("name", "capacity_ah", "ocv", "ecm"),
-                   ("chemistry", "coulombic_efficiency"))
-    ocv_doc = strict_section(f"{where} [ocv]", doc["ocv"], ("soc", "voltage_v"))
+                   ("chemistry", "coulombic_efficiency", "fit"))
+    ocv_doc = strict_section(f"{where} [ocv]", doc["ocv"], ("soc", "voltage_v"),
+                             ("interpolation", "sigma_v"))
+    interpolation = ocv_doc.get("interpolation", "pchip")
+    ocv_sigma = None if "sigma_v" not in ocv_doc else positive("ocv.sigma_v", ocv_doc["sigma_v"])
+    fit = doc.get("fit")
+    if fit is not None and not isinstance(fit, dict):
+        raise BatteryInputError(f"{where}: [fit] must be a table, got {fit!r}")
     ecm_doc = strict_section(f"{where} [ecm]", doc["ecm"], ("soc",) + ECM_FIELDS)
     ecm_soc = increasing("ecm.soc", series("ecm.soc", ecm_doc["soc"], min_len=2))
     rows = []
@@ -79,11 +90,13 @@ def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
         name=str(doc["name"]),
         capacity_ah=positive("capacity_ah", doc["capacity_ah"]),
         coulombic_efficiency=eta,
-        ocv=OcvCurve(ocv_doc["soc"], ocv_doc["voltage_v"]),
+        ocv=OcvCurve(ocv_doc["soc"], ocv_doc["voltage_v"], str(interpolation)),
         ecm_soc=ecm_soc,
         ecm=np.vstack(rows),
         chemistry=str(doc.get("chemistry", "")),
         source_path=path,
+        ocv_sigma_v=ocv_sigma,
+        fit=fit,
     )
 
 
@@ -114,9 +127,12 @@ class EcmValues:
 class CellModel:
     """N cells sharing one parameter set, each with its own capacity and resistance factor.
 
-    Resistances scale as R_ref x (Q_ref / Q) x resistance_factor and capacitances as
-    C_ref x (Q / Q_ref) / resistance_factor: a bigger cell of the same chemistry has the same
-    voltage response at the same C-rate, and every cell keeps the published time constants.
+    The capacity is the charge the cell holds, nothing else: R and C are the table's, as
+    given, times the resistance factor (resistances x f, capacitances / f: the time
+    constants are kept). A table published for another size of cell is scaled explicitly
+    with `ecm_capacity_ah`, the capacity of the cell the ECM should describe: resistances
+    x (Q_ref / ecm_capacity_ah), capacitances x (ecm_capacity_ah / Q_ref), i.e. the same
+    voltage response at the same C-rate (default: the table's own Q_ref, no scaling).
     """
 
     def __init__(
@@ -124,13 +140,20 @@ class CellModel:
         params: CellParameters,
         capacity_ah: np.ndarray | float,
         resistance_factor: np.ndarray | float = 1.0,
+        ecm_capacity_ah: np.ndarray | float | None = None,
     ) -> None:
         cap = np.atleast_1d(np.asarray(capacity_ah, dtype=float))
         rf = np.broadcast_to(np.asarray(resistance_factor, dtype=float), cap.shape).copy()
+        ecm_q = np.broadcast_to(np.asarray(
+            params.capacity_ah if ecm_capacity_ah is None else ecm_capacity_ah, dtype=float),
+            cap.shape).copy()
         for i, q in enumerate(cap):
             positive(f"capacity_ah[{i}]", q)
         for i, f in enumerate(rf):
             positive(f"resistance_factor[{i}]", f)
+        for i, q in enumerate(ecm_q):
+            positive(f"ecm_capacity_ah[{i}]", q)
+        self.ecm_capacity_ah = ecm_q
         self.params = params
         self.ocv = params.ocv
         self.n = cap.size
@@ -138,7 +161,7 @@ class CellModel:
         self.resistance_factor = rf
         self.eta = params.coulombic_efficiency
         self._grid = params.ecm_soc
-        ratio = cap / params.capacity_ah  # (N,)
+        ratio = ecm_q / params.capacity_ah  # (N,)
         r_scale = (rf / ratio)[:, None]
         c_scale = (ratio / rf)[:, None]  # a resistance factor keeps the time constants
         # per-cell tables (N, m): resistances and capacitances already scaled
@@ -169,6 +192,11 @@ class CellModel:
         vals = self._lo[idx] + slope * (zc - grid[k])[:, None]
         dr0 = slope[:, 0] * (zc == z)  # held constant outside the table: no slope there
         return EcmValues(vals[:, 0], vals[:, 1], vals[:, 2], vals[:, 3], vals[:, 4], dr0)
+
+    def subset(self, index: np.ndarray | slice) -> CellModel:
+        """The same model for some of its cells."""
+        return CellModel(self.params, self.capacity_ah[index], self.resistance_factor[index],
+                         self.ecm_capacity_ah[index])
 
     def rest_state(self, soc: np.ndarray | float) -> CellState:
         z = np.broadcast_to(np.asarray(soc, dtype=float), (self.n,)).copy()

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
-from scipy.interpolate import PchipInterpolator
 
 from battery.cell import CellModel
 from battery.validate import non_negative, positive
@@ -96,7 +95,7 @@ class CellLookup:
     predicted SOC. For a 4-cell pack numpy's per-call overhead, not arithmetic, is what that
     costs, so here all of them come from one searchsorted, one gather and one small matmul,
     written into buffers kept here. The grid is the union of the OCV's and the ECM's table
-    points; each interval holds the Taylor coefficients at its left end of the PCHIP OCV and
+    points; each interval holds the Taylor coefficients at its left end of the OCV curve and
     of the linearly interpolated ECM, and one row below and one above the grid hold the OCV's
     straight-line extension and the ECM held constant. The values equal `OcvCurve`'s and
     `CellModel.ecm_at`'s to rounding (~1e-15).
@@ -112,11 +111,10 @@ class CellLookup:
         origin = np.concatenate((grid[:1], grid))  # row 0: below the grid; last row: above
         rows = origin.size
         lo, hi = float(ocv.soc_points[0]), float(ocv.soc_points[-1])
-        pchip = PchipInterpolator(ocv.soc_points, ocv.voltage_points)  # OcvCurve's curve
         coef = np.zeros((model.n, rows, 9, 4))
         for r, o in enumerate(origin):
             if 0 < r < rows - 1 and lo <= o < hi:
-                d0, d1, d2, d3 = (float(pchip(o, nu)) for nu in range(4))
+                d0, d1, d2, d3 = ocv.taylor(o)  # OcvCurve's own piece (pchip or linear)
                 coef[:, r, OCV] = (d3 / 6.0, d2 / 2.0, d1, d0)
                 coef[:, r, SLOPE] = (0.0, d3 / 2.0, d2, d1)
             else:  # the straight-line extension

@@ -191,8 +191,7 @@ class PackEstimator:
             model = spec.cell_model(self._capacity_factor)
             v = cells
         else:
-            model = spec.cell_model(float(np.mean(self._capacity_factor)))
-            model = type(model)(spec.cell, model.capacity_ah[:1], model.resistance_factor[:1])
+            model = spec.cell_model(float(np.mean(self._capacity_factor))).subset(slice(0, 1))
             v = np.array([pack_v / spec.ns])
         current = 0.0 if m.current_a is None else m.current_a
         ecm = model.ecm_at(np.full(model.n, 0.5))

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from battery.baseline import Px4StyleEstimator
-from battery.cell import CellModel
 from battery.ekf import CellEkf, EkfNoise
 from battery.errors import BatteryInputError
 from battery.estimator import PackEstimator
@@ -256,7 +255,7 @@ def run_batch(
     v = np.concatenate(volts, axis=1)  # (K, P * ns)
     i = np.repeat(np.stack(amps, axis=1), ns, axis=1)  # (K, P * ns)
     n = v.shape[1]
-    model = CellModel(spec.cell, np.full(n, spec.group_capacity_ah), spec.resistance_scale)
+    model = spec.cell_model().subset(np.zeros(n, dtype=int))  # n nominal cells
     start = float(np.clip(initial_soc + start_error, 0.0, 1.0))
     ekf = CellEkf(model, np.full(n, start), np.full(n, max(abs(start_error), 0.02)), noise,
                   estimate_resistance=True, estimate_offset=True, estimate_capacity=True)

@@ -1,7 +1,9 @@
-"""Open-circuit voltage as a function of SOC: monotone PCHIP through a published table.
+"""Open-circuit voltage as a function of SOC through a table, as given.
 
-Inside the table's SOC range the curve is scipy's PCHIP (shape-preserving: no overshoot
-between table points, monotone where the table is). Outside it the curve continues as a
+Inside the table's SOC range the curve is, as the user chooses, scipy's PCHIP
+(`interpolation="pchip"`, the default: shape-preserving, no overshoot between table points,
+monotone where the table is) or straight lines between the points (`"linear"`: a measured
+table used exactly as measured). Outside it the curve continues as a
 straight line with the end slope, so an estimator whose SOC wanders slightly past 0 or 1
 still sees a finite voltage and a non-zero slope (an EKF needs both); callers decide
 whether such a SOC is acceptable. The inverse uses the same extension, so
@@ -13,18 +15,20 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import PchipInterpolator, PPoly
 
 from battery.errors import BatteryInputError
 from battery.validate import increasing, series
 
 ArrayLike = float | Sequence[float] | np.ndarray
+INTERPOLATIONS = ("pchip", "linear")
 
 
 class OcvCurve:
     """OCV(z) with its derivative and inverse, vectorised over numpy arrays."""
 
-    def __init__(self, soc: Sequence[float], voltage_v: Sequence[float]) -> None:
+    def __init__(self, soc: Sequence[float], voltage_v: Sequence[float],
+                 interpolation: str = "pchip") -> None:
         z = increasing("ocv.soc", series("ocv.soc", soc, min_len=2))
         v = series("ocv.voltage_v", voltage_v, min_len=2)
         if v.size != z.size:
@@ -32,19 +36,40 @@ class OcvCurve:
                 f"ocv.voltage_v has {v.size} values but ocv.soc has {z.size}"
             )
         increasing("ocv.voltage_v", v)  # the inverse needs a strictly monotone curve
+        if interpolation not in INTERPOLATIONS:
+            raise BatteryInputError(
+                f"ocv.interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+        self.interpolation = interpolation
         self.soc_points = z
         self.voltage_points = v
-        pchip = PchipInterpolator(z, v, extrapolate=False)
-        self._breaks = pchip.x
-        self._coef = pchip.c  # (4, m): cubic coefficients per interval, highest power first
-        self._coef_rows = np.ascontiguousarray(pchip.c.T)  # (m, 4): one lookup per point
+        if interpolation == "pchip":
+            poly = PchipInterpolator(z, v, extrapolate=False)
+        else:  # straight lines, as cubics with zero higher terms (one code path below)
+            c = np.zeros((4, z.size - 1))
+            c[2], c[3] = np.diff(v) / np.diff(z), v[:-1]
+            poly = PPoly(c, z, extrapolate=False)
+        self._poly = poly
+        self._breaks = poly.x
+        self._coef = poly.c  # (4, m): cubic coefficients per interval, highest power first
+        self._coef_rows = np.ascontiguousarray(poly.c.T)  # (m, 4): one lookup per point
         self._z_lo, self._z_hi = float(z[0]), float(z[-1])
         self._v_lo, self._v_hi = float(v[0]), float(v[-1])
-        slope = pchip.derivative()
-        self._slope_lo, self._slope_hi = float(slope(z[0])), float(slope(z[-1]))
-        # dense samples for the inverse: PCHIP is monotone, so is this table
+        # the end slopes of the curve itself (for "linear": of the first and last segment)
+        self._slope_lo = float(poly(z[0], 1))
+        self._slope_hi = float(poly(z[-1], 1))
+        # dense samples for the inverse: the curve is monotone, so is this table
         self._dense_z = np.linspace(self._z_lo, self._z_hi, 4001)
         self._dense_v = self.voltage(self._dense_z)
+
+    def taylor(self, z0: float) -> tuple[float, float, float, float]:
+        """Value and first three derivatives at `z0` on the interval that starts there
+        (the curve is piecewise cubic): for lookup tables built from this curve."""
+        idx, dz = self._piece(np.array([z0]))
+        c = self._coef[:, idx[0]]
+        d = float(dz[0])
+        return (float(((c[0] * d + c[1]) * d + c[2]) * d + c[3]),
+                float((3.0 * c[0] * d + 2.0 * c[1]) * d + c[2]),
+                float(6.0 * c[0] * d + 2.0 * c[1]), float(6.0 * c[0]))
 
     def _piece(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = self._breaks.searchsorted(z, side="right") - 1

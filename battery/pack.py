@@ -36,7 +36,7 @@ from battery.validate import (
 )
 
 _PACK_KEYS = ("name", "cell", "ns", "np", "capacity_ah", "c_rate", "v_min_v", "v_max_v")
-_PACK_OPTIONAL = ("z_min", "resistance_scale", "sop_horizon_s", "spread")
+_PACK_OPTIONAL = ("z_min", "resistance_scale", "sop_horizon_s", "spread", "ecm_capacity_ah")
 _SPREAD_KEYS = ("capacity_sigma", "resistance_sigma", "initial_soc_sigma")
 
 
@@ -65,6 +65,9 @@ class PackSpec:
     resistance_scale: float = 1.0
     sop_horizon_s: float = 10.0
     spread: Spread = field(default_factory=Spread)
+    # the size of one physical cell the cell file's R/C tables are scaled to (same response
+    # per C-rate); None: the tables as given, for the cell file's own capacity
+    ecm_capacity_ah: float | None = None
 
     @property
     def group_capacity_ah(self) -> float:
@@ -78,11 +81,15 @@ class PackSpec:
     def cell_model(
         self, capacity_factor: np.ndarray | float = 1.0, resistance_factor: np.ndarray | float = 1.0
     ) -> CellModel:
-        """The Ns series positions as cells (nominal unless factors are given)."""
+        """The Ns series positions as cells (nominal unless factors are given).
+
+        A capacity factor changes the charge a cell holds, not its resistance (that is the
+        resistance factor's job)."""
         cap = self.group_capacity_ah * np.broadcast_to(np.asarray(capacity_factor, float), (self.ns,))
-        # Np in parallel: R / Np comes from the capacity scaling (capacity x Np)
         rf = self.resistance_scale * np.broadcast_to(np.asarray(resistance_factor, float), (self.ns,))
-        return CellModel(self.cell, cap, rf)
+        # Np in parallel: R / Np and C x Np, through the ECM's scaling capacity
+        one = self.cell.capacity_ah if self.ecm_capacity_ah is None else self.ecm_capacity_ah
+        return CellModel(self.cell, cap, rf, ecm_capacity_ah=one * self.np)
 
     def with_overrides(self, overrides: Mapping[str, Any], where: str = "pack overrides") -> PackSpec:
         """A copy with some fields replaced, checked like a pack file."""
@@ -110,6 +117,7 @@ class PackSpec:
             "z_min": self.z_min,
             "resistance_scale": self.resistance_scale,
             "sop_horizon_s": self.sop_horizon_s,
+            **({} if self.ecm_capacity_ah is None else {"ecm_capacity_ah": self.ecm_capacity_ah}),
             "spread": {
                 "capacity_sigma": self.spread.capacity_sigma,
                 "resistance_sigma": self.spread.resistance_sigma,
@@ -164,6 +172,8 @@ def _spec_from_dict(doc: Mapping[str, Any], where: str, base_dir: Path | None) -
         resistance_scale=positive(f"{where}: resistance_scale", doc.get("resistance_scale", 1.0)),
         sop_horizon_s=positive(f"{where}: sop_horizon_s", doc.get("sop_horizon_s", 10.0)),
         spread=spread,
+        ecm_capacity_ah=None if doc.get("ecm_capacity_ah") is None else positive(
+            f"{where}: ecm_capacity_ah", doc["ecm_capacity_ah"]),
     )
 
 

@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 
-from battery.cell import CellModel
 from battery.ekf import CellEkf
 from battery.estimator import PackEstimator
 from battery.evaluation import SensorNoise, run_batch, run_flight, telemetry
@@ -40,7 +39,7 @@ def throughput(spec, cells: int, steps: int = 3000) -> float:
     CPU time of this process, not wall time: the build machine is shared, and wall time
     there measures the other jobs as much as this filter.
     """
-    model = CellModel(spec.cell, np.full(cells, spec.group_capacity_ah), spec.resistance_scale)
+    model = spec.cell_model().subset(np.zeros(cells, dtype=int))  # nominal cells
     rng = np.random.default_rng(0)
     volts = 3.9 + 0.005 * rng.standard_normal((steps, cells))
     mask = np.ones(cells, bool)

@@ -57,10 +57,24 @@ def test_each_rc_branch_follows_its_analytic_step_response(params):
 
 def test_capacity_scaling_keeps_time_constants(params):
     small = CellModel(params, params.capacity_ah).ecm_at(np.array([0.5]))
-    big = CellModel(params, 4 * params.capacity_ah, resistance_factor=0.5).ecm_at(np.array([0.5]))
+    big = CellModel(params, 4 * params.capacity_ah, resistance_factor=0.5,
+                    ecm_capacity_ah=4 * params.capacity_ah).ecm_at(np.array([0.5]))
     assert big.r0[0] == pytest.approx(small.r0[0] / 4 * 0.5)
     assert big.r1[0] * big.c1[0] == pytest.approx(small.r1[0] * small.c1[0])
     assert big.r2[0] * big.c2[0] == pytest.approx(small.r2[0] * small.c2[0])
+
+
+def test_a_capacity_alone_leaves_r_and_c_as_given(params):
+    """Setting a (measured) capacity changes the charge, never the resistances silently."""
+    given = CellModel(params, params.capacity_ah).ecm_at(np.array([0.5]))
+    measured = CellModel(params, 0.8 * params.capacity_ah).ecm_at(np.array([0.5]))
+    for name in ("r0", "r1", "c1", "r2", "c2"):
+        assert getattr(measured, name)[0] == getattr(given, name)[0]
+    spec = load_pack_spec()
+    smaller = spec.with_overrides({"capacity_ah": 0.8 * spec.capacity_ah})
+    assert smaller.cell_model().ecm_at(np.full(4, 0.5)).r0 == pytest.approx(
+        spec.cell_model().ecm_at(np.full(4, 0.5)).r0)
+    assert smaller.cell_model().capacity_ah == pytest.approx(0.8 * spec.cell_model().capacity_ah)
 
 
 def test_constant_power_current_satisfies_p_equals_v_i():

@@ -51,7 +51,7 @@ def _thevenin_voltage(model, t_s, current_a, soc0):
 def test_our_ecm_matches_pybamm_thevenin_within_1_mv():
     spec = load_pack_spec()
     model = spec.cell_model()
-    model = type(model)(spec.cell, model.capacity_ah[:1], model.resistance_factor[:1])
+    model = model.subset(slice(0, 1))
     # a flight-like current in this cell's C-rates, over a wide SOC range (seeded)
     t, c = pybamm_truth.flight_current(seed=7, minutes=15.0, dt_s=0.1, hover_c=2.4)
     current = c / pybamm_truth.capacity_ah() * float(model.capacity_ah[0])
