@@ -32,18 +32,35 @@ class BatchItem:
 
 def expand_paths(paths: Sequence[str | Path]) -> list[Path]:
     """Files as given; folders searched (recursively) for .tlog, .ulg and .csv logs."""
-    found: list[Path] = []
+    return [p for p, _ in expand_paths_found(paths)]
+
+
+def expand_paths_found(paths: Sequence[str | Path]) -> list[tuple[Path, bool]]:
+    """Like `expand_paths`, each with True when it was found by searching a folder."""
+    found: list[tuple[Path, bool]] = []
     for p in map(Path, paths):
         if p.is_dir():
             logs = sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
             if not logs:
                 raise UserError(f"{p}: no .tlog, .ulg or .csv log in this folder")
-            found += logs
+            found += [(f, True) for f in logs]
         elif p.exists():
-            found.append(p)
+            found.append((p, False))
         else:
             raise UserError(f"{p}: no such file or folder")
     return found
+
+
+def skip_reason(path: Path) -> str | None:
+    """Why a log found by searching a folder is no flight to analyse, None if it may be one.
+
+    An aborted session (Ctrl-C before the vehicle answered) can leave an empty .tlog: a
+    folder of recordings with one such file must still be analysed, listing it.
+    """
+    try:
+        return "empty file" if path.stat().st_size == 0 else None
+    except OSError:
+        return None  # analyse_one reports what is wrong with it
 
 
 def analyze_one(

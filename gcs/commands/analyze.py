@@ -61,13 +61,20 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.analysis import compare_flights
-    from gcs.analysis.batch import analyze_many, expand_paths
+    from gcs.analysis.batch import analyze_many, expand_paths_found, skip_reason
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs {args.jobs}: must be 1 or more")
     if args.csv and not args.out:
         raise UserError("--csv needs --out DIR (where to write the CSV files)")
-    paths = expand_paths(args.paths)
+    found = expand_paths_found(args.paths)
+    skipped = [(p, why) for p, in_folder in found if in_folder and (why := skip_reason(p))]
+    for path, why in skipped:
+        print(f"eepp: skipped {path}: {why}", file=sys.stderr)
+    left_out = {p for p, _ in skipped}
+    paths = [p for p, _ in found if p not in left_out]
+    if not paths:
+        raise UserError(f"none of the {len(found)} logs could be analysed ({len(skipped)} skipped)")
     items = analyze_many(
         paths, args.system_id, args.battery_id, args.pack, draw=bool(args.out),
         jobs=args.jobs, progress=_Progress(len(paths)),
@@ -91,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
         obj: dict[str, Any] = {"flights": [a.figures() for a in analyses]}
         obj["comparison"] = comparison.figures() if comparison else None
         obj["failed"] = [{"path": str(i.path), "error": i.error} for i in failed]
+        obj["skipped"] = [{"path": str(p), "reason": why} for p, why in skipped]
         obj["partial"] = any(a.partial for a in analyses)
         obj["report"] = str(report) if report else None
         print_json(obj)

@@ -80,6 +80,7 @@ def _apply_sidecar(series: FlightSeries) -> None:
     sidecar = series.sidecar
     if not sidecar:
         return
+    _check_complete(series, sidecar)
     gaps = sidecar.get("gaps")
     if isinstance(gaps, list) and gaps:
         for gap in gaps:
@@ -93,3 +94,28 @@ def _apply_sidecar(series: FlightSeries) -> None:
     version = sidecar.get("app_version")
     if isinstance(version, str):
         series.note(f"recorded by eepp {version}")
+
+
+def _count(value: object) -> int | None:
+    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 0 else None
+
+
+def _check_complete(series: FlightSeries, sidecar: dict) -> None:
+    """A .tlog shorter than its recorder says is truncated, even when cut at a frame boundary.
+
+    A cut between two frames leaves nothing for the frame walk to see: only the recorder's
+    count of frames and bytes (written when the recording closed) tells. The series is
+    then partial (Damage "truncated"): analysed, and said so loudly.
+    """
+    frames = _count(sidecar.get("frames"))
+    size_recorded = _count(sidecar.get("bytes"))
+    size = Path(series.source).stat().st_size
+    if frames is not None and series.messages < frames:
+        missing = f"{frames - series.messages:,} of {frames:,} frames"
+    elif size_recorded is not None and size < size_recorded:
+        missing = f"{size_recorded - size:,} of {size_recorded:,} bytes"
+    else:
+        return
+    series.damage.append(Damage(size, "truncated", (
+        f"the file ends early: the recording's sidecar says {missing} more were recorded "
+        "(the end of the flight is missing)")))

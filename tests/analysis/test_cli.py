@@ -105,3 +105,34 @@ def test_a_truncated_log_is_analysed_and_marked_partial(capsys, qgc_tlog, tmp_pa
     assert flight["notes"][0].startswith("PARTIAL: truncated at byte ")
     code, out, _ = run_cli(capsys, str(path))
     assert "PARTIAL" in out.splitlines()[0]
+
+
+def test_a_log_cut_at_a_frame_boundary_is_analysed_and_flagged(capsys, qgc_tlog, tmp_path):
+    from tests.analysis.test_tlog import _cut_at_a_frame_boundary
+
+    path, total, kept = _cut_at_a_frame_boundary(qgc_tlog, tmp_path, with_bytes=False)
+    code, out, _ = run_cli(capsys, str(path), "--json")
+    assert code == 0  # analysed: what is there is real data, but said loudly
+    (flight,) = json.loads(out)["flights"]
+    assert flight["partial"] is True and flight["damage"][0]["kind"] == "truncated"
+    assert flight["notes"][0].startswith("PARTIAL: truncated at byte ")
+    assert f"{total - kept:,} of {total:,} frames" in flight["notes"][0]
+    code, out, _ = run_cli(capsys, str(path))
+    assert "PARTIAL" in out.splitlines()[0] and "the end of the flight is missing" in out
+
+
+def test_an_empty_recording_in_a_folder_is_listed_and_the_rest_analysed(capsys, qgc_tlog, tmp_path):
+    # an aborted session (Ctrl-C before connecting) left an empty .tlog: analyze exited 2
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    shutil.copy(qgc_tlog, folder / "flight.tlog")
+    (folder / "aborted.tlog").write_bytes(b"")
+    code, out, err = run_cli(capsys, str(folder), "--json", "--jobs", "1")
+    assert code == 0, err
+    obj = json.loads(out)
+    assert [f["name"] for f in obj["flights"]] == ["flight"]
+    assert obj["skipped"] == [{"path": str(folder / "aborted.tlog"), "reason": "empty file"}]
+    assert obj["failed"] == []
+    assert f"eepp: skipped {folder / 'aborted.tlog'}: empty file" in err
+    code, out, err = run_cli(capsys, str(folder / "aborted.tlog"))  # named: still an error
+    assert code == 2 and "aborted.tlog: empty file" in err

@@ -199,3 +199,47 @@ def test_the_sidecar_given_instead_of_the_tlog_points_to_it(qgc_tlog, tmp_path):
     assert any("recorded by eepp 0.1.0" in n for n in read_flight(tlog).notes)
     with pytest.raises(UserError, match=r"flight.json: this is a recording's sidecar; analyse .*flight.tlog"):
         read_flight(tlog.with_suffix(".json"))
+
+
+def _cut_at_a_frame_boundary(tlog, tmp_path, with_bytes: bool):
+    """The first half of `tlog`, cut exactly between two frames, with our recorder's sidecar."""
+    import json
+
+    from gcs.logs.frames import FrameWalk
+
+    data = tlog.read_bytes()
+    frames = list(FrameWalk(data))
+    keep = frames[len(frames) // 2]
+    path = tmp_path / "cut.tlog"
+    path.write_bytes(data[: keep.offset])
+    meta = {"frames": len(frames), "app_version": "test"}
+    if with_bytes:
+        meta = {"bytes": len(data)}
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    return path, len(frames), len(frames) // 2
+
+
+def test_a_tlog_cut_at_a_frame_boundary_is_truncated_by_its_sidecar_count(qgc_tlog, tmp_path):
+    # nothing in the bytes shows the cut: it read as complete ("flown vs predicted -50.98 %")
+    path, total, kept = _cut_at_a_frame_boundary(qgc_tlog, tmp_path, with_bytes=False)
+    s = read_flight(path)
+    assert s.messages == kept
+    assert s.partial
+    (damage,) = s.damage
+    assert damage.kind == "truncated" and damage.offset_bytes == path.stat().st_size
+    assert f"{total - kept:,} of {total:,} frames" in damage.detail
+    # the sidecar's byte count tells too, when it has no frame count
+    path, total, kept = _cut_at_a_frame_boundary(qgc_tlog, tmp_path, with_bytes=True)
+    (damage,) = read_flight(path).damage
+    assert damage.kind == "truncated" and "bytes more were recorded" in damage.detail
+
+
+def test_a_complete_recording_is_not_truncated(qgc_tlog, tmp_path):
+    import json
+    import shutil
+
+    path = tmp_path / "whole.tlog"
+    shutil.copy(qgc_tlog, path)
+    n = read_flight(path).messages
+    path.with_suffix(".json").write_text(json.dumps({"frames": n, "bytes": path.stat().st_size}))
+    assert not read_flight(path).partial
