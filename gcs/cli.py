@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "gcs.commands.demo",
     "gcs.commands.experiment",
     "gcs.commands.calibrate",
+    "gcs.commands.logbook",
 )
 
 USER_ERRORS = (UserError, BatteryInputError, PlanError, OSError)

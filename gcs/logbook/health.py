@@ -1,0 +1,114 @@
+"""Pack health of one flight: capacity and internal resistance from the EKF's augmented states.
+
+With a measured current, `battery.estimator.PackEstimator` runs `battery.ekf.CellEkf` with a
+capacity state (kappa: capacity = Q / (1 + kappa)) and a resistance state (theta: every
+resistance x (1 + theta)) per cell. What they hold after the whole flight, with their
+variance, is what this flight says about the pack. Without a current sensor neither is
+observable (the voltage-only filter estimates the current instead), so both stay unknown.
+
+`gcs.analysis.estimate.run_estimator` keeps only the SOC track, not the filter, so the
+estimator is run here once more over the same samples with the same spec (the EKF is cheap
+beside reading the log: about 1 ms per battery sample).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from battery.ekf import CellEkf
+from battery.estimator import CURRENT_MEASURED, PackEstimator
+from battery.measurement import Measurement
+from battery.pack import PackSpec
+from gcs.logs.series import FlightSeries
+
+NAN = float("nan")
+# the flight must at least halve the prior's variance: 1/P_end >= 2/P_prior
+MIN_INFORMATION_GAIN = 1.0
+
+
+@dataclass(frozen=True)
+class PackHealth:
+    """One flight's estimate of the pack (NaN where the log cannot tell)."""
+
+    capacity_ah: float = NAN  # the pack's: mean of its series cells' estimates x Np
+    capacity_sigma_ah: float = NAN  # 1-sigma
+    resistance_factor: float = NAN  # estimated / the spec's cell table, mean over cells
+    resistance_factor_sigma: float = NAN
+    resistance_ohm: float = NAN  # the pack's ohmic resistance at 50 % SOC, as estimated
+    nominal_capacity_ah: float = NAN  # the spec's, for the record
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(vars(self))
+
+
+def pack_health(series: FlightSeries, spec: PackSpec) -> PackHealth:
+    """Run the pack estimator over the flight and read its capacity / resistance states."""
+    nominal = spec.group_capacity_ah
+    b = series.battery
+    if not b.current_measured:
+        return PackHealth(nominal_capacity_ah=nominal)
+    estimator = PackEstimator(spec)
+    cells = b.cell_voltages_v
+    for i in range(len(b)):
+        volts = None if cells is None else cells[i].tolist()
+        pack_v = float(b.pack_voltage_v[i])
+        if not math.isfinite(pack_v) and (volts is None or not np.isfinite(volts).any()):
+            continue
+        current = float(b.current_a[i])
+        estimator.update(Measurement(
+            t_s=float(b.t_s[i]),
+            current_a=current if math.isfinite(current) else None,
+            cell_voltages_v=volts,
+            pack_voltage_v=pack_v if math.isfinite(pack_v) else None,
+        ))  # fmt: skip
+    f = estimator.filter
+    if not isinstance(f, CellEkf) or estimator.current_mode != CURRENT_MEASURED:
+        return PackHealth(nominal_capacity_ah=nominal)
+    out: dict[str, float] = {"nominal_capacity_ah": nominal}
+    names, noise = f.state_names, estimator.noise
+    duration = float(b.t_s[-1] - b.t_s[0]) if len(b) > 1 else 0.0
+    n = f.model.n
+    group = spec.np if n == spec.ns else 1.0  # pack voltage only: one average cell, the group
+    if "capacity" in names:
+        kappa, var = _without_prior(f, names.index("capacity"), noise.initial_capacity_sigma,
+                                    noise.capacity_rw_per_sqrt_s, duration)
+        q = f.model.capacity_ah
+        cap = q / (1.0 + kappa)
+        sig = q / (1.0 + kappa) ** 2 * np.sqrt(var)  # d cap / d kappa = -Q / (1 + kappa)^2
+        out["capacity_ah"] = float(np.mean(cap)) * group
+        out["capacity_sigma_ah"] = float(np.sqrt(np.sum(sig**2)) / n) * group  # cells independent
+    if "resistance" in names:
+        theta, var = _without_prior(f, names.index("resistance"), noise.initial_resistance_sigma,
+                                    noise.resistance_rw_per_sqrt_s, duration)
+        out["resistance_factor"] = float(np.mean(1.0 + theta))
+        out["resistance_factor_sigma"] = float(np.sqrt(np.sum(var)) / n)
+        r0_cell = spec.cell_model().ecm_at(np.full(spec.ns, 0.5)).r0  # each cell group's R0
+        out["resistance_ohm"] = float(np.sum(r0_cell)) * out["resistance_factor"]
+    return PackHealth(**{k: v if np.isfinite(v) else NAN for k, v in out.items()})
+
+
+def _without_prior(f: CellEkf, k: int, prior_sigma: float, rw_per_sqrt_s: float,
+                   duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """What the flight itself says about augmented state `k`, per cell: mean and variance.
+
+    The filter starts every flight from the nominal pack (state 0, sigma `prior_sigma`) and
+    its end state is that prior combined with the flight's evidence. Left in, the prior
+    pulls every flight's estimate towards nominal by the ratio of the variances (in our
+    synthetic fade test the trend came out 31 % too flat), and the logbook, which combines
+    the flights itself, would count the prior once per flight. In information form (the
+    scalar marginal, a linear-Gaussian approximation) the prior is taken out again:
+    1/P_data = 1/P_end - 1/P_prior, x_data = P_data x_end / P_end. A flight that adds less
+    than `MIN_INFORMATION_GAIN` over the prior says nothing usable: NaN.
+    """
+    x_end = f.x[:, k]
+    p_end = np.maximum(f.p[:, k, k], 1e-30)
+    p_prior = prior_sigma**2 + rw_per_sqrt_s**2 * duration_s
+    if p_prior <= 0.0:  # a state without prior doubt cannot have learnt anything
+        return np.full_like(x_end, np.nan), np.full_like(x_end, np.nan)
+    info = 1.0 / p_end - 1.0 / p_prior
+    enough = info * p_prior >= MIN_INFORMATION_GAIN
+    p_data = np.where(enough, 1.0 / np.maximum(info, 1e-30), np.nan)
+    return np.where(enough, p_data * x_end / p_end, np.nan), p_data
