@@ -110,12 +110,17 @@ def _check_complete(series: FlightSeries, sidecar: dict) -> None:
     frames = _count(sidecar.get("frames"))
     size_recorded = _count(sidecar.get("bytes"))
     size = Path(series.source).stat().st_size
+    # bytes first: exact (a garbled frame the walk does not count was still written)
+    if size_recorded is not None:
+        short = size < size_recorded
+    else:
+        short = frames is not None and series.messages < frames
+    if not short:
+        return
     if frames is not None and series.messages < frames:
         missing = f"{frames - series.messages:,} of {frames:,} frames"
-    elif size_recorded is not None and size < size_recorded:
-        missing = f"{size_recorded - size:,} of {size_recorded:,} bytes"
     else:
-        return
+        missing = f"{size_recorded - size:,} of {size_recorded:,} bytes"
     series.damage.append(Damage(size, "truncated", (
         f"the file ends early: the recording's sidecar says {missing} more were recorded "
         "(the end of the flight is missing)")))
