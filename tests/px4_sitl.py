@@ -41,6 +41,7 @@ ENV_REQUIRE = "EEPP_REQUIRE_PX4"
 # The demo map's takeoff point (planner's demo map), so demo missions start at home.
 DEMO_HOME = (35.0536, 126.7203, 0.0)
 READY = "Ready for takeoff"
+BOOTED = "Startup script returned successfully"  # for a PX4 configured so it never gets ready
 API_PORT_BASE = 14540
 MAX_INSTANCES = 32
 HOW_TO_ENABLE = (f"set {ENV_LAUNCHER}=/path/to/run-sih (a PX4 SITL launcher) or place PX4 SITL at "
@@ -113,7 +114,9 @@ class Px4Sitl:
     """One PX4 SITL process in its own session and a fresh working directory (its rootfs).
 
     `workdir=None` makes a temporary one that is deleted on stop unless `keep=True` (bench
-    scripts keep it for PX4's .ulg logs). `params` are PX4 parameters set at boot."""
+    scripts keep it for PX4's .ulg logs). `params` are PX4 parameters set at boot. Start
+    returns when the console shows `ready_line` ("Ready for takeoff"; `BOOTED` for a PX4
+    whose parameters keep it from ever being ready)."""
 
     def __init__(
         self,
@@ -125,6 +128,7 @@ class Px4Sitl:
         workdir: Path | None = None,
         keep: bool = False,
         ready_timeout_s: float = 90.0,
+        ready_line: str = READY,
     ) -> None:
         found = launcher or find_launcher()
         if found is None:
@@ -136,6 +140,7 @@ class Px4Sitl:
         self._given_workdir = workdir
         self.keep = keep or workdir is not None
         self.ready_timeout_s = ready_timeout_s
+        self.ready_line = ready_line
         self.instance = -1
         self.workdir = Path()
         self.process: subprocess.Popen[str] | None = None
@@ -208,7 +213,7 @@ class Px4Sitl:
         for line in self.process.stdout:
             if len(self.output) < 50_000:
                 self.output.append(line)
-            if READY in line:
+            if self.ready_line in line:
                 self._ready.set()
 
     def stop(self, timeout_s: float = 10.0) -> int | None:

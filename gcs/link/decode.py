@@ -33,6 +33,7 @@ LANDED_STATES = {0: "undefined", 1: "on_ground", 2: "in_air", 3: "takeoff", 4: "
 _SYS_STATUS_FALLBACK_S = 5.0  # use SYS_STATUS only if no BATTERY_STATUS came this long
 # Clock messages stamped in microseconds since boot instead of `time_boot_ms`.
 _USEC_CLOCK_TYPES = frozenset({"HIGHRES_IMU"})
+_STATUSTEXT_CHUNK = 50  # characters of text in one STATUSTEXT frame
 
 
 def _battery_event(
@@ -56,21 +57,38 @@ def _battery_event(
 
 @dataclass
 class _SeqTracker:
-    """Counts frames lost on the way, from gaps in each sender's 8-bit sequence number."""
+    """Frames lost on the way, per sender (system, component), from its 8-bit sequence numbers.
+
+    Lost = how far a sender's sequence number advanced minus how many of its frames arrived,
+    never below zero. Counting each forward jump as lost frames is wrong on a real PX4:
+    its MAVLink threads share one counter, so it sends about one frame in 200 with the number
+    of the one before and skips the next (..., 10, 12, 12, 13, ...), and frames may arrive
+    one place out of order; both looked like loss (0.7 % on loopback). A jump of 128 or more
+    is a reordering or a restart, not 200 lost frames: it advances nothing.
+    """
 
     last: dict[tuple[int, int], int] = field(default_factory=dict)
+    advanced: dict[tuple[int, int], int] = field(default_factory=dict)
+    arrived: dict[tuple[int, int], int] = field(default_factory=dict)
     received: int = 0
-    lost: int = 0
 
     def see(self, sysid: int, compid: int, seq: int) -> None:
         self.received += 1
         key = (sysid, compid)
         prev = self.last.get(key)
-        if prev is not None:
-            gap = (seq - prev - 1) % 256
-            if gap < 128:  # a big "gap" is a reordering or a restart, not 200 lost frames
-                self.lost += gap
-        self.last[key] = seq
+        if prev is None:  # the first frame of a sender sets its origin
+            self.advanced[key] = self.arrived[key] = 0
+            self.last[key] = seq
+            return
+        self.arrived[key] += 1
+        step = (seq - prev) % 256
+        if 0 < step < 128:
+            self.advanced[key] += step
+            self.last[key] = seq
+
+    @property
+    def lost(self) -> int:
+        return sum(max(0, self.advanced[k] - self.arrived[k]) for k in self.advanced)
 
 
 class TelemetryDecoder:
@@ -100,6 +118,7 @@ class TelemetryDecoder:
         self._last_battery_status_wall: float | None = None
         self.recent_status: deque[ev.StatusText] = deque(maxlen=20)
         self.decode_errors: Counter[str] = Counter()  # frames by type that could not be used
+        self._status_chunks: dict[int, list[str]] = {}
 
     def decode(self, msg: mavlink.MAVLink_message, wall_s: float) -> list[ev.TelemetryEvent]:
         """Events for one frame (often none: a frame may only move the clock).
@@ -262,9 +281,18 @@ class TelemetryDecoder:
         text = msg.text
         if isinstance(text, bytes):
             text = text.decode("utf-8", "replace")
-        event = ev.StatusText(
-            wall_s=wall_s, vehicle_s=vt, severity=msg.severity, text=text.rstrip("\x00")
-        )
+        text = text.rstrip("\x00")
+        # A text longer than one frame's 50 characters comes in chunks sharing a non-zero
+        # `id` (PX4: "Arming denied: Resolve system health failures firs" + "t"); the last
+        # chunk is the one shorter than 50. Join them, or the reason shown is "t".
+        chunk_id = getattr(msg, "id", 0)  # MAVLink 2 extension: absent from MAVLink 1 frames
+        if chunk_id:
+            parts = self._status_chunks.setdefault(chunk_id, [])
+            parts.append(text)
+            if len(text) >= _STATUSTEXT_CHUNK:
+                return []
+            text = "".join(self._status_chunks.pop(chunk_id))
+        event = ev.StatusText(wall_s=wall_s, vehicle_s=vt, severity=msg.severity, text=text.rstrip())
         self.recent_status.append(event)
         return [event]
 

@@ -142,3 +142,37 @@ def test_packet_loss_is_counted_per_system_and_component():
     MAV.seq = (MAV.seq + 5) % 256  # five frames of the autopilot lost on the way
     d.decode(heartbeat(), 501.0)
     assert d.health(502.0, True).lost_packets == 5
+
+
+def _frames_with_seq(seqs, msg_factory):
+    out = []
+    for s in seqs:
+        MAV.seq = s % 256
+        out.append(frame(msg_factory()))
+    return out
+
+
+def test_duplicate_and_reordered_sequence_numbers_are_not_loss():
+    """PX4 sends the odd frame with the number of the one before and skips the next
+    (10, 12, 12, 13): no frame is missing. Frames one place out of order are not lost."""
+    MAV.seq = 8
+    d = decoder_with_vehicle()  # frames 8 and 9
+    att = lambda: mavlink.MAVLink_attitude_message(6000, 0, 0, 0, 0, 0, 0)  # noqa: E731
+    for f in _frames_with_seq([10, 11, 13, 13, 14, 16, 15, 17] + list(range(18, 300)), att):
+        d.decode(f, 101.0)
+    assert d.health(102.0, True).lost_packets == 0
+    for f in _frames_with_seq([300, 303, 304], att):  # two really lost
+        d.decode(f, 103.0)
+    assert d.health(104.0, True).lost_packets == 2
+
+
+def test_a_long_statustext_in_chunks_is_one_message():
+    """PX4's refusal reason arrives in two STATUSTEXT chunks of the same id."""
+    d = decoder_with_vehicle()
+    first = "Arming denied: Resolve system health failures firs"
+    a = d.decode(frame(mavlink.MAVLink_statustext_message(2, first.encode(), 7, 0)), 101.0)
+    b = d.decode(frame(mavlink.MAVLink_statustext_message(2, b"t\t", 7, 1)), 101.01)
+    assert a == [] and [e.text for e in b] == ["Arming denied: Resolve system health failures first"]
+    assert d.status_since(100.5) == "Arming denied: Resolve system health failures first"
+    short = d.decode(frame(mavlink.MAVLink_statustext_message(6, b"Takeoff detected", 0, 0)), 102.0)
+    assert [e.text for e in short] == ["Takeoff detected"]
