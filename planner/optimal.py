@@ -48,8 +48,8 @@ from planner.profile import FlightLimits
 BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
 # Pattern search: first step (metres, scaled by the route's length), last step, sweeps.
 FIRST_STEP_FRACTION = 0.02
-LAST_STEP_M = 0.05
-MAX_SWEEPS_PER_STEP = 6
+LAST_STEP_M = 0.1
+MAX_SWEEPS_PER_STEP = 4
 DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
@@ -84,6 +84,8 @@ def flown_envelope(xy: np.ndarray, r_acc: float) -> shapely.Geometry:
     triangle between the vertex and its chord (the fillet lies inside it)."""
     xy = np.asarray(xy, dtype=float)
     parts: list[shapely.Geometry] = [LineString(xy)]
+    if r_acc <= 0:
+        return parts[0]
     a, b = corner_chords(xy, r_acc)
     for p, v, q in zip(a, xy[1:-1], b, strict=True):
         tri = Polygon([p, v, q])
@@ -110,13 +112,30 @@ def route_violations(xy: np.ndarray, free: FreeSpace, flight: FlightLimits) -> l
 
 
 class _Checker:
-    """Is a change of a route safe? Legs in the corner free space, chords in the user's."""
+    """Is a change of a route safe? Every leg and every corner chord must stay inside the
+    boundary and at least the safety radius from every obstacle as drawn (the true round
+    buffer, not its polygon: the optimiser may use all the room there is)."""
 
-    def __init__(self, corner_fs: FreeSpace, user_fs: FreeSpace, r_acc: float) -> None:
-        self.corner_fs, self.user_fs, self.r_acc = corner_fs, user_fs, r_acc
+    def __init__(self, user_fs: FreeSpace, r_acc: float) -> None:
+        self.fs, self.r_acc = user_fs, r_acc
+        self._area = user_fs.boundary.buffer(TOLERANCE_M)
+        shapely.prepare(self._area)
+        self._tree = shapely.STRtree(user_fs.raw) if user_fs.raw else None
+        self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
 
-    def legs_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return self.corner_fs.segments_ok(a, b)
+    def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
+        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        ok = shapely.covers(self._area, lines)
+        if self._tree is not None:
+            if self._clear > 0:
+                hit = self._tree.query(lines, predicate="dwithin", distance=self._clear)
+            else:
+                hit = self._tree.query(lines, predicate="intersects")
+            ok[hit[0]] = False
+        return ok
+
+    legs_ok = segments_ok
 
     def chords_ok(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> np.ndarray:
         """Vectorised over rows: the chord at v between legs prev -> v -> nxt."""
@@ -128,10 +147,11 @@ class _Checker:
         l_out = np.hypot(d_out[:, 0], d_out[:, 1])
         a = v - d_in / np.maximum(l_in, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_in)[:, None]
         b = v + d_out / np.maximum(l_out, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_out)[:, None]
-        return self.user_fs.segments_ok(a, b)
+        return self.segments_ok(a, b)
 
     def route_ok(self, xy: np.ndarray) -> bool:
-        if not self.corner_fs.polyline_ok(xy):
+        xy = np.asarray(xy, dtype=float)
+        if not np.all(self.segments_ok(xy[:-1], xy[1:])):
             return False
         return len(xy) < 3 or bool(np.all(self.chords_ok(xy[:-2], xy[1:-1], xy[2:])))
 
@@ -205,7 +225,7 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
                     xy = np.delete(xy, k, axis=0)
                     moved = True
                     continue
-                if _try_move(xy, k, h, check, model):
+                if _try_move(xy, k, h, check, model) >= 0:
                     moved = True
                 k += 1
             if not moved:
@@ -226,13 +246,14 @@ def _try_remove(xy: np.ndarray, k: int, check: _Checker, model: EnergyModel) -> 
     return new < old - 1e-9
 
 
-def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyModel) -> bool:
-    """Move vertex k to its cheapest safe neighbour at distance h, if cheaper (in place)."""
+def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyModel) -> int:
+    """Move vertex k (in place) to the cheapest of its 8 neighbours at distance h that is
+    safe and cheaper than where it is; returns that direction, or -1 when none is."""
     cand = xy[k] + h * DIRECTIONS
     ok = check.legs_ok(np.repeat(xy[k - 1][None], len(cand), 0), cand)
     ok &= check.legs_ok(cand, np.repeat(xy[k + 1][None], len(cand), 0))
     if not ok.any():
-        return False
+        return -1
     base = _window_cost(model, xy, k)
     trial = xy.copy()
     costs = np.full(len(cand), math.inf)
@@ -241,12 +262,12 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyMo
         costs[i] = _window_cost(model, trial, k)
     for i in np.argsort(costs):
         if not costs[i] < base - 1e-9:
-            return False
+            return -1
         trial[k] = cand[i]
         if _chords_near_ok(trial, k, check):
             xy[k] = cand[i]
-            return True
-    return False
+            return int(i)
+    return -1
 
 
 def _chords_near_ok(xy: np.ndarray, k: int, check: _Checker) -> bool:

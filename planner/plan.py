@@ -163,7 +163,7 @@ def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.
                 f"obstacle: the default method keeps {corner_fs.safety_radius_m - fs.safety_radius_m:.2f} m more "
                 "than the safety radius so that corners cut inside the acceptance radius stay clear "
                 "(move the point, or plan with --method paper)")
-    check = optimal._Checker(corner_fs, fs, r_acc)
+    check = optimal._Checker(fs, r_acc)
     papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy}
     known = [np.hypot(*np.diff(xy, axis=0).T).sum() for xy in papers.values() if corner_fs.polyline_ok(xy)]
     clock.mark("corner_space")

@@ -30,3 +30,18 @@ def latlon(frame: LocalFrame, x: float, y: float) -> tuple[float, float]:
 
 def box(x0, y0, w, h):
     return [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)]
+
+
+def brute_force_visibility_length(fs, start, goal) -> float:
+    """Every pair of vertices tested, Dijkstra on the full visibility graph."""
+    import networkx as nx
+
+    rings = [fs.boundary.exterior, *[p.exterior for p in fs.pieces]]
+    pts = np.concatenate([[start, goal], *[np.asarray(r.coords)[:-1] for r in rings]])
+    g = nx.Graph()
+    for i in range(len(pts)):
+        ok = fs.segments_ok(np.repeat(pts[i][None], len(pts), axis=0), pts)
+        for j in np.flatnonzero(ok):
+            if j > i:
+                g.add_edge(i, int(j), weight=float(np.hypot(*(pts[j] - pts[i]))))
+    return nx.dijkstra_path_length(g, 0, 1)

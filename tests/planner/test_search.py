@@ -17,7 +17,7 @@ from planner.errors import PlanError
 from planner.plan import plan_routes
 from planner.profile import load_profile
 from planner.search import energy_optimal_path, enumerate_routes, join, shortest_path
-from tests.planner.helpers import box, latlon, local_map
+from tests.planner.helpers import box, brute_force_visibility_length, latlon, local_map
 
 PROFILE = load_profile()
 
@@ -107,8 +107,11 @@ def test_enumeration_is_bounded_by_its_time_limit():
     m = load_map("demo")
     r = plan_routes(m, m.takeoff, m.landing, PROFILE, spacing_m=1.0)
     enum = enumerate_routes(r.roadmap, r.edges, make_model("physics", PROFILE), time_limit_s=0.2)
-    assert enum.elapsed_s < 1.5
-    assert enum.candidates >= 1
+    # a dense roadmap has far too many simple paths for 0.2 s: cut, saying so, with the best
+    # found so far (never better than the exact search). How long it takes: bench/planner.py
+    assert not enum.complete
+    assert enum.candidates >= 1 and enum.best is not None
+    assert enum.best_energy_j >= r.eepp.energy_j * (1 - 1e-9)
 
 
 @pytest.mark.parametrize(
@@ -142,21 +145,6 @@ def test_straight_line_when_nothing_is_in_the_way():
     assert math.isclose(shapely.get_num_points(LineString(r.eepp.xy)), 2)
 
 
-def _brute_force_visibility_length(fs, start, goal) -> float:
-    """Every pair of vertices tested, Dijkstra on the full visibility graph."""
-    import networkx as nx
-
-    rings = [fs.boundary.exterior, *[p.exterior for p in fs.pieces]]
-    pts = np.concatenate([[start, goal], *[np.asarray(r.coords)[:-1] for r in rings]])
-    g = nx.Graph()
-    for i in range(len(pts)):
-        ok = fs.segments_ok(np.repeat(pts[i][None], len(pts), axis=0), pts)
-        for j in np.flatnonzero(ok):
-            if j > i:
-                g.add_edge(i, int(j), weight=float(np.hypot(*(pts[j] - pts[i]))))
-    return nx.dijkstra_path_length(g, 0, 1)
-
-
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(boxes)
 def test_reduced_visibility_graph_finds_the_true_shortest_path(obstacles):
@@ -165,7 +153,7 @@ def test_reduced_visibility_graph_finds_the_true_shortest_path(obstacles):
     result = _plan(obstacles)
     start, goal = result.roadmap.start_xy, result.roadmap.goal_xy
     length = LineString(visibility_path(result.free, start, goal)).length
-    assert length == pytest.approx(_brute_force_visibility_length(result.free, start, goal), rel=1e-9)
+    assert length == pytest.approx(brute_force_visibility_length(result.free, start, goal), rel=1e-9)
     assert result.visibility.distance_m == pytest.approx(length, rel=1e-9)
 
 
