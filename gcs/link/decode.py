@@ -60,11 +60,10 @@ class _SeqTracker:
     """Frames lost on the way, per sender (system, component), from its 8-bit sequence numbers.
 
     Lost = how far a sender's sequence number advanced minus how many of its frames arrived,
-    never below zero. Counting each forward jump as lost frames is wrong on a real PX4:
-    its MAVLink threads share one counter, so it sends about one frame in 200 with the number
-    of the one before and skips the next (..., 10, 12, 12, 13, ...), and frames may arrive
-    one place out of order; both looked like loss (0.7 % on loopback). A jump of 128 or more
-    is a reordering or a restart, not 200 lost frames: it advances nothing.
+    never below zero, so a duplicate or a frame one place out of order is not counted as
+    loss. A jump of 128 or more is a reordering or a restart, not 200 lost frames: it
+    advances nothing. (The 16 % "loss" once shown against PX4 came from frames we dropped
+    ourselves, and from pymavlink's unknown messages, which lack a header: see `with_header`.)
     """
 
     last: dict[tuple[int, int], int] = field(default_factory=dict)
@@ -337,6 +336,22 @@ class TelemetryDecoder:
             return None
         worst = min(near, key=lambda s: (s.severity, -s.wall_s))
         return worst.text
+
+
+def with_header(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
+    """`msg`, with its sender and sequence number restored if pymavlink does not know its
+    type: pymavlink leaves an unknown message (PX4 sends ids 8, 380, 410, 411, 436 that
+    pymavlink 2.4 lacks) with system 0, component 0, seq 0, so it was taken for some other
+    sender's frame and the numbers it used looked lost."""
+    if not isinstance(msg, mavlink.MAVLink_unknown):
+        return msg
+    buf = msg.get_msgbuf()
+    if len(buf) >= 10 and buf[0] == mavlink.PROTOCOL_MARKER_V2:
+        msg._header = mavlink.MAVLink_header(
+            buf[7] | buf[8] << 8 | buf[9] << 16, buf[2], buf[3], buf[1], buf[4], buf[5], buf[6])
+    elif len(buf) >= 6 and buf[0] == mavlink.PROTOCOL_MARKER_V1:
+        msg._header = mavlink.MAVLink_header(buf[5], 0, 0, buf[1], buf[2], buf[3], buf[4])
+    return msg
 
 
 def _type_name(msg: object) -> str:

@@ -31,7 +31,7 @@ from gcs.link.base import (
     VehicleLink,
     check_url,
 )
-from gcs.link.decode import TelemetryDecoder
+from gcs.link.decode import TelemetryDecoder, with_header
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mission_items import RawItem, compare_items, raw_items
 from gcs.link.udp_proxy import UdpProxy
@@ -82,7 +82,7 @@ class _Tap(asyncio.DatagramProtocol):
                 self.link._bad_frames += 1
                 continue
             try:
-                self.link._on_frame(wall_us, msg)
+                self.link._on_frame(wall_us, with_header(msg))
             except Exception:  # noqa: BLE001 - as in UdpProxy._hand_over: counted, reported once
                 self.link._frame_errors += 1
                 if self.link._frame_errors == 1:

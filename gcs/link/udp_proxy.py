@@ -23,11 +23,27 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.link.builtin import free_udp_port
+from gcs.link.decode import with_header
 
 log = logging.getLogger(__name__)
 
 # (wall_us, frame, from_vehicle)
 FrameSink = Callable[[int, Any, bool], None]
+
+
+RECEIVE_BUFFER_BYTES = 4 << 20  # what Linux allows by default (net.core.rmem_max)
+
+
+def _grow_receive_buffer(transport: asyncio.DatagramTransport) -> None:
+    """A bigger kernel buffer for the vehicle's socket: PX4 SITL at 5x sends over 1,000
+    frames a second, and on a busy machine a pause of our event loop of a few tens of
+    milliseconds overflowed the default 208 KiB (the kernel's drop count for the socket
+    matched the lost frames). The kernel caps the request at rmem_max: best effort."""
+    sock = transport.get_extra_info("socket")
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    except OSError as exc:
+        log.debug("cannot grow the receive buffer: %s", exc)
 
 
 class _Side(asyncio.DatagramProtocol):
@@ -74,6 +90,7 @@ class UdpProxy:
         self._outer, _ = await loop.create_datagram_endpoint(
             lambda: _Side(self, True), local_addr=local
         )
+        _grow_receive_buffer(self._outer)
         self._inner, _ = await loop.create_datagram_endpoint(
             lambda: _Side(self, False), local_addr=("127.0.0.1", 0)
         )
@@ -91,7 +108,7 @@ class UdpProxy:
         except Exception:  # noqa: BLE001 - MAVError, or struct errors from a malformed frame
             self.bad_frames += 1
             return []
-        good = [m for m in msgs if not isinstance(m, mavlink.MAVLink_bad_data)]
+        good = [with_header(m) for m in msgs if not isinstance(m, mavlink.MAVLink_bad_data)]
         self.bad_frames += len(msgs) - len(good)
         return good
 

@@ -153,8 +153,8 @@ def _frames_with_seq(seqs, msg_factory):
 
 
 def test_duplicate_and_reordered_sequence_numbers_are_not_loss():
-    """PX4 sends the odd frame with the number of the one before and skips the next
-    (10, 12, 12, 13): no frame is missing. Frames one place out of order are not lost."""
+    """A duplicate (10, 11, 13, 13) or frames one place out of order (14, 16, 15) are not
+    loss; really missing numbers are."""
     MAV.seq = 8
     d = decoder_with_vehicle()  # frames 8 and 9
     att = lambda: mavlink.MAVLink_attitude_message(6000, 0, 0, 0, 0, 0, 0)  # noqa: E731
@@ -176,3 +176,21 @@ def test_a_long_statustext_in_chunks_is_one_message():
     assert d.status_since(100.5) == "Arming denied: Resolve system health failures first"
     short = d.decode(frame(mavlink.MAVLink_statustext_message(6, b"Takeoff detected", 0, 0)), 102.0)
     assert [e.text for e in short] == ["Takeoff detected"]
+
+
+def test_a_message_pymavlink_does_not_know_keeps_its_sender_and_sequence():
+    """PX4 sends ids pymavlink lacks (e.g. 380): they count for their sender, so the
+    numbers they use are not taken for lost frames."""
+    from gcs.link.decode import with_header
+
+    MAV.seq = 40
+    d = decoder_with_vehicle()  # 40, 41
+    payload = bytes(range(20))
+    raw = bytearray([0xFD, len(payload), 0, 0, 42, 1, 1, 380 & 0xFF, 380 >> 8, 0]) + payload + b"\0\0"
+    unknown = with_header(mavlink.MAVLink(None).parse_buffer(bytes(raw))[0])
+    assert unknown.get_type() == "UNKNOWN_380" and unknown.get_seq() == 42
+    assert (unknown.get_srcSystem(), unknown.get_srcComponent()) == (1, 1)
+    assert d.decode(unknown, 101.0) == []
+    MAV.seq = 43
+    d.decode(heartbeat(), 101.1)
+    assert d.health(102.0, True).lost_packets == 0 and d.frames_from_vehicle == 4
