@@ -27,11 +27,36 @@ COMPARED = ("spp", "eepp")
 SOC_STEP_S = 0.5
 
 
+def soc_left_pct_of_trace(spec: PackSpec, t_s: np.ndarray, power_w: np.ndarray) -> float:
+    """Pack SOC (weakest cell, %) the pack model leaves after drawing this power trace
+    from a full pack: the one computation of "SOC left" (plan, app, experiment)."""
+    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))
+    return 100.0 * trace.final_soc
+
+
 def soc_left_pct(route: Route, spec: PackSpec) -> float:
     """Pack SOC (weakest cell) after flying the route's whole mission from a full pack."""
     t_s, power_w = route.power_trace(SOC_STEP_S)
-    trace = simulate_power_trace(spec, t_s, power_w)
-    return 100.0 * trace.final_soc
+    return soc_left_pct_of_trace(spec, t_s, power_w)
+
+
+def mission_energy_time(route: Route) -> tuple[float, float]:
+    """(Wh, s) of the route flown as a mission: climb to cruise altitude, the route,
+    descent and landing (`Route.power_trace`), what a flight's log can be compared with."""
+    t_s, power_w = route.power_trace()
+    if len(t_s) < 2:
+        return 0.0, 0.0
+    return float(np.trapezoid(power_w, t_s) / 3600.0), float(t_s[-1] - t_s[0])
+
+
+def mission_prediction(route: Route, source: str) -> dict[str, Any]:
+    """The prediction a flight records (sidecar, summary): always the whole mission, the
+    key names say so; the route-only energy is kept beside it under its own name."""
+    energy_wh, time_s = mission_energy_time(route)
+    return {"source": source, "route": route.name, "model": route.model.name,
+            "mission_energy_wh": energy_wh, "mission_time_s": time_s,
+            "route_energy_wh": float(route.energy_wh), "route_time_s": float(route.time_s),
+            "distance_m": float(route.distance_m)}
 
 
 def route_figures(route: Route, profile: VehicleProfile, spec: PackSpec | None = None) -> dict[str, Any]:
@@ -42,7 +67,7 @@ def route_figures(route: Route, profile: VehicleProfile, spec: PackSpec | None =
         "distance_m": route.distance_m,
         "time_s": float(route.time_s),
         "energy_wh": float(route.energy_wh),
-        "mission_energy_wh": float(np.trapezoid(power_w, t_s) / 3600.0) if len(t_s) > 1 else 0.0,
+        "mission_energy_wh": mission_energy_time(route)[0],
         "soc_left_pct": soc_left_pct(route, spec),
         "peak_power_w": route.peak_power_w,
         "mission_peak_power_w": float(np.max(power_w)) if len(power_w) else 0.0,

@@ -79,7 +79,13 @@ def choose_spec(series: FlightSeries, spec: PackSpec | None = None) -> tuple[Pac
         source = f"recording's vehicle profile ({spec.name})"
     else:
         spec = load_pack_spec(DEFAULT_PACK)
-        source = f"default pack ({spec.name}; the log does not say which pack flew)"
+        named = (series.sidecar or {}).get("profile")
+        if named:  # a recording that names its profile but not the pack (older app sidecars)
+            source = (f"default pack ({spec.name}; the recording names profile {named!r} "
+                      "but not its pack)")
+            series.note(f"pack: {source}")  # said where it is read, not only in the figures
+        else:
+            source = f"default pack ({spec.name}; the log does not say which pack flew)"
     n = series.cell_count
     if n and n != spec.ns:
         spec = spec.with_overrides(

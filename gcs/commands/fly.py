@@ -75,19 +75,21 @@ def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str,
 
     result = plan_routes(load_map(args.map), _latlon(args.start, "--from"),
                          _latlon(args.goal, "--to"), profile)  # fmt: skip
+    from gcs.planning import mission_prediction
+
     route = result.eepp if args.route == "eepp" else result.spp
     mission = Mission.from_route(route, profile)
-    prediction = {"source": f"planned {args.route} route", "energy_wh": route.energy_j / 3600.0,
-                  "time_s": route.time_s, "distance_m": route.distance_m}  # fmt: skip
-    return mission, prediction
+    return mission, mission_prediction(route, f"planned {args.route} route, whole mission")
 
 
 def _predict(mission: Any, profile: Any) -> dict[str, Any]:
+    """The whole mission file's prediction (climb, items, descent), as a planned route's."""
     from gcs.live.remaining import remaining_mission
 
     r = remaining_mission(mission, 0, None, profile)
-    return {"source": "planner.predict (physics)", "energy_wh": r.energy_needed_j / 3600.0,
-            "time_s": r.time_needed_s}  # fmt: skip
+    return {"source": "planner.predict over the mission file, whole mission (physics)",
+            "mission_energy_wh": r.energy_needed_j / 3600.0,
+            "mission_time_s": r.time_needed_s}  # fmt: skip
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -99,18 +101,6 @@ def _check_options(args: argparse.Namespace) -> None:
         raise UserError(f"--timeout {args.timeout:g}: must be a positive number of seconds")
 
 
-def _mission_dict(mission: Any) -> dict[str, Any]:
-    return {
-        "name": getattr(mission, "name", ""),
-        "home": [mission.home_lat, mission.home_lon, mission.home_alt_m],
-        "items": [
-            {"command": it.command, "frame": it.frame, "params": list(it.params),
-             "lat": it.lat, "lon": it.lon, "alt": it.alt, "autocontinue": it.autocontinue}
-            for it in mission.items
-        ],
-    }  # fmt: skip
-
-
 class _Console:
     """The live status line on stderr (redrawn in place on a terminal) and messages above it."""
 
@@ -120,7 +110,7 @@ class _Console:
         self._shown = ""
 
     def status(self, picture: Any) -> None:
-        from gcs.live.session import status_line
+        from gcs.live.state import status_line
 
         now = time.monotonic()
         if now - self._last < (0.2 if self.tty else 2.0):
@@ -143,29 +133,19 @@ class _Console:
 
 
 async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
-    from battery.pack import PackSpec
     from gcs.link.builtin import BuiltinVehicle
-    from gcs.link.mavsdk_link import MavsdkLink
-    from gcs.live import LiveEstimator
-    from gcs.live.session import Flight
-    from gcs.recorder import Recorder
+    from gcs.live.driver import FlightDriver
     from planner.profile import load_profile
 
     _check_options(args)
     profile = load_profile(args.profile)
     mission, prediction = load_mission(args, profile)
-    spec = PackSpec.from_profile_section(profile.pack)
     console = _Console()
     vehicle = None
-    recorder = Recorder.open(args.record_dir)
-    link = MavsdkLink()
-    link.add_frame_listener(recorder.write_frame)  # from the first frame, as the replay sees it
+    driver: FlightDriver | None = None
     summary: dict[str, Any] = {}
     code = 1
     try:
-        recorder.note("mission", _mission_dict(mission))
-        recorder.note("profile", {"source": profile.source, "pack": profile.pack})
-        recorder.note("prediction", prediction)
         url = args.connect
         if url is None:
             home = (mission.home_lat, mission.home_lon, mission.home_alt_m)
@@ -173,41 +153,38 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
             await asyncio.to_thread(vehicle.wait_ready)
             url = vehicle.url
             console.message(f"started the built-in vehicle (speed {args.speed:g}x) on {url}")
-        recorder.note("url", url)
+        driver = FlightDriver(profile=profile, record_dir=args.record_dir, app_version="eepp fly",
+                              on_message=console.message, on_status=console.status,
+                              vehicle_alive=vehicle.check_alive if vehicle else None)
         try:
-            info = await link.connect(url, timeout_s=args.timeout)
+            info = await driver.connect(url, timeout_s=args.timeout)
         except UserError:
-            recorder.discard()
             if vehicle is not None:
                 vehicle.check_alive()
             raise
-        recorder.note("vehicle", {"system_id": info.system_id, "autopilot": info.autopilot,
-                                  "type": info.vehicle_type})  # fmt: skip
         console.message(f"connected to {info.autopilot} {info.vehicle_type} (system {info.system_id})")
-        live = LiveEstimator(spec, profile=profile, mission=mission)
-        flight = Flight(link, mission, live, on_status=console.status,
-                        on_message=console.message, on_event=recorder.on_event,
-                        vehicle_alive=vehicle.check_alive if vehicle else None)  # fmt: skip
         loop = asyncio.get_running_loop()
-        loop.add_signal_handler(signal.SIGINT, flight.interrupt)
+        loop.add_signal_handler(signal.SIGINT, driver.interrupt)
         try:
-            summary = await flight.run()
+            summary = await driver.run(mission, prediction)
         finally:
             loop.remove_signal_handler(signal.SIGINT)
-        if flight.interrupts:
+        if driver.interrupts:
             code = EXIT_INTERRUPTED
         elif summary.get("outcome") == "completed":
             code = 0
-        summary["predicted_energy_wh"] = prediction["energy_wh"]
-        summary["predicted_time_s"] = prediction["time_s"]
+        summary["predicted_mission_energy_wh"] = prediction["mission_energy_wh"]
+        summary["predicted_mission_time_s"] = prediction["mission_time_s"]
         summary["prediction_source"] = prediction["source"]
         summary["url"] = url
     finally:
-        await link.close()
-        summary["recording"] = str(recorder.tlog_path)
-        summary["sidecar"] = str(recorder.sidecar_path)
-        summary["frames_recorded"] = recorder.frames_written
-        recorder.close(summary=summary)  # no-op after discard()
+        if driver is not None:
+            recording = driver.recording_path
+            if recording is not None and driver.recorder is not None:
+                summary["recording"] = str(recording)
+                summary["sidecar"] = str(recording.with_suffix(".json"))
+                summary["frames_recorded"] = driver.recorder.frames_written
+            await driver.close(summary)
         if vehicle is not None:
             vehicle.stop()
     return summary, code

@@ -1,9 +1,9 @@
 """Fly one mission on a vehicle through the real link, recording every frame.
 
-The app's parts, as `eepp fly` uses them: `MavsdkLink` connects and uploads (read back and
-verified); `gcs.live.session.Flight` arms, starts, follows the mission to the disarm after
-landing, and feeds the live estimator every event; the recorder writes every raw frame.
-This module only collects what an experiment keeps of the flight.
+The app's parts, as `eepp fly` and the Fly screen use them: `gcs.live.driver.FlightDriver`
+connects through `MavsdkLink`, uploads (read back and verified), arms, starts, follows the
+mission to the disarm after landing, feeds the live estimator every event and records
+every raw frame. This module only collects what an experiment keeps of the flight.
 """
 
 from __future__ import annotations
@@ -14,10 +14,7 @@ from typing import Any
 
 from gcs.errors import UserError
 from gcs.link import events as ev
-from gcs.link.mavsdk_link import MavsdkLink
-from gcs.live import LiveEstimator
-from gcs.live.session import Flight
-from gcs.recorder import Recorder
+from gcs.live.driver import FlightDriver
 
 
 @dataclass
@@ -51,14 +48,9 @@ async def fly_mission(
     """Connect to `url`, fly `mission` to the end, record into `record_dir`.
 
     Raises UserError (with the vehicle's last words) when the flight does not complete."""
-    recorder = Recorder.open(record_dir, name=name)
-    link = MavsdkLink()
-    link.add_frame_listener(recorder.write_frame)
-    live = LiveEstimator(spec, profile=profile, mission=mission)
-    log = FlightLog(recorder.tlog_path, url)
+    log = FlightLog(Path(record_dir) / f"{name}.tlog", url)
 
     def keep(event: ev.TelemetryEvent) -> None:
-        recorder.on_event(event)
         match event:
             case ev.Battery():
                 log.current_seen |= event.current_a is not None
@@ -69,24 +61,27 @@ async def fly_mission(
             case ev.StatusText(text=text):
                 log.messages.append(text)
 
+    notes = dict(notes or {})
+    driver = FlightDriver(profile=profile, spec=spec, record_dir=record_dir, record_name=name,
+                          app_version="eepp experiment", connect_timeout_s=20.0, on_event=keep)
     try:
-        for key, value in (notes or {}).items():
-            recorder.note(key, value)
-        recorder.note("url", url)
-        info = await link.connect(url, timeout_s=20.0)
+        info = await driver.connect(url)
+        if driver.recording_path is not None:
+            log.recording = driver.recording_path
+        for key, value in notes.items():
+            if key != "prediction":
+                driver.note(key, value)
         log.autopilot = info.autopilot
-        flight = Flight(link, mission, live, on_event=keep)
         try:
-            await flight.run()
+            await driver.run(mission, notes.get("prediction"))
         finally:  # what was flown, also when a refusal or a lost link ended it
-            log.summary = flight.summary()
-            estimate = flight.picture.estimate
+            log.summary = driver.summary()
+            estimate = driver.state.estimate
             if estimate is not None:  # the estimator's two modes, as separate figures
                 log.summary["estimator_mode"] = estimate.estimate.mode
                 log.summary["current_mode"] = estimate.estimate.current_mode
     finally:
-        await link.close()
-        recorder.close(summary=log.summary)
+        await driver.close(log.summary)
     if not log.completed:
         raise UserError(
             f"flight did not complete ({log.summary['outcome']}): {'; '.join(log.messages[-3:])}"

@@ -15,8 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from battery.pack import PackSpec
 from gcs.errors import UserError
 from gcs.experiment.results import ROUTES, RoutePrediction
+from gcs.planning import soc_left_pct_of_trace
 from planner.energy import make_model
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap, load_map
@@ -49,17 +51,6 @@ def _ring_xy(frame: LocalFrame, poly) -> list[list[float]]:
     return [[float(a), float(b)] for a, b in zip(x, y, strict=True)]
 
 
-def soc_left_pct(profile: VehicleProfile, t_s: np.ndarray, power_w: np.ndarray) -> float:
-    """Pack SOC (%) the battery model leaves after drawing this power trace."""
-    from battery.pack import PackSpec
-    from battery.simulate import simulate_power_trace
-
-    spec = PackSpec.from_profile_section(profile.pack)
-    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))
-    soc = np.asarray(getattr(trace, "soc_pack", getattr(trace, "soc", None)), dtype=float)
-    return float(soc[-1]) * 100.0
-
-
 def predict_route(route: Any, profile: VehicleProfile, plan_time_s: float) -> RoutePrediction:
     """The planner's figures for a route flown as a mission (climb, route, descent)."""
     f = profile.flight
@@ -88,7 +79,7 @@ def predict_route(route: Any, profile: VehicleProfile, plan_time_s: float) -> Ro
         max_speed_mps=float(np.max(route.speed_profile.plateau_mps)),
         min_speed_mps=f.v_min_mps,
         mass_kg=profile.airframe.mass_kg,
-        soc_left_pct=soc_left_pct(profile, t, p),
+        soc_left_pct=soc_left_pct_of_trace(PackSpec.from_profile_section(profile.pack), t, p),
         plan_time_s=plan_time_s,
         waypoints=len(xy),
         xy_m=[[float(a), float(b)] for a, b in xy],

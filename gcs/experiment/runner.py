@@ -134,8 +134,9 @@ def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "
                                        "wind_mps": config.wind_mps, "wind_from_deg": direction},
                         "profile": {"source": str(config.profile or "bundled f450"), "pack": planned.pack},
                         "prediction": {"source": "planner physics model, whole mission", "route": route,
-                                       "energy_wh": p.mission_energy_wh, "time_s": p.mission_time_s,
-                                       "distance_m": p.distance_m},
+                                       "mission_energy_wh": p.mission_energy_wh,
+                                       "mission_time_s": p.mission_time_s,
+                                       "route_energy_wh": p.energy_wh, "distance_m": p.distance_m},
                     },
                 )
             )

@@ -41,23 +41,43 @@ def _number(d: dict, *keys: str) -> float | None:
     return None
 
 
+# Predictions recorded before the keys said what they cover: only the whole-mission ones
+# compare with a flown flight (the planner's route-only energy misses takeoff and landing).
+_WHOLE_MISSION_SOURCES = ("whole mission", "planner.predict")
+
+
+def _prediction(sidecar: dict[str, Any] | None) -> dict[str, Any] | None:
+    prediction = (sidecar or {}).get("prediction")
+    return prediction if isinstance(prediction, dict) else None
+
+
+def _legacy_whole_mission(prediction: dict[str, Any]) -> bool:
+    source = prediction.get("source")
+    return isinstance(source, str) and any(s in source for s in _WHOLE_MISSION_SOURCES)
+
+
 def predicted_energy_wh(sidecar: dict[str, Any] | None) -> float | None:
-    """The planner's predicted energy for the flown route, in Wh, if the sidecar has it."""
-    if not sidecar:
+    """The planner's predicted energy of the whole mission flown (takeoff, climb, route,
+    descent, landing), in Wh; None when the sidecar has no such prediction (a route-only
+    figure is not comparable with a flight, so it is not returned)."""
+    prediction = _prediction(sidecar)
+    if prediction is None:
         return None
-    prediction = sidecar.get("prediction")
-    if not isinstance(prediction, dict):
-        return None
-    wh = _number(prediction, "energy_wh")
-    if wh is None:
-        j = _number(prediction, "energy_j")
-        wh = j / 3600.0 if j is not None else None
+    wh = _number(prediction, "mission_energy_wh")
+    if wh is None and _legacy_whole_mission(prediction):
+        wh = _number(prediction, "energy_wh")
     return wh
 
 
 def predicted_time_s(sidecar: dict[str, Any] | None) -> float | None:
-    prediction = (sidecar or {}).get("prediction")
-    return _number(prediction, "time_s", "duration_s") if isinstance(prediction, dict) else None
+    """The planner's predicted time of the whole mission, like `predicted_energy_wh`."""
+    prediction = _prediction(sidecar)
+    if prediction is None:
+        return None
+    t = _number(prediction, "mission_time_s")
+    if t is None and _legacy_whole_mission(prediction):
+        t = _number(prediction, "time_s", "duration_s")
+    return t
 
 
 def route_name(sidecar: dict[str, Any] | None) -> str | None:
@@ -84,3 +104,23 @@ def pack_section(sidecar: dict[str, Any] | None) -> dict[str, Any] | None:
     if isinstance(profile, dict) and isinstance(profile.get("pack"), dict):
         return profile["pack"]
     return None
+
+
+def profile_note(profile: Any) -> dict[str, Any]:
+    """What the sidecar keeps of a vehicle profile: where it came from and its [pack]
+    section as data, so an analysis of the recording uses the pack that flew."""
+    return {"source": str(getattr(profile, "source", "") or "bundled f450"),
+            "pack": dict(profile.pack)}
+
+
+def mission_note(mission: Any) -> dict[str, Any]:
+    """A `planner.mission.Mission` as data: home and every item's MAVLink fields."""
+    return {
+        "name": getattr(mission, "name", ""),
+        "home": [mission.home_lat, mission.home_lon, mission.home_alt_m],
+        "items": [
+            {"command": it.command, "frame": it.frame, "params": list(it.params),
+             "lat": it.lat, "lon": it.lon, "alt": it.alt, "autocontinue": it.autocontinue}
+            for it in mission.items
+        ],
+    }

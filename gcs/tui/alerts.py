@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from gcs.tui.flight_state import FlightState
+from gcs.live.state import FlightState
 
 
 @dataclass(frozen=True)
@@ -21,7 +21,6 @@ class Limits:
     sop_headroom: float = 0.2  # warn when present power is within 20 % of the SOP
     cell_spread_v: float = 0.10  # warn when cells differ by more than this
     cell_spread_soc: float = 0.05
-    link_lost_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -33,13 +32,13 @@ class Alert:
 
 def assess(state: FlightState, limits: Limits = Limits()) -> list[Alert]:
     alerts: list[Alert] = []
-    if state.link_state == "lost" or (
-        state.link_state == "connected"
-        and state.heartbeat_age_s is not None
-        and state.heartbeat_age_s > limits.link_lost_s
-    ):
-        age = state.heartbeat_age_s
-        since = f" (no heartbeat for {age:.0f} s)" if age is not None else ""
+    if state.link_lost:
+        # The link's own verdict (no frame of any kind for gcs.link.hub.LINK_LOSS_S), not a
+        # second rule on HEARTBEAT alone: the vehicle sends one per *vehicle* second, and a
+        # ground station that falls behind drops datagrams, so heartbeats can be missing
+        # for seconds of wall time while the rest of the telemetry keeps arriving.
+        age = state.health.last_frame_age_s if state.health is not None else None
+        since = f" (no frame for {age:.0f} s)" if age is not None else ""
         alerts.append(Alert("link", "error", f"link lost{since}"))
     if state.failsafe:
         alerts.append(Alert("failsafe", "error", f"failsafe: {state.failsafe}"))

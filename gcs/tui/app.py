@@ -16,7 +16,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from gcs.errors import UserError
-from gcs.tui.flight import FlightLink, Unacknowledged
+from gcs.live.driver import FlightDriver, Unacknowledged
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.plan import PlanScreen
@@ -38,12 +38,16 @@ class EeppApp(App[int]):
     ]
 
     def __init__(self, session: Session | None = None, *, live: bool = True,
-                 flight: FlightLink | None = None) -> None:
-        """`live=False` stops the screens' refresh timers (snapshot tests drive them)."""
+                 flight: FlightDriver | None = None) -> None:
+        """`live=False` stops the screens' refresh timers (snapshot tests drive them).
+        `flight` is the one flight driver (`gcs.live.driver`), as `eepp fly` uses it: the
+        app only shows what it does."""
         super().__init__()
         self.session = session or Session()
         self.live = live
-        self.flight = flight or FlightLink()
+        self.flight = flight or FlightDriver(app_version="terminal app")
+        if self.flight.on_message is None:
+            self.flight.on_message = self._driver_said
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
 
     def notify(self, message: str, *, title: str = "", severity: str = "information",
@@ -52,6 +56,12 @@ class EeppApp(App[int]):
         self.message_log.append((severity, f"{title}: {message}" if title else message))
         super().notify(message, title=title, severity=severity, timeout=timeout,
                        markup=markup)
+
+    def _driver_said(self, text: str) -> None:
+        """The driver's running commentary, as short notifications; the vehicle's own
+        texts are the Fly screen's (it shows errors and keeps the rest in its panel)."""
+        if not text.startswith("vehicle: "):
+            self.notify(text, title="Flight", timeout=4)
 
     def on_mount(self) -> None:
         if self.session.connect_url:
@@ -73,30 +83,50 @@ class EeppApp(App[int]):
 
     @work(exclusive=True, group="vehicle")
     async def upload_chosen_route(self) -> None:
+        from gcs.planning import mission_prediction
+
         session = self.session
         if session.mission is None:
             self.notify("nothing to upload: plan a route first (F1, p)", severity="warning")
             return
         route = session.chosen_route
+        plan = session.plan
+        prediction = mission_prediction(getattr(plan.result, route),
+                                        f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
         try:
-            report = await self.flight.upload(session.mission,
-                                              prediction=session.plan.prediction(route),
-                                              profile=session.plan.profile)
+            report = await self.flight.upload(session.mission, prediction=prediction,
+                                              profile=plan.profile)
         except UserError as exc:
             self.notify(str(exc), title="Upload", severity="error", timeout=10)
             return
-        checked = "verified" if getattr(report, "verified", False) else "NOT verified"
+        checked = "verified" if report.verified else "NOT verified"
         self.notify(f"{route.upper()} uploaded: {report.items} items, read-back {checked}",
                     title="Upload", severity="information" if report.verified else "warning")
 
+    @work(exclusive=True, group="flight")
+    async def fly_mission(self) -> None:
+        """Start: the driver arms (if needed), starts and follows the mission to the
+        landing and the disarm, exactly as `eepp fly` does."""
+        try:
+            summary = await self.flight.fly()
+        except Unacknowledged as exc:
+            self.notify(str(exc), title="start", severity="warning", timeout=10)
+            return
+        except UserError as exc:
+            self.notify(str(exc), title="start", severity="error", timeout=10)
+            return
+        outcome = summary.get("outcome", "")
+        self.notify(f"flight {outcome}", title="Flight",
+                    severity="information" if outcome == "completed" else "warning")
+
     @work(exclusive=True, group="vehicle")
     async def vehicle_command(self, name: str) -> None:
+        if name == "start":
+            self.fly_mission()
+            return
         try:
-            if name == "start":
-                await self.flight.start_mission()
-            else:
-                await self.flight.command(name)
+            await self.flight.command(name)
         except Unacknowledged as exc:
             self.notify(str(exc), title=name, severity="warning", timeout=10)
             return

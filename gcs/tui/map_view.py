@@ -23,6 +23,7 @@ STYLES = {
     "spp": "bold dodger_blue1",
     "eepp": "bold green3",
     "trail": "bold magenta",
+    "mission": "bold yellow",
     "flight a": "bold cyan",
     "flight b": "bold green3",
     "vehicle": "bold reverse magenta",
@@ -48,6 +49,7 @@ class MapScene:
     landing: tuple[float, float] | None = None
     vehicle: tuple[float, float] | None = None
     trail: np.ndarray | None = None  # (N, 2) xy
+    mission: np.ndarray | None = None  # (N, 2) xy of the uploaded mission's items
     chosen: str | None = None  # the route drawn last (on top)
 
     def extent(self) -> tuple[float, float, float, float]:
@@ -56,7 +58,7 @@ class MapScene:
         if self.boundary is not None:
             geoms.append(self.boundary)
         points = [p for p in (self.takeoff, self.landing, self.vehicle) if p is not None]
-        for xy in self.routes.values():
+        for xy in [*self.routes.values(), *([] if self.mission is None else [self.mission])]:
             points.extend(map(tuple, np.asarray(xy)[:, :2]))
         if geoms:
             x0, y0, x1, y1 = shapely.GeometryCollection(geoms).bounds
@@ -160,6 +162,9 @@ def draw_static(canvas: BrailleCanvas, scene: MapScene, show_roadmap: bool = Tru
     order = sorted(scene.routes, key=lambda name: name == scene.chosen)
     for name in order:
         canvas.polyline(view.to_dots(scene.routes[name][:, :2]), STYLES.get(name, "white"))
+    if scene.mission is not None and len(scene.mission) > 1:
+        # what the vehicle really holds: the uploaded items, dashed over the planned route
+        canvas.polyline(view.to_dots(scene.mission[:, :2]), STYLES["mission"], dash=2)
     _marker(canvas, view, scene.takeoff, "T", STYLES["takeoff"])
     _marker(canvas, view, scene.landing, "L", STYLES["landing"])
     _draw_scale_and_north(canvas, view)

@@ -84,13 +84,27 @@ def test_prediction_from_the_sidecar_is_compared_with_the_flight(qgc_tlog, tmp_p
     path = tmp_path / "with-sidecar.tlog"
     shutil.copy(qgc_tlog, path)
     sidecar = {"app_version": "0.1.0", "gaps": [],
-               "prediction": {"source": "planned eepp route", "energy_wh": 8.0, "time_s": 110.0},
+               "prediction": {"source": "planned eepp route, whole mission", "route": "eepp",
+                              "mission_energy_wh": 8.0, "mission_time_s": 110.0},
                "profile": {"source": "f450.toml", "pack": {"spec": "f450_4s1p_3300"}}}  # fmt: skip
     path.with_suffix(".json").write_text(json.dumps(sidecar))
     a = analyze_flight(read_flight(path))
     assert a.route == "eepp" and a.predicted_energy_wh == 8.0
     assert a.energy_error_pct == pytest.approx((a.energy.energy_wh - 8.0) / 8.0 * 100)
     assert a.spec_source.startswith("recording's vehicle profile")
+
+
+def test_a_route_only_prediction_is_not_compared_with_the_whole_flight(qgc_tlog, tmp_path):
+    """Older recordings of `eepp fly --map` and the app kept the route's energy without
+    takeoff and landing: compared with a whole flight it reads as +40 % error."""
+    import json
+
+    path = tmp_path / "route-only.tlog"
+    shutil.copy(qgc_tlog, path)
+    sidecar = {"prediction": {"source": "planned eepp route", "energy_wh": 4.96, "time_s": 90.0}}
+    path.with_suffix(".json").write_text(json.dumps(sidecar))
+    a = analyze_flight(read_flight(path))
+    assert np.isnan(a.predicted_energy_wh) and np.isnan(a.energy_error_pct)
 
 
 def test_a_broken_sidecar_is_one_clear_error(logs_dir):

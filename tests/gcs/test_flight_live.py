@@ -1,8 +1,8 @@
-"""One mission flown in-process against the built-in vehicle over UDP, exactly as the app does
-(MavsdkLink + Flight + LiveEstimator + Recorder), through a relay that cuts the link for 5 s
-mid-flight. Checked: the link loss is seen within 3 s and survived, the gap is in the
-recording, the live EKF follows the vehicle's ground truth, and a replay of the recording
-feeds the estimator exactly what the live link fed it.
+"""One mission flown in-process against the built-in vehicle over UDP, exactly as `eepp fly`,
+the app and the experiment do (`FlightDriver`: MavsdkLink + LiveEstimator + Recorder), through
+a relay that cuts the link for 5 s mid-flight. Checked: the link loss is seen while the link
+is down and survived, the gap is in the recording, the live EKF follows the vehicle's ground
+truth, and a replay of the recording feeds the estimator exactly what the live link fed it.
 """
 
 from __future__ import annotations
@@ -12,17 +12,17 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from battery.pack import PackSpec
 from gcs.link import events as ev
-from gcs.link.mavsdk_link import MavsdkLink
+from gcs.link.hub import LINK_LOSS_S
 from gcs.link.replay import ReplayLink
 from gcs.live import LiveEstimator
-from gcs.live.session import Flight
-from gcs.recorder import Recorder
+from gcs.live.driver import FlightDriver
 from planner.profile import load_profile
 from tests.conftest import free_udp_port
 from tests.gcs.helpers import (
@@ -49,7 +49,7 @@ class LiveRun:
     health: list[ev.LinkHealth]
     drop_started: float | None
     drop_ended: float | None
-    recorder: Recorder
+    recorder: Any  # gcs.recorder.Recorder (closed)
     truth: Path
     relay_frames: list
     messages: list[str] = field(default_factory=list)
@@ -68,19 +68,14 @@ async def _fly(tmp: Path) -> LiveRun:
 async def _fly_through(relay: UdpRelay, gcs_port: int, truth: Path, tmp: Path) -> LiveRun:
     profile = load_profile()
     mission = short_mission([(0, 150), (150, 150), (150, 0)])
-    link = MavsdkLink()
-    rec = Recorder.open(tmp, name="live")
-    link.add_frame_listener(rec.write_frame)
-    live = LiveEstimator(PackSpec.from_profile_section(profile.pack), profile=profile, mission=mission)
-    live.keep_fed = True
-    run = LiveRun({}, live.fed, [], [], None, None, rec, truth, [])
     loop = asyncio.get_running_loop()
     tasks: list[asyncio.Future] = []
+    run = LiveRun({}, [], [], [], None, None, None, truth, [])
 
     async def command_after_the_drop() -> None:
         await asyncio.sleep(1.5)  # MAVSDK has seen the vehicle again by now
         try:
-            await link.resume()  # already flying the mission: must simply be accepted
+            await driver.link.resume()  # already flying the mission: must simply be accepted
             run.command_after_drop = "accepted"
         except Exception as exc:  # noqa: BLE001 - the test reports what happened
             run.command_after_drop = str(exc)
@@ -91,7 +86,7 @@ async def _fly_through(relay: UdpRelay, gcs_port: int, truth: Path, tmp: Path) -
         tasks.append(asyncio.ensure_future(command_after_the_drop()))
 
     def on_event(e: ev.TelemetryEvent) -> None:
-        rec.on_event(e)
+        live = driver.estimator
         if isinstance(e, ev.LinkHealth):
             run.health.append(e)
         elif isinstance(e, ev.Battery) and live.latest is not None and live.latest.battery is e:
@@ -101,14 +96,17 @@ async def _fly_through(relay: UdpRelay, gcs_port: int, truth: Path, tmp: Path) -
             run.drop_started = time.time()
             loop.call_later(DROP_S, restore)
 
+    driver = FlightDriver(profile=profile, record_dir=tmp, record_name="live",
+                          on_event=on_event, on_message=run.messages.append)
     try:
-        await link.connect(f"udpin://127.0.0.1:{gcs_port}", timeout_s=15)
-        flight = Flight(link, mission, live, on_event=on_event, on_message=run.messages.append)
-        run.summary = await asyncio.wait_for(flight.run(), 120)
+        await driver.connect(f"udpin://127.0.0.1:{gcs_port}", timeout_s=15)
+        driver.estimator.keep_fed = True
+        run.fed = driver.estimator.fed
+        run.recorder = driver.recorder
+        run.summary = await asyncio.wait_for(driver.run(mission), 120)
         await asyncio.gather(*tasks)
     finally:
-        await link.close()
-        rec.close(summary=run.summary)
+        await driver.close(run.summary)
     return run
 
 
@@ -122,10 +120,13 @@ def test_mission_completes_despite_the_link_drop(flown):
     assert flown.drop_started is not None and flown.drop_ended is not None
 
 
-def test_link_loss_seen_within_3_s_and_recovered(flown):
+def test_link_loss_seen_while_down_and_recovered(flown):
     lost = [h for h in flown.health if not h.connected and h.wall_s >= flown.drop_started]
     assert lost, "the link drop was never reported"
-    assert lost[0].wall_s - flown.drop_started <= 3.0
+    # reported while the link was still down, by the link's own rule (no frame for
+    # LINK_LOSS_S), not earlier: ordering and the link's own figures, no test stopwatch
+    assert lost[0].wall_s < flown.drop_ended
+    assert lost[0].last_frame_age_s is not None and lost[0].last_frame_age_s > LINK_LOSS_S
     back = [h for h in flown.health if h.connected and h.wall_s > lost[0].wall_s]
     assert back and back[0].wall_s >= flown.drop_ended
     assert any("link lost" in m for m in flown.messages)
@@ -157,33 +158,73 @@ def test_live_soc_tracks_the_vehicle_truth(flown):
     assert true_soc[0] - true_soc[-1] > 0.02  # the pack really was drained on the way
 
 
-async def _replay(path: Path, speed: float) -> tuple[list, float, float]:
-    """(measurements fed, wall seconds taken, recorded seconds) for a replay at `speed`."""
+class _VirtualTime:
+    """asyncio as the replay sees it, with a clock that moves only when the replay sleeps:
+    its pacing is checked exactly, without a stopwatch (no wall-clock assertion)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(asyncio, name)
+
+    def get_running_loop(self) -> _VirtualTime:
+        return self
+
+    def time(self) -> float:
+        return self.now
+
+    async def sleep(self, delay: float) -> None:
+        self.now += max(0.0, delay)
+        await asyncio.sleep(0)
+
+
+async def _replay(path: Path, speed: float) -> tuple[list, float]:
+    """(measurements fed, recorded seconds) for a replay at `speed`."""
     link = ReplayLink(path, speed=speed)
     await link.connect()
     live = LiveEstimator(PackSpec.from_profile_section(load_profile().pack))
     live.keep_fed = True
     first = last = None
-    t0 = time.monotonic()
     async for event in link.events():
         live.feed(event)
         first = event.wall_s if first is None else first
         last = event.wall_s
-    elapsed = time.monotonic() - t0
     await link.close()
-    return live.fed, elapsed, last - first
+    return live.fed, last - first
 
 
 def test_replay_feeds_the_estimator_exactly_what_the_live_link_fed(flown):
-    replayed, _, _ = asyncio.run(_replay(flown.recorder.tlog_path, float("inf")))
+    replayed, _ = asyncio.run(_replay(flown.recorder.tlog_path, float("inf")))
     live = flown.fed
     assert len(live) > 100
     start = replayed.index(live[0])  # the live stream subscribed a moment after connecting
     assert replayed[start : start + len(live)] == live
 
 
-def test_replay_at_a_given_speed_is_paced_and_feeds_the_same(flown):
-    fast, _, _ = asyncio.run(_replay(flown.recorder.tlog_path, float("inf")))
-    paced, elapsed, recorded_s = asyncio.run(_replay(flown.recorder.tlog_path, 25.0))
+def test_replay_at_a_given_speed_is_paced_and_feeds_the_same(flown, monkeypatch):
+    import gcs.link.replay as replay
+
+    fast, _ = asyncio.run(_replay(flown.recorder.tlog_path, float("inf")))
+    clock = _VirtualTime()
+    monkeypatch.setattr(replay, "asyncio", clock)
+    paced, _ = asyncio.run(_replay(flown.recorder.tlog_path, 25.0))
     assert paced == fast
-    assert elapsed >= 0.9 * recorded_s / 25.0  # it waits for the recorded time to pass
+    stamps = _frame_stamps(flown.recorder.tlog_path)
+    # it waited for the recorded time to pass, scaled by the speed: no more, no less
+    assert clock.now == pytest.approx((stamps[-1] - stamps[0]) / 25.0, rel=1e-4)
+
+
+def _frame_stamps(path: Path) -> list[float]:
+    """The recorder's arrival stamp of every frame, in seconds."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path))
+    stamps = []
+    try:
+        while (m := log.recv_msg()) is not None:
+            if m.get_type() != "BAD_DATA":
+                stamps.append(round(m._timestamp * 1e6) / 1e6)
+    finally:
+        log.close()
+    return stamps

@@ -53,7 +53,7 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
 
     meta = json.loads(open(summary["sidecar"]).read())
     assert meta["mission"]["items"][0]["command"] == 22
-    assert meta["prediction"]["energy_wh"] > 0
+    assert meta["prediction"]["mission_energy_wh"] > 0  # the whole mission, as flown
     assert meta["app_version"] and meta["profile"]["pack"]["spec"]
     assert meta["gaps"] == []
 

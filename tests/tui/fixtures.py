@@ -1,6 +1,7 @@
 """Deterministic telemetry for the fly screen's tests and snapshots: a pack simulated by
 `battery.pack.Pack` (the real plant model) drawn at a fixed power, events stamped on a
-fixed clock, and the real live estimator fed with them. No wall clock, no network."""
+fixed clock, fed through the app's own flight driver (`FlightDriver.feed`, the step its
+link task takes for every event). No wall clock, no network."""
 
 from __future__ import annotations
 
@@ -8,8 +9,7 @@ from collections.abc import Iterator, Sequence
 
 from battery.pack import Pack, PackSpec
 from gcs.link import events as ev
-from gcs.live.estimator import LiveEstimator
-from gcs.tui.flight import FlightLink
+from gcs.live.driver import FlightDriver
 from planner.profile import load_profile
 
 T0_WALL_S = 1_750_000_000.0
@@ -59,16 +59,12 @@ def flight_events(path_latlon: Sequence[tuple[float, float]], duration_s: float 
 
 
 def fixed_flight(path_latlon: Sequence[tuple[float, float]], mission: object = None,
-                 **options: object) -> FlightLink:
-    """A `FlightLink` whose state is the result of `flight_events` (no link attached)."""
-    profile = load_profile()
-    flight = FlightLink(profile=profile, record=False)
-    flight.estimator = LiveEstimator(PackSpec.from_profile_section(profile.pack),
-                                     profile=profile, mission=mission)
+                 **options: object) -> FlightDriver:
+    """The app's `FlightDriver` after the events of `flight_events` (no link attached),
+    with `mission` as the uploaded one."""
+    flight = FlightDriver(profile=load_profile(), record=False)
+    flight.mission = mission
     flight.state.url = "udpin://127.0.0.1:14540"
     for event in flight_events(path_latlon, **options):
-        flight.state.fold(event)
-        live = flight.estimator.feed(event)
-        if live is not None:
-            flight.state.fold_estimate(live)
+        flight.feed(event)
     return flight

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from gcs.live.driver import FlightDriver
 from gcs.tui.app import EeppApp
-from gcs.tui.flight import FlightLink
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.session import Session
@@ -37,7 +37,7 @@ async def test_plan_upload_fly_to_completion_and_analyse(tmp_path: Path) -> None
     # wall time at this speed): a loaded test machine must not turn that into a failure
     with running_vehicle(speed=SPEED, home=f"{lat},{lon},0",
                          param="COM_DISARM_PRFLT=60") as vehicle:
-        flight = FlightLink(record_dir=tmp_path)
+        flight = FlightDriver(record_dir=tmp_path)
         session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
         app = EeppApp(session, flight=flight)
         async with app.run_test(size=(120, 40)) as pilot:

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 from gcs.link import events as ev
+from gcs.live.state import HISTORY_POINTS, FlightState
 from gcs.tui.alerts import Limits, assess
-from gcs.tui.flight_state import HISTORY_POINTS, FlightState
 from gcs.tui.widgets.battery_panel import render_battery
 from tests.tui.fixtures import fixed_flight
 

@@ -3,8 +3,8 @@ actions without a connection. Each is a notification and the app keeps running."
 
 from __future__ import annotations
 
+from gcs.live.driver import FlightDriver
 from gcs.tui.app import EeppApp
-from gcs.tui.flight import FlightLink
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.session import Session
@@ -14,7 +14,7 @@ from tests.tui.helpers import messages, wait_for
 
 async def test_unreachable_vehicle_is_a_notification() -> None:
     url = f"udpin://127.0.0.1:{free_udp_port()}"  # nobody sends there
-    app = EeppApp(Session(), live=False, flight=FlightLink(record=False, connect_timeout_s=2.0))
+    app = EeppApp(Session(), live=False, flight=FlightDriver(record=False, connect_timeout_s=2.0))
     async with app.run_test(size=(120, 40)) as pilot:
         await pilot.press("f2")
         screen = app.screen
@@ -27,17 +27,22 @@ async def test_unreachable_vehicle_is_a_notification() -> None:
 
 
 async def test_malformed_url_is_a_notification() -> None:
-    app = EeppApp(Session(), live=False, flight=FlightLink(record=False, connect_timeout_s=2.0))
+    app = EeppApp(Session(), live=False, flight=FlightDriver(record=False, connect_timeout_s=2.0))
     async with app.run_test(size=(120, 40)) as pilot:
         await pilot.press("f2")
         app.screen.query_one("#url").value = "carrier-pigeon://loft"
         await pilot.press("c")
         await wait_for(pilot, lambda: messages(app, "error"), timeout_s=30, what="the error")
+        (error,) = messages(app, "error")
+        # the link's own line: which URL, and what a valid one looks like
+        assert error.startswith("Connection: connection URL 'carrier-pigeon://loft' is not valid")
+        assert "udpin://HOST:PORT" in error
+        assert app.flight.state.link_state == "not connected"
         assert app.is_running
 
 
 async def test_actions_without_a_vehicle_say_so() -> None:
-    app = EeppApp(Session(), live=False, flight=FlightLink(record=False))
+    app = EeppApp(Session(), live=False, flight=FlightDriver(record=False))
     async with app.run_test(size=(120, 40)) as pilot:
         await pilot.press("f2")
         await pilot.press("u")  # nothing planned

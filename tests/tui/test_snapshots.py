@@ -44,7 +44,7 @@ def test_plan_screen(snap_compare, size: tuple[int, int]) -> None:
 def test_fly_screen(snap_compare, size: tuple[int, int], demo_plan) -> None:
     path = [tuple(p[:2]) for p in demo_plan.result.eepp.gps]
     flight = fixed_flight(path, mission=demo_plan.missions["eepp"], duration_s=60.0)
-    flight.recording_path = Path("flight-20260101-120000.tlog")
+    flight._recording_path = Path("flight-20260101-120000.tlog")  # as if it recorded
     app = EeppApp(Session(map_path="demo", plan=demo_plan), live=False, flight=flight)
 
     async def fly(pilot) -> None:

@@ -1,6 +1,9 @@
-"""Fly: the connection, the vehicle, the map with route and trail, the battery, live
-plots, actions and warnings. Telemetry is folded into `app.flight.state` by the link's
-task; this screen redraws from it on a timer (5 Hz panels, 1 Hz plots), never per frame."""
+"""Fly: the connection, the vehicle, the map with the uploaded mission and the trail, the
+battery, live plots, actions and warnings. The app's flight driver (`gcs.live.driver`)
+folds telemetry into `app.flight.state`; this screen only shows it, redrawing on a timer
+(5 Hz panels, 1 Hz plots), never per frame. Below 110 columns the plots give way and a
+compact map sits under the battery panel, so an 80x24 terminal still shows SOC with its
+bounds, SOP, mode and progress, the link and the warnings at a glance."""
 
 from __future__ import annotations
 
@@ -12,8 +15,8 @@ from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input
 
+from gcs.live.state import FlightState
 from gcs.tui.alerts import assess
-from gcs.tui.flight_state import FlightState
 from gcs.tui.map_view import MapScene
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.widgets.battery_panel import BatteryPanel
@@ -26,7 +29,7 @@ from gcs.tui.widgets.warnings_panel import WarningsPanel
 
 REFRESH_HZ = 5.0
 PLOT_EVERY = 5  # plots redraw on every 5th refresh (1 Hz): plotext is the costly part
-NARROW_COLUMNS = 110  # below this the map and plots give way to the panels
+NARROW_COLUMNS = 110  # below this the plots give way and the map shrinks under the battery
 ACTIONS = [
     ("upload", "Upload"), ("arm", "Arm"), ("start", "Start"), ("hold", "Hold"),
     ("resume", "Resume"), ("rtl", "RTL"), ("land", "Land"), ("disarm", "Disarm"),
@@ -69,11 +72,16 @@ class FlyScreen(Screen):
             with Vertical(id="fly-middle"):
                 canvas = MapCanvas(id="fly-map")
                 canvas.border_title = "Map"
-                canvas.border_subtitle = "[magenta]V vehicle, trail[/]"
+                canvas.border_subtitle = "[yellow]mission[/] [magenta]V vehicle, trail[/]"
                 canvas.show_roadmap = False
                 yield canvas
                 yield PlotGrid(PLOTS, id="fly-plots")
-            yield BatteryPanel()
+            with Vertical(id="fly-right"):
+                yield BatteryPanel()
+                mini = MapCanvas(id="fly-minimap")
+                mini.border_title = "Map"
+                mini.show_roadmap = False
+                yield mini
         yield Footer()
 
     def on_mount(self) -> None:
@@ -96,8 +104,16 @@ class FlyScreen(Screen):
         self.refresh_view(force=True)
 
     def on_resize(self, event: events.Resize) -> None:
-        self.set_class(event.size.width < NARROW_COLUMNS, "narrow")
-        self.query_one("#fly-middle").display = event.size.width >= NARROW_COLUMNS
+        narrow = event.size.width < NARROW_COLUMNS
+        self.set_class(narrow, "narrow")
+        self.query_one("#fly-middle").display = not narrow
+        self.query_one("#fly-minimap").display = narrow
+        self._draw_map()
+
+    def _map(self) -> MapCanvas:
+        """The map on show: the big one, or the compact one of a narrow terminal."""
+        big = self.query_one("#fly-map", MapCanvas)
+        return big if self.query_one("#fly-middle").display else self.query_one("#fly-minimap", MapCanvas)
 
     # -- redraw --------------------------------------------------------------------------
 
@@ -117,7 +133,10 @@ class FlyScreen(Screen):
         battery.show(state)
         self.query_one(RecordingIndicator).show(flight.recording_path)
         uploading = state.upload_fraction
-        title = "Actions" if uploading is None else f"Actions: uploading {100 * uploading:.0f} %"
+        title = ("Actions" if state.phase in ("idle", "connected", "closed") else
+                 f"Actions: {state.phase}")
+        if uploading is not None:
+            title = f"Actions: uploading {100 * uploading:.0f} %"
         actions = self.query_one(".actions")
         if actions.border_title != title:
             actions.border_title = title
@@ -125,10 +144,9 @@ class FlyScreen(Screen):
         self.query_one(WarningsPanel).show(alerts)
         self._notify_new(alerts)
         self._notify_status_texts(state)
-        if self.query_one("#fly-middle").display:
-            self._draw_map()
-            if force or self._ticks % PLOT_EVERY == 0:
-                self._draw_plots()
+        self._draw_map()
+        if self.query_one("#fly-middle").display and (force or self._ticks % PLOT_EVERY == 0):
+            self._draw_plots()
 
     def _notify_new(self, alerts: list) -> None:
         keys = {a.key for a in alerts}
@@ -149,9 +167,9 @@ class FlyScreen(Screen):
                 self.notify(text, title="Vehicle", severity="error")
 
     def _draw_map(self) -> None:
-        state = self.app.flight.state
+        flight = self.app.flight
+        state = flight.state
         plan = self.app.session.plan
-        canvas = self.query_one("#fly-map", MapCanvas)
         scene = MapScene()
         frame = None
         if plan is not None:
@@ -163,15 +181,35 @@ class FlyScreen(Screen):
                              landing=base.landing, chosen=chosen,
                              routes={chosen: base.routes[chosen]} if chosen in base.routes
                              else {})
+        mission = flight.mission
+        if frame is None and mission is not None:
+            from planner.geo import LocalFrame
+
+            frame = LocalFrame(mission.home_lat, mission.home_lon)
         if frame is None and state.trail:
             from planner.geo import LocalFrame
 
             frame = LocalFrame(*state.trail[0])
+        if frame is not None and mission is not None:
+            scene.mission = self._mission_xy(mission, frame)
         if frame is not None and state.trail:
             trail = np.asarray(state.trail, dtype=float)
             scene.trail = np.column_stack(frame.to_local(trail[:, 0], trail[:, 1]))
             scene.vehicle = (float(scene.trail[-1, 0]), float(scene.trail[-1, 1]))
-        canvas.set_scene(scene)
+        self._map().set_scene(scene)
+
+    def _mission_xy(self, mission: object, frame: object) -> np.ndarray | None:
+        """The uploaded items with a position, in the map's frame (kept while unchanged)."""
+        cached = getattr(self, "_mission_cache", None)
+        if cached is not None and cached[0] is mission and cached[1] is frame:
+            return cached[2]
+        points = [(it.lat, it.lon) for _, it in mission.positions()]
+        xy = None
+        if len(points) > 1:
+            arr = np.asarray(points, dtype=float)
+            xy = np.column_stack(frame.to_local(arr[:, 0], arr[:, 1]))
+        self._mission_cache = (mission, frame, xy)
+        return xy
 
     def _draw_plots(self) -> None:
         state = self.app.flight.state

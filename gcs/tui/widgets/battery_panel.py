@@ -10,8 +10,8 @@ from typing import Any
 from rich.text import Text
 from textual.widgets import Static
 
+from gcs.live.state import FlightState
 from gcs.tui.bars import band_bar, bar, within
-from gcs.tui.flight_state import FlightState
 from gcs.tui.text_rows import Rows
 
 BAR = 7

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from rich.text import Text
 from textual.app import ComposeResult
-from textual.containers import Vertical
+from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Input, Static
 
-from gcs.tui.flight_state import FlightState
+from gcs.live.state import FlightState
 
 DEFAULT_URL = "udpin://0.0.0.0:14540"
 _STATE_STYLE = {"connected": "green", "lost": "bold red", "connecting": "yellow"}
@@ -34,11 +34,14 @@ class ConnectionPanel(Vertical):
     DEFAULT_CSS = """
     ConnectionPanel { height: auto; }
     ConnectionPanel #link-state { text-wrap: nowrap; text-overflow: ellipsis; }
+    ConnectionPanel Horizontal { height: 1; }
+    ConnectionPanel #connect { margin: 0 0 0 1; }
     """
 
     def compose(self) -> ComposeResult:
-        yield Input(value=DEFAULT_URL, id="url", classes="compact")
-        yield Button("Connect (c)", id="connect", classes="small")
+        with Horizontal():  # one row: a Fly screen at 80x24 has none to spare
+            yield Input(value=DEFAULT_URL, id="url", classes="compact")
+            yield Button("Connect", id="connect", classes="small")
         yield Static("not connected\n", id="link-state")
 
     def on_mount(self) -> None:

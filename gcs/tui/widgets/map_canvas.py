@@ -57,7 +57,7 @@ class MapCanvas(Widget):
         scene = self._scene
         key = (width, height, self.show_roadmap, *(tuple(map(id, layer)) for layer in (
                scene.obstacles, scene.buffers, scene.roadmap, scene.routes.values())),
-               id(scene.boundary), scene.chosen, scene.takeoff, scene.landing, scene.extent())
+               id(scene.boundary), id(scene.mission), scene.chosen, scene.takeoff, scene.landing, scene.extent())
         if self._static is None or self._static[0] != key:
             base = BrailleCanvas(width, height)
             self._static = (key, base, draw_static(base, scene, self.show_roadmap))

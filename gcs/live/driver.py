@@ -1,0 +1,600 @@
+"""The one flight driver: connect, upload and verify, pre-flight checks, arm, start, follow,
+and bring the vehicle down, with live estimation and the recording.
+
+`eepp fly`, the app's Fly screen and the experiment all fly through `FlightDriver`:
+
+    driver = FlightDriver(profile=profile, record_dir=folder, on_message=print)
+    await driver.connect(url)
+    await driver.upload(mission, prediction)
+    summary = await driver.fly()          # arm, start, follow, land, disarm
+    await driver.close(summary)
+
+One task folds every event of the link into `driver.state` (a `gcs.live.state.FlightState`)
+and feeds the live estimator and the recorder, so every caller sees the same picture.
+Commands are retried when the vehicle does not answer, and a command whose
+acknowledgement was lost but whose effect shows in the telemetry counts as done. The
+operator's interrupt (Ctrl-C in `eepp fly`) asks the vehicle to hold, then to return to
+launch (or to land, if it refuses); a second interrupt leaves it returning. The driver never
+leaves a vehicle flying without an instruction.
+
+Phases (`driver.state.phase`): connecting, connected, uploading, preflight, arming,
+starting, following, holding, returning, landing, landed, done (and closed).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import UserError
+from gcs.link import CommandRefused, LinkError, VehicleLink
+from gcs.link import events as ev
+from gcs.live.state import ENERGY_NOT_MEASURED, FlightState, mode_is
+
+log = logging.getLogger(__name__)
+
+READY_TIMEOUT_S = 20.0  # a vehicle that has just booted needs a GPS fix and a home first
+DISARM_AFTER_LANDING_S = 3.0  # vehicle seconds on the ground, armed, before we disarm
+UNACKNOWLEDGED_WAIT_S = 3.0  # how long a command's effect may take to show
+COMMAND_ATTEMPTS = 3
+HOLD_SETTLE_S = 0.5
+
+# What each command visibly does, to tell a lost acknowledgement from a refusal.
+COMMAND_EFFECTS: dict[str, Callable[[FlightState], bool]] = {
+    "arm": lambda s: s.armed,
+    "disarm": lambda s: not s.armed,
+    "takeoff": lambda s: mode_is(s.mode, "TAKEOFF"),
+    "start": lambda s: mode_is(s.mode, "MISSION"),
+    "resume": lambda s: mode_is(s.mode, "MISSION"),
+    "hold": lambda s: mode_is(s.mode, "LOITER"),
+    "rtl": lambda s: mode_is(s.mode, "RTL"),
+    "land": lambda s: mode_is(s.mode, "LAND"),
+}
+COMMAND_NAMES = {"arm": "arm", "disarm": "disarm", "takeoff": "take off", "start": "start",
+                 "resume": "resume", "hold": "hold", "rtl": "return to launch", "land": "land"}
+
+LinkFactory = Callable[[], VehicleLink]
+Preflight = Callable[[dict[str, float]], dict[str, Any]]
+
+
+class Unacknowledged(UserError):
+    """A command the vehicle did not acknowledge but visibly carried out (a warning)."""
+
+
+def _default_link() -> VehicleLink:
+    from gcs.link.mavsdk_link import MavsdkLink
+
+    return MavsdkLink()
+
+
+class FlightDriver:
+    def __init__(
+        self,
+        link_factory: LinkFactory = _default_link,
+        *,
+        profile: Any = None,
+        spec: Any = None,
+        record: bool = True,
+        record_dir: Path | None = None,
+        record_name: str | None = None,
+        app_version: str | None = None,
+        connect_timeout_s: float = 10.0,
+        on_message: Callable[[str], Any] | None = None,
+        on_status: Callable[[FlightState], Any] | None = None,
+        on_event: Callable[[ev.TelemetryEvent], Any] | None = None,
+        vehicle_alive: Callable[[], None] | None = None,
+        parameter_names: tuple[str, ...] = (),
+        preflight: Preflight | None = None,
+        max_flight_s: float = 3600.0,
+        give_up_after_loss_s: float = 120.0,
+    ) -> None:
+        self._factory = link_factory
+        self.profile = profile
+        self.spec = spec
+        self._record = record
+        self._record_dir = record_dir
+        self._record_name = record_name
+        self._app_version = app_version
+        self.connect_timeout_s = connect_timeout_s
+        self.on_message = on_message
+        self.on_status = on_status
+        self.on_event = on_event
+        self.vehicle_alive = vehicle_alive  # raises if a vehicle we started has died
+        self.parameter_names = parameter_names
+        self.preflight_check = preflight  # vehicle parameters -> what was re-predicted
+        self.max_flight_s = max_flight_s
+        self.give_up_after_loss_s = give_up_after_loss_s
+        self.state = FlightState()
+        self.link: VehicleLink | None = None
+        self.info: Any = None
+        self.estimator: Any = None  # gcs.live.LiveEstimator
+        self.recorder: Any = None  # gcs.recorder.Recorder
+        self._recording_path: Path | None = None
+        self.mission: Any = None
+        self.prediction: dict[str, Any] | None = None
+        self.preflight_report: dict[str, Any] | None = None
+        self.upload_report: Any = None
+        self.outcome = "not started"
+        self.messages: list[str] = []  # everything said to the operator
+        self.interrupts = 0
+        self.interrupted = asyncio.Event()
+        self._pump: asyncio.Task[None] | None = None
+        self._changed = asyncio.Event()
+
+    # -- state ---------------------------------------------------------------------------
+
+    @property
+    def recording_path(self) -> Path | None:
+        """The .tlog of the last connection (kept after it is closed)."""
+        return self._recording_path
+
+    @property
+    def connected(self) -> bool:
+        return self.link is not None and self.state.link_state in ("connected", "lost")
+
+    def _phase(self, phase: str) -> None:
+        self.state.phase = phase
+        self.state.touch()
+        self._changed.set()
+
+    def _say(self, text: str) -> None:
+        self.messages.append(text)
+        if self.on_message is not None:
+            self.on_message(text)
+
+    def interrupt(self) -> None:
+        """The operator's Ctrl-C (safe to call from a signal handler on the loop)."""
+        self.interrupts += 1
+        self.interrupted.set()
+        self._changed.set()
+
+    # -- connect -------------------------------------------------------------------------
+
+    async def connect(self, url: str, timeout_s: float | None = None) -> Any:
+        """Connect to `url` (recording from the first frame); raises `UserError` (the
+        link's own message) if it cannot, and then leaves no recording behind."""
+        timeout_s = self.connect_timeout_s if timeout_s is None else timeout_s
+        await self.close()
+        self.state = FlightState(url=url, link_state="connecting", phase="connecting")
+        link = self._factory()
+        self._recording_path = None
+        self._open_recorder(link, url)
+        try:
+            self.info = await link.connect(url, timeout_s=timeout_s)
+        except BaseException as exc:
+            self.state.link_state = "not connected"
+            self.state.phase = "idle"
+            with contextlib.suppress(Exception):
+                await link.close()
+            if self.recorder is not None:
+                self.recorder.discard()
+                self.recorder = self._recording_path = None
+            if isinstance(exc, UserError) or not isinstance(exc, Exception):
+                raise
+            raise UserError(f"cannot connect to {url}: {exc}") from exc
+        self.link = link
+        self.state.link_state = "connected"
+        self._phase("connected")
+        if self.recorder is not None and self.info is not None:
+            self.recorder.note("vehicle", {"system_id": self.info.system_id,
+                                           "autopilot": self.info.autopilot,
+                                           "type": self.info.vehicle_type})
+        self.estimator = self._make_estimator()
+        self._pump = asyncio.create_task(self._consume(link))
+        return self.info
+
+    def _profile(self) -> Any:
+        if self.profile is None:
+            from planner.profile import load_profile
+
+            self.profile = load_profile()
+        return self.profile
+
+    def _make_estimator(self) -> Any:
+        from battery.pack import PackSpec
+        from gcs.live.estimator import LiveEstimator
+
+        profile = self._profile()
+        if self.spec is None:
+            self.spec = PackSpec.from_profile_section(profile.pack)
+        return LiveEstimator(self.spec, profile=profile, mission=self.mission)
+
+    def _open_recorder(self, link: VehicleLink, url: str) -> None:
+        add_listener = getattr(link, "add_frame_listener", None)
+        if not self._record or add_listener is None:  # a replay has no raw frames to keep
+            self.recorder = None
+            return
+        from gcs import __version__
+        from gcs.logs.sidecar import profile_note
+        from gcs.recorder import Recorder
+
+        self.recorder = Recorder.open(self._record_dir, name=self._record_name)
+        self._recording_path = Path(self.recorder.tlog_path)
+        add_listener(self.recorder.write_frame)  # from the first frame, as a replay sees it
+        self.recorder.note("url", url)
+        if self._app_version:
+            self.recorder.note("app_version", f"eepp {__version__} ({self._app_version})")
+        self.recorder.note("profile", profile_note(self._profile()))
+
+    def note(self, key: str, value: Any) -> None:
+        """Put `value` into the recording's sidecar (nothing without a recording)."""
+        if self.recorder is not None:
+            self.recorder.note(key, value)
+
+    async def _consume(self, link: VehicleLink) -> None:
+        stream = link.events()
+        try:
+            async for event in stream:
+                self.feed(event)
+        finally:
+            with contextlib.suppress(Exception):
+                await stream.aclose()
+            if self.link is link:
+                self.state.link_state = "closed"
+
+    def feed(self, event: ev.TelemetryEvent) -> None:
+        """One event of the link into the state, the estimator, the recorder and the
+        caller's hook, in that order (the one path every event takes, live or in a test)."""
+        state = self.state
+        if isinstance(event, ev.LinkHealth):
+            self._link_change(state, event)
+        elif isinstance(event, ev.StatusText) and event.severity <= 6:
+            self._say(f"vehicle: {event.text}")
+        state.fold(event)
+        if self.estimator is None:
+            self.estimator = self._make_estimator()
+        live = self.estimator.feed(event)
+        if live is not None:
+            state.fold_estimate(live)
+        if self.recorder is not None:
+            self.recorder.on_event(event)
+        if self.on_event is not None:
+            self.on_event(event)  # after the estimator has seen it
+        self._changed.set()
+
+    def _link_change(self, state: FlightState, event: ev.LinkHealth) -> None:
+        if state.health is None or state.health.connected == event.connected:
+            return
+        if event.connected:
+            self._say("link back")
+        else:
+            self._say(f"link lost: no frame from the vehicle for {event.last_frame_age_s or 0:.1f} s")
+
+    def _require_link(self) -> VehicleLink:
+        if self.link is None:
+            raise UserError("not connected to a vehicle: connect first (fly screen, URL field)")
+        return self.link
+
+    # -- upload and pre-flight -------------------------------------------------------------
+
+    async def upload(self, mission: Any, prediction: dict[str, Any] | None = None,
+                     profile: Any = None, progress: Callable[[float], Any] | None = None) -> Any:
+        """Upload and verify `mission`; later estimates predict the rest of it with
+        `profile` (the one it was planned with; None: keep the current one). The mission
+        and its whole-mission prediction go into the recording as data."""
+        from gcs.logs.sidecar import mission_note, profile_note
+
+        link = self._require_link()
+        state = self.state
+
+        def moved(fraction: float) -> None:
+            state.upload_fraction = fraction
+            state.touch()
+            if progress is not None:
+                progress(fraction)
+            if self.on_status is not None:
+                self.on_status(state)
+
+        self.note("mission", mission_note(mission))  # what was meant to fly, even if it fails
+        if prediction is not None:
+            self.prediction = prediction
+            self.note("prediction", prediction)
+        self._phase("uploading")
+        moved(0.0)
+        try:
+            report = await link.upload(mission, moved)
+        finally:
+            state.upload_fraction = None
+            self._phase("connected")
+        self.upload_report = report
+        self.mission = mission
+        state.mission_total = report.items
+        state.mission_current = state.mission_reached = None
+        if profile is not None:
+            self.profile = profile
+            self.note("profile", profile_note(profile))
+        if self.estimator is not None:
+            self.estimator.profile = self._profile()
+            self.estimator.set_mission(mission)
+        self._say(f"mission uploaded and verified: {report.items} items")
+        return report
+
+    async def preflight(self) -> dict[str, Any] | None:
+        """Read the vehicle's flight parameters and re-predict the mission with them (when
+        the link can read parameters and a `preflight` function was given); the values
+        used go into the state and the recording."""
+        read = getattr(self.link, "read_parameters", None)
+        if read is None or not self.parameter_names or self.preflight_check is None:
+            return None
+        self._phase("preflight")
+        try:
+            params = await read(list(self.parameter_names))
+        except UserError as exc:
+            self._say(f"pre-flight: cannot read the vehicle's parameters ({exc}): "
+                      "the prediction keeps the profile's values")
+            return None
+        self.state.parameters = dict(params)
+        report = self.preflight_check(dict(params))
+        self.preflight_report = report
+        self.note("preflight", report)
+        self._say(f"pre-flight: re-predicted with the vehicle's {', '.join(sorted(params))}")
+        return report
+
+    # -- commands ------------------------------------------------------------------------
+
+    async def command(self, name: str) -> None:
+        """Run one of the link's commands by name (arm, takeoff, start, hold, resume, rtl,
+        land, disarm). No answer is retried (a lossy link loses commands and their
+        acknowledgements); raises `Unacknowledged` (a warning) when the vehicle never
+        answered but visibly did it, `CommandRefused` with the vehicle's reason otherwise."""
+        link = self._require_link()
+        if name not in COMMAND_EFFECTS:
+            raise UserError(f"unknown vehicle command {name!r}")
+        for attempt in range(1, COMMAND_ATTEMPTS + 1):
+            try:
+                await getattr(link, name)()
+                return
+            except CommandRefused as exc:
+                if exc.result != "TIMEOUT":
+                    raise
+                if await self._shows(COMMAND_EFFECTS[name]):
+                    raise Unacknowledged(
+                        f"{name}: the vehicle did not acknowledge, but it did it") from None
+                if attempt == COMMAND_ATTEMPTS:
+                    raise
+                self._say(f"{COMMAND_NAMES[name]}: no answer, again "
+                          f"(attempt {attempt + 1} of {COMMAND_ATTEMPTS})")
+            except LinkError as exc:
+                if attempt == COMMAND_ATTEMPTS or self.link is None:
+                    raise
+                self._say(f"{COMMAND_NAMES[name]}: {exc} (attempt {attempt} of {COMMAND_ATTEMPTS})")
+                await asyncio.sleep(1.0)
+
+    async def _safely(self, name: str) -> bool:
+        """A command whose failure is shown, never raised (the flight goes on)."""
+        try:
+            await self.command(name)
+        except Unacknowledged as exc:
+            self._say(str(exc))
+        except UserError as exc:
+            self._say(str(exc))
+            return False
+        return True
+
+    async def _shows(self, effect: Callable[[FlightState], bool],
+                     timeout_s: float = UNACKNOWLEDGED_WAIT_S) -> bool:
+        """Whether the telemetry shows `effect` within `timeout_s`."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while not effect(self.state):
+            if loop.time() > deadline:
+                return False
+            await self._wait_change(0.05)
+        return True
+
+    async def _wait_change(self, timeout_s: float) -> None:
+        self._changed.clear()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._changed.wait(), timeout_s)
+
+    # -- the flight ------------------------------------------------------------------------
+
+    async def run(self, mission: Any, prediction: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Upload `mission`, then `fly()` it (the CLI's and the experiment's whole flight)."""
+        self.outcome = "uploading"
+        report = await self._unless_interrupted(self.upload(mission, prediction))
+        if report is None:
+            self.outcome = "interrupted before takeoff"
+            return self.summary()
+        return await self.fly()
+
+    async def fly(self) -> dict[str, Any]:
+        """Fly the uploaded mission: pre-flight, arm (if not yet), start, follow it to the
+        landing and the disarm; returns the summary. Raises `UserError` when the vehicle
+        refuses to arm or start (with its reason)."""
+        self._require_link()
+        if self.upload_report is None:
+            raise UserError("nothing to fly: upload a mission first")
+        try:
+            await self.preflight()
+            self.outcome = "arming"
+            if not self.state.armed:
+                self._phase("arming")
+                if not await self._wait_ready():
+                    self.outcome = "interrupted before takeoff"
+                    return self.summary()
+                await self._acknowledged("arm")
+            self._phase("starting")
+            await self._acknowledged("start")
+            self.outcome = "flying"
+            self._say("mission started")
+            self._phase("following")
+            await self._follow()
+        finally:
+            if self.state.phase not in ("done", "closed"):
+                self._phase("done")
+        return self.summary()
+
+    async def _acknowledged(self, name: str) -> None:
+        try:
+            await self.command(name)
+        except Unacknowledged as exc:
+            self._say(str(exc))
+
+    async def _unless_interrupted(self, coro: Any) -> Any:
+        task = asyncio.ensure_future(coro)
+        stop = asyncio.create_task(self.interrupted.wait())
+        done, _ = await asyncio.wait({task, stop}, return_when=asyncio.FIRST_COMPLETED)
+        if task in done:
+            stop.cancel()
+            return task.result()
+        task.cancel()  # the link cancels its transfer on the way out
+        await asyncio.gather(task, return_exceptions=True)
+        return None
+
+    async def _wait_ready(self) -> bool:
+        """Wait for a 3D fix and a home position; past the deadline arm anyway, so a
+        vehicle without GPS says itself why it will not arm. False if interrupted."""
+        s = self.state
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        said = False
+        while s.gps_fix is None or s.gps_fix < 3 or s.home is None:
+            if self.interrupts:
+                return False
+            if time.monotonic() > deadline:
+                break
+            if not said:
+                self._say("waiting for the vehicle to be ready (GPS fix, home position)")
+                said = True
+            await self._wait_change(0.5)
+        return not self.interrupts
+
+    async def _follow(self) -> None:
+        s = self.state
+        asked_to_land = asked_to_disarm = False
+        handled = 0
+        started = s.vehicle_s
+        while True:
+            if self.on_status is not None:
+                self.on_status(s)
+            if self.interrupts > handled:
+                handled = self.interrupts
+                if handled >= 2:
+                    self.outcome = "left returning to launch"
+                    return
+                await self._hold_then_return()
+                self.outcome = "interrupted: returning to launch"
+            if s.on_ground and not s.armed and (s.flew or self.interrupts):
+                self._phase("landed")
+                if s.mission_finished and not self.interrupts:
+                    self.outcome = "completed"
+                elif not self.interrupts:
+                    self.outcome = f"landed before the end of the mission (in {s.mode})"
+                    self._say(self.outcome)
+                return
+            if s.on_ground and not s.armed and not s.flew and s.disarmed_at_s is not None:
+                self.outcome = "the vehicle disarmed before taking off"
+                self._say(self.outcome)
+                return
+            if s.mission_finished and not self.interrupts and not s.on_ground:
+                if not asked_to_land and mode_is(s.mode, "LOITER"):
+                    asked_to_land = True  # a mission without a landing item ends hovering
+                    self._say("mission finished: landing")
+                    self._phase("landing")
+                    await self._safely("land")
+            if self.interrupts and s.on_ground and not s.flew and s.armed and not asked_to_disarm:
+                asked_to_disarm = True  # stopped before it took off: nothing to return from
+                await self._safely("disarm")
+            landed = s.on_ground and s.flew and s.landed_since_s is not None
+            if landed and s.armed and s.vehicle_s is not None and not asked_to_disarm:
+                if s.vehicle_s - s.landed_since_s > DISARM_AFTER_LANDING_S:
+                    asked_to_disarm = True
+                    await self._safely("disarm")
+            if self.vehicle_alive is not None:
+                self.vehicle_alive()
+            if s.link_lost and s.health is not None:
+                silent = s.health.last_frame_age_s or 0.0
+                if silent > self.give_up_after_loss_s:
+                    self.outcome = "link lost: the vehicle is on its own (its failsafe decides)"
+                    self._say(f"no frame from the vehicle for {silent:.0f} s: giving up")
+                    return
+            if started is not None and s.vehicle_s is not None:
+                if s.vehicle_s - started > self.max_flight_s:
+                    self._say("flight took longer than expected: returning to launch")
+                    self._phase("returning")
+                    await self._safely("rtl")
+                    started = None
+            await self._wait_change(0.5)
+
+    async def _hold_then_return(self) -> None:
+        self._say("interrupted: asking the vehicle to hold")
+        self._phase("holding")
+        await self._safely("hold")
+        await asyncio.sleep(HOLD_SETTLE_S)
+        self._say("asking the vehicle to return to launch (Ctrl-C again to leave it so)")
+        self._phase("returning")
+        if not await self._safely("rtl"):
+            self._say("return refused: asking the vehicle to land here")
+            self._phase("landing")
+            await self._safely("land")
+
+    # -- the summary ---------------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        s = self.state
+        out: dict[str, Any] = {"outcome": self.outcome, "final_mode": s.mode}
+        if self.upload_report is not None:
+            out["mission_items"] = self.upload_report.items
+            out["upload_verified"] = self.upload_report.verified
+            out["upload_time_s"] = self.upload_report.time_s
+        if s.flight_time_s is not None:
+            out["flight_time_s"] = s.flight_time_s
+        out["energy_used_wh"] = s.energy_used_wh
+        if s.energy_used_wh is None:
+            out["energy_note"] = ENERGY_NOT_MEASURED
+        if s.battery is not None and s.battery.consumed_j is not None:
+            out["vehicle_energy_consumed_wh"] = s.battery.consumed_j / 3600.0
+        e = s.estimate
+        if e is not None:
+            est = e.estimate
+            out["soc_pct"] = 100.0 * e.soc
+            out["soc_3sigma_pct"] = 100.0 * e.soc_3sigma
+            out["cell_soc_pct"] = [100.0 * float(z) for z in est.cell_soc]
+            out["weakest_cell"] = est.weakest_cell
+            out["sop_power_w"] = est.sop_power_w
+            out["sop_current_a"] = est.sop_current_a
+            out["estimator_mode"] = f"{est.mode}, {est.current_mode}"
+            if e.battery.pack_voltage_v is not None:
+                out["pack_voltage_v"] = e.battery.pack_voltage_v
+        if s.health is not None:
+            out["received_packets"] = s.health.received_packets
+            out["lost_packets"] = s.health.lost_packets
+        if s.parameters:
+            out["vehicle_parameters"] = dict(s.parameters)
+        gaps = getattr(self.link, "gaps", [])
+        out["link_gaps"] = [
+            {"start_unix_s": a, "duration_s": None if b is None else b - a} for a, b in gaps
+        ]
+        return out
+
+    # -- the end ---------------------------------------------------------------------------
+
+    async def close(self, summary: dict[str, Any] | None = None) -> None:
+        """Close the link (MAVSDK with it) and the recording (with `summary`, if given)."""
+        link, self.link = self.link, None
+        if link is not None:
+            with contextlib.suppress(Exception):
+                await link.close()
+        if self._pump is not None:
+            self._pump.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self._pump
+            self._pump = None
+        if self.recorder is not None:
+            recorder, self.recorder = self.recorder, None
+            try:
+                recorder.close(**(summary or {}))
+            except Exception as exc:  # noqa: BLE001 - a full disk must not hide the flight's end
+                self._say(f"the recording could not be closed: {exc}")
+        if self.state.link_state in ("connected", "lost", "connecting"):
+            self.state.link_state = "closed"
+        if self.state.phase != "idle":
+            self.state.phase = "closed"
+
+
+__all__ = ["COMMAND_EFFECTS", "FlightDriver", "Unacknowledged"]
