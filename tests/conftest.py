@@ -1,4 +1,4 @@
-"""Shared test helpers: free loopback ports and the shared sample-data folder."""
+"""Shared test helpers: free loopback ports and the real PX4 sample logs (tests/data/ulog)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import pytest  # noqa: E402
 from gcs.link.builtin import free_udp_port  # noqa: E402,F401 - re-exported for the tests
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_ULOG = REPO.parent / "shared" / "data" / "ulog"
+# pyulog's real PX4 sample logs (BSD 3-Clause, see LICENSE-pyulog.md there), in the repo so
+# that every clone runs the real-log tests
+SAMPLE_ULOG = REPO / "tests" / "data" / "ulog"
 
 
 @pytest.fixture
@@ -22,6 +24,6 @@ def udp_port() -> int:
 
 @pytest.fixture
 def sample_ulog_dir() -> Path:
-    if not SHARED_ULOG.is_dir():
-        pytest.skip(f"real PX4 sample logs not present at {SHARED_ULOG}")
-    return SHARED_ULOG
+    # a missing folder is a broken checkout: fail, do not skip
+    assert any(SAMPLE_ULOG.glob("*.ulg")), f"the real PX4 sample logs are missing from {SAMPLE_ULOG}"
+    return SAMPLE_ULOG
