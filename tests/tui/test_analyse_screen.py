@@ -67,6 +67,42 @@ async def test_unreadable_log_is_a_notification(tmp_path: Path, content: bytes |
         await wait_for(pilot, lambda: messages(app, "error"), what="the error")
         assert expected in messages(app, "error")[-1]
         assert app.is_running and not _flights(app)
-        await pilot.press("l")  # no recording in this session: says so
-        await wait_for(pilot, lambda: messages(app, "warning") or len(_flights(app)) == 1,
-                       what="a warning or the last recording on this machine")
+
+
+@pytest.fixture
+def recordings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The recorder's per-user folder (platformdirs: $XDG_DATA_HOME/eepp-gcs/flights) in tmp,
+    never the user's real recordings."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    from gcs.tui import analyse_job
+
+    folder = analyse_job.recordings_dir()
+    assert folder == tmp_path / "data" / "eepp-gcs" / "flights"
+    return folder
+
+
+async def test_last_recording_without_any_says_so(recordings: Path) -> None:
+    app = EeppApp(Session(), live=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.press("f3")
+        await pilot.press("l")
+        await wait_for(pilot, lambda: messages(app, "warning"), what="the warning")
+        assert messages(app, "warning")[-1] == "no recording yet: fly first, or open a log (o)"
+        assert not _flights(app)
+
+
+async def test_last_recording_opens_the_newest_in_the_recordings_folder(recordings: Path) -> None:
+    import os
+
+    from tests.analysis.logfactory import Flight, write_tlog
+
+    recordings.mkdir(parents=True)
+    older = write_tlog(recordings / "older.tlog", Flight(duration_s=30.0), speed=10.0)
+    newer = write_tlog(recordings / "newer.tlog", Flight(duration_s=40.0), speed=10.0)
+    os.utime(older, (1_000_000, 1_000_000))
+    app = EeppApp(Session(), live=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.press("f3")
+        await pilot.press("l")
+        await wait_for(pilot, lambda: "a" in _flights(app), what="the last recording")
+        assert Path(_flights(app)["a"].path) == newer

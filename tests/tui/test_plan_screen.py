@@ -100,8 +100,9 @@ async def test_open_dialog_loads_a_map_file_and_export_writes_the_mission(tmp_pa
 
 @pytest.mark.parametrize(
     ("content", "expected"),
-    [(None, "no such map file"), (b"\x89PNG\x00\xff garbage", "not"),
-     (b'{"type": "FeatureCollection"}', "features")],
+    [(None, "{path}: no such map file"),
+     (b"\x89PNG\x00\xff garbage", "{path}: not a text map file (invalid start byte)"),
+     (b'{"type": "FeatureCollection"}', "{path}: FeatureCollection without a 'features' list")],
 )
 async def test_unreadable_map_is_a_notification(tmp_path: Path, content: bytes | None,
                                                 expected: str) -> None:
@@ -114,7 +115,8 @@ async def test_unreadable_map_is_a_notification(tmp_path: Path, content: bytes |
         app.screen.query_one("#map-path", Input).focus()
         await pilot.press("enter")
         await wait_for(pilot, lambda: messages(app, "error"), what="an error notification")
-        assert expected in messages(app, "error")[-1]
+        # the whole message: a fragment like "not" matched any error at all
+        assert messages(app, "error")[-1] == expected.format(path=bad)
         assert app.is_running and isinstance(app.screen, PlanScreen)
 
 
