@@ -9,6 +9,7 @@ must say that the current was not measured and that only the pack voltage was kn
 from __future__ import annotations
 
 import asyncio
+import re
 
 import numpy as np
 import pytest
@@ -46,7 +47,11 @@ def test_flight_completes_with_px4_mode_names(px4_flight):
     assert log.completed
     assert log.autopilot == "px4"
     assert "AUTO.MISSION" in log.modes
-    assert any(m in log.modes for m in ("AUTO.LAND", "AUTO.MISSION"))
+    # PX4's names (the live link's), never pymavlink's "MISSION"/"LOITER" for the same modes
+    px4_name = re.compile(r"AUTO\.[A-Z_]+|MANUAL|ALTCTL|POSCTL|OFFBOARD|STABILIZED|ACRO|RATTITUDE")
+    assert all(px4_name.fullmatch(m) for m in log.modes), log.modes
+    # on the ground in hold, then the mission: the start came from the operator, in order
+    assert log.modes.index("AUTO.LOITER") < log.modes.index("AUTO.MISSION"), log.modes
 
 
 def test_live_path_says_current_not_measured_and_pack_voltage_only(px4_flight):
