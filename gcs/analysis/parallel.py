@@ -79,7 +79,7 @@ def _on_dask(fn: Callable[..., Any], calls: list[tuple], address: str) -> Iterat
         # pure=False: two calls with the same arguments are still two jobs (a re-run)
         futures = [client.submit(fn, *call, pure=False) for call in calls]
         index = {f.key: i for i, f in enumerate(futures)}
-        for future in dask_completed(futures):
+        for future in dask_completed(futures, loop=client.loop):
             try:
                 result = future.result()
             except Exception as exc:  # noqa: BLE001 - a lost worker, not a bad file

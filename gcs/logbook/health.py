@@ -25,8 +25,9 @@ from battery.pack import PackSpec
 from gcs.logs.series import FlightSeries
 
 NAN = float("nan")
-# the flight must at least halve the prior's variance: 1/P_end >= 2/P_prior
-MIN_INFORMATION_GAIN = 1.0
+# the flight must add a fifth of the prior's information (1/P_end >= 1.2/P_prior): less is
+# an estimate made mostly of the prior, which taking the prior out would only amplify
+MIN_INFORMATION_GAIN = 0.2
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,7 @@ def _without_prior(f: CellEkf, k: int, prior_sigma: float, rw_per_sqrt_s: float,
     The filter starts every flight from the nominal pack (state 0, sigma `prior_sigma`) and
     its end state is that prior combined with the flight's evidence. Left in, the prior
     pulls every flight's estimate towards nominal by the ratio of the variances (in our
-    synthetic fade test the trend came out 31 % too flat), and the logbook, which combines
+    synthetic fade test the trend came out 31 % too flat, 0.069 instead of 0.1 %/flight), and the logbook, which combines
     the flights itself, would count the prior once per flight. In information form (the
     scalar marginal, a linear-Gaussian approximation) the prior is taken out again:
     1/P_data = 1/P_end - 1/P_prior, x_data = P_data x_end / P_end. A flight that adds less

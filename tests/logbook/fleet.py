@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from battery.pack import Pack, load_pack_spec
-from tests.analysis.logfactory import TRACE_DT_S, Flight, write_tlog
+from tests.analysis.logfactory import Flight, write_tlog
 
 # What a lean telemetry link carries: enough for the logbook, quick to write and read.
 FLEET_RATES = {
@@ -26,6 +26,7 @@ FLEET_RATES = {
     "MISSION_CURRENT": 1,
 }
 DAY_S = 86_400.0
+PLANT_DT_S = 1.0  # the plant holds each current for 1 s, exactly integrated: as often as the telemetry
 START_WALL_S = 1_760_000_000.0
 
 
@@ -52,28 +53,41 @@ class PackFlight(Flight):
             base = load_pack_spec()
             spec = base.with_overrides({"capacity_ah": base.capacity_ah * self.capacity_factor})
             pack = Pack(spec, seed=self.pack_seed, initial_soc=self.initial_soc)
-            n = int(self.duration_s / TRACE_DT_S) + 2
+            n = int(self.duration_s / PLANT_DT_S) + 2
             cells, soc, charge = np.empty((n, spec.ns)), np.empty((n, spec.ns)), np.empty(n)
             state = pack.step_current(self.current_a(0.0), 0.0)
             for k in range(n):
                 cells[k], soc[k], charge[k] = state.cell_voltages_v, state.cell_soc, state.charge_drawn_c
-                state = pack.step_current(self.current_a(k * TRACE_DT_S), TRACE_DT_S)
-            self._truth = {"cells": cells, "soc": soc, "charge": charge}
+                state = pack.step_current(self.current_a(k * PLANT_DT_S), PLANT_DT_S)
+            self._truth = {"cells": cells, "soc": soc, "charge": charge,
+                           "capacity_ah": float(np.mean(pack.capacity_factor)) * spec.capacity_ah}
         return self._truth
+
+    def _at(self, key: str, t: float):
+        trace = self._trace()[key]
+        return trace[min(int(round(t / PLANT_DT_S)), len(trace) - 1)]
+
+    @property
+    def true_capacity_ah(self) -> float:
+        """The pack's capacity this flight (mean of its cells), as the logbook estimates it."""
+        return self._trace()["capacity_ah"]
 
 
 def fading_pack(folder: Path, flights: int, fade_per_flight: float, duration_s: float = 600.0,
-                pack_seed: int = 7, first_seed: int = 100) -> list[Path]:
+                pack_seed: int = 7, first_seed: int = 100, current_scale: float = 1.0,
+                ) -> list[tuple[Path, float]]:
     """`flights` .tlog files of one pack, a day apart, its capacity falling linearly by
-    `fade_per_flight` (a fraction of the first flight's) each flight."""
+    `fade_per_flight` (a fraction of the first flight's) each flight; with each file the
+    pack's true capacity (Ah)."""
     folder.mkdir(parents=True, exist_ok=True)
-    paths = []
+    out = []
     for k in range(flights):
         f = PackFlight(duration_s=duration_s, seed=first_seed + k, pack_seed=pack_seed,
-                       capacity_factor=1.0 - fade_per_flight * k)
-        paths.append(write_tlog(folder / f"pack{pack_seed}-{k:03d}.tlog", f, rates=FLEET_RATES,
-                                start_wall_s=START_WALL_S + k * DAY_S))
-    return paths
+                       capacity_factor=1.0 - fade_per_flight * k, current_scale=current_scale)
+        path = write_tlog(folder / f"pack{pack_seed}-{k:03d}.tlog", f, rates=FLEET_RATES,
+                          start_wall_s=START_WALL_S + k * DAY_S)
+        out.append((path, f.true_capacity_ah))
+    return out
 
 
 def distinct_flights(folder: Path, count: int, duration_s: float = 120.0, seed: int = 0) -> list[Path]:
