@@ -165,13 +165,19 @@ def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.
                 "(move the point, or plan with --method paper)")
     check = optimal._Checker(fs, r_acc)
     papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy}
-    known = [np.hypot(*np.diff(xy, axis=0).T).sum() for xy in papers.values() if corner_fs.polyline_ok(xy)]
     clock.mark("corner_space")
-    spp_xy = visibility_path(corner_fs, start, goal, min(known) if known else None)
-    clock.mark("spp_search")
-    spp_len = float(np.hypot(*np.diff(spp_xy, axis=0).T).sum())
-    vis = Route("visibility", visibility_path(fs, start, goal, spp_len), alt, frame, energy)
+    # The paper's routes keep the plain buffer: the shortest of them bounds its visibility
+    # search. The corner free space is a little smaller: its shortest path is rarely much
+    # longer, so a bound of a few per cent more prunes its search; only when that finds no
+    # path is the search repeated without a bound (it stays exact either way).
+    paper_len = min(paper_spp.distance_m, paper_eepp.distance_m)
+    vis = Route("visibility", visibility_path(fs, start, goal, paper_len), alt, frame, energy)
     clock.mark("visibility")
+    try:
+        spp_xy = visibility_path(corner_fs, start, goal, vis.distance_m * 1.05 + 10.0 * corner_fs.safety_radius_m)
+    except PlanError:
+        spp_xy = visibility_path(corner_fs, start, goal)
+    clock.mark("spp_search")
     smoothed = {f"{k}_smoothed": shortcut(xy, corner_fs) for k, xy in papers.items()}
     candidates = {"spp": spp_xy, **papers, **smoothed, "visibility": vis.xy}
     name, eepp_xy, priced = optimal.best_route(candidates, check, energy)

@@ -17,13 +17,37 @@ import numpy as np
 from planner.errors import PlanError
 from planner.freespace import FreeSpace
 
+# Searches limited to the ellipse |start p| + |p goal| <= (1 + slack) |start goal|, the
+# slack growing by this factor after each search that finds nothing, from FIRST_SLACK.
+FIRST_SLACK = 0.02
+SLACK_GROWTH = 4.0
+
 
 def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None = None) -> np.ndarray:
     """Euclidean shortest collision-free path start -> goal (vertices, (N, 2)).
 
     `upper_bound_m`, the length of any known collision-free path (e.g. SPP's), limits the
-    search to the ellipse of points p with |start p| + |p goal| <= bound.
+    search to the ellipse of points p with |start p| + |p goal| <= bound. Before that, the
+    search runs in narrower ellipses (2 %, 8 %, 32 %, ... longer than the straight line):
+    the shortest path found inside one is the shortest of all whenever it is no longer
+    than that ellipse's bound (every vertex of a shorter path lies inside), and on a map of
+    thousands of obstacles the narrow search tests a small fraction of them.
     """
+    direct = float(np.hypot(*(np.asarray(goal_xy, float) - np.asarray(start_xy, float))))
+    ceiling = math.inf if upper_bound_m is None else upper_bound_m
+    slack = FIRST_SLACK
+    while direct * (1.0 + slack) < ceiling:
+        try:
+            return _search(fs, start_xy, goal_xy, direct * (1.0 + slack))
+        except PlanError:
+            slack *= SLACK_GROWTH
+            if slack > 4.0:
+                break
+    return _search(fs, start_xy, goal_xy, upper_bound_m)
+
+
+def _search(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None) -> np.ndarray:
+    """Lazy A* on the reduced visibility graph, inside the ellipse of `upper_bound_m`."""
     rings = [fs.boundary.exterior, *fs.boundary.interiors]
     for piece in fs.pieces:
         rings.extend([piece.exterior, *piece.interiors])
