@@ -44,7 +44,11 @@ def trend_png(summary: PackSummary, points: list[dict[str, Any]]) -> bytes:
                        label=f"warning ({100 * limit:.0f} % of the first flights)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="best")
+        else:
+            ax.text(0.5, 0.5, "no estimate (no current measured, or flights too short)",
+                    ha="center", va="center", transform=ax.transAxes, color="#777777")
     ax_c.set_title(f"pack {summary.name}: {summary.flights} flights, "
                    f"{summary.cycles or 0:.1f} equivalent full cycles")  # fmt: skip
     ax_r.set_xlabel("flight of the pack")

@@ -30,7 +30,9 @@ def test_same_file_twice_is_one_flight(tmp_path, few_logs):
         assert len(first.added) == 3 and not first.failed
         again = import_logs(book, [*few_logs[:3], copy], jobs=1)
         assert again.added == [] and len(again.skipped) == 4
-        assert "in the logbook already" in again.skipped[0][1]
+        why = {p.name: r for p, r in again.skipped}
+        assert "in the logbook already" in why[few_logs[1].name]
+        assert why["renamed.tlog"] == f"same content as {few_logs[0]}"
         assert book.count() == 3
         rows = book.flights()
     assert {r["file_sha256"] for r in rows} == {file_sha256(p) for p in few_logs[:3]}
