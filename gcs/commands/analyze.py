@@ -35,6 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--pack", metavar="NAME_OR_TOML",
                    help="pack spec (default: the recording's profile, else f450_4s1p_3300)")  # fmt: skip
     p.add_argument("--jobs", type=int, metavar="N", help="worker processes (default: one per core)")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run the analyses on the Dask scheduler at ADDRESS (tcp://host:8786)")  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -75,10 +77,19 @@ def run(args: argparse.Namespace) -> int:
     paths = [p for p, _ in found if p not in left_out]
     if not paths:
         raise UserError(f"none of the {len(found)} logs could be analysed ({len(skipped)} skipped)")
-    items = analyze_many(
-        paths, args.system_id, args.battery_id, args.pack, draw=bool(args.out),
-        jobs=args.jobs, progress=_Progress(len(paths)),
-    )  # fmt: skip
+    if args.dask:  # the same per-file analysis on a cluster (gcs.analysis.parallel)
+        from gcs.analysis.parallel import analyze_many_dask
+
+        if args.jobs is not None:
+            raise UserError("--jobs and --dask: choose one (the cluster decides its workers)")
+
+        items = analyze_many_dask(paths, args.dask, args.system_id, args.battery_id, args.pack,
+                                  draw=bool(args.out), progress=_Progress(len(paths)))  # fmt: skip
+    else:
+        items = analyze_many(
+            paths, args.system_id, args.battery_id, args.pack, draw=bool(args.out),
+            jobs=args.jobs, progress=_Progress(len(paths)),
+        )  # fmt: skip
     good = [i for i in items if i.analysis is not None]
     failed = [i for i in items if i.error is not None]
     if len(items) == 1 and failed:
