@@ -1,0 +1,149 @@
+"""Logbook at fleet scale: importing 200 distinct logs serially, in 2 local processes and on
+a 2-worker Dask LocalCluster (the three logbooks must agree row for row), then
+`eepp logbook packs` over 10 000 flights (target: under 1 s).
+
+Run: .venv/bin/python bench/logbook.py [--logs 200] [--flights 10000] [--seconds 120]
+Prints a table, then as the last line one JSON object of the figures.
+
+The logs are distinct flights (tests/logbook/fleet.py: own seed, length, load and pack
+each), written once into a temporary folder and shared by the three runs; each run imports
+into its own empty logbook (hash, analyse, pack health, one commit per flight). The Dask
+figure excludes starting the cluster (reported beside it): a fleet's cluster is already
+running. On the shared 2-core build machine the speed-up is bounded by what the other
+work leaves free; the load average is printed with the figures.
+
+The 10 000-flight logbook is made of the imported rows, repeated under new hashes and
+spread over 50 packs of 200 flights each, then `eepp logbook packs --json` is run as a
+fresh process (what a user waits for: Python start, imports, the query) and the query
+alone (`gcs.logbook.trend.pack_summaries`) is timed in this process, best of --repeat.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from gcs.logbook import Logbook, import_logs  # noqa: E402
+from gcs.logbook.trend import pack_summaries  # noqa: E402
+from gcs.output import format_table, print_json  # noqa: E402
+from tests.logbook.fleet import distinct_flights  # noqa: E402
+
+VOLATILE = ("id", "imported_utc")
+PACKS = 50
+START = datetime(2024, 1, 1, tzinfo=UTC)
+
+
+def _rows(db: Path) -> dict[str, dict]:
+    with Logbook.open(db) as book:
+        return {r["file_sha256"]: {k: v for k, v in r.items() if k not in VOLATILE}
+                for r in book.flights()}  # fmt: skip
+
+
+def _import(db: Path, folder: Path, **kwargs) -> tuple[float, int, int]:
+    with Logbook.open(db) as book:
+        t0 = time.perf_counter()
+        report = import_logs(book, [folder], **kwargs)
+        return time.perf_counter() - t0, len(report.added), len(report.failed)
+
+
+def _big_logbook(db: Path, rows: list[dict], flights: int) -> None:
+    """`flights` rows made of the imported ones (new hash, pack, date each)."""
+    out = []
+    for n in range(flights):
+        r = dict(rows[n % len(rows)])
+        pack, k = n % PACKS, n // PACKS
+        r["file_sha256"] = f"{n:064x}"
+        r["pack"], r["pack_source"] = f"pack-{pack:02d}", "given"
+        r["started_utc"] = (START + timedelta(days=k, minutes=pack)).isoformat(timespec="seconds")
+        out.append(r)
+    with Logbook.open(db) as book:
+        book.add_flights(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--logs", type=int, default=200)
+    ap.add_argument("--flights", type=int, default=10_000)
+    ap.add_argument("--seconds", type=float, default=120.0, help="mean flight length")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    from distributed import LocalCluster
+
+    with tempfile.TemporaryDirectory(prefix="eepp-bench-logbook-") as tmp:
+        tmp = Path(tmp)
+        logs = tmp / "logs"
+        t0 = time.perf_counter()
+        distinct_flights(logs, args.logs, duration_s=args.seconds, seed=0)
+        t_write = time.perf_counter() - t0
+        mb = sum(p.stat().st_size for p in logs.iterdir()) / 1e6
+        runs = {}
+        runs["serial"] = _import(tmp / "serial.sqlite", logs, jobs=1)
+        runs["2 processes"] = _import(tmp / "processes.sqlite", logs, jobs=2)
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster:  # fmt: skip
+            t_cluster = time.perf_counter() - t0
+            runs["dask 2 workers"] = _import(tmp / "dask.sqlite", logs, dask=cluster.scheduler_address)
+        serial = _rows(tmp / "serial.sqlite")
+        agree = {
+            "2 processes": _rows(tmp / "processes.sqlite") == serial,
+            "dask 2 workers": _rows(tmp / "dask.sqlite") == serial,
+        }
+        load = os.getloadavg()[0]
+
+        big = tmp / "big.sqlite"
+        _big_logbook(big, list(serial.values()), args.flights)
+        cmd = [sys.executable, "-m", "gcs", "logbook", "packs", "--logbook", str(big), "--json"]
+        t_cmd = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
+            t_cmd.append(time.perf_counter() - t0)
+        t_query = []
+        with Logbook.open(big) as book:
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                packs = pack_summaries(book)
+                t_query.append(time.perf_counter() - t0)
+            n_big = book.count()
+        assert len(packs) == PACKS and '"packs"' in done.stdout
+
+    rows = [[name, args.logs, added, failed, round(t, 2), round(args.logs / t, 2),
+             "-" if name == "serial" else ("yes" if agree[name] else "NO")]
+            for name, (t, added, failed) in runs.items()]  # fmt: skip
+    print(f"{args.logs} distinct logs, {mb:.1f} MB, written in {t_write:.1f} s; "
+          f"Dask cluster start {t_cluster:.1f} s; load average {load:.1f}")
+    print(format_table(["run", "logs", "added", "failed", "time s", "files/s", "rows = serial"], rows))
+    print()
+    print(format_table(["logbook of", "eepp logbook packs (process) s", "query alone s", "target s"],
+                       [[f"{n_big} flights, {PACKS} packs", round(min(t_cmd), 3),
+                         round(min(t_query), 4), 1.0]]))  # fmt: skip
+    print_json({
+        "logs": args.logs,
+        "log_mb": mb,
+        "serial_files_per_s": args.logs / runs["serial"][0],
+        "processes2_files_per_s": args.logs / runs["2 processes"][0],
+        "dask2_files_per_s": args.logs / runs["dask 2 workers"][0],
+        "dask_cluster_start_s": t_cluster,
+        "rows_agree": all(agree.values()),
+        "failed": sum(f for _, _, f in runs.values()),
+        "load_average_1min": load,
+        "logbook_flights": n_big,
+        "packs_command_s": min(t_cmd),
+        "packs_query_s": min(t_query),
+        "packs_target_s": 1.0,
+        "packs_under_target": min(t_cmd) < 1.0,
+    })
+
+
+if __name__ == "__main__":
+    main()
