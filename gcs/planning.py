@@ -116,3 +116,31 @@ def write_outputs(result: PlanResult, profile: VehicleProfile, out_dir: str | Pa
     written["geojson"] = str(geojson_format.write_routes(result, out / f"{stem}-routes.geojson"))
     written["kml"] = str(kml_format.write_routes(result, out / f"{stem}-routes.kml"))
     return written
+
+
+def vehicle_parameter_names() -> tuple[str, ...]:
+    """The PX4 parameters that shape how a mission is flown (read before each flight)."""
+    from planner.px4 import PX4_FLIGHT_PARAMETERS
+
+    return PX4_FLIGHT_PARAMETERS
+
+
+def preflight_prediction(mission: Mission, profile: VehicleProfile,
+                         params: dict[str, float]) -> tuple[VehicleProfile, dict[str, Any]]:
+    """The mission re-predicted with the vehicle's own flight parameters (as read over
+    MAVLink): the profile to predict the rest of the flight with, and what to show and
+    record (the prediction and every parameter value used, read or PX4's default)."""
+    from planner.predict import predict_remaining
+    from planner.px4 import profile_from_px4
+
+    vehicle_profile, used = profile_from_px4(params, profile)
+    home = (mission.home_lat, mission.home_lon, 0.0)
+    r = predict_remaining(mission, 0, home, vehicle_profile, "physics")
+    return vehicle_profile, {
+        "source": "planner.predict with the vehicle's flight parameters, whole mission",
+        "mission_energy_wh": float(r.energy_j) / 3600.0,
+        "mission_time_s": float(r.time_s),
+        "parameters_read": sorted(params),
+        "parameters_used": used,
+        "defaults_used": sorted(set(used) - set(params)),
+    }

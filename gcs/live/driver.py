@@ -35,6 +35,7 @@ from gcs.errors import UserError
 from gcs.link import CommandRefused, LinkError, VehicleLink
 from gcs.link import events as ev
 from gcs.live.state import ENERGY_NOT_MEASURED, FlightState, mode_is
+from planner.errors import PlanError
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +60,14 @@ COMMAND_NAMES = {"arm": "arm", "disarm": "disarm", "takeoff": "take off", "start
                  "resume": "resume", "hold": "hold", "rtl": "return to launch", "land": "land"}
 
 LinkFactory = Callable[[], VehicleLink]
-Preflight = Callable[[dict[str, float]], dict[str, Any]]
+# (mission, profile, vehicle parameters) -> (profile to predict with, what to show and record)
+Preflight = Callable[[Any, Any, dict[str, float]], tuple[Any, dict[str, Any]]]
+
+
+def _default_preflight() -> tuple[tuple[str, ...], Preflight | None]:
+    from gcs.planning import preflight_prediction, vehicle_parameter_names
+
+    return vehicle_parameter_names(), preflight_prediction
 
 
 class Unacknowledged(UserError):
@@ -88,7 +96,7 @@ class FlightDriver:
         on_status: Callable[[FlightState], Any] | None = None,
         on_event: Callable[[ev.TelemetryEvent], Any] | None = None,
         vehicle_alive: Callable[[], None] | None = None,
-        parameter_names: tuple[str, ...] = (),
+        parameter_names: tuple[str, ...] | None = None,
         preflight: Preflight | None = None,
         max_flight_s: float = 3600.0,
         give_up_after_loss_s: float = 120.0,
@@ -105,8 +113,11 @@ class FlightDriver:
         self.on_status = on_status
         self.on_event = on_event
         self.vehicle_alive = vehicle_alive  # raises if a vehicle we started has died
+        if parameter_names is None:  # PX4's flight parameters and the planner's use of them
+            parameter_names, default = _default_preflight()
+            preflight = preflight or default
         self.parameter_names = parameter_names
-        self.preflight_check = preflight  # vehicle parameters -> what was re-predicted
+        self.preflight_check = preflight
         self.max_flight_s = max_flight_s
         self.give_up_after_loss_s = give_up_after_loss_s
         self.state = FlightState()
@@ -315,24 +326,38 @@ class FlightDriver:
         return report
 
     async def preflight(self) -> dict[str, Any] | None:
-        """Read the vehicle's flight parameters and re-predict the mission with them (when
-        the link can read parameters and a `preflight` function was given); the values
-        used go into the state and the recording."""
-        read = getattr(self.link, "read_parameters", None)
-        if read is None or not self.parameter_names or self.preflight_check is None:
+        """Read the vehicle's flight parameters and re-predict the mission with them; the
+        values used (read, or PX4's defaults for those the vehicle lacks) go into the state,
+        the recording and the summary, and the live estimate predicts with them."""
+        if (self.link is None or self.mission is None or not self.parameter_names
+                or self.preflight_check is None):
             return None
         self._phase("preflight")
         try:
-            params = await read(list(self.parameter_names))
+            params = await self.link.read_parameters(list(self.parameter_names))
         except UserError as exc:
-            self._say(f"pre-flight: cannot read the vehicle's parameters ({exc}): "
+            self._say(f"pre-flight: cannot read the vehicle's parameters ({exc}); "
                       "the prediction keeps the profile's values")
             return None
         self.state.parameters = dict(params)
-        report = self.preflight_check(dict(params))
+        try:
+            profile, report = self.preflight_check(self.mission, self._profile(), dict(params))
+        except (UserError, PlanError) as exc:
+            self._say(f"pre-flight: the vehicle's parameters give no prediction ({exc}); "
+                      "the prediction keeps the profile's values")
+            return None
+        self.profile = profile
+        if self.estimator is not None:
+            self.estimator.profile = profile
         self.preflight_report = report
         self.note("preflight", report)
-        self._say(f"pre-flight: re-predicted with the vehicle's {', '.join(sorted(params))}")
+        shown = ", ".join(f"{k}={v:g}" for k, v in sorted(report["parameters_used"].items())
+                          if k in params)
+        defaults = report.get("defaults_used") or []
+        self._say(f"pre-flight: vehicle parameters {shown or 'none read'}"
+                  + (f" (PX4 defaults for {', '.join(defaults)})" if defaults else "")
+                  + f"; mission predicted {report['mission_time_s']:.0f} s, "
+                  f"{report['mission_energy_wh']:.2f} Wh")
         return report
 
     # -- commands ------------------------------------------------------------------------
@@ -564,8 +589,12 @@ class FlightDriver:
         if s.health is not None:
             out["received_packets"] = s.health.received_packets
             out["lost_packets"] = s.health.lost_packets
-        if s.parameters:
-            out["vehicle_parameters"] = dict(s.parameters)
+        if self.preflight_report is not None:
+            report = self.preflight_report
+            out["vehicle_parameters"] = dict(report["parameters_used"])
+            out["vehicle_parameters_defaulted"] = list(report.get("defaults_used") or [])
+            out["preflight_mission_energy_wh"] = report["mission_energy_wh"]
+            out["preflight_mission_time_s"] = report["mission_time_s"]
         gaps = getattr(self.link, "gaps", [])
         out["link_gaps"] = [
             {"start_unix_s": a, "duration_s": None if b is None else b - a} for a, b in gaps

@@ -45,6 +45,7 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
     assert summary["outcome"] == "completed"
     assert summary["upload_verified"] and summary["mission_items"] == 5
     assert "mission uploaded and verified" in r.stderr
+    assert "eepp: pre-flight: " in r.stderr  # the vehicle's flight parameters were read
 
     recorded = [(f.get_seq(), f.get_msgId()) for f in tlog_frames(summary["recording"])]
     assert_every_frame_between(recorded, sent)
@@ -191,3 +192,45 @@ def test_garbage_on_the_port(tmp_path):
         stop.set()
         sender.join(2)
     assert "not MAVLink" in line
+
+
+def test_the_recorded_prediction_is_the_whole_mission_as_the_experiment_predicts_it():
+    """`eepp fly --map` records what the experiment records (climb, route, descent): the
+    route-only energy (demo SPP 4.96 Wh against 7.09 Wh) made an accurate flight read +40 %."""
+    import argparse
+
+    from gcs.commands.fly import load_mission
+    from gcs.experiment.planning import plan_map
+    from planner.maps import load_map
+    from planner.profile import load_profile
+
+    demo = load_map("demo")
+    profile = load_profile()
+    planned = plan_map(demo, profile, "demo")
+    for route in ("spp", "eepp"):
+        args = argparse.Namespace(mission=None, map="demo", route=route,
+                                  start=tuple(demo.takeoff), goal=tuple(demo.landing))
+        _, prediction = load_mission(args, profile)
+        expected = planned.predictions[route]
+        assert prediction["mission_energy_wh"] == pytest.approx(expected.mission_energy_wh, rel=0.01)
+        assert prediction["mission_time_s"] == pytest.approx(expected.mission_time_s, rel=0.01)
+        assert prediction["mission_energy_wh"] > prediction["route_energy_wh"]
+        assert "energy_wh" not in prediction  # no key that could be read as the whole flight
+
+
+def test_preflight_repredicts_with_the_vehicles_parameters(tmp_path):
+    """The values read from the vehicle drive the prediction, and the record says which
+    were read and which are PX4's defaults."""
+    from gcs.planning import preflight_prediction
+    from planner.formats import read_mission
+    from planner.profile import load_profile
+
+    mission = read_mission(mission_file(tmp_path, [(0, 200), (200, 200)]))
+    profile = load_profile()
+    _, cruise5 = preflight_prediction(mission, profile, {"MPC_XY_CRUISE": 5.0})
+    slow_profile, cruise3 = preflight_prediction(mission, profile, {"MPC_XY_CRUISE": 3.0})
+    assert cruise3["mission_time_s"] > cruise5["mission_time_s"] + 20  # 400 m at 3 vs 5 m/s
+    assert cruise3["parameters_used"]["MPC_XY_CRUISE"] == 3.0
+    assert cruise3["parameters_read"] == ["MPC_XY_CRUISE"]
+    assert "MPC_ACC_HOR" in cruise3["defaults_used"] and "MPC_XY_CRUISE" not in cruise3["defaults_used"]
+    assert slow_profile.flight.v_max_mps == 3.0

@@ -5,6 +5,7 @@ recording in the analyse screen."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -55,7 +56,7 @@ async def test_plan_upload_fly_to_completion_and_analyse(tmp_path: Path) -> None
                                what="the upload's outcome")
                 if any("uploaded" in m for m in messages(app)):
                     break
-                assert attempt == 0 and "TIMEOUT" in messages(app, "error")[-1]
+                assert attempt == 0 and "TIMEOUT" in messages(app, "error")[-1], messages(app)
                 app.message_log.clear()
             assert any("read-back verified" in m for m in messages(app))
             await _confirm(pilot, app, "s")  # arms and starts, as QGroundControl's slider
@@ -81,6 +82,14 @@ async def test_plan_upload_fly_to_completion_and_analyse(tmp_path: Path) -> None
             assert len(flight.state.trail) > 50
             recording = flight.recording_path
             assert recording is not None and recording.parent == tmp_path
+            await wait_for(pilot, lambda: flight.outcome == "completed", what="the driver done")
+            # the recording keeps the pack and the mission as data, and the whole mission's
+            # prediction, as `eepp fly` and the experiment record them
+            meta = json.loads(recording.with_suffix(".json").read_text())
+            assert meta["profile"]["pack"] == dict(session.plan.profile.pack)
+            assert [it["command"] for it in meta["mission"]["items"]] == [
+                it.command for it in session.mission.items]
+            assert meta["prediction"]["mission_energy_wh"] > meta["prediction"]["route_energy_wh"]
             await pilot.press("f3")
             assert isinstance(app.screen, AnalyseScreen)
             await pilot.press("l")

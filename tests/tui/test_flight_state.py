@@ -69,3 +69,55 @@ def test_failsafe_status_text_and_small_sop_headroom() -> None:
 
 def test_empty_state_renders() -> None:
     assert "no battery telemetry" in str(render_battery(FlightState()))
+
+
+def _kw(t: float) -> dict:
+    return {"wall_s": 1_750_000_000.0 + t, "vehicle_s": t}
+
+
+def test_link_warning_is_the_links_verdict_not_a_late_heartbeat() -> None:
+    """Measured under load (2 busy cores, the app flying at 6x): HEARTBEAT age reached 9 s
+    while no frame was older than 0.3 s. The link was never lost: no warning."""
+    state = fixed_flight(PATH, duration_s=10.0).state
+    state.fold(ev.LinkHealth(**_kw(11.0), connected=True, heartbeat_age_s=9.2,
+                             last_frame_age_s=0.29, received_packets=5000, lost_packets=0))
+    assert "link" not in {a.key for a in assess(state)}
+    state.fold(ev.LinkHealth(**_kw(12.0), connected=False, heartbeat_age_s=10.0,
+                             last_frame_age_s=2.4, received_packets=5000, lost_packets=0))
+    (link,) = [a for a in assess(state) if a.key == "link"]
+    assert link.text == "link lost (no frame for 2 s)"
+
+
+def test_mission_finished_as_px4_reports_it() -> None:
+    """PX4 keeps MISSION_CURRENT on the last item and reports it reached; the built-in
+    vehicle may say current == count. Both are "finished"; completed needs landed, disarmed."""
+    state = FlightState()
+    state.fold(ev.MissionProgress(**_kw(1.0), current=4, total=5, reached=3))
+    assert not state.mission_finished
+    state.fold(ev.MissionProgress(**_kw(2.0), current=4, total=5, reached=4))
+    assert state.mission_finished and not state.completed
+    state.fold(ev.Armed(**_kw(0.5), armed=True))
+    state.fold(ev.LandedState(**_kw(3.0), state="on_ground"))
+    assert not state.completed  # still armed
+    state.fold(ev.Armed(**_kw(4.0), armed=False))
+    assert state.completed
+    other = FlightState()
+    other.fold(ev.MissionProgress(**_kw(1.0), current=5, total=5, reached=None))
+    assert other.mission_finished
+
+
+def test_energy_without_a_current_sensor_is_not_measured() -> None:
+    """PX4 SITL sends current -1 (decoded as None): the summary says null and why, not 0."""
+    from gcs.live.driver import FlightDriver
+
+    driver = FlightDriver(record=False)
+    for k in range(20):
+        driver.feed(ev.Battery(**_kw(float(k)), battery_id=0, pack_voltage_v=16.2,
+                               cell_voltages_v=None, current_a=None, consumed_ah=None,
+                               consumed_j=None, remaining_pct=100.0, temperature_c=None,
+                               source="BATTERY_STATUS", note="pack voltage only"))
+    summary = driver.summary()
+    assert summary["energy_used_wh"] is None
+    assert summary["energy_note"] == "not measured: the vehicle reports no battery current"
+    measured = fixed_flight(PATH, duration_s=30.0).summary()
+    assert measured["energy_used_wh"] > 0 and "energy_note" not in measured
