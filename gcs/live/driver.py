@@ -65,9 +65,13 @@ Preflight = Callable[[Any, Any, dict[str, float]], tuple[Any, dict[str, Any]]]
 
 
 def _default_preflight() -> tuple[tuple[str, ...], Preflight | None]:
-    from gcs.planning import preflight_prediction, vehicle_parameter_names
+    """PX4's flight parameters and the planner's model of them (planner.px4)."""
+    try:
+        from gcs.planning import preflight_prediction, vehicle_parameter_names
 
-    return vehicle_parameter_names(), preflight_prediction
+        return vehicle_parameter_names(), preflight_prediction
+    except ImportError:  # a planner without the PX4 flight model: nothing to re-predict with
+        return (), None
 
 
 class Unacknowledged(UserError):
