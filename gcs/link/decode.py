@@ -34,6 +34,7 @@ _SYS_STATUS_FALLBACK_S = 5.0  # use SYS_STATUS only if no BATTERY_STATUS came th
 # Clock messages stamped in microseconds since boot instead of `time_boot_ms`.
 _USEC_CLOCK_TYPES = frozenset({"HIGHRES_IMU"})
 _STATUSTEXT_CHUNK = 50  # characters of text in one STATUSTEXT frame
+STATUSTEXT_CHUNK_WAIT_S = 0.5  # a chunked text whose last chunk is this late is shown as it is
 
 
 def _battery_event(
@@ -117,7 +118,7 @@ class TelemetryDecoder:
         self._last_battery_status_wall: float | None = None
         self.recent_status: deque[ev.StatusText] = deque(maxlen=20)
         self.decode_errors: Counter[str] = Counter()  # frames by type that could not be used
-        self._status_chunks: dict[int, list[str]] = {}
+        self._status_chunks: dict[int, tuple[float, int, list[str]]] = {}  # id: first, severity, parts
 
     def decode(self, msg: mavlink.MAVLink_message, wall_s: float) -> list[ev.TelemetryEvent]:
         """Events for one frame (often none: a frame may only move the clock).
@@ -155,10 +156,13 @@ class TelemetryDecoder:
         if mtype in TIMESTAMPED_TYPES:
             boot_ms = msg.time_usec // 1000 if mtype in _USEC_CLOCK_TYPES else msg.time_boot_ms
             self.clock.observe(int(boot_ms), wall_s)
+        out = []
+        if self._status_chunks and mtype != "STATUSTEXT":  # a chunked text whose end never came
+            out = self._flush_status_chunks(wall_s, self.clock.now(wall_s), max_age_s=STATUSTEXT_CHUNK_WAIT_S)
         handler = _HANDLERS.get(mtype)
         if handler is None:
-            return []
-        return handler(self, msg, wall_s, self.clock.now(wall_s))
+            return out
+        return out + handler(self, msg, wall_s, self.clock.now(wall_s))
 
     # -- handlers (one per message type) --------------------------------------------------
 
@@ -283,17 +287,32 @@ class TelemetryDecoder:
         text = text.rstrip("\x00")
         # A text longer than one frame's 50 characters comes in chunks sharing a non-zero
         # `id` (PX4: "Arming denied: Resolve system health failures firs" + "t"); the last
-        # chunk is the one shorter than 50. Join them, or the reason shown is "t".
+        # chunk is the one shorter than 50. Join them, or the reason shown is "t". PX4 also
+        # sends a text of exactly 50 characters with an id and no further chunk: a pending
+        # text is let out when another id starts or after STATUSTEXT_CHUNK_WAIT_S.
         chunk_id = getattr(msg, "id", 0)  # MAVLink 2 extension: absent from MAVLink 1 frames
+        out = self._flush_status_chunks(wall_s, vt, keep=chunk_id)
         if chunk_id:
-            parts = self._status_chunks.setdefault(chunk_id, [])
-            parts.append(text)
+            pending = self._status_chunks.setdefault(chunk_id, (wall_s, msg.severity, []))
+            pending[2].append(text)
             if len(text) >= _STATUSTEXT_CHUNK:
-                return []
-            text = "".join(self._status_chunks.pop(chunk_id))
-        event = ev.StatusText(wall_s=wall_s, vehicle_s=vt, severity=msg.severity, text=text.rstrip())
+                return out
+            text = "".join(self._status_chunks.pop(chunk_id)[2])
+        return out + [self._status_event(wall_s, vt, msg.severity, text)]
+
+    def _status_event(self, wall_s, vt, severity, text):
+        event = ev.StatusText(wall_s=wall_s, vehicle_s=vt, severity=severity, text=text.rstrip())
         self.recent_status.append(event)
-        return [event]
+        return event
+
+    def _flush_status_chunks(self, wall_s, vt, keep=0, max_age_s=0.0):
+        """Events for pending chunked texts other than `keep` (older than `max_age_s`)."""
+        out = []
+        for chunk_id, (first_s, severity, parts) in list(self._status_chunks.items()):
+            if chunk_id != keep and wall_s - first_s >= max_age_s:
+                del self._status_chunks[chunk_id]
+                out.append(self._status_event(first_s, vt, severity, "".join(parts)))
+        return out
 
     def _battery_status(self, msg, wall_s, vt):
         self._last_battery_status_wall = wall_s

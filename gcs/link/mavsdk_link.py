@@ -41,6 +41,11 @@ log = logging.getLogger(__name__)
 GROUND_SYSID = 245
 UPLOAD_ATTEMPTS = 2
 PARAM_TIMEOUT_S = 10.0
+PARAM_ATTEMPTS = 3
+TRANSFER_QUIET_S = 2.0  # no item request for this long: the vehicle dropped the transfer
+TRANSFER_END_WAIT_S = 15.0
+STATUS_WAIT_S = 1.5
+_MISSION_REQUESTS = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST"})
 FrameListener = Callable[[int, bytes], Any]
 
 # MAVSDK's own log goes to Python logging; its warnings are kept to explain a failure.
@@ -110,6 +115,8 @@ class MavsdkLink(VehicleLink):
         self.info: VehicleInfo | None = None
         self._bad_frames = 0
         self._frame_errors = 0
+        self._mission_request_wall_s: float | None = None  # the vehicle's last MISSION_REQUEST*
+        self._mission_ack_wall_s: float | None = None  # and its last MISSION_ACK
         self._proxy: UdpProxy | None = None
 
     @property
@@ -250,6 +257,11 @@ class MavsdkLink(VehicleLink):
         for listener in self._frame_listeners:
             listener(wall_us, frame)
         wall_s = wall_us / 1e6
+        mtype = msg.get_type()
+        if mtype in _MISSION_REQUESTS and msg.get_srcSystem() != GROUND_SYSID:
+            self._mission_request_wall_s = wall_s
+        elif mtype == "MISSION_ACK" and msg.get_srcSystem() != GROUND_SYSID:
+            self._mission_ack_wall_s = wall_s
         decoded = self.decoder.decode(msg, wall_s)
         if self.info is not None and msg.get_srcSystem() == self.decoder.vehicle_sysid:
             back = self.watch.frame_arrived(wall_s)
@@ -290,6 +302,7 @@ class MavsdkLink(VehicleLink):
                 if exc.result != "TIMEOUT" or attempt == UPLOAD_ATTEMPTS:
                     raise
                 log.info("mission upload timed out, attempt %d of %d", attempt, UPLOAD_ATTEMPTS)
+                await self._vehicle_transfer_over()
         if progress is not None:
             progress(1.0)
         try:
@@ -305,6 +318,21 @@ class MavsdkLink(VehicleLink):
                 f"mission read-back differs from the upload: {'; '.join(mismatches[:3])}"
             )
         return UploadReport(len(rows), True, [], time.monotonic() - t0)
+
+    async def _vehicle_transfer_over(self) -> None:
+        """Wait (bounded) until the vehicle has left the transfer MAVSDK gave up on: it ended
+        it with a MISSION_ACK, or stopped requesting items. A new MISSION_COUNT sent while a
+        slow PX4 (SITL at 5x on a busy machine) still requests the old items is refused
+        ("WPM: REJ. CMD: Busy") and MAVSDK reports PROTOCOL_ERROR."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + TRANSFER_END_WAIT_S
+        while loop.time() < deadline:
+            request, ack = self._mission_request_wall_s, self._mission_ack_wall_s
+            if request is None or (ack is not None and ack > request):
+                return
+            if time.time() - request > TRANSFER_QUIET_S:
+                return
+            await asyncio.sleep(0.1)
 
     async def _upload_once(self, rows: list[RawItem], progress: ProgressCallback | None) -> None:
         from mavsdk.asyncio.plugins.mission_raw import MissionPlan, MissionRawError
@@ -361,20 +389,24 @@ class MavsdkLink(VehicleLink):
         self._require_vehicle()
         values: dict[str, float] = {}
         for name in names:
-            for getter in (self._param.get_param_float, self._param.get_param_int):
+            getters = [self._param.get_param_float, self._param.get_param_int]
+            attempts = PARAM_ATTEMPTS
+            while getters:
                 try:
                     # MAVSDK retries and times out by itself; this only bounds a stuck call
-                    value = await asyncio.wait_for(getter(name), PARAM_TIMEOUT_S)
+                    values[name] = float(await asyncio.wait_for(getters[0](name), PARAM_TIMEOUT_S))
+                    break
                 except ParamError as exc:
                     if exc.result in (ParamResult.WRONG_TYPE, ParamResult.TYPE_MISMATCH):
-                        continue
-                    if exc.result == ParamResult.DOES_NOT_EXIST:
+                        getters.pop(0)
+                    elif exc.result == ParamResult.DOES_NOT_EXIST:
                         break
-                    raise self._refusal(f"read parameter {name}", exc.result.name, time.time()) from None
+                    elif exc.result == ParamResult.TIMEOUT and attempts > 1:
+                        attempts -= 1  # a busy PX4 answers PARAM_REQUEST_READ late: ask again
+                    else:
+                        raise self._refusal(f"read parameter {name}", exc.result.name, time.time()) from None
                 except TimeoutError:
                     raise LinkError(f"read parameter {name}: no answer within {PARAM_TIMEOUT_S:g} s") from None
-                values[name] = float(value)
-                break
         return values
 
     # -- commands --------------------------------------------------------------------------
@@ -412,8 +444,16 @@ class MavsdkLink(VehicleLink):
         try:
             await call()
         except (ActionError, MissionRawError) as exc:
-            await asyncio.sleep(0.3)  # the vehicle's STATUSTEXT often trails its ACK
+            await self._status_after(since)  # the vehicle's STATUSTEXT often trails its ACK
             raise self._refusal(name, exc.result.name, since) from None
+
+    async def _status_after(self, since: float) -> None:
+        """Wait (at most STATUS_WAIT_S) for a STATUSTEXT sent since `since`: PX4 under load
+        sends its reason a few hundred milliseconds after the COMMAND_ACK."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + STATUS_WAIT_S
+        while self.decoder.status_since(since - 0.2) is None and loop.time() < deadline:
+            await asyncio.sleep(0.05)
 
     def _refusal(self, name: str, result: str, since: float) -> LinkError:
         if result in ("TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR") and not self.watch.connected:

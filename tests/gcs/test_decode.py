@@ -194,3 +194,14 @@ def test_a_message_pymavlink_does_not_know_keeps_its_sender_and_sequence():
     MAV.seq = 43
     d.decode(heartbeat(), 101.1)
     assert d.health(102.0, True).lost_packets == 0 and d.frames_from_vehicle == 4
+
+
+def test_a_chunked_statustext_whose_end_never_comes_is_still_shown():
+    """PX4 sends a text of exactly 50 characters with an id and no second chunk."""
+    d = decoder_with_vehicle()
+    text = "Preflight Fail: Vehicle is in safety configuration"
+    assert len(text) == 50
+    assert d.decode(frame(mavlink.MAVLink_statustext_message(2, text.encode(), 1, 0)), 101.0) == []
+    later = d.decode(frame(mavlink.MAVLink_attitude_message(7000, 0, 0, 0, 0, 0, 0)), 101.6)
+    assert [e.text for e in later if isinstance(e, ev.StatusText)] == [text]
+    assert d.status_since(100.9) == text

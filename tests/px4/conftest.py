@@ -7,6 +7,7 @@ fails instead, so a CI run can never pass without having flown PX4.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,7 +15,11 @@ import pytest
 
 from tests.px4_sitl import HOW_TO_ENABLE, Px4Sitl, find_launcher, px4_required
 
-SPEED = 5.0  # 5x real time: fast, and still far from what a loaded 2-core machine can keep up with
+# PX4's mission protocol re-requests an item after 250 ms of its simulated time, 50 ms of wall
+# time at 5x: on a 2-core machine running the rest of the suite beside it, PX4 and the
+# ground station's Python relay answer slower than that, MAVSDK counts the repeats as
+# retries and gives the upload up. 3x keeps every test robust there; EEPP_PX4_SPEED overrides.
+SPEED = float(os.environ.get("EEPP_PX4_SPEED", "3"))
 
 
 @pytest.fixture(scope="session")

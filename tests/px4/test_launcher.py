@@ -8,13 +8,14 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from tests.px4.conftest import SPEED
 from tests.px4_sitl import Px4Sitl, _px4_lock_free
 
 pytestmark = pytest.mark.px4
 
 
 def test_px4_sends_heartbeats_on_its_api_port_and_stops(px4_launcher) -> None:
-    with Px4Sitl(launcher=px4_launcher, speed=5) as px4:
+    with Px4Sitl(launcher=px4_launcher, speed=SPEED) as px4:
         assert px4.url == f"udpin://0.0.0.0:{px4.api_port}"
         assert not _px4_lock_free(px4.instance)  # PX4 holds its instance lock
         mav = mavlink.MAVLink(None)
