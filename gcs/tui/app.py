@@ -19,6 +19,7 @@ from gcs.errors import UserError
 from gcs.live.driver import FlightDriver, Unacknowledged
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.fly import FlyScreen
+from gcs.tui.screens.logbook import LogbookScreen
 from gcs.tui.screens.plan import PlanScreen
 from gcs.tui.session import Session
 
@@ -27,12 +28,15 @@ class EeppApp(App[int]):
     CSS_PATH = "app.tcss"
     TITLE = "eepp"
     SUB_TITLE = "energy-efficient path planning ground station"
-    MODES = {"plan": PlanScreen, "fly": FlyScreen, "analyse": AnalyseScreen}
+    MODES = {"plan": PlanScreen, "fly": FlyScreen, "analyse": AnalyseScreen,
+             "logbook": LogbookScreen}
     DEFAULT_MODE = "plan"
     BINDINGS = [
         Binding("f1", "switch_mode('plan')", "Plan"),
         Binding("f2", "switch_mode('fly')", "Fly"),
         Binding("f3", "switch_mode('analyse')", "Analyse"),
+        # not in the footer (yet): that would change every screen's snapshot
+        Binding("f4", "switch_mode('logbook')", "Logbook", show=False),
         Binding("ctrl+q", "quit", "Quit", priority=True),
         Binding("escape", "leave_field", "Leave field", show=False),
     ]
