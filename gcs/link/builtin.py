@@ -43,11 +43,14 @@ DIE_WITH_PARENT = _pdeathsig_setter()
 
 
 class BuiltinVehicle:
-    """`with BuiltinVehicle(home=(lat, lon, alt), speed=10) as v: link.connect(v.url)`."""
+    """`with BuiltinVehicle(home=(lat, lon, alt), speed=10) as v: link.connect(v.url)`.
+
+    The one way a vehicle process is started: `eepp fly`, `eepp demo`, the experiment and
+    the tests all come here (`home=None`: the vehicle's own default home)."""
 
     def __init__(
         self,
-        home: tuple[float, float, float],
+        home: tuple[float, float, float] | None,
         *,
         speed: float = 1.0,
         truth_path: str | Path | None = None,
@@ -64,13 +67,14 @@ class BuiltinVehicle:
         self._log = tempfile.NamedTemporaryFile(mode="w+", prefix="eepp-sitl-", suffix=".log")
 
     def command(self) -> list[str]:
-        lat, lon, alt = self.home
         cmd = [
             sys.executable, "-m", "sitl",
             "--connect", f"udpout://127.0.0.1:{self.port}",
-            "--home", f"{lat:.8f},{lon:.8f},{alt:.2f}",
             "--speed", f"{self.speed:g}",
         ]  # fmt: skip
+        if self.home is not None:
+            lat, lon, alt = self.home
+            cmd += ["--home", f"{lat:.8f},{lon:.8f},{alt:.2f}"]
         if self.truth_path is not None:
             cmd += ["--truth", str(self.truth_path)]
         return cmd + self.extra_args
@@ -78,7 +82,7 @@ class BuiltinVehicle:
     def start(self) -> BuiltinVehicle:
         """Start it (from a thread that outlives the vehicle: on Linux the vehicle gets
         SIGTERM when the thread that started it ends)."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
         try:
             # Its own session: a Ctrl-C at the terminal is for `eepp fly` (hold, return),
             # not a kill signal for the vehicle that must carry those out.
