@@ -1,10 +1,18 @@
 """Post-flight analysis speed: a 30-minute QGroundControl-like recording, end to end, against
-pymavlink's bare parse of the same file; then a batch of 20 files on 1 and on 2 cores.
+a bare pymavlink parse doing the same decoding work; then a batch of 20 distinct flights on
+1 and on 2 cores.
 
 Run: .venv/bin/python bench/analysis.py [--minutes 30] [--batch 20] [--repeat 3]
 Prints a table, then as the last line one JSON object of the figures.
-Target: analysis time <= 1.3 x the bare parse time. Each timing is the best of --repeat
-runs, the two contenders interleaved, so a busy machine slows both alike.
+
+Equal work: our reader decodes 8 message types (gcs.logs.tlog.WANTED) and thins the
+clock-only ones to CLOCK_SPACING_S; the baseline walks the same file with the least code
+that can (timestamp, header, length) and has pymavlink decode exactly those messages under
+the same rule, doing nothing with them. Target: analysis time (read + SOC/SOP + energy +
+phases) <= 1.3 x that baseline. pymavlink decoding every message of the file is shown too,
+for scale only. Each timing is the best of --repeat runs, the contenders interleaved, so a
+busy machine slows them alike. The batch is distinct flights (seeded, different durations,
+currents and initial SOC), so no file is read from a cache the previous one warmed.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ import argparse
 import os
 import resource
 import shutil
+import struct
 import sys
 import tempfile
 import time
@@ -24,10 +33,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from gcs.analysis import analyze_flight  # noqa: E402
 from gcs.analysis.batch import analyze_many  # noqa: E402
 from gcs.logs import read_flight  # noqa: E402
+from gcs.logs.tlog import (  # noqa: E402
+    CLOCK_ONLY,
+    CLOCK_SPACING_S,
+    LOCAL_POSITION_NED,
+    WANTED,
+)
 from gcs.output import format_table, print_json  # noqa: E402
 from tests.analysis.logfactory import QGC_RATES, Flight, write_tlog  # noqa: E402
 
@@ -60,8 +76,43 @@ def machine_speedup(tasks: int = 8, n: int = 2_000_000) -> float:
     return serial / (time.perf_counter() - t0)
 
 
+# messages that carry time_boot_ms: decoding one resets the thinning clock (as in tlog.py)
+CLOCK_BEARING = frozenset({mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, LOCAL_POSITION_NED, *CLOCK_ONLY})
+THINNED = frozenset({LOCAL_POSITION_NED, *CLOCK_ONLY})
+_STAMP = struct.Struct(">Q")
+
+
+def bare_same_messages(path: Path) -> tuple[float, int]:
+    """pymavlink decoding the messages our reader decodes (same types, same thinning), in
+    the least code that can: no damage detection, no resynchronisation, no series built."""
+    start = time.perf_counter()
+    data = Path(path).read_bytes()
+    parser = mavlink.MAVLink(None)
+    pos, n, size = 0, 0, len(data)
+    last: dict[int, float] = {}
+    while pos + 8 < size:
+        wall_s = _STAMP.unpack_from(data, pos)[0] / 1e6
+        head = pos + 8
+        if data[head] == 0xFD:  # MAVLink 2: 10-byte header, CRC, optional 13-byte signature
+            end = head + 12 + data[head + 1] + (13 if data[head + 2] & 1 else 0)
+            sysid, msgid = data[head + 5], int.from_bytes(data[head + 7 : head + 10], "little")
+        else:  # MAVLink 1 (0xFE): 6-byte header, CRC
+            end = head + 8 + data[head + 1]
+            sysid, msgid = data[head + 3], data[head + 5]
+        pos = end
+        if msgid not in WANTED:
+            continue
+        if msgid in THINNED and wall_s - last.get(sysid, -np.inf) < CLOCK_SPACING_S:
+            continue
+        parser.decode(bytearray(data[head:end]))
+        n += 1
+        if msgid in CLOCK_BEARING:
+            last[sysid] = wall_s
+    return time.perf_counter() - start, n
+
+
 def bare_parse(path: Path) -> tuple[float, int]:
-    """pymavlink decoding every message of the file, doing nothing with them."""
+    """pymavlink decoding every message of the file, doing nothing with them (for scale)."""
     start = time.perf_counter()
     log = mavutil.mavlink_connection(str(path))
     n = 0
@@ -75,6 +126,13 @@ def ours(path: Path):
     start = time.perf_counter()
     analysis = analyze_flight(read_flight(path))
     return time.perf_counter() - start, analysis
+
+
+def batch_flight(i: int, minutes: float) -> Flight:
+    """The i-th flight of the batch: its own seed (cell spread), length, currents, start SOC."""
+    rng = np.random.default_rng(1000 + i)
+    return Flight(duration_s=60.0 * minutes * rng.uniform(0.8, 1.2), speed_mps=rng.uniform(4.0, 8.0),
+                  current_scale=rng.uniform(0.7, 1.0), initial_soc=rng.uniform(0.85, 1.0), seed=i)  # fmt: skip
 
 
 def main() -> int:
@@ -93,23 +151,22 @@ def main() -> int:
         path = write_tlog(work / "long.tlog", flight, speed=1.0)
         gen_s = time.perf_counter() - t0
         file_mb = path.stat().st_size / 1e6
-        bare, analysed = [], []
+        bare, every, analysed = [], [], []
         for _ in range(args.repeat):
-            t, n_messages = bare_parse(path)
+            t, n_decoded = bare_same_messages(path)
             bare.append(t)
             t, analysis = ours(path)
             analysed.append(t)
-        bare_s, ours_s = min(bare), min(analysed)
+            t, n_messages = bare_parse(path)
+            every.append(t)
+        bare_s, every_s, ours_s = min(bare), min(every), min(analysed)
         track = analysis.track
         truth = np.array([flight.pack_soc(t) for t in track.t_s])
         soc_rmse_pct = float(100 * np.sqrt(np.mean((track.soc - truth) ** 2)))
 
-        short = Flight(duration_s=60.0 * args.batch_minutes)
-        first = write_tlog(work / "batch-00.tlog", short, speed=1.0)
-        files = [first]
-        for i in range(1, args.batch):
-            files.append(work / f"batch-{i:02d}.tlog")
-            shutil.copy(first, files[-1])
+        files = [write_tlog(work / f"batch-{i:02d}.tlog", batch_flight(i, args.batch_minutes), speed=1.0)
+                 for i in range(args.batch)]  # fmt: skip
+        batch_mb = sum(f.stat().st_size for f in files) / 1e6
         control = machine_speedup()
         batch, cpu = {}, {}
         for jobs in (1, 2):
@@ -129,17 +186,22 @@ def main() -> int:
         "messages_per_s_of_flight": n_messages / flight.duration_s,
         "file_mb": file_mb,
         "generate_s": gen_s,
-        "bare_parse_time_s": bare_s,
+        "messages_decoded": n_decoded,
+        "bare_same_messages_time_s": bare_s,
+        "bare_every_message_time_s": every_s,
         "analysis_time_s": ours_s,
         "analysis_messages_per_s": n_messages / ours_s,
-        "bare_parse_messages_per_s": n_messages / bare_s,
-        "ratio_to_bare_parse": ratio,
+        "bare_same_messages_per_s": n_messages / bare_s,
+        "ratio_to_bare_same_messages": ratio,
+        "ratio_to_bare_every_message": ours_s / every_s,
         "target_ratio": TARGET_RATIO,
         "meets_target": ratio <= TARGET_RATIO,
         "soc_rmse_pct": soc_rmse_pct,
         "energy_wh": analysis.energy.energy_wh,
         "batch_files": args.batch,
+        "batch_distinct_files": True,
         "batch_file_min": args.batch_minutes,
+        "batch_mb": batch_mb,
         "batch_1_job_time_s": batch[1],
         "batch_2_jobs_time_s": batch[2],
         "batch_speedup": batch[1] / batch[2],
@@ -151,13 +213,16 @@ def main() -> int:
         "load_average_1min": os.getloadavg()[0],
     }
     rate_text = ", ".join(f"{k} {v}" for k, v in QGC_RATES.items())
-    print(f"recording: {args.minutes:g} min, {n_messages} messages ({rate_text} per s)")
+    print(f"recording: {args.minutes:g} min, {n_messages} messages ({rate_text} per s), "
+          f"{n_decoded} of them decoded by both contenders")
     print(format_table(
         ["measure", "value"],
-        [["pymavlink bare parse (s)", bare_s], ["eepp analysis end to end (s)", ours_s],
+        [["pymavlink bare parse, the same messages (s)", bare_s],
+         ["eepp analysis end to end (s)", ours_s],
          ["ratio (target <= 1.3)", ratio], ["analysis messages/s", n_messages / ours_s],
+         ["for scale: pymavlink decoding every message (s)", every_s],
          ["SOC RMSE vs plant (%)", soc_rmse_pct],
-         [f"batch of {args.batch} x {args.batch_minutes:g} min, 1 job (s)", batch[1]],
+         [f"batch of {args.batch} distinct flights of ~{args.batch_minutes:g} min, 1 job (s)", batch[1]],
          ["same, 2 jobs (s)", batch[2]], ["speed-up", batch[1] / batch[2]],
          ["CPU s, 1 job / 2 jobs", f"{cpu[1]:.1f} / {cpu[2]:.1f}"],
          ["pure-CPU control: 2 processes vs 1", control],
