@@ -55,8 +55,9 @@ def _latlon(value: tuple[float, float] | None, option: str) -> tuple[float, floa
     return value
 
 
-def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, Any]]:
-    """The mission to fly and the planner's prediction for it (None if not available)."""
+def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, Any], dict[str, Any] | None]:
+    """The mission to fly, the planner's whole-mission prediction for it, and the map it
+    was planned on (`gcs.logs.sidecar.map_note`; None for a mission file)."""
     if (args.mission is None) == (args.map is None):
         raise UserError("give either a MISSION_FILE or --map MAP --from LAT,LON --to LAT,LON")
     if args.mission is not None:
@@ -68,18 +69,21 @@ def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str,
         mission = read_mission(path)
         if not mission.items:
             raise UserError(f"{path}: the mission has no items")
-        return mission, _predict(mission, profile)
+        return mission, _predict(mission, profile), None
+    from gcs.logs.sidecar import map_note
     from planner.maps import load_map
     from planner.mission import Mission
     from planner.plan import plan_routes
 
-    result = plan_routes(load_map(args.map), _latlon(args.start, "--from"),
+    obstacle_map = load_map(args.map)
+    result = plan_routes(obstacle_map, _latlon(args.start, "--from"),
                          _latlon(args.goal, "--to"), profile)  # fmt: skip
     from gcs.planning import mission_prediction
 
     route = result.eepp if args.route == "eepp" else result.spp
     mission = Mission.from_route(route, profile)
-    return mission, mission_prediction(route, f"planned {args.route} route, whole mission")
+    prediction = mission_prediction(route, f"planned {args.route} route, whole mission")
+    return mission, prediction, map_note(obstacle_map)
 
 
 def _predict(mission: Any, profile: Any) -> dict[str, Any]:
@@ -139,7 +143,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
 
     _check_options(args)
     profile = load_profile(args.profile)
-    mission, prediction = load_mission(args, profile)
+    mission, prediction, planned_on = load_mission(args, profile)
     console = _Console()
     vehicle = None
     driver: FlightDriver | None = None
@@ -163,6 +167,8 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
                 vehicle.check_alive()
             raise
         console.message(f"connected to {info.autopilot} {info.vehicle_type} (system {info.system_id})")
+        if planned_on is not None:
+            driver.note("map", planned_on)
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGINT, driver.interrupt)
         try:

@@ -124,3 +124,33 @@ def mission_note(mission: Any) -> dict[str, Any]:
             for it in mission.items
         ],
     }
+
+
+def map_note(obstacle_map: Any) -> dict[str, Any]:
+    """The obstacles and boundary a mission was planned around, as [lat, lon] rings, so an
+    analysis (the app's Analyse track) can draw them under the flown track."""
+
+    def ring(polygon: Any) -> list[list[float]]:
+        return [[float(lat), float(lon)] for lon, lat in polygon.exterior.coords[:-1]]
+
+    return {"name": getattr(obstacle_map, "name", "") or "",
+            "obstacles": [ring(p) for p in obstacle_map.obstacles],
+            "boundary": ring(obstacle_map.boundary) if obstacle_map.boundary is not None else None}
+
+
+def map_rings(sidecar: dict[str, Any] | None) -> tuple[list[list[tuple[float, float]]],
+                                                       list[tuple[float, float]] | None]:
+    """(obstacle rings, boundary ring) as (lat, lon) pairs from `map_note`, empty if none."""
+    note = (sidecar or {}).get("map")
+    if not isinstance(note, dict):
+        return [], None
+
+    def ring(value: Any) -> list[tuple[float, float]] | None:
+        try:
+            points = [(float(lat), float(lon)) for lat, lon in value]
+        except (TypeError, ValueError):
+            return None
+        return points if len(points) >= 3 else None
+
+    obstacles = [r for r in (ring(v) for v in note.get("obstacles") or []) if r is not None]
+    return obstacles, ring(note.get("boundary"))

@@ -87,6 +87,7 @@ class EeppApp(App[int]):
 
     @work(exclusive=True, group="vehicle")
     async def upload_chosen_route(self) -> None:
+        from gcs.logs.sidecar import map_note
         from gcs.planning import mission_prediction
 
         session = self.session
@@ -98,6 +99,7 @@ class EeppApp(App[int]):
         prediction = mission_prediction(getattr(plan.result, route),
                                         f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
+        self.flight.note("map", map_note(plan.map))  # the Analyse track draws it later
         try:
             report = await self.flight.upload(session.mission, prediction=prediction,
                                               profile=plan.profile)

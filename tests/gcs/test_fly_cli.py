@@ -210,7 +210,8 @@ def test_the_recorded_prediction_is_the_whole_mission_as_the_experiment_predicts
     for route in ("spp", "eepp"):
         args = argparse.Namespace(mission=None, map="demo", route=route,
                                   start=tuple(demo.takeoff), goal=tuple(demo.landing))
-        _, prediction = load_mission(args, profile)
+        _, prediction, planned_on = load_mission(args, profile)
+        assert len(planned_on["obstacles"]) == len(demo.obstacles)
         expected = planned.predictions[route]
         assert prediction["mission_energy_wh"] == pytest.approx(expected.mission_energy_wh, rel=0.01)
         assert prediction["mission_time_s"] == pytest.approx(expected.mission_time_s, rel=0.01)

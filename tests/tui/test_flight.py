@@ -17,6 +17,7 @@ from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.session import Session
 from gcs.tui.widgets.battery_panel import BatteryPanel
 from gcs.tui.widgets.comparison_table import ComparisonTable
+from gcs.tui.widgets.map_canvas import MapCanvas
 from planner.maps import load_map
 from tests.tui.helpers import messages, wait_for
 from tests.vehicle import running_vehicle
@@ -99,4 +100,7 @@ async def test_plan_upload_fly_to_completion_and_analyse(tmp_path: Path) -> None
             assert analysed.path == recording
             assert analysed.analysis.distance_m > 100
             assert app.screen.query_one(ComparisonTable).row_count == 7
+            # the track among the obstacles it was planned around (from the recording)
+            track = app.screen.query_one("#analyse-track", MapCanvas).scene
+            assert len(track.obstacles) == len(session.plan.map.obstacles) > 0
         await flight.close()

@@ -1,11 +1,13 @@
 """Analyse: open a recording (or any .tlog/.ulg), see SOC, SOP, voltage, current and the
-flown track; open a second flight to compare them (SPP vs EEPP) in the paper's table.
-Reading and analysing run in a thread worker."""
+flown track among the obstacles it was planned around; open a second flight to compare
+them (SPP vs EEPP) in the paper's table. Reading and analysing run in a thread worker."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import shapely
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -14,11 +16,14 @@ from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input, Label, Static
 
 from gcs.errors import UserError
+from gcs.logs.sidecar import map_note, map_rings
 from gcs.tui import analyse_job
+from gcs.tui.map_view import MapScene
 from gcs.tui.screens.file_open import FileOpenScreen
 from gcs.tui.widgets.comparison_table import ComparisonTable
 from gcs.tui.widgets.map_canvas import MapCanvas
 from gcs.tui.widgets.plots import PlotGrid
+from planner.geo import LocalFrame
 
 LOG_SUFFIXES = (".tlog", ".ulg", ".csv")
 PLOTS = {"soc": "SOC (%) ±3σ", "sop": "SOP and draw (W)", "voltage": "pack voltage (V)",
@@ -129,7 +134,9 @@ class AnalyseScreen(Screen):
         shown = [f for f in (a, b) if f is not None]
         if not shown:
             return
-        self.query_one("#analyse-track", MapCanvas).set_scene(analyse_job.track_scene(shown))
+        scene = analyse_job.track_scene(shown)
+        self._add_obstacles(scene, shown[0])
+        self.query_one("#analyse-track", MapCanvas).set_scene(scene)
         self.query_one(PlotGrid).show(analyse_job.plot_series(shown))
         table = self.query_one(ComparisonTable)
         if a is not None and b is not None:
@@ -138,6 +145,29 @@ class AnalyseScreen(Screen):
             only = a or b
             table.show(analyse_job.summary(only), only.label, "")
         self._note(" | ".join(f.describe() for f in shown))
+
+    def _add_obstacles(self, scene: MapScene, flight: analyse_job.AnalysedFlight) -> None:
+        """The obstacles (and boundary) the flight was planned around, from its recording,
+        else from the map planned in this session, in the track's frame."""
+        obstacles, boundary = map_rings(flight.series.sidecar)
+        plan = self.app.session.plan
+        if not obstacles and plan is not None:
+            obstacles, boundary = map_rings({"map": map_note(plan.map)})
+        pos = flight.series.position
+        ok = np.isfinite(pos.lat_deg) & np.isfinite(pos.x_m) if len(pos) else np.array([])
+        if not obstacles or not ok.any():
+            return
+        k = int(np.argmax(ok))  # the track is in metres from its first fix: same origin here
+        frame = LocalFrame(float(pos.lat_deg[k]), float(pos.lon_deg[k]))
+        offset = np.array([pos.x_m[k], pos.y_m[k]], dtype=float)
+
+        def polygon(ring: list[tuple[float, float]]) -> shapely.Polygon:
+            arr = np.asarray(ring, dtype=float)
+            return shapely.Polygon(np.column_stack(frame.to_local(arr[:, 0], arr[:, 1])) + offset)
+
+        scene.obstacles = [polygon(r) for r in obstacles]
+        if boundary is not None:
+            scene.boundary = polygon(boundary)
 
     def _note(self, text: str) -> None:
         self.query_one("#analyse-notes", Static).update(text)
