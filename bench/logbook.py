@@ -15,13 +15,17 @@ work leaves free; the load average is printed with the figures.
 The 10 000-flight logbook is made of the imported rows, repeated under new hashes and
 spread over 50 packs of 200 flights each, then `eepp logbook packs --json` is run as a
 fresh process (what a user waits for: Python start, imports, the query) and the query
-alone (`gcs.logbook.trend.pack_summaries`) is timed in this process, best of --repeat.
+alone (`gcs.logbook.trend.pack_summaries`) is timed in this process, best of --repeat;
+wall and CPU time both (on a loaded machine the wall time is several times the CPU time).
+`eepp --version` is timed beside it: what every eepp command pays to start (Python and the
+imports of all command modules), the part of the wait that is not the logbook's.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -53,6 +57,11 @@ def _import(db: Path, folder: Path, **kwargs) -> tuple[float, int, int]:
         t0 = time.perf_counter()
         report = import_logs(book, [folder], **kwargs)
         return time.perf_counter() - t0, len(report.added), len(report.failed)
+
+
+def _child_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def _big_logbook(db: Path, rows: list[dict], flights: int) -> None:
@@ -103,17 +112,23 @@ def main() -> None:
         big = tmp / "big.sqlite"
         _big_logbook(big, list(serial.values()), args.flights)
         cmd = [sys.executable, "-m", "gcs", "logbook", "packs", "--logbook", str(big), "--json"]
-        t_cmd = []
+        floor = [sys.executable, "-m", "gcs", "--version"]  # any eepp command starts so
+        t_cmd, cpu_cmd, t_floor = [], [], []
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _child_cpu()
             done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
             t_cmd.append(time.perf_counter() - t0)
-        t_query = []
+            cpu_cmd.append(_child_cpu() - c0)
+            t0 = time.perf_counter()
+            subprocess.run(floor, cwd=REPO, capture_output=True, check=True)
+            t_floor.append(time.perf_counter() - t0)
+        t_query, cpu_query = [], []
         with Logbook.open(big) as book:
             for _ in range(args.repeat):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 packs = pack_summaries(book)
                 t_query.append(time.perf_counter() - t0)
+                cpu_query.append(time.process_time() - c0)
             n_big = book.count()
         assert len(packs) == PACKS and '"packs"' in done.stdout
 
@@ -124,9 +139,11 @@ def main() -> None:
           f"Dask cluster start {t_cluster:.1f} s; load average {load:.1f}")
     print(format_table(["run", "logs", "added", "failed", "time s", "files/s", "rows = serial"], rows))
     print()
-    print(format_table(["logbook of", "eepp logbook packs (process) s", "query alone s", "target s"],
-                       [[f"{n_big} flights, {PACKS} packs", round(min(t_cmd), 3),
-                         round(min(t_query), 4), 1.0]]))  # fmt: skip
+    print(format_table(
+        ["logbook of", "`eepp logbook packs` s", "its CPU s", "`eepp --version` s",
+         "query s", "query CPU s", "target s"],
+        [[f"{n_big} flights, {PACKS} packs", round(min(t_cmd), 3), round(min(cpu_cmd), 3),
+          round(min(t_floor), 3), round(min(t_query), 4), round(min(cpu_query), 4), 1.0]]))  # fmt: skip
     print_json({
         "logs": args.logs,
         "log_mb": mb,
@@ -139,7 +156,10 @@ def main() -> None:
         "load_average_1min": load,
         "logbook_flights": n_big,
         "packs_command_s": min(t_cmd),
+        "packs_command_cpu_s": min(cpu_cmd),
+        "eepp_version_command_s": min(t_floor),
         "packs_query_s": min(t_query),
+        "packs_query_cpu_s": min(cpu_query),
         "packs_target_s": 1.0,
         "packs_under_target": min(t_cmd) < 1.0,
     })

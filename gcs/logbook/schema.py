@@ -70,7 +70,14 @@ CREATE INDEX flights_pack_order ON flights(pack, started_utc, id);
 CREATE INDEX flights_started ON flights(started_utc, id);
 """
 
-MIGRATIONS: tuple[str, ...] = (_V1,)
+# Version 2: `eepp logbook packs` reads only this index (no table lookups), ordered as the
+# trend query numbers the flights.
+_V2 = """
+CREATE INDEX flights_pack_health ON flights(pack, started_utc IS NULL, started_utc, id,
+    capacity_ah, resistance_factor, charge_ah, energy_wh, cycles, resistance_ohm);
+"""
+
+MIGRATIONS: tuple[str, ...] = (_V1, _V2)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

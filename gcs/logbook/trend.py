@@ -9,8 +9,8 @@ time after those with one, by import order). Per pack:
   number, the slope with its standard error from the scatter about the line (the EKF's own
   per-flight sigma is not used as weight: it varies little and is an approximation);
 - warnings: the baseline is the mean of the first `BASELINE_FLIGHTS` estimates; a pack is
-  flagged at the first later flight where the mean of the last `RUNNING_FLIGHTS` estimates
-  is below `CAPACITY_FADE_LIMIT` of the baseline (capacity) or above
+  flagged at the first later flight where the mean of the estimates among its last
+  `RUNNING_FLIGHTS` flights is below `CAPACITY_FADE_LIMIT` of the baseline (capacity) or above
   `RESISTANCE_RISE_LIMIT` times it (resistance). The running mean keeps one noisy flight
   from raising the flag; it lags a steady trend by one flight.
 """
@@ -31,65 +31,53 @@ RESISTANCE_RISE_LIMIT = 1.50  # "resistance has risen by half"
 _ORDER = "started_utc IS NULL, started_utc, id"
 
 
-def _metric_sql(column: str, alias: str, flag: str) -> str:
-    """CTEs for one per-flight estimate: numbered points, baseline, first flagged flight,
-    regression sums. `flag` compares the running mean `run` with the baseline `base`."""
-    return f"""
-{alias}_pts AS (
-    SELECT pack, id, k, {column} AS y,
-           ROW_NUMBER() OVER (PARTITION BY pack ORDER BY k) - 1 AS j,
-           AVG({column}) OVER (PARTITION BY pack ORDER BY k
-                               ROWS BETWEEN {RUNNING_FLIGHTS - 1} PRECEDING AND CURRENT ROW) AS run
-    FROM o WHERE {column} IS NOT NULL
-),
-{alias}_base AS (
-    SELECT pack, AVG(y) AS base FROM {alias}_pts WHERE j < {BASELINE_FLIGHTS} GROUP BY pack
-),
-{alias}_flag AS (
-    SELECT p.pack, MIN(p.k) AS flag_k
-    FROM {alias}_pts p JOIN {alias}_base b ON b.pack = p.pack
-    WHERE p.j >= {BASELINE_FLIGHTS} AND {flag}
-    GROUP BY p.pack
-),
-{alias}_last AS (
-    SELECT pack, run AS last_run FROM (
-        SELECT pack, run, ROW_NUMBER() OVER (PARTITION BY pack ORDER BY k DESC) AS back
-        FROM {alias}_pts) WHERE back = 1
-),
-{alias}_sums AS (
-    SELECT pack, COUNT(*) AS n, SUM(k) AS sx, SUM(y) AS sy, SUM(k * y) AS sxy,
-           SUM(k * k) AS sxx, SUM(y * y) AS syy
-    FROM {alias}_pts GROUP BY pack
-)"""
+_RUN = f"ROWS BETWEEN {RUNNING_FLIGHTS - 1} PRECEDING AND CURRENT ROW"
 
-
+# One window pass over the pack's flights (numbered, running counts and means of both
+# estimates), materialised once; then one GROUP BY for the sums, one for the flags and the
+# value at the last flight (SQLite's bare column beside MAX()).
 _SQL = f"""
-WITH o AS (
-    SELECT pack, id, started_utc, capacity_ah, resistance_factor, resistance_ohm,
-           charge_ah, energy_wh, cycles,
-           ROW_NUMBER() OVER (PARTITION BY pack ORDER BY {_ORDER}) - 1 AS k
+WITH o AS MATERIALIZED (
+    SELECT pack, id, started_utc, charge_ah, energy_wh, cycles, resistance_ohm,
+           capacity_ah AS c, resistance_factor AS r,
+           ROW_NUMBER() OVER w - 1 AS k,
+           COUNT(capacity_ah) OVER w AS cj,
+           AVG(capacity_ah) OVER (w {_RUN}) AS crun,
+           COUNT(resistance_factor) OVER w AS rj,
+           AVG(resistance_factor) OVER (w {_RUN}) AS rrun
     FROM flights WHERE pack IS NOT NULL
+    WINDOW w AS (PARTITION BY pack ORDER BY {_ORDER})
 ),
-{_metric_sql("capacity_ah", "cap", f"p.run < {CAPACITY_FADE_LIMIT} * b.base")},
-{_metric_sql("resistance_factor", "res", f"p.run > {RESISTANCE_RISE_LIMIT} * b.base")},
-totals AS (
+agg AS MATERIALIZED (
     SELECT pack, COUNT(*) AS flights, MIN(started_utc) AS first_utc, MAX(started_utc) AS last_utc,
            SUM(charge_ah) AS charge_ah, SUM(energy_wh) AS energy_wh, SUM(cycles) AS cycles,
-           AVG(resistance_ohm) AS resistance_ohm
+           AVG(resistance_ohm) AS resistance_ohm,
+           COUNT(c) AS cap_n, SUM(CASE WHEN c IS NOT NULL THEN k END) AS cap_sx, SUM(c) AS cap_sy,
+           SUM(k * c) AS cap_sxy, SUM(CASE WHEN c IS NOT NULL THEN k * k END) AS cap_sxx,
+           SUM(c * c) AS cap_syy, AVG(CASE WHEN cj <= {BASELINE_FLIGHTS} THEN c END) AS cap_base,
+           COUNT(r) AS res_n, SUM(CASE WHEN r IS NOT NULL THEN k END) AS res_sx, SUM(r) AS res_sy,
+           SUM(k * r) AS res_sxy, SUM(CASE WHEN r IS NOT NULL THEN k * k END) AS res_sxx,
+           SUM(r * r) AS res_syy, AVG(CASE WHEN rj <= {BASELINE_FLIGHTS} THEN r END) AS res_base
     FROM o GROUP BY pack
-)
-SELECT t.*, pk.spec, pk.nominal_capacity_ah, pk.serial,
-       cs.n AS cap_n, cs.sx AS cap_sx, cs.sy AS cap_sy, cs.sxy AS cap_sxy, cs.sxx AS cap_sxx,
-       cs.syy AS cap_syy, cb.base AS cap_base, cl.last_run AS cap_last, cf.flag_k AS cap_flag_k,
-       rs.n AS res_n, rs.sx AS res_sx, rs.sy AS res_sy, rs.sxy AS res_sxy, rs.sxx AS res_sxx,
-       rs.syy AS res_syy, rb.base AS res_base, rl.last_run AS res_last, rf.flag_k AS res_flag_k
-FROM totals t
-LEFT JOIN packs pk ON pk.name = t.pack
-LEFT JOIN cap_sums cs ON cs.pack = t.pack LEFT JOIN cap_base cb ON cb.pack = t.pack
-LEFT JOIN cap_last cl ON cl.pack = t.pack LEFT JOIN cap_flag cf ON cf.pack = t.pack
-LEFT JOIN res_sums rs ON rs.pack = t.pack LEFT JOIN res_base rb ON rb.pack = t.pack
-LEFT JOIN res_last rl ON rl.pack = t.pack LEFT JOIN res_flag rf ON rf.pack = t.pack
-ORDER BY t.pack
+),
+flags AS (
+    SELECT o.pack,
+           MIN(CASE WHEN o.c IS NOT NULL AND o.cj > {BASELINE_FLIGHTS}
+                     AND o.crun < {CAPACITY_FADE_LIMIT} * a.cap_base THEN o.k END) AS cap_flag_k,
+           MIN(CASE WHEN o.r IS NOT NULL AND o.rj > {BASELINE_FLIGHTS}
+                     AND o.rrun > {RESISTANCE_RISE_LIMIT} * a.res_base THEN o.k END) AS res_flag_k
+    FROM o JOIN agg a ON a.pack = o.pack GROUP BY o.pack
+),
+cap_last AS (SELECT pack, MAX(k), crun AS cap_last FROM o WHERE c IS NOT NULL GROUP BY pack),
+res_last AS (SELECT pack, MAX(k), rrun AS res_last FROM o WHERE r IS NOT NULL GROUP BY pack)
+SELECT a.*, pk.spec, pk.nominal_capacity_ah, pk.serial, f.cap_flag_k, f.res_flag_k,
+       cl.cap_last, rl.res_last
+FROM agg a
+LEFT JOIN packs pk ON pk.name = a.pack
+LEFT JOIN flags f ON f.pack = a.pack
+LEFT JOIN cap_last cl ON cl.pack = a.pack
+LEFT JOIN res_last rl ON rl.pack = a.pack
+ORDER BY a.pack
 """
 
 

@@ -17,7 +17,7 @@ import pytest
 from gcs.errors import UserError
 from gcs.logbook import Logbook, import_logs, record_flight
 from gcs.logbook.rows import file_sha256
-from gcs.logbook.schema import SCHEMA_VERSION
+from gcs.logbook.schema import MIGRATIONS, SCHEMA_VERSION, _statements
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -144,3 +144,22 @@ def test_schema_is_versioned_and_a_newer_one_refused(tmp_path):
     junk.write_bytes(b"this is no database" * 100)
     with pytest.raises(UserError, match="not a logbook"):
         Logbook.open(junk)
+
+
+def test_an_older_logbook_is_migrated_keeping_its_flights(tmp_path, few_logs):
+    db = tmp_path / "v1.sqlite"
+    with sqlite3.connect(db) as conn:  # a logbook as version 1 wrote it, with a flight
+        for statement in _statements(MIGRATIONS[0]):
+            conn.execute(statement)
+        conn.execute("PRAGMA user_version = 1")
+        conn.execute("INSERT INTO flights (file_sha256, path, format, imported_utc, vehicle, "
+                     "pack_source, pack_spec, partial, notes) VALUES "
+                     "('ab', 'x.tlog', 'tlog', 'now', 'system 1', 'none', 'f450', 0, '[]')")
+    with Logbook.open(db) as book:
+        assert book.count() == 1
+        indexes = {r[1] for r in book.conn.execute("PRAGMA index_list(flights)")}
+        import_logs(book, few_logs[:1], jobs=1)
+        assert book.count() == 2
+    assert "flights_pack_health" in indexes
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
