@@ -235,3 +235,18 @@ def test_preflight_repredicts_with_the_vehicles_parameters(tmp_path):
     assert cruise3["parameters_read"] == ["MPC_XY_CRUISE"]
     assert "MPC_ACC_HOR" in cruise3["defaults_used"] and "MPC_XY_CRUISE" not in cruise3["defaults_used"]
     assert slow_profile.flight.v_max_mps == 3.0
+
+
+@pytest.mark.slow
+def test_a_battery_failsafe_landing_ends_the_flight(tmp_path):
+    """A mission too long for the pack: the vehicle's battery failsafe brings it down, and
+    `eepp fly` says the flight ended before the mission did (it used to wait for a mission
+    end that never came)."""
+    mission = mission_file(tmp_path, [(0, 1000), (1000, 1000), (1000, 0)])
+    r = eepp("fly", str(mission), "--speed", "20", "--sitl-arg=--initial-soc=0.22", "--json",
+             "--record-dir", str(tmp_path / "rec"), timeout=150)  # fmt: skip
+    assert r.returncode == 1, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["outcome"].startswith("landed before the end of the mission"), r.stderr
+    assert "Critical battery level" in r.stderr and "Traceback" not in r.stderr
+    assert summary["flight_time_s"] > 0 and summary["energy_used_wh"] > 0
