@@ -1,12 +1,16 @@
-"""Planner benchmark: planning time on the demo map, exact EEPP against the paper's
-enumeration, and a series of random maps from 10 to 1000 obstacles (time, peak memory).
+"""Planner benchmark: the default (optimal) method against the paper's routes on many maps
+(energy of each, the lower bound, the gap), planning time on the demo map, exact EEPP
+against the paper's enumeration, a series of random maps from 10 to 1000 obstacles (time,
+peak memory) and a city district of 10,000 building footprints read from GeoJSON.
 
-Targets: demo map <= 50 ms for each route (the paper: SPP 11.51 s, EEPP 20.34 s in
-MATLAB); 1000 obstacles <= 2 s; exact search >= 100x faster than enumeration wherever
-enumeration finishes (each enumeration is cut at a time limit).
+Targets: default EEPP's predicted mission energy <= min(paper EEPP, paper EEPP smoothed,
+visibility path) on every map, within 3 % of the lower bound on the median map; demo map
+<= 50 ms (the paper: SPP 11.51 s, EEPP 20.34 s in MATLAB); 1000 obstacles <= 2 s; the
+10,000-footprint city <= 10 s and <= 1 GB; exact search >= 100x faster than enumeration
+wherever enumeration finishes (each enumeration is cut at a time limit).
 
-Usage: .venv/bin/python bench/planner.py [--quick]
-Prints a table, then as its last line one JSON object of the figures.
+Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city]
+Prints tables, then as its last line one JSON object of the figures.
 """
 
 from __future__ import annotations
@@ -14,8 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 
@@ -62,13 +69,13 @@ def random_map(n: int, seed: int = 0) -> tuple[ObstacleMap, tuple, tuple]:
     return ObstacleMap(boundary, obstacles, f"random {n}", f"random {n}"), start, goal
 
 
-def timed_plan(m, start, goal, profile, model="physics", repeats=5):
+def timed_plan(m, start, goal, profile, model="physics", repeats=5, method="paper"):
     """The plan and its timings: the best of `repeats` runs (other processes on a shared
     machine only ever add time), with the medians under `median_*` keys. `cpu_*` keys are
     the planner's own CPU time (process time), which contention does not inflate."""
     runs = []
     for _ in range(repeats):
-        r = plan_routes(m, start, goal, profile, model)
+        r = plan_routes(m, start, goal, profile, model, method=method)
         runs.append(r.timings_s)
     best = {k: min(t[k] for t in runs) for k in runs[0]}
     best.update({f"median_{k}": statistics.median(t[k] for t in runs) for k in runs[0]})
@@ -94,24 +101,158 @@ def exact_vs_enumeration(result, limit_s):
     }
 
 
-def peak_memory_mb(m, start, goal, profile) -> float:
+def peak_memory_mb(m, start, goal, profile, method="optimal") -> float:
+    """Peak of Python's own allocations (tracemalloc; GEOS memory is not counted here, the
+    city run measures the whole process's resident set instead)."""
     tracemalloc.start()
-    plan_routes(m, start, goal, profile)
+    plan_routes(m, start, goal, profile, method=method)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 1e6
 
 
+def seeded_maps(quick: bool) -> list[tuple[str, ObstacleMap, tuple, tuple]]:
+    """The demo, the ranking study's 30 seeded maps, and maps the planner was not tuned on:
+    other seeds with fewer, bigger obstacles over a wider area, and this file's rectangles."""
+    from gcs.experiment.maps import random_map as study_map
+    from gcs.experiment.maps import to_obstacle_map
+
+    demo = load_map("demo")
+    out = [("demo", demo, demo.takeoff, demo.landing)]
+    for seed in range(10 if quick else 30):
+        m = to_obstacle_map(study_map(seed))
+        out.append((f"study-{seed}", m, m.takeoff, m.landing))
+    for seed in range(100, 103 if quick else 110):  # not tuned on
+        m = to_obstacle_map(study_map(seed, length_m=320.0, width_m=220.0, n_obstacles=(4, 9), radius_m=(12.0, 30.0)))
+        out.append((f"untuned-{seed}", m, m.takeoff, m.landing))
+    for n in (10, 30) if quick else (10, 20, 30, 60):
+        m, s, g = random_map(n, seed=7 * n + 1)
+        out.append((f"rect-{n}", m, s, g))
+    return out
+
+
+def method_comparison(profile, quick: bool) -> dict:
+    """Per map: predicted mission energy (Wh, climb + route + landing) of the default EEPP,
+    the paper's EEPP, that EEPP shortcut-smoothed, the visibility path and the default SPP;
+    the lower bound; EEPP's gap to it; the default method's planning CPU time."""
+    print("Default (optimal) method against the paper's routes: predicted mission energy (Wh)")
+    print(f"{'map':12} {'obst':>4} {'EEPP':>6} {'paper':>6} {'p.smth':>6} {'visib':>6} {'SPP':>6} {'bound':>6} "
+          f"{'gap %':>6} {'<=min':>5} {'cpu ms':>7} {'from':>18}")
+    rows = {}
+    for name, m, s, g in seeded_maps(quick):
+        t0 = time.process_time()
+        r = plan_routes(m, s, g, profile)
+        cpu = time.process_time() - t0
+
+        def wh(route, r=r):
+            return r.mission_energy_j(route) / 3600.0
+
+        row = {"obstacles": len(m.obstacles), "eepp_wh": wh(r.eepp), "paper_eepp_wh": wh(r.paper["paper_eepp"]),
+               "paper_eepp_smoothed_wh": wh(r.paper["paper_eepp_smoothed"]), "visibility_wh": wh(r.visibility),
+               "spp_wh": wh(r.spp), "lower_bound_wh": r.lower_bound_mission_j / 3600.0, "gap_pct": r.gap_pct,
+               "cpu_time_s": cpu, "eepp_from": r.eepp_from}
+        row["beats_all"] = row["eepp_wh"] <= min(row["paper_eepp_wh"], row["paper_eepp_smoothed_wh"], row["visibility_wh"]) + 1e-9
+        row["vs_visibility_pct"] = 100.0 * (row["eepp_wh"] / row["visibility_wh"] - 1.0)
+        rows[name] = row
+        print(f"{name:12} {row['obstacles']:4d} {row['eepp_wh']:6.3f} {row['paper_eepp_wh']:6.3f} "
+              f"{row['paper_eepp_smoothed_wh']:6.3f} {row['visibility_wh']:6.3f} {row['spp_wh']:6.3f} "
+              f"{row['lower_bound_wh']:6.3f} {row['gap_pct']:6.2f} {str(row['beats_all']):>5} {cpu * 1e3:7.0f} "
+              f"{r.eepp_from:>18}")
+    gaps = [r["gap_pct"] for r in rows.values()]
+    saving = [100.0 * (1 - r["eepp_wh"] / r["paper_eepp_wh"]) for r in rows.values()]
+    summary = {"maps": len(rows), "beats_all_maps": sum(r["beats_all"] for r in rows.values()),
+               "median_gap_pct": statistics.median(gaps), "max_gap_pct": max(gaps),
+               "worst_vs_visibility_pct": max(r["vs_visibility_pct"] for r in rows.values()),
+               "median_saving_vs_paper_eepp_pct": statistics.median(saving)}
+    print(f"EEPP <= min(paper EEPP, smoothed, visibility) on {summary['beats_all_maps']}/{summary['maps']} maps "
+          f"(worst: {summary['worst_vs_visibility_pct']:+.2f} % against the visibility path); gap to the bound: "
+          f"median {summary['median_gap_pct']:.2f} %, max {summary['max_gap_pct']:.2f} %; "
+          f"median saving against the paper's EEPP {summary['median_saving_vs_paper_eepp_pct']:.1f} %")
+    return {"maps": rows, "summary": summary}
+
+
+def city_geojson(footprints: int = 10000, seed: int = 1) -> tuple[str, tuple, tuple]:
+    """A city district as an OpenStreetMap export would give it: square blocks between 24 m
+    streets, four building footprints per block (jittered rectangles, some touching), the
+    grid turned by 17 degrees. Returns (GeoJSON text, takeoff, landing)."""
+    rng = np.random.default_rng(seed)
+    frame = LocalFrame(*ORIGIN)
+    per_side = int(np.ceil(np.sqrt(footprints / 4)))
+    block, street = 72.0, 24.0
+    pitch = block + street
+    turn = np.radians(17.0)
+    rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    features, count = [], 0
+    for i in range(per_side):
+        for j in range(per_side):
+            for q in range(4):
+                if count >= footprints:
+                    break
+                cx = i * pitch + (q % 2 + 0.5) * block / 2 + rng.uniform(-3, 3)
+                cy = j * pitch + (q // 2 + 0.5) * block / 2 + rng.uniform(-3, 3)
+                w, h = rng.uniform(20, 32, 2)
+                corners = np.array([(-w, -h), (w, -h), (w, h), (-w, h)]) / 2 + (cx, cy)
+                ll = frame.xy_to_latlon(corners @ rot.T)
+                ring = [[float(lon), float(lat)] for lat, lon in ll] + [[float(ll[0, 1]), float(ll[0, 0])]]
+                features.append({"type": "Feature", "properties": {"building": "yes", "name": f"building {count + 1}"},
+                                 "geometry": {"type": "Polygon", "coordinates": [ring]}})
+                count += 1
+    side = per_side * pitch
+    edge = np.array([(-40, -40), (side + 20, -40), (side + 20, side + 20), (-40, side + 20)]) @ rot.T
+    ll = frame.xy_to_latlon(edge)
+    ring = [[float(lon), float(lat)] for lat, lon in ll] + [[float(ll[0, 1]), float(ll[0, 0])]]
+    features.insert(0, {"type": "Feature", "properties": {"role": "boundary", "name": "district"},
+                        "geometry": {"type": "Polygon", "coordinates": [ring]}})
+    start = frame.xy_to_latlon(np.array([(-street / 2, -street / 2)]) @ rot.T)[0]
+    goal = frame.xy_to_latlon(np.array([(side - street / 2, side * 0.83 - street / 2)]) @ rot.T)[0]
+    doc = {"type": "FeatureCollection", "features": features}
+    return json.dumps(doc), (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
+
+
+def city_run(footprints: int) -> dict:
+    """Plan across the city once, in this process (run in a child process, so that its
+    peak resident memory is the plan's own)."""
+    text, start, goal = city_geojson(footprints)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "district.geojson")
+        with open(path, "w") as f:
+            f.write(text)
+        t0, c0 = time.perf_counter(), time.process_time()
+        m = load_map(path)
+        t1, c1 = time.perf_counter(), time.process_time()
+        r = plan_routes(m, start, goal, load_profile())
+        t2, c2 = time.perf_counter(), time.process_time()
+    return {"footprints": len(m.obstacles), "buffer_zones": len(r.free.pieces), "load_s": t1 - t0, "cpu_load_s": c1 - c0,
+            "plan_s": t2 - t1, "cpu_plan_s": c2 - c1, "total_s": t2 - t0, "cpu_total_s": c2 - c0,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "spp_distance_m": r.spp.distance_m, "eepp_distance_m": r.eepp.distance_m,
+            "eepp_mission_wh": r.mission_energy_j(r.eepp) / 3600.0, "gap_pct": r.gap_pct,
+            "timings_s": {k: v for k, v in r.timings_s.items() if k.startswith("cpu_")}, "notes": r.notes}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a shorter series")
+    ap.add_argument("--skip-city", action="store_true", help="leave out the 10,000-footprint city")
+    ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     args = ap.parse_args()
+    if args.city_only:
+        print(json.dumps(city_run(args.city_only)))
+        return
     profile = load_profile()
     repeats = 3 if args.quick else 7
     demo = load_map("demo")
-    figures: dict = {}
+    figures: dict = {"methods": method_comparison(profile, args.quick)}
 
-    print(f"Demo map (best of {repeats} runs; the paper: SPP {PAPER_SPP_S:.2f} s, EEPP {PAPER_EEPP_S:.2f} s)")
+    print(f"\nDemo map (best of {repeats} runs; the paper: SPP {PAPER_SPP_S:.2f} s, EEPP {PAPER_EEPP_S:.2f} s)")
+    r, t = timed_plan(demo, demo.takeoff, demo.landing, profile, "physics", repeats, method="optimal")
+    figures["demo_optimal"] = {"spp_time_s": t["spp_s"], "eepp_time_s": t["eepp_s"], "cpu_spp_time_s": t["cpu_spp_s"],
+                               "cpu_eepp_time_s": t["cpu_eepp_s"], "median_eepp_time_s": t["median_eepp_s"],
+                               "cpu_phases_s": {k: v for k, v in t.items() if k.startswith("cpu_")}}
+    print(f"default (optimal) method: SPP {t['spp_s'] * 1e3:.1f} ms, EEPP (everything) {t['eepp_s'] * 1e3:.1f} ms wall; "
+          f"CPU {t['cpu_spp_s'] * 1e3:.1f} / {t['cpu_eepp_s'] * 1e3:.1f} ms (of which the paper's roadmap "
+          f"{t['cpu_roadmap_s'] * 1e3:.1f} ms, optimisation {t['cpu_eepp_search_s'] * 1e3:.1f} ms)")
+    print("paper method:")
     print(f"{'model':8} {'SPP ms':>8} {'EEPP ms':>8} {'SPP cpu':>8} {'EEPP cpu':>8} {'vis ms':>7} {'SPP m':>7} {'EEPP m':>7} {'SPP Wh':>7} {'EEPP Wh':>7} {'saving %':>8}")
     for model in ("physics", "paper"):
         r, t = timed_plan(demo, demo.takeoff, demo.landing, profile, model, repeats)
@@ -139,7 +280,7 @@ def main() -> None:
     maps = {n: random_map(n, seed=n) for n in sizes}
     for n in (10, 30):
         m, s, g = maps[n]
-        cases.append((f"random {n}", plan_routes(m, s, g, profile)))
+        cases.append((f"random {n}", plan_routes(m, s, g, profile, method="paper")))
     for name, r in cases:
         c = exact_vs_enumeration(r, limit)
         cmp_rows[name] = c
@@ -148,24 +289,55 @@ def main() -> None:
     figures["exact_vs_enumeration"] = cmp_rows
 
     print("\nRandom maps (one obstacle per 40 m x 40 m): route planning time (best of 3) and peak memory")
-    print(f"{'obstacles':>9} {'area km2':>8} {'nodes':>6} {'SPP s':>7} {'EEPP s':>7} {'EEPP cpu':>8} {'vis s':>7} {'peak MB':>8} {'SPP m':>8} {'vis m':>8}")
-    for n in sizes:
-        m, s, g = maps[n]
-        r, t = timed_plan(m, s, g, profile, "physics", repeats=3)
-        mem = peak_memory_mb(m, s, g, profile)
-        side = 40.0 * np.sqrt(n) + 50.0
-        print(f"{n:9d} {side * side / 1e6:8.3f} {r.roadmap.graph.number_of_nodes():6d} {t['spp_s']:7.3f} {t['eepp_s']:7.3f} "
-              f"{t['cpu_eepp_s']:8.3f} {t['visibility_s']:7.3f} {mem:8.1f} {r.spp.distance_m:8.1f} {r.visibility.distance_m:8.1f}")
-        series[str(n)] = {"spp_time_s": t["spp_s"], "eepp_time_s": t["eepp_s"], "roadmap_time_s": t["roadmap_s"],
-                          "median_eepp_time_s": t["median_eepp_s"], "cpu_spp_time_s": t["cpu_spp_s"],
-                          "cpu_eepp_time_s": t["cpu_eepp_s"],
-                          "visibility_time_s": t["visibility_s"], "peak_memory_mb": mem, "nodes": r.roadmap.graph.number_of_nodes(),
-                          "spp_distance_m": r.spp.distance_m, "visibility_distance_m": r.visibility.distance_m}
+    print(f"{'method':8} {'obstacles':>9} {'area km2':>8} {'nodes':>6} {'SPP s':>7} {'EEPP s':>7} {'EEPP cpu':>8} {'vis s':>7} {'peak MB':>8} {'SPP m':>8} {'vis m':>8}")
+    for method in ("paper", "optimal"):
+        series[method] = {}
+        for n in sizes:
+            m, s, g = maps[n]
+            r, t = timed_plan(m, s, g, profile, "physics", repeats=3 if n < 1000 else 2, method=method)
+            mem = peak_memory_mb(m, s, g, profile, method)
+            side = 40.0 * np.sqrt(n) + 50.0
+            print(f"{method:8} {n:9d} {side * side / 1e6:8.3f} {r.roadmap.graph.number_of_nodes():6d} {t['spp_s']:7.3f} {t['eepp_s']:7.3f} "
+                  f"{t['cpu_eepp_s']:8.3f} {t['visibility_s']:7.3f} {mem:8.1f} {r.spp.distance_m:8.1f} {r.visibility.distance_m:8.1f}")
+            series[method][str(n)] = {"spp_time_s": t["spp_s"], "eepp_time_s": t["eepp_s"], "roadmap_time_s": t["roadmap_s"],
+                                      "median_eepp_time_s": t["median_eepp_s"], "cpu_spp_time_s": t["cpu_spp_s"],
+                                      "cpu_eepp_time_s": t["cpu_eepp_s"],
+                                      "visibility_time_s": t["visibility_s"], "peak_memory_mb": mem,
+                                      "nodes": r.roadmap.graph.number_of_nodes(),
+                                      "spp_distance_m": r.spp.distance_m, "visibility_distance_m": r.visibility.distance_m}
     figures["series"] = series
 
-    largest = series[str(sizes[-1])]
+    city = None
+    if not args.skip_city:
+        n = 10000
+        print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process)")
+        child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
+                               capture_output=True, text=True, timeout=900, check=False)
+        if child.returncode != 0:
+            print(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else f"exit {child.returncode}")
+        else:
+            city = json.loads(child.stdout.strip().splitlines()[-1])
+            print(f"{city['footprints']} footprints, {city['buffer_zones']} buffer zones: load {city['load_s']:.2f} s, "
+                  f"plan {city['plan_s']:.2f} s wall ({city['cpu_plan_s']:.2f} s CPU), peak RSS {city['peak_rss_mb']:.0f} MB; "
+                  f"SPP {city['spp_distance_m']:.0f} m, EEPP {city['eepp_distance_m']:.0f} m, gap {city['gap_pct']:.1f} %")
+            for note in city["notes"]:
+                print(f"  note: {note}")
+        figures["city"] = city
+
+    largest = series["paper"][str(sizes[-1])]
+    largest_opt = series["optimal"][str(sizes[-1])]
+    summary = figures["methods"]["summary"]
     finished = [c for c in cmp_rows.values() if c["enumeration_complete"]]
     targets = {
+        "default_eepp_le_min_of_paper_smoothed_visibility_every_map": summary["beats_all_maps"] == summary["maps"],
+        "default_median_gap_le_3pct": summary["median_gap_pct"] <= 3.0,
+        "default_demo_le_50ms": figures["demo_optimal"]["eepp_time_s"] <= 0.05,
+        "default_demo_le_50ms_cpu": figures["demo_optimal"]["cpu_eepp_time_s"] <= 0.05,
+        "default_largest_le_2s": largest_opt["eepp_time_s"] <= 2.0,
+        "default_largest_le_2s_cpu": largest_opt["cpu_eepp_time_s"] <= 2.0,
+        "city_le_10s": city["total_s"] <= 10.0 if city else None,
+        "city_le_10s_cpu": city["cpu_total_s"] <= 10.0 if city else None,
+        "city_le_1gb": city["peak_rss_mb"] <= 1024.0 if city else None,
         "demo_route_le_50ms": max(figures["demo_physics"]["spp_time_s"], figures["demo_physics"]["eepp_time_s"]) <= 0.05,
         "demo_route_le_50ms_cpu": max(figures["demo_physics"]["cpu_spp_time_s"], figures["demo_physics"]["cpu_eepp_time_s"]) <= 0.05,
         "largest_le_2s": max(largest["spp_time_s"], largest["eepp_time_s"]) <= 2.0,

@@ -93,6 +93,14 @@ class FreeSpace:
             ok &= ~shapely.intersects(self._inner, lines)
         return ok
 
+    def segment_ok(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """One segment a -> b, as `segments_ok` but without its array handling (the
+        visibility search tests one edge at a time, tens of thousands of them)."""
+        line = shapely.linestrings(np.array([a, b], dtype=float))
+        if not shapely.covers(self._outer, line):
+            return False
+        return self._inner.is_empty or not shapely.intersects(self._inner, line)
+
     def points_free(self, xy: np.ndarray) -> np.ndarray:
         xy = np.atleast_2d(xy)
         return shapely.contains_xy(self.free, xy[:, 0], xy[:, 1])

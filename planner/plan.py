@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import networkx as nx
 import numpy as np
 
 from planner.energy import EnergyModel, make_model
@@ -25,6 +26,9 @@ from planner.visibility import visibility_path
 
 MIN_TRIP_M = 1.0
 METHODS = ("optimal", "paper")
+# The optimal method plans the paper's roadmap routes as candidates up to this many merged
+# buffer zones (a 1000-obstacle map has about 500).
+ROADMAP_MAX_PIECES = 1500
 
 
 @dataclass
@@ -50,6 +54,7 @@ class PlanResult:
     corner_free: FreeSpace | None = None
     lower_bound_route_j: float | None = None
     eepp_from: str = ""  # the candidate EEPP was optimised from
+    notes: list[str] = field(default_factory=list)  # what the user should know about this plan
 
     @property
     def frame(self) -> LocalFrame:
@@ -120,14 +125,25 @@ def plan_routes(
     if np.hypot(*(goal - start)) < MIN_TRIP_M:
         raise PlanError(f"start and goal are less than {MIN_TRIP_M:g} m apart: nothing to plan")
     spacing = spacing_m if spacing_m is not None else max(radius / 2.0, 1.0)
+    alt = profile.flight.cruise_alt_m
+    if method == "optimal" and len(fs.pieces) > ROADMAP_MAX_PIECES:
+        # The paper's routes are only compared against here; on a map this large their
+        # roadmap would cost more than the whole plan (and its sites too sparse for streets).
+        rm = Roadmap(nx.MultiGraph(), start, goal, 0, 0)
+        result = PlanResult(None, None, None, None, None, obstacle_map, fs, rm, DirectedEdges.from_roadmap(rm),
+                            energy, profile)
+        result.notes.append(f"{len(fs.pieces)} buffer zones: the paper's roadmap routes were not planned to "
+                            f"compare with (only up to {ROADMAP_MAX_PIECES})")
+        clock.mark("roadmap")
+        return _plan_optimal(None, None, fs, start, goal, (start_latlon, goal_latlon), clock, result)
     rm = build_roadmap(fs, start, goal, spacing)
     edges = DirectedEdges.from_roadmap(rm)
     clock.mark("roadmap")
+    prefix = "paper_" if method == "optimal" else ""  # the optimal method's own searches come later
     spp_path, _ = shortest_path(edges)
-    clock.mark("spp_search")
+    clock.mark(f"{prefix}spp_search")
     eepp_path, _ = energy_optimal_path(edges, energy)
-    clock.mark("eepp_search")
-    alt = profile.flight.cruise_alt_m
+    clock.mark(f"{prefix}eepp_search")
     spp = Route("spp", join(edges, spp_path), alt, frame, energy)
     eepp = Route("eepp", join(edges, eepp_path), alt, frame, energy)
     if method == "optimal":
@@ -146,7 +162,7 @@ def plan_routes(
     return PlanResult(spp, eepp, vis, spp_s, eepp_s, obstacle_map, fs, rm, edges, energy, profile, timings)
 
 
-def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.ndarray, goal: np.ndarray,
+def _plan_optimal(paper_spp: Route | None, paper_eepp: Route | None, fs: FreeSpace, start: np.ndarray, goal: np.ndarray,
                   ends_latlon: tuple, clock: _Clock, result: PlanResult) -> PlanResult:
     """The `optimal` method (planner.optimal), given the paper's roadmap routes as candidates."""
     from planner import optimal
@@ -164,13 +180,13 @@ def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.
                 "than the safety radius so that corners cut inside the acceptance radius stay clear "
                 "(move the point, or plan with --method paper)")
     check = optimal._Checker(fs, r_acc)
-    papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy}
+    papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy} if paper_spp is not None else {}
     clock.mark("corner_space")
     # The paper's routes keep the plain buffer: the shortest of them bounds its visibility
     # search. The corner free space is a little smaller: its shortest path is rarely much
     # longer, so a bound of a few per cent more prunes its search; only when that finds no
     # path is the search repeated without a bound (it stays exact either way).
-    paper_len = min(paper_spp.distance_m, paper_eepp.distance_m)
+    paper_len = min(paper_spp.distance_m, paper_eepp.distance_m) if papers else None
     vis = Route("visibility", visibility_path(fs, start, goal, paper_len), alt, frame, energy)
     clock.mark("visibility")
     try:
@@ -188,9 +204,11 @@ def _plan_optimal(paper_spp: Route, paper_eepp: Route, fs: FreeSpace, start: np.
         bad = optimal.route_violations(route.xy, fs, flight)
         if bad:  # never hand out a route that cuts into a buffer (a bug if it happens)
             raise PlanError(f"the {route.name.upper()} route found {bad[0]}: refusing it")
-    paper_eepp_s = Route("paper_eepp_smoothed", shortcut(paper_eepp.xy, fs), alt, frame, energy)
-    paper = {"paper_spp": _renamed(paper_spp, "paper_spp"), "paper_eepp": _renamed(paper_eepp, "paper_eepp"),
-             "paper_eepp_smoothed": paper_eepp_s}
+    paper = {}
+    if papers:
+        paper_eepp_s = Route("paper_eepp_smoothed", shortcut(paper_eepp.xy, fs), alt, frame, energy)
+        paper = {"paper_spp": _renamed(paper_spp, "paper_spp"), "paper_eepp": _renamed(paper_eepp, "paper_eepp"),
+                 "paper_eepp_smoothed": paper_eepp_s}
     result.spp, result.eepp, result.visibility = spp, eepp, vis
     result.method, result.paper, result.corner_free = "optimal", paper, corner_fs
     result.candidates_j, result.eepp_from = priced, name

@@ -77,7 +77,7 @@ def _search(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None) -> np
         _, gj, j, i = heapq.heappop(heap)
         if closed[j]:
             continue
-        if i >= 0 and not fs.segments_ok(nodes[i], nodes[j])[0]:
+        if i >= 0 and not fs.segment_ok(nodes[i], nodes[j]):
             continue
         closed[j] = True
         g[j] = gj
