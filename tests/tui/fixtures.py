@@ -17,8 +17,9 @@ T0_WALL_S = 1_750_000_000.0
 
 def flight_events(path_latlon: Sequence[tuple[float, float]], duration_s: float = 120.0,
                   power_w: float = 190.0, rate_hz: float = 5.0, initial_soc: float = 0.9,
-                  weak_cell: int | None = None) -> Iterator[ev.TelemetryEvent]:
-    """A mission flown along `path_latlon` (linear in time) with battery telemetry."""
+                  weak_cell: int | None = None, items: int = 8) -> Iterator[ev.TelemetryEvent]:
+    """A mission of `items` items flown along `path_latlon` (linear in time) with battery
+    telemetry; at the end it flies to the last item."""
     profile = load_profile()
     spec = PackSpec.from_profile_section(profile.pack)
     pack = Pack(spec, seed=0, initial_soc=initial_soc)
@@ -55,7 +56,8 @@ def flight_events(path_latlon: Sequence[tuple[float, float]], duration_s: float 
                              consumed_j=float(state.energy_drawn_j),
                              remaining_pct=round(100 * float(min(state.cell_soc))),
                              temperature_c=None, source="BATTERY_STATUS")
-        yield ev.MissionProgress(**kw, current=1 + int(f * 6), total=8, reached=int(f * 6))
+        done = int(f * (items - 2))
+        yield ev.MissionProgress(**kw, current=1 + done, total=items, reached=done)
 
 
 def fixed_flight(path_latlon: Sequence[tuple[float, float]], mission: object = None,
@@ -65,6 +67,8 @@ def fixed_flight(path_latlon: Sequence[tuple[float, float]], mission: object = N
     flight = FlightDriver(profile=load_profile(), record=False)
     flight.mission = mission
     flight.state.url = "udpin://127.0.0.1:14540"
+    if mission is not None:
+        options.setdefault("items", len(mission.items))
     for event in flight_events(path_latlon, **options):
         flight.feed(event)
     return flight
