@@ -33,7 +33,16 @@ import numpy as np
 from planner.errors import PlanError
 from planner.power import G, PowerModel
 from planner.profile import VehicleProfile
-from planner.speed import heading_change, node_speed, plateau_speed, speed_profile, stop_turn_s
+from planner.speed import (
+    heading_change,
+    is_px4,
+    node_speed,
+    phase_energy_j,
+    plateau_speed,
+    speed_profile,
+    stop_turn_s,
+    vertex_phases,
+)
 
 Cost = tuple[float, float]  # (time_s, energy_j)
 MODELS = ("physics", "paper")
@@ -121,13 +130,25 @@ class PhysicsModel(EnergyModel):
         t_cruise = rest / p
         return t_ramp + t_cruise, e_ramp + self._lookup(self._p_cruise, p) * t_cruise
 
+    def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
+        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases."""
+        phases = vertex_phases(len_in, turn_rad, len_out, self.flight)
+        t = sum(ph.duration_s for ph in phases)
+        return t, sum(phase_energy_j(ph, self.power.flight_power_w, self.flight) for ph in phases)
+
     def start(self, len_out: float) -> Cost:
+        if is_px4(self.flight):
+            return self._px4(None, 0.0, len_out)
         return self._half(len_out, 0.0, self._f_acc)
 
     def end(self, len_in: float) -> Cost:
+        if is_px4(self.flight):
+            return self._px4(len_in, 0.0, None)
         return self._half(len_in, 0.0, self._f_dec)
 
     def corner(self, len_in: float, turn_rad: float, len_out: float) -> Cost:
+        if is_px4(self.flight):
+            return self._px4(len_in, turn_rad, len_out)
         v = node_speed(len_in, turn_rad, len_out, self.flight)
         t1, e1 = self._half(len_in, v, self._f_dec)
         t2, e2 = self._half(len_out, v, self._f_acc)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ from planner.errors import PlanError
 
 DEFAULT_PROFILE = "f450.toml"
 CORNER_RULES = ("fillet", "stop")
+TRAJECTORIES = ("paper", "px4")
 
 
 @dataclass(frozen=True)
@@ -59,19 +60,72 @@ class FlightLimits:
     descent_fast_mps: float
     slow_descent_alt_m: float
     descent_rate_mps: float
+    # Optional keys (a profile without them flies the paper's way). "paper": constant a_max
+    # ramps, the vertex passed at its corner speed. "px4": PX4's mission flight (planner.px4
+    # and planner.speed: jerk-limited ramps, PX4's braking law, the waypoint switched at the
+    # acceptance radius, corner speed from corner_accel_mps2).
+    trajectory: str = "paper"
+    jerk_mps3: float = 0.0  # MPC_JERK_AUTO (0: not jerk-limited)
+    corner_accel_mps2: float = 0.0  # MPC_XY_TRAJ_P * MPC_ACC_HOR (0: a_max_mps2)
+    climb_fast_mps: float = 0.0  # MPC_Z_V_AUTO_UP above climb_slow_alt_m (0: climb_rate_mps all the way)
+    climb_slow_alt_m: float = 0.0  # MPC_LAND_ALT1: below it PX4 climbs at MPC_TKO_SPEED
+    descent_blend_alt_m: float = 0.0  # MPC_LAND_ALT1: speed blends from fast to slow down to slow_descent_alt_m
+    climb_accel_mps2: float = 0.0  # MPC_ACC_UP_MAX (px4: the climb's approach to its altitude)
+    alt_accept_m: float = 0.0  # NAV_MC_ALT_RAD: the take-off is done this close to its altitude
+    takeoff_delay_s: float = 0.0  # arming to climbing at full speed (spool-up and take-off ramp)
+    landed_delay_s: float = 0.0  # touchdown to disarmed (land detector and COM_DISARM_LAND)
+
+    @property
+    def corner_accel(self) -> float:
+        return self.corner_accel_mps2 if self.corner_accel_mps2 > 0 else self.a_max_mps2
 
     def climb_legs(self, from_alt_m: float, to_alt_m: float) -> list[tuple[float, float]]:
         """(duration_s, vertical speed m/s) of climbing between two heights above home."""
-        rise = max(to_alt_m - from_alt_m, 0.0)
-        return [(rise / self.climb_rate_mps, self.climb_rate_mps)] if rise > 0 else []
+        lo, hi = max(from_alt_m, 0.0), max(to_alt_m, 0.0)
+        if hi <= lo:
+            return []
+        if self.climb_fast_mps <= 0:
+            return [((hi - lo) / self.climb_rate_mps, self.climb_rate_mps)]
+        # PX4 (FlightTaskAuto::_updateTrajConstraints): MPC_TKO_SPEED below MPC_LAND_ALT1, then
+        # MPC_Z_V_AUTO_UP.
+        split = min(max(self.climb_slow_alt_m, lo), hi)
+        legs = [((split - lo) / self.climb_rate_mps, self.climb_rate_mps)]
+        fast, rise = self.climb_fast_mps, hi - split
+        a, j = self.climb_accel_mps2, self.jerk_mps3
+        if self.trajectory == "px4" and a > 0 and j > 0 and rise > 0:
+            # PX4 (PositionSmoothing::_getMaxZSpeed): the climb slows along the braking law
+            # v^2 + b v = 2 a d (b = 4 a^2 / j, computeMaxSpeedFromDistance) until it is within
+            # NAV_MC_ALT_RAD; time = integral of dd / v from there to where v = the climb speed.
+            b = 4.0 * a * a / j
+            d_top = min((fast * fast + b * fast) / (2.0 * a), rise)
+            v_top = 0.5 * (-b + math.sqrt(b * b + 8.0 * a * d_top))
+            d_end = min(self.alt_accept_m, d_top)
+            v_end = max(0.5 * (-b + math.sqrt(b * b + 8.0 * a * d_end)), 1e-3)
+            t_app = (v_top - v_end) / a + b / (2.0 * a) * math.log(v_top / v_end)
+            legs.append(((rise - d_top) / fast, fast))
+            if t_app > 0:
+                legs.append((t_app, (d_top - d_end) / t_app))
+        else:
+            legs.append((rise / fast, fast))
+        return [(t, v) for t, v in legs if t > 0]
 
     def descent_legs(self, alt_m: float) -> list[tuple[float, float]]:
         """(duration_s, vertical speed m/s, negative) of landing from `alt_m`, as PX4 does:
         descent_fast_mps down to slow_descent_alt_m, then descent_rate_mps."""
         alt = max(alt_m, 0.0)
         slow = min(alt, self.slow_descent_alt_m)
-        legs = [((alt - slow) / self.descent_fast_mps, -self.descent_fast_mps),
-                (slow / self.descent_rate_mps, -self.descent_rate_mps)]
+        blend = min(alt, max(self.descent_blend_alt_m, slow))
+        vf, vs = self.descent_fast_mps, self.descent_rate_mps
+        legs = [((alt - blend) / vf, -vf)]
+        if blend > slow:
+            # PX4 (FlightTaskAuto::_prepareLandSetpoints): the speed blends linearly with height
+            # from MPC_LAND_SPEED at MPC_LAND_ALT2 to the fast speed at MPC_LAND_ALT1; flown as
+            # one leg of the exact duration at its mean speed.
+            top = vs + (vf - vs) * (blend - slow) / (self.descent_blend_alt_m - slow)
+            height = blend - slow
+            duration = height / (top - vs) * math.log(top / vs) if top > vs else height / vs
+            legs.append((duration, -height / duration))
+        legs.append((slow / vs, -vs))
         return [(t, v) for t, v in legs if t > 0]
 
 
@@ -122,11 +176,14 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     for key in values:
         if key not in names:
             raise PlanError(f"{where}: unknown key '{key}'")
-    missing = [n for n in names if n not in values]
+    optional = {f.name for f in fields(cls) if f.default is not MISSING}
+    missing = [n for n in names if n not in values and n not in optional]
     if missing:
         raise PlanError(f"{where}: missing key '{missing[0]}'")
     parsed: dict[str, Any] = {}
     for name, kind in names.items():
+        if name not in values:
+            continue
         value = values[name]
         if kind == "str":
             if not isinstance(value, str):
@@ -183,3 +240,8 @@ def _check(obj: Any, where: str) -> None:
         need(obj.descent_rate_mps > 0, "'descent_rate_mps' must be positive")
         need(obj.descent_fast_mps > 0, "'descent_fast_mps' must be positive")
         need(obj.slow_descent_alt_m >= 0, "'slow_descent_alt_m' must be >= 0")
+        need(obj.trajectory in TRAJECTORIES, f"'trajectory' must be one of {', '.join(TRAJECTORIES)}")
+        for name in ("jerk_mps3", "corner_accel_mps2", "climb_fast_mps", "climb_slow_alt_m",
+                     "descent_blend_alt_m", "climb_accel_mps2", "alt_accept_m", "takeoff_delay_s",
+                     "landed_delay_s"):
+            need(getattr(obj, name) >= 0, f"'{name}' must be >= 0")

@@ -192,8 +192,7 @@ class Autopilot:
         alt = max(alt, 1.0)
         b = self.body
         self.mode = TAKEOFF
-        self.tasks = deque([nav.Leg((b.x, b.y, b.z), (b.x, b.y, alt), self._limits(vertical=True),
-                                    accept_radius=self.params["NAV_ACC_RAD"], yaw=b.yaw)])
+        self.tasks = deque(self._climb((b.x, b.y, b.z), alt, self.params["NAV_ACC_RAD"]))
         return mavlink.MAV_RESULT_ACCEPTED
 
     def goto(self, lat: float, lon: float, alt_amsl: float) -> int:
@@ -293,15 +292,31 @@ class Autopilot:
         self._item_tasks_built = False
         self.status(mavlink.MAV_SEVERITY_INFO, "Executing mission")
 
-    def _limits(self, vertical: bool = False) -> nav.Limits:
+    def _limits(self) -> nav.Limits:
+        """PX4's trajectory constraints from the parameters (FlightTaskAuto::_updateTrajConstraints)."""
         p = self.params
         v_xy = self.mission_speed if (self.mode == MISSION and self.mission_speed) else p["MPC_XY_CRUISE"]
-        v_up = p["MPC_TKO_SPEED"] if vertical else p["MPC_Z_VEL_MAX_UP"]
-        return nav.Limits(min(v_xy, p["MPC_XY_VEL_MAX"]), v_up, p["MPC_Z_VEL_MAX_DN"], p["MPC_ACC_HOR"])
+        return nav.Limits(min(v_xy, p["MPC_XY_VEL_MAX"]), p["MPC_Z_V_AUTO_UP"], p["MPC_Z_VEL_MAX_DN"],
+                          p["MPC_ACC_HOR"], jerk=p["MPC_JERK_AUTO"], a_up=p["MPC_ACC_UP_MAX"],
+                          corner_accel=p["MPC_XY_TRAJ_P"] * p["MPC_ACC_HOR"], v_takeoff=p["MPC_TKO_SPEED"],
+                          takeoff_slow_alt=p["MPC_LAND_ALT1"], takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
+                          alt_accept=p["NAV_MC_ALT_RAD"])
+
+    def _climb(self, start: tuple[float, float, float], alt: float, accept_radius: float) -> list[nav.Task]:
+        """A take-off from the ground: PX4's spool-up wait (COM_SPOOLUP_TIME) when it starts
+        on the ground, then the climb (at MPC_TKO_SPEED below MPC_LAND_ALT1)."""
+        b = self.body
+        tasks: list[nav.Task] = []
+        if self.landed and self.params["COM_SPOOLUP_TIME"] > 0:
+            tasks.append(nav.Hold(start, b.yaw, self.params["COM_SPOOLUP_TIME"]))
+        tasks.append(nav.Leg(start, (start[0], start[1], alt), self._limits(), accept_radius=accept_radius,
+                             yaw=b.yaw, takeoff=self.landed))
+        return tasks
 
     def _descend(self, x: float, y: float) -> nav.Descend:
         p = self.params
-        return nav.Descend(x, y, self.body.yaw, p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"], p["MPC_LAND_ALT2"])
+        return nav.Descend(x, y, self.body.yaw, p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"], p["MPC_LAND_ALT2"],
+                           p["MPC_LAND_ALT1"])
 
     def _rtl_tasks(self) -> list[nav.Task]:
         b, p, lim = self.body, self.params, self._limits()
@@ -310,11 +325,11 @@ class Autopilot:
         x, y, z = brake.b
         return_alt = max(z, p["RTL_RETURN_ALT"])
         if return_alt > z + 0.1:
-            tasks.append(nav.Leg((x, y, z), (x, y, return_alt), lim, accept_radius=1e9, yaw=b.yaw))
+            tasks.append(nav.Leg((x, y, z), (x, y, return_alt), lim, accept_radius=nav.UNTIL_SETPOINT_M, yaw=b.yaw))
         tasks.append(nav.Leg((x, y, return_alt), (0.0, 0.0, return_alt), lim, accept_radius=p["NAV_ACC_RAD"]))
         descend_to = min(return_alt, p["RTL_DESCEND_ALT"])
         if descend_to < return_alt - 0.1:
-            tasks.append(nav.Leg((0.0, 0.0, return_alt), (0.0, 0.0, descend_to), lim, accept_radius=1e9))
+            tasks.append(nav.Leg((0.0, 0.0, return_alt), (0.0, 0.0, descend_to), lim, accept_radius=nav.UNTIL_SETPOINT_M))
         tasks.append(self._descend(0.0, 0.0))
         return tasks
 
@@ -358,23 +373,29 @@ class Autopilot:
         if self.landed and cmd not in (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND):
             # PX4 takes off to the first waypoint's altitude before flying to it.
             alt = max(self._item_target(item)[2], self.params["MIS_TAKEOFF_ALT"])
-            self.tasks.append(nav.Leg(start, (b.x, b.y, alt), self._limits(vertical=True),
-                                      accept_radius=1e9, yaw=b.yaw))
+            self.tasks.extend(self._climb(start, alt, nav.UNTIL_SETPOINT_M))
             start = (b.x, b.y, alt)
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             x, y, z = self._item_target(item)
             z = max(z, self.params["MIS_TAKEOFF_ALT"])
-            self.tasks.append(nav.Leg(start, (start[0], start[1], z), self._limits(vertical=True),
-                                      accept_radius=self._accept_radius(item), yaw=b.yaw))
+            self.tasks.extend(self._climb(start, z, self._accept_radius(item)))
         elif cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
             target = self._item_target(item)
             hold_s = _seconds(item.param1)
             v_end = 0.0
             nxt = self._next_nav(self.mission_index + 1)
             if hold_s == 0 and nxt is not None and nxt.command == mavlink.MAV_CMD_NAV_WAYPOINT:
-                turn = _turn_angle(start, target, self._item_target(nxt))
-                v_end = nav.corner_speed(lim.v_xy, lim.a_max, self._accept_radius(item), turn)
-            v_start = math.hypot(b.vx, b.vy) if not self.landed else 0.0
+                after = self._item_target(nxt)
+                turn = _turn_angle(start, target, after)
+                v_end = nav.corner_speed(lim.v_xy, lim.corner_accel or lim.a_max, self._accept_radius(item), turn)
+                # PX4 caps it by the speed from which it could stop on the next leg
+                # (computeXYSpeedFromWaypoints).
+                v_end = min(v_end, nav.brake_speed(math.dist(target, after), 0.0, lim.a_max, lim.jerk))
+            # PX4 smooths each axis on its own: the speed along the new leg starts from the
+            # velocity's projection on it (the sideways part is braked, not turned).
+            dx, dy = target[0] - start[0], target[1] - start[1]
+            d = math.hypot(dx, dy)
+            v_start = max((b.vx * dx + b.vy * dy) / d, 0.0) if (d > 1e-6 and not self.landed) else 0.0
             leg = nav.Leg(start, target, lim, v_start=min(v_start, lim.v_xy), v_end=v_end,
                           accept_radius=self._accept_radius(item))
             self.tasks.append(leg)
@@ -387,7 +408,9 @@ class Autopilot:
             self.tasks.extend([leg, nav.Hold(target, b.yaw, duration)])
         elif cmd == mavlink.MAV_CMD_NAV_LAND:
             x, y, _ = self._item_target(item)
-            if item.has_position and math.hypot(x - start[0], y - start[1]) > 0.5:
+            # PX4 descends at once when it is within the acceptance radius of the land point
+            # (its land setpoint holds x, y there); farther away it flies there first.
+            if item.has_position and math.hypot(x - b.x, y - b.y) > self.params["NAV_ACC_RAD"]:
                 self.tasks.append(nav.Leg(start, (x, y, start[2]), lim, accept_radius=self.params["NAV_ACC_RAD"]))
             else:
                 x, y = start[0], start[1]
@@ -457,13 +480,17 @@ class Autopilot:
         return sp
 
     def _task_done(self) -> None:
-        self.tasks.popleft()
+        finished = self.tasks.popleft()
         if self.mode == MISSION and not self.tasks and self._item_tasks_built and not self.mission_done:
             self._item_complete()
             if not self.mission_done:
                 self._build_item_tasks()
         elif self.mode == TAKEOFF and not self.tasks:
-            self._enter(HOLD)
+            # PX4 (navigator takeoff.cpp) then loiters at the take-off altitude, not where the
+            # climb was accepted (within NAV_MC_ALT_RAD of it)
+            self.mode = HOLD
+            target = finished.b if isinstance(finished, nav.Leg) else self._setpoint_position()
+            self.tasks.append(nav.Hold(target, self.body.yaw))
 
     def _preflight_disarm(self) -> None:
         limit = self.params["COM_DISARM_PRFLT"]

@@ -68,6 +68,21 @@ DEFAULT_INTERVALS = {
 MAX_RATE_HZ = 50.0
 
 
+def u16_mv(volts: float) -> int:
+    """A voltage for a uint16 millivolt field: clamped to 0..65534 (65535 is MAVLink's
+    "not sent"); a reading cannot go below 0 V, however drained the pack."""
+    if volts != volts:  # NaN: no reading
+        return 65535
+    return max(0, min(int(round(volts * 1000.0)), 65534))
+
+
+def i16_ca(amps: float) -> int:
+    """A current for an int16 centiampere field: clamped to -32767..32767 (-1 is "not measured",
+    so a real reading never lands on it by rounding)."""
+    ca = max(-32767, min(int(round(amps * 100.0)), 32767))
+    return 0 if ca == -1 else ca
+
+
 @dataclass
 class Faults:
     deny: frozenset[int] = frozenset()
@@ -198,21 +213,21 @@ class Endpoint:
         if self.faults.battery_failed:
             voltage, current, remaining = 0, -1, -1
         else:
-            voltage = min(int(r.pack_voltage_v * 1000), 65534)
-            current = -1 if r.current_a is None else int(r.current_a * 100)
-            remaining = r.remaining_pct
+            voltage = u16_mv(r.pack_voltage_v)
+            current = -1 if r.current_a is None else i16_ca(r.current_a)
+            remaining = max(0, min(int(r.remaining_pct), 100))
         return self.mav.sys_status_encode(SENSORS, SENSORS, health, 200, voltage, current, remaining,
                                           0, 0, 0, 0, 0, 0)
 
     def _msg_battery_status(self) -> Any:
         r = self._battery_report()
         if r.cell_voltages_v is None:
-            cells_mv = [min(int(round(r.pack_voltage_v * 1000)), 65534)]
+            cells_mv = [u16_mv(r.pack_voltage_v)]
         else:
-            cells_mv = [max(0, min(int(round(v * 1000)), 65534)) for v in r.cell_voltages_v]
+            cells_mv = [u16_mv(v) for v in r.cell_voltages_v]
         voltages = (cells_mv[:10] + [65535] * 10)[:10]
         ext = (cells_mv[10:14] + [0] * 4)[:4]
-        current = -1 if r.current_a is None else int(round(r.current_a * 100))
+        current = -1 if r.current_a is None else i16_ca(r.current_a)
         consumed = -1 if r.consumed_mah is None else int(round(r.consumed_mah))
         warning = self.ap.battery_warning
         charge_state = {ap.WARN_NONE: mavlink.MAV_BATTERY_CHARGE_STATE_OK,
@@ -228,7 +243,8 @@ class Endpoint:
             time_remaining = int(r.remaining * cap_c / i) if i > 0.5 else 0
         return self.mav.battery_status_encode(
             0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, temperature, voltages,
-            current, consumed, r.energy_consumed_hj, r.remaining_pct, time_remaining, charge_state, ext,
+            current, consumed, r.energy_consumed_hj, max(0, min(int(r.remaining_pct), 100)),
+            max(0, min(time_remaining, 2**31 - 1)), charge_state, ext,
             mavlink.MAV_BATTERY_MODE_UNKNOWN, 0)
 
     def _position_reading(self) -> tuple[float, float, float]:

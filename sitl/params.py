@@ -1,7 +1,8 @@
 """The vehicle's parameters, served over the PARAM protocol with PX4 names and encoding.
 
 Defaults are PX4's (v1.14-v1.15 parameter reference) except where the vehicle profile
-decides (speeds, acceleration, acceptance radius, pack) and COM_LOW_BAT_ACT, which PX4
+decides (the flight parameters: `flight_params`, so the vehicle flies as the planner predicts
+from the same profile; the pack) and COM_LOW_BAT_ACT, which PX4
 ships as 0 (warn only): ours is 3 (return at the critical level, land at the emergency
 level) so the battery failsafe can be exercised; set it to 0 for PX4's behaviour.
 INT32 values travel bytewise in the float field, as PX4 sends them (MAVSDK decodes that
@@ -15,6 +16,9 @@ import struct
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from planner.profile import FlightLimits
+from planner.px4 import LAND_DETECTOR_S, takeoff_delay_s
 
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
@@ -80,9 +84,39 @@ def decode_int(wire_value: float) -> int:
     return struct.unpack("<i", struct.pack("<f", wire_value))[0]
 
 
-def default_params(v_max: float, a_max: float, accept_radius: float, n_cells: int,
-                   capacity_mah: float, climb: float, descent: float) -> Params:
+def flight_params(fl: FlightLimits) -> dict[str, float]:
+    """PX4's flight parameters with the values that make PX4's flight tasks fly the way the
+    profile's [flight] section says (planner.px4 reads them back the other way)."""
+    alt1 = fl.descent_blend_alt_m or fl.climb_slow_alt_m or fl.slow_descent_alt_m
+    ramp, spool = 0.0, fl.takeoff_delay_s
+    if abs(fl.takeoff_delay_s - takeoff_delay_s(fl.climb_rate_mps, 3.0, 1.0)) < 0.05:
+        ramp, spool = 3.0, 1.0  # PX4's defaults give this wait: fly their ramp
+    return {
+        "MPC_XY_CRUISE": fl.v_max_mps,
+        "MPC_XY_VEL_MAX": fl.v_max_mps,
+        "MPC_ACC_HOR": fl.a_max_mps2,
+        # 0 = not jerk-limited (the paper's constant-acceleration ramps); PX4 itself needs >= 1
+        "MPC_JERK_AUTO": fl.jerk_mps3,
+        "MPC_XY_TRAJ_P": fl.corner_accel / fl.a_max_mps2,
+        "NAV_ACC_RAD": fl.acceptance_radius_m,
+        "NAV_MC_ALT_RAD": fl.alt_accept_m or 0.8,
+        "MPC_TKO_SPEED": fl.climb_rate_mps,
+        "MPC_TKO_RAMP_T": ramp,
+        "COM_SPOOLUP_TIME": spool,
+        "MPC_Z_V_AUTO_UP": fl.climb_fast_mps or fl.climb_rate_mps,
+        "MPC_ACC_UP_MAX": fl.climb_accel_mps2 or 4.0,
+        "MPC_Z_VEL_MAX_DN": fl.descent_fast_mps,
+        "MPC_LAND_SPEED": fl.descent_rate_mps,
+        "MPC_LAND_ALT1": max(alt1, fl.slow_descent_alt_m),
+        "MPC_LAND_ALT2": fl.slow_descent_alt_m,
+        "MPC_YAWRAUTO_MAX": fl.yaw_rate_dps,
+        "COM_DISARM_LAND": max(fl.landed_delay_s - LAND_DETECTOR_S, 0.0) if fl.landed_delay_s > 0 else 2.0,
+    }
+
+
+def default_params(flight: FlightLimits, n_cells: int, capacity_mah: float) -> Params:
     f, i = REAL32, INT32
+    fp = flight_params(flight)
     return Params({
         "MAV_SYS_ID": (1, i),
         "MAV_TYPE": (2, i),
@@ -91,26 +125,27 @@ def default_params(v_max: float, a_max: float, accept_radius: float, n_cells: in
         "BAT_CRIT_THR": (0.07, f),
         "BAT_EMERGEN_THR": (0.05, f),
         "COM_LOW_BAT_ACT": (3, i),
-        "COM_DISARM_LAND": (2.0, f),
+        "COM_DISARM_LAND": (fp["COM_DISARM_LAND"], f),
+        "COM_SPOOLUP_TIME": (fp["COM_SPOOLUP_TIME"], f),
         "COM_DISARM_PRFLT": (10.0, f),
         "COM_ARM_WO_GPS": (0, i),
         "NAV_DLL_ACT": (0, i),
         "COM_DL_LOSS_T": (10, i),
-        "NAV_ACC_RAD": (accept_radius, f),
-        "NAV_MC_ALT_RAD": (0.8, f),
+        "NAV_ACC_RAD": (fp["NAV_ACC_RAD"], f),
+        "NAV_MC_ALT_RAD": (fp["NAV_MC_ALT_RAD"], f),
         "MIS_TAKEOFF_ALT": (2.5, f),
         "RTL_RETURN_ALT": (60.0, f),
         "RTL_DESCEND_ALT": (30.0, f),
         "RTL_LAND_DELAY": (0.0, f),
-        "MPC_XY_CRUISE": (v_max, f),
-        "MPC_XY_VEL_MAX": (v_max, f),
-        "MPC_ACC_HOR": (a_max, f),
-        "MPC_Z_VEL_MAX_UP": (3.0, f),
-        "MPC_Z_VEL_MAX_DN": (1.5, f),
-        "MPC_TKO_SPEED": (climb, f),
-        "MPC_LAND_SPEED": (descent, f),
-        "MPC_LAND_ALT2": (5.0, f),
-        "LNDMC_TRIG_TIME": (1.0, f),
+        **{name: (fp[name], f) for name in (
+            "MPC_XY_CRUISE", "MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_TRAJ_P",
+            "MPC_TKO_SPEED", "MPC_TKO_RAMP_T", "MPC_Z_V_AUTO_UP", "MPC_ACC_UP_MAX", "MPC_Z_VEL_MAX_DN",
+            "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2", "MPC_YAWRAUTO_MAX")},
+        "MPC_Z_VEL_MAX_UP": (max(3.0, fp["MPC_Z_V_AUTO_UP"]), f),
+        "MPC_YAW_MODE": (0, i),
+        # PX4's land detector has fixed stages (0.35 + 0.25 + 0.3 s, MulticopterLandDetector.h);
+        # ours is one timer of their sum.
+        "LNDMC_TRIG_TIME": (LAND_DETECTOR_S, f),
         "BAT1_N_CELLS": (n_cells, i),
         "BAT1_CAPACITY": (capacity_mah, f),
         "BAT1_V_CHARGED": (4.05, f),

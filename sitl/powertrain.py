@@ -30,6 +30,11 @@ from planner.profile import Airframe
 from sitl.params import Params
 
 BATTERY_MODELS = ("model", "px4sitl")
+# A LiPo cell under load below this is exhausted: the ESCs' low-voltage protection cuts the
+# motors (BLHeli_S/BLHeli_32 offer 2.5-4.0 V per cell; 2.5 V is the lowest setting, i.e. the
+# last moment a real pack still turns the rotors). From then on the pack is left with the
+# avionics load: a drained pack browns out, its voltage never runs negative.
+BROWNOUT_CELL_V = 2.5
 PX4SITL_CURRENT_A = -1.0
 MAX_BATTERY_STEP_S = 0.1
 
@@ -101,6 +106,7 @@ class PowerTrain:
         self._measured_charge_c = 0.0
         self._px4_pct = 100.0
         self._elapsed_s = 0.0
+        self.browned_out = False  # the motors were cut by a drained pack (until disarmed)
 
     def set_report_period(self, period_s: float) -> None:
         self.step_s = min(MAX_BATTERY_STEP_S, period_s)
@@ -123,12 +129,17 @@ class PowerTrain:
                 self._px4_pct = max(self.params["SIM_BAT_MIN_PCT"], self._px4_pct - 100.0 * dt / drain)
         else:
             self._px4_pct = 100.0
+            self.browned_out = False
         if self._time_acc + 1e-9 < self.step_s:
             return False
         powers = self.power_model.electrical_power_w(np.array(self._thrust), np.array(self._airspeed),
                                                      np.array(self._climb))
         mean = float(np.mean(powers))  # equal steps: the mean power is energy / interval
+        if self.browned_out:
+            mean = self.power_model.airframe.avionics_power_w  # motors cut: avionics only
         self.state = self.pack.step_power(mean, self._time_acc)
+        if self.state.power_limited or float(np.min(self.state.cell_voltages_v)) < BROWNOUT_CELL_V:
+            self.browned_out = armed
         measured = self.state.current_a + self.noise.current_bias_a + self.gauge_rng.gauss(0.0, self.noise.current_a)
         self._measured_charge_c += measured * self._time_acc
         self._thrust.clear()

@@ -46,8 +46,7 @@ class Simulation:
         self.home = Home(*args.home)
         self.speed = args.speed
         self.body = RigidBody(dyn, a.mass_kg, a.drag_area_m2, a.air_density_kgpm3)
-        self.params = default_params(f.v_max_mps, f.a_max_mps2, f.acceptance_radius_m, spec.ns,
-                                     spec.capacity_ah * spec.np * 1000.0, f.climb_rate_mps, f.descent_rate_mps)
+        self.params = default_params(f, spec.ns, spec.capacity_ah * spec.np * 1000.0)
         for name, value in args.param:
             try:
                 self.params.set(name, value)
@@ -98,6 +97,8 @@ class Simulation:
         b, ap = self.body, self.autopilot
         sp = ap.step(DT)
         cmd = self.controller.rotor_commands(sp, DT, ap.armed)
+        if self.power.browned_out:
+            cmd = [0.0] * len(cmd)  # the drained pack's ESCs cut the motors
         wind = self.wind.step(DT)
         b.step(cmd, wind, DT)
         self.t += DT

@@ -113,3 +113,41 @@ def test_paper_turn_terms_with_nonzero_v_min():
 def test_unknown_model():
     with pytest.raises(PlanError, match="unknown energy model"):
         make_model("magic", PROFILE)
+
+
+PX4 = PROFILE.with_flight(trajectory="px4", a_max_mps2=3.0, jerk_mps3=4.0, corner_accel_mps2=1.5)
+
+
+def test_px4_braking_law_and_corner_speed_by_hand():
+    from planner.speed import brake_speed
+
+    f = PX4.flight
+    # computeMaxSpeedFromDistance(j=4, a=3, d=10, 0): v^2 + 9 v = 60 -> v = (-9 + sqrt(321)) / 2
+    assert brake_speed(10.0, 0.0, f) == pytest.approx((-9.0 + math.sqrt(321.0)) / 2.0)
+    # ... and it slows to the final speed: v^2 + 9 v = 2 a d + v_f^2 at d = 0 is below v_f
+    assert brake_speed(0.0, 2.0, f) < 2.0
+    # without a jerk limit it is the constant-deceleration sqrt(2 a d)
+    assert brake_speed(10.0, 0.0, PROFILE.flight) == pytest.approx(math.sqrt(2 * 0.5 * 10.0))
+    # computeMaxSpeedInWaypoint at 90 degrees: sqrt(a_c r tan(45 deg)) with a_c = 0.5 * 3
+    assert corner_speed(math.pi / 2, f) == pytest.approx(math.sqrt(1.5 * 2.0))
+
+
+def test_px4_profile_is_one_consistent_flight():
+    xy = np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 40.0], [100.0, 70.0], [100.0, 95.0]])
+    model = PhysicsModel(PX4)
+    prof = speed_profile(xy, PX4.flight)
+    t, e = model.route_cost(xy)
+    assert prof.duration_s == pytest.approx(t)  # the search's per-vertex terms add up to the profile
+    s = prof.sample(0.02)
+    assert s["t_s"][-1] == pytest.approx(t, rel=1e-6)
+    assert np.max(s["v_mps"]) <= PX4.flight.v_max_mps + 1e-9
+    assert np.max(np.abs(s["a_mps2"])) <= PX4.flight.a_max_mps2 + 1e-9
+    # the jerk limit: acceleration changes at most j * dt between samples (away from phase joints)
+    assert np.percentile(np.abs(np.diff(s["a_mps2"])) / 0.02, 90) <= PX4.flight.jerk_mps3 + 1e-6
+    # energy of the per-vertex terms == the integral of the sampled power trace
+    tt, p = model.power_trace(xy, 0.02)
+    assert np.trapezoid(p, tt) == pytest.approx(e, rel=0.01)
+    # the track it covers is the polyline (to the last acceptance circle)
+    assert s["s_m"][-1] == pytest.approx(prof.distance_m - PX4.flight.acceptance_radius_m, abs=0.5)
+    # PX4's way is faster than the paper's 0.5 m/s^2 on the same route
+    assert t < PhysicsModel(PROFILE).route_cost(xy)[0]

@@ -94,3 +94,30 @@ def test_with_flight_checks_values():
     assert p.with_flight(safety_radius_m=8.0).flight.safety_radius_m == 8.0
     with pytest.raises(PlanError, match="v_max_mps"):
         p.with_flight(v_max_mps=-1.0)
+
+
+def test_optional_flight_keys_default_to_the_paper_way(tmp_path):
+    text = lambda b: "\n".join(  # noqa: E731
+        line for line in b.splitlines()
+        if line.split("=")[0].strip() not in ("trajectory", "climb_fast_mps", "climb_slow_alt_m",
+                                               "climb_accel_mps2", "alt_accept_m", "descent_blend_alt_m",
+                                               "takeoff_delay_s", "landed_delay_s"))
+    f = load_profile(_write(tmp_path, text)).flight
+    assert f.trajectory == "paper" and f.jerk_mps3 == 0.0 and f.takeoff_delay_s == 0.0
+    assert f.climb_legs(0.0, 30.0) == [(30.0 / f.climb_rate_mps, f.climb_rate_mps)]
+    assert f.descent_legs(30.0) == [(25.0 / 1.5, -1.5), (5.0 / 0.7, -0.7)]
+    with pytest.raises(PlanError, match="'trajectory' must be one of"):
+        load_profile(_write(tmp_path, lambda b: b.replace('trajectory = "paper"', 'trajectory = "ardupilot"')))
+    with pytest.raises(PlanError, match="'landed_delay_s' must be >= 0"):
+        load_profile(_write(tmp_path, lambda b: b.replace("landed_delay_s = 2.9", "landed_delay_s = -1")))
+
+
+def test_px4_climb_slows_along_its_braking_law():
+    f = load_profile().with_flight(trajectory="px4", jerk_mps3=4.0).flight
+    legs = f.climb_legs(0.0, 30.0)
+    assert legs[0] == pytest.approx((10.0 / 1.5, 1.5))  # MPC_TKO_SPEED below MPC_LAND_ALT1
+    assert legs[1][1] == pytest.approx(3.0)  # then MPC_Z_V_AUTO_UP
+    # then the approach: 3 m/s down to the acceptance at 0.8 m below, slower than at 3 m/s
+    assert legs[2][1] < 3.0
+    climbed = sum(d * v for d, v in legs)
+    assert climbed == pytest.approx(30.0 - f.alt_accept_m)

@@ -35,6 +35,9 @@ async def test_per_cell_battery_status_through_mavlink_direct_in_hover():
             await action.arm()
             await action.takeoff()
             await first(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 20)
+            # PX4 ends a take-off within NAV_MC_ALT_RAD of its altitude, still braking the climb
+            # (less thrust than hover): let it settle (0.5 s here is 5 s of vehicle time)
+            await asyncio.sleep(0.5)
             hover = fields(await first(direct.subscribe_message("BATTERY_STATUS"), lambda m: True, 5))
             amps = hover["current_battery"] / 100.0
             assert 8.6 < amps < 14.5  # the profile's 145-215 W hover band on a 14.8-16.8 V pack
