@@ -59,6 +59,19 @@ def _import(db: Path, folder: Path, **kwargs) -> tuple[float, int, int]:
         return time.perf_counter() - t0, len(report.added), len(report.failed)
 
 
+def _differences(a: dict[str, dict], b: dict[str, dict]) -> dict[str, int]:
+    """Column -> how many rows differ (the check's detail when it fails; in a tree others
+    edit, workers started later may run newer code than the serial run did)."""
+    out: dict[str, int] = {}
+    if set(a) != set(b):
+        out["(files)"] = len(set(a) ^ set(b))
+    for key in set(a) & set(b):
+        for col, value in a[key].items():
+            if b[key].get(col) != value:
+                out[col] = out.get(col, 0) + 1
+    return out
+
+
 def _child_cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
@@ -103,10 +116,10 @@ def main() -> None:
             t_cluster = time.perf_counter() - t0
             runs["dask 2 workers"] = _import(tmp / "dask.sqlite", logs, dask=cluster.scheduler_address)
         serial = _rows(tmp / "serial.sqlite")
-        agree = {
-            "2 processes": _rows(tmp / "processes.sqlite") == serial,
-            "dask 2 workers": _rows(tmp / "dask.sqlite") == serial,
-        }
+        other = {"2 processes": _rows(tmp / "processes.sqlite"),
+                 "dask 2 workers": _rows(tmp / "dask.sqlite")}  # fmt: skip
+        agree = {name: rows == serial for name, rows in other.items()}
+        differ = {name: _differences(serial, rows) for name, rows in other.items()}
         load = os.getloadavg()[0]
 
         big = tmp / "big.sqlite"
@@ -138,6 +151,9 @@ def main() -> None:
     print(f"{args.logs} distinct logs, {mb:.1f} MB, written in {t_write:.1f} s; "
           f"Dask cluster start {t_cluster:.1f} s; load average {load:.1f}")
     print(format_table(["run", "logs", "added", "failed", "time s", "files/s", "rows = serial"], rows))
+    for name, cols in differ.items():
+        if cols:
+            print(f"{name}: rows differ from serial in {cols}")
     print()
     print(format_table(
         ["logbook of", "`eepp logbook packs` s", "its CPU s", "`eepp --version` s",
@@ -152,6 +168,7 @@ def main() -> None:
         "dask2_files_per_s": args.logs / runs["dask 2 workers"][0],
         "dask_cluster_start_s": t_cluster,
         "rows_agree": all(agree.values()),
+        "rows_differ_columns": {k: v for k, v in differ.items() if v},
         "failed": sum(f for _, _, f in runs.values()),
         "load_average_1min": load,
         "logbook_flights": n_big,

@@ -40,6 +40,9 @@ def test_fade_rate_recovered_within_20_percent(tmp_path, fade_logs):
     d = s.as_dict()
     assert s.flights == 50 and d["capacity_estimates"] == 50
     fade_pct = -d["capacity_slope_pct_per_flight"]
+    print(f"fade {fade_pct:.4f} ± {d['capacity_slope_se_pct_per_flight']:.4f} %/flight (truth "
+          f"{100 * FADE_PER_FLIGHT}), first {s.capacity_trend.intercept:.4f} Ah (truth "
+          f"{fade_logs[0][1]:.4f}), resistance {d['resistance_slope_pct_per_flight']:+.4f} %/flight")
     assert fade_pct == pytest.approx(100 * FADE_PER_FLIGHT, rel=0.20), d
     # the line starts where the pack started (the EKF's estimate is unbiased to ~1 %)
     true_first = fade_logs[0][1]
@@ -59,6 +62,8 @@ def test_capacity_warning_at_the_right_flight(tmp_path, flag_logs):
     assert expected is not None and expected < len(truth)  # the scenario crosses 80 %
     with _import(tmp_path, flag_logs, "pack-3") as book:
         (s,) = pack_summaries(book)
+    print(f"flagged at flight {s.capacity_flag_flight}, the truth's rule at {expected}; fade "
+          f"{-s.as_dict()['capacity_slope_pct_per_flight']:.3f} %/flight (truth 1.0)")
     assert s.capacity_flag_flight is not None, s.as_dict()
     assert abs(s.capacity_flag_flight - expected) <= 1, (s.capacity_flag_flight, expected)
     assert any("capacity below 80 %" in w for w in s.warnings)
