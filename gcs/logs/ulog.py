@@ -22,6 +22,7 @@ from pyulog import ULog
 from gcs.errors import UserError
 from gcs.logs.geo import positions_from_global, positions_from_local
 from gcs.logs.series import BatterySamples, Damage, FlightSeries, MissionSamples, ModeSamples
+from gcs.px4_modes import NAV_STATE_NAMES
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 TOPICS = [
@@ -33,26 +34,6 @@ TOPICS = [
     "vehicle_status",
     "mission_result",
 ]
-# PX4 vehicle_status.nav_state, named like pymavlink names PX4 HEARTBEAT modes.
-NAV_STATES = {
-    0: "MANUAL",
-    1: "ALTCTL",
-    2: "POSCTL",
-    3: "MISSION",
-    4: "LOITER",
-    5: "RTL",
-    10: "ACRO",
-    12: "DESCEND",
-    13: "TERMINATION",
-    14: "OFFBOARD",
-    15: "STABILIZED",
-    17: "TAKEOFF",
-    18: "LAND",
-    19: "FOLLOWME",
-    20: "PRECLAND",
-    21: "ORBIT",
-    22: "VTOL_TAKEOFF",
-}
 ARMING_STATE_ARMED = 2
 # ULog message types (https://docs.px4.io/main/en/dev_log/ulog_file_format.html)
 _ULOG_TYPES = frozenset(b"BFIMPQARDLCSO")
@@ -257,7 +238,7 @@ def _modes(data: dict | None) -> ModeSamples:
     arming = _field(data, "arming_state")
     n = len(data["timestamp"])
     modes = np.array(
-        [NAV_STATES.get(int(v), f"NAV_STATE_{int(v)}") for v in nav]
+        [NAV_STATE_NAMES.get(int(v), f"NAV_STATE_{int(v)}") for v in nav]  # the live link's names
         if nav is not None
         else ["UNKNOWN"] * n,
         dtype=object,

@@ -38,7 +38,7 @@ def test_position_mode_and_mission_progress(qgc_tlog):
     i = len(p) // 3
     x, y, z, *_ = SHORT.position(p.t_s[i])
     assert (p.x_m[i], p.y_m[i], p.z_m[i]) == pytest.approx((x, y, z), abs=0.3)
-    assert list(s.modes.mode[:3]) == ["TAKEOFF", "MISSION", "LOITER"]
+    assert list(s.modes.mode[:3]) == ["AUTO.TAKEOFF", "AUTO.MISSION", "AUTO.LOITER"]  # PX4 names (gcs.px4_modes)
     assert s.modes.armed[0] and not s.modes.armed[-1]
     assert list(s.mission.seq) == [0, 1, 2, 3, 4, 5] and set(s.mission.total) == {6}
 

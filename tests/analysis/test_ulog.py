@@ -35,7 +35,7 @@ def test_real_px4_sitl_log_has_no_current_and_a_falling_remaining(sample_ulog_di
     assert s.battery.remaining_pct[0] == pytest.approx(100.0)
     assert s.battery.remaining_pct[-1] < 95.0
     assert s.duration_s == pytest.approx(31, abs=1.5)
-    assert "LOITER" in set(s.modes.mode)
+    assert "AUTO.LOITER" in set(s.modes.mode)
 
 
 @pytest.mark.sample_logs
@@ -55,7 +55,7 @@ def test_generated_ulog_with_cells_and_current(cell_ulog):
     t = s.battery.t_s[20]
     # the writer puts ULog time 1 s after the flight's t = 0
     np.testing.assert_allclose(s.battery.cell_voltages_v[20], SHORT.cell_voltages_v(t - 1.0), atol=1e-4)
-    assert list(dict.fromkeys(s.modes.mode)) == ["TAKEOFF", "MISSION", "LOITER", "LAND"]
+    assert list(dict.fromkeys(s.modes.mode)) == ["AUTO.TAKEOFF", "AUTO.MISSION", "AUTO.LOITER", "AUTO.LAND"]
     assert s.position.z_m.max() == pytest.approx(SHORT.cruise_alt_m, abs=0.1)
 
 
