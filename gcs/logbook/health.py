@@ -34,7 +34,7 @@ MIN_INFORMATION_GAIN = 0.2
 class PackHealth:
     """One flight's estimate of the pack (NaN where the log cannot tell)."""
 
-    capacity_ah: float = NAN  # the pack's: mean of its series cells' estimates x Np
+    capacity_ah: float = NAN  # the pack's: mean of its series groups' estimates
     capacity_sigma_ah: float = NAN  # 1-sigma
     resistance_factor: float = NAN  # estimated / the spec's cell table, mean over cells
     resistance_factor_sigma: float = NAN
@@ -72,15 +72,16 @@ def pack_health(series: FlightSeries, spec: PackSpec) -> PackHealth:
     names, noise = f.state_names, estimator.noise
     duration = float(b.t_s[-1] - b.t_s[0]) if len(b) > 1 else 0.0
     n = f.model.n
-    group = spec.np if n == spec.ns else 1.0  # pack voltage only: one average cell, the group
     if "capacity" in names:
         kappa, var = _without_prior(f, names.index("capacity"), noise.initial_capacity_sigma,
                                     noise.capacity_rw_per_sqrt_s, duration)
         q = f.model.capacity_ah
         cap = q / (1.0 + kappa)
         sig = q / (1.0 + kappa) ** 2 * np.sqrt(var)  # d cap / d kappa = -Q / (1 + kappa)^2
-        out["capacity_ah"] = float(np.mean(cap)) * group
-        out["capacity_sigma_ah"] = float(np.sqrt(np.sum(sig**2)) / n) * group  # cells independent
+        # each filter is one series group of Np cells (its capacity is the group's): the
+        # pack's capacity in Ah is their mean; cells taken as independent for its sigma
+        out["capacity_ah"] = float(np.mean(cap))
+        out["capacity_sigma_ah"] = float(np.sqrt(np.sum(sig**2)) / n)
     if "resistance" in names:
         theta, var = _without_prior(f, names.index("resistance"), noise.initial_resistance_sigma,
                                     noise.resistance_rw_per_sqrt_s, duration)
