@@ -98,8 +98,13 @@ def run(args: argparse.Namespace) -> int:
     files: dict[str, str] = {}
     if not args.no_files:
         stem = "demo" if args.map == "demo" else Path(args.map).stem
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
         with atomic_set():  # the six files appear together or none does (Ctrl-C included)
-            files = write_outputs(result, profile, args.out, stem)
+            files = write_outputs(result, profile, out, stem)
     if args.json:
         print_json({"map": str(args.map), "from": list(start), "to": list(goal), **figures, "files": files})
         return 0

@@ -131,7 +131,10 @@ def _commit_or_stage(tmp: Path, dest: Path) -> None:
 
 @contextmanager
 def atomic_set() -> Iterator[None]:
-    """Files written by the atomic writers inside this block appear together or not at all."""
+    """Files written by the atomic writers inside this block appear together or not at all.
+
+    The set is per thread (and per asyncio task): open it in the thread that writes.
+    """
     staged: list[tuple[Path, Path]] = []
     token = _staged.set(staged)
     try:

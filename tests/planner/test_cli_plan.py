@@ -195,6 +195,7 @@ def test_ctrl_c_while_writing_the_set_writes_no_file(tmp_path, capsys, monkeypat
     (lambda t: (t / "a-file").write_text("") or t / "a-file", r"--out .*a-file: is a file, not a folder"),
     (lambda t: (t / "a-file").write_text("") or t / "a-file" / "sub", r"--out .*sub: .*a-file is a file, not a folder"),
     (lambda t: "/sys", r"/sys: permission denied, cannot write demo-spp.waypoints there"),  # read-only even for root
+    (lambda t: "/sys/eepp-out", r"--out /sys/eepp-out: cannot create the folder \(Operation not permitted\)"),
 ])
 def test_a_bad_out_folder_is_one_clear_line(tmp_path, capsys, make_out, message):
     import re
