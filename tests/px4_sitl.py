@@ -255,3 +255,11 @@ class Px4Sitl:
                  tb: TracebackType | None) -> None:
         self.stop()
 
+
+
+def udp_receive_errors() -> int:
+    """The kernel's count of UDP datagrams dropped on arrival, machine-wide: an upper bound
+    on what a socket of ours can really have lost (tests compare the link's loss with it)."""
+    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()
+            if line.startswith("Udp:")]
+    return int(dict(zip(rows[0], rows[1], strict=True))["InErrors"])

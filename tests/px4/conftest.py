@@ -8,18 +8,21 @@ fails instead, so a CI run can never pass without having flown PX4.
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from tests.px4_sitl import HOW_TO_ENABLE, Px4Sitl, find_launcher, px4_required
+from tests.px4_sitl import HOW_TO_ENABLE, REPO, Px4Sitl, find_launcher, px4_required
 
-# PX4's mission protocol re-requests an item after 250 ms of its simulated time, 50 ms of wall
-# time at 5x: on a 2-core machine running the rest of the suite beside it, PX4 and the
-# ground station's Python relay answer slower than that, MAVSDK counts the repeats as
-# retries and gives the upload up. 3x keeps every test robust there; EEPP_PX4_SPEED overrides.
-SPEED = float(os.environ.get("EEPP_PX4_SPEED", "3"))
+# PX4 runs its timeouts on the simulated clock: at N x real time a stall of the machine of
+# t ms looks N times longer to it. At 5x on a 2-core machine running other jobs, PX4 repeated
+# mission item requests every 50 ms faster than it and our relay answered (MAVSDK gave the
+# upload up), and SIH's sensors timed out ("MAG #0 failed: TIMEOUT", "Failsafe activated").
+# 2x kept every test robust there; EEPP_PX4_SPEED overrides.
+SPEED = float(os.environ.get("EEPP_PX4_SPEED", "2"))
 
 
 @pytest.fixture(scope="session")
@@ -47,3 +50,13 @@ def fresh_px4(px4_launcher: Path) -> Iterator[Px4Sitl]:
     """A PX4 of its own, for a test that stops it, changes parameters or reads its logs."""
     with Px4Sitl(launcher=px4_launcher, speed=SPEED) as sitl:
         yield sitl
+
+
+@pytest.fixture(scope="session")
+def demo_missions(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Both demo routes as a user gets them: `eepp plan demo --out DIR` (.plan and .waypoints)."""
+    out = tmp_path_factory.mktemp("demo")
+    r = subprocess.run([sys.executable, "-m", "gcs", "plan", "demo", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    return out

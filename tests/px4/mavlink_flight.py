@@ -138,11 +138,14 @@ class MavlinkFlight:
         if self._recording:
             r.counts[kind] += 1
         if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+            # HEARTBEAT comes at 1 Hz: its armed flag is a second late at worst, so the arming
+            # ACK and the "Disarmed" STATUSTEXT time the flight when they came (both are sent
+            # the moment it happens, and a 50-100 Hz message stamps the vehicle clock).
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             if armed and not self.armed:
-                r.armed_t_s = self.t_s
+                r.armed_t_s = r.armed_t_s if r.armed_t_s is not None else self.t_s
                 self._recording = True
-            if self.armed and not armed:
+            if self.armed and not armed and r.disarmed_t_s is None:
                 r.disarmed_t_s = self.t_s
             self.armed = armed
             self.custom_mode = msg.custom_mode
@@ -158,8 +161,14 @@ class MavlinkFlight:
             self.landed_state = msg.landed_state
         elif kind == "STATUSTEXT":
             r.status_texts.append((msg.severity, msg.text))
+            if msg.text.startswith("Disarmed") and r.armed_t_s is not None and r.disarmed_t_s is None:
+                r.disarmed_t_s = self.t_s
         elif kind == "COMMAND_ACK":
             r.acks.append({"command": msg.command, "result": msg.result})
+            if (msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.result == mavlink.MAV_RESULT_ACCEPTED
+                    and r.armed_t_s is None):
+                r.armed_t_s = self.t_s
+                self._recording = True
         elif kind == "MISSION_ITEM_REACHED":
             if not r.reached or r.reached[-1] != msg.seq:
                 r.reached.append(msg.seq)
@@ -275,8 +284,8 @@ class MavlinkFlight:
             self._recv(0.05)
 
     def follow(self, timeout_s: float = 600.0) -> None:
-        """Listen until the vehicle has been armed and is disarmed again."""
-        self._wait(lambda m: self.rec.armed_t_s is not None and self.rec.disarmed_t_s is not None,
+        """Listen until the vehicle has been armed and its heartbeat says disarmed again."""
+        self._wait(lambda m: self.rec.disarmed_t_s is not None and not self.armed and m.get_type() == "HEARTBEAT",
                    "landing and disarm", timeout_s)
         self._pause(0.5)  # the last STATUSTEXTs after disarming
 

@@ -6,8 +6,6 @@ refusal with PX4's own reason. One PX4 for the module; each test its own connect
 from __future__ import annotations
 
 import asyncio
-import subprocess
-import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -20,25 +18,16 @@ from gcs.link.mavsdk_link import MavsdkLink
 from gcs.px4_modes import NAV_STATE_NAMES, PX4_AUTO_SUB_MODES, PX4_MAIN_MODES
 from planner.formats import read_mission
 from tests.px4.conftest import SPEED
-from tests.px4_sitl import BOOTED, Px4Sitl
+from tests.px4_sitl import BOOTED, Px4Sitl, udp_receive_errors
 
 pytestmark = pytest.mark.px4
 
 DATA = Path(__file__).parent / "data"
-REPO = Path(__file__).resolve().parents[2]
 KNOWN_MODES = set(NAV_STATE_NAMES.values()) | set(PX4_MAIN_MODES.values()) | {
     f"AUTO.{n}" for n in PX4_AUTO_SUB_MODES.values()}
 # What the planner's PX4 time model needs before a flight (issue 11 item 4).
 FLIGHT_PARAMETERS = ["MPC_XY_CRUISE", "MPC_ACC_HOR", "MPC_JERK_AUTO", "NAV_ACC_RAD",
                      "MPC_TKO_SPEED", "MPC_LAND_SPEED", "MIS_TAKEOFF_ALT"]
-
-
-def _udp_receive_errors() -> int:
-    """The kernel's count of UDP datagrams dropped on arrival, machine-wide (an upper bound
-    on what a socket of ours can really have lost)."""
-    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()
-            if line.startswith("Udp:")]
-    return int(dict(zip(rows[0], rows[1], strict=True))["InErrors"])
 
 
 async def _listen(px4: Px4Sitl, seconds: float) -> tuple[MavsdkLink, list[ev.TelemetryEvent], Counter]:
@@ -71,14 +60,14 @@ async def _listen(px4: Px4Sitl, seconds: float) -> tuple[MavsdkLink, list[ev.Tel
 
 def test_connect_modes_battery_parameters_and_no_loss(px4: Px4Sitl) -> None:
     async def scenario():
-        errors_before = _udp_receive_errors()
+        errors_before = udp_receive_errors()
         link, events, frames = await _listen(px4, 6.0)
         try:
             params = await link.read_parameters(FLIGHT_PARAMETERS + ["NO_SUCH_PARAM"])
             health = link.decoder.health(time.time(), True)
         finally:
             await link.close()
-        return link, events, frames, params, health, _udp_receive_errors() - errors_before
+        return link, events, frames, params, health, udp_receive_errors() - errors_before
 
     link, events, frames, params, health, kernel_drops = asyncio.run(asyncio.wait_for(scenario(), 120))
     assert link.info is not None and link.info.autopilot == "px4" and link.info.vehicle_type == "quadrotor"
@@ -111,15 +100,6 @@ def test_every_message_type_px4_sends_is_decoded_or_passed_on_and_recorded(px4: 
     assert {"HIGHRES_IMU", "ODOMETRY", "ESTIMATOR_STATUS", "ALTITUDE"} <= set(frames)
     assert any(t.startswith("UNKNOWN_") for t in frames), sorted(frames)
     assert link.decoder.frames_from_vehicle >= sum(n for t, n in frames.items()) * 0.9
-
-
-@pytest.fixture(scope="module")
-def demo_missions(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo")
-    r = subprocess.run([sys.executable, "-m", "gcs", "plan", "demo", "--out", str(out)],
-                       capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert r.returncode == 0, r.stderr
-    return out
 
 
 MISSIONS = ["demo-spp.plan", "demo-eepp.plan", "demo-spp.waypoints", "demo-eepp.waypoints",
