@@ -59,6 +59,10 @@ COMMAND_EFFECTS: dict[str, Callable[[FlightState], bool]] = {
 COMMAND_NAMES = {"arm": "arm", "disarm": "disarm", "takeoff": "take off", "start": "start",
                  "resume": "resume", "hold": "hold", "rtl": "return to launch", "land": "land"}
 
+# While the driver is in one of these, a flight is under way (the app refuses a 2nd start).
+FLYING_PHASES = frozenset({"preflight", "arming", "starting", "following", "holding",
+                           "returning", "landing"})
+
 LinkFactory = Callable[[], VehicleLink]
 # (mission, profile, vehicle parameters) -> (profile to predict with, what to show and record)
 Preflight = Callable[[Any, Any, dict[str, float]], tuple[Any, dict[str, Any]]]
@@ -630,4 +634,4 @@ class FlightDriver:
             self.state.phase = "closed"
 
 
-__all__ = ["COMMAND_EFFECTS", "FlightDriver", "Unacknowledged"]
+__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "Unacknowledged"]

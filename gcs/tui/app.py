@@ -6,6 +6,7 @@ vehicle. Screens are Textual modes, so each keeps its state while another is sho
 
 from __future__ import annotations
 
+import asyncio
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
@@ -16,7 +17,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from gcs.errors import UserError
-from gcs.live.driver import FlightDriver, Unacknowledged
+from gcs.live.driver import FLYING_PHASES, FlightDriver, Unacknowledged
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.logbook import LogbookScreen
@@ -96,8 +97,10 @@ class EeppApp(App[int]):
             return
         route = session.chosen_route
         plan = session.plan
-        prediction = mission_prediction(getattr(plan.result, route),
-                                        f"planned {route} route in the app, whole mission")
+        # the power trace takes a moment on long routes: not on the event loop
+        prediction = await asyncio.to_thread(
+            mission_prediction, getattr(plan.result, route),
+            f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
         self.flight.note("map", map_note(plan.map))  # the Analyse track draws it later
         try:
@@ -129,6 +132,11 @@ class EeppApp(App[int]):
     @work(exclusive=True, group="vehicle")
     async def vehicle_command(self, name: str) -> None:
         if name == "start":
+            phase = self.flight.state.phase
+            if phase in FLYING_PHASES:
+                self.notify(f"the mission is under way ({phase}): h holds, r resumes, t returns",
+                            title="start", severity="warning")
+                return
             self.fly_mission()
             return
         try:
