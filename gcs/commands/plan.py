@@ -41,6 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default=".", help="folder for the files written (default: .)")
     p.add_argument("--no-files", action="store_true", help="print the figures, write nothing")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--reserve", type=float, default=20.0, metavar="PCT",
+                   help="go / no-go: energy kept in reserve, %% of the usable energy (default 20)")
+    p.add_argument("--wind", metavar="SPEED[,FROM_DEG]",
+                   help="go / no-go: wind in m/s, blowing from FROM_DEG (default: the worst direction)")
     img = p.add_argument_group("georeferenced image maps")
     img.add_argument("--bounds", type=bounds_type, metavar="S,W,N,E", help="image extent in degrees (else a world file beside it)")
     img.add_argument("--color", metavar="#RRGGBB", help="obstacle colour in the image (default #ffff00)")
@@ -93,8 +97,15 @@ def run(args: argparse.Namespace) -> int:
     if start is None or goal is None:
         missing = "--from" if start is None else "--to"
         raise UserError(f"{args.map}: the map has no default takeoff/landing point: give {missing} LAT,LON")
+    from gcs.decision import plan_decisions, plan_go_figures
+    from gcs.decision.go import check_reserve
+    from gcs.decision.needed import parse_wind
+
+    wind = parse_wind(args.wind) if args.wind else None
+    reserve = check_reserve(args.reserve)
     result = plan_routes(obstacle_map, start, goal, profile, model=args.model, method=args.method)
     figures = {**compare(result, profile), **bound_figures(result)}
+    figures.update(plan_go_figures(plan_decisions(result, profile, wind, reserve), wind))
     files: dict[str, str] = {}
     if not args.no_files:
         stem = "demo" if args.map == "demo" else Path(args.map).stem
@@ -141,7 +152,14 @@ def render(fig: dict, files: dict[str, str]) -> str:
         ("Peak power, route (W)", spp["peak_power_w"], eepp["peak_power_w"], pct("peak_power_w")),
         ("Waypoints", spp["waypoints"], eepp["waypoints"], pct("waypoints")),
     ]
+    go = fig.get("go_routes")
+    if go:  # go / no-go (gcs.decision): needed upper bound vs usable lower bound
+        rows += [("Needed, upper bound (Wh)", go["spp"]["needed_upper_wh"], go["eepp"]["needed_upper_wh"], ""),
+                 ("Usable, lower bound (Wh)", go["spp"]["usable_lower_wh"], go["eepp"]["usable_lower_wh"], ""),
+                 (f"Go / no-go (reserve {go['eepp']['reserve_pct']:g} %)", go["spp"]["verdict"], go["eepp"]["verdict"], "")]
     lines = [format_table(["", "SPP", "EEPP", "(SPP-EEPP)/SPP %"], rows)]
+    for name in ("spp", "eepp") if go else ():
+        lines.append(f"{name.upper()} {go[name]['go_reason']}")
     vis = fig["visibility_lower_bound_m"]
     lines.append(f"Visibility-graph lower bound of distance: {vis:.1f} m "
                  f"(SPP {100.0 * (spp['distance_m'] / vis - 1):.1f} % longer)")

@@ -1,0 +1,198 @@
+"""Energy needed: a route's or the rest of a mission's, with an upper bound.
+
+upper = (model energy + wind) x (1 + MODEL_MARGIN)
+
+- model energy: the planner's physics model (`planner.energy.PhysicsModel.route_cost` and
+  `planner.route.vertical_cost`, as `planner.predict.predict_remaining` and `eepp plan` use);
+- wind: PX4 flies the mission's cruise speed over the ground, so in wind the airspeed is
+  |ground velocity - wind velocity| (a headwind h along a leg: groundspeed + h) and each
+  leg costs (leg time) x (P(airspeed) - P(groundspeed)) more
+  (`planner.power.PowerModel.flight_power_w` takes the airspeed); climbing, hovering and
+  landing happen at an airspeed equal to the wind speed. Without a direction the wind
+  blows from the direction (of 36) that costs the path most. A wind that would lower the
+  power (translational lift) is not counted: the bound stays an upper bound;
+- MODEL_MARGIN: the physics model's measured error against flown energy, docs/results.md:
+  worst single flight 7.4 % off the flown energy (wind 2 m/s, 12 flights of SPP and EEPP on
+  the demo map) and a prediction scatter of 2.48 % (sd of flown / predicted over 60 flights on
+  30 random maps), whose 3 sigma is 7.44 %. 7.5 % covers both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.errors import UserError
+from planner.energy import PhysicsModel, make_model
+from planner.geo import LocalFrame
+from planner.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Mission
+from planner.predict import mission_profile
+from planner.profile import VehicleProfile
+from planner.route import Route, vertical_cost
+
+MODEL_MARGIN = 0.075  # relative; see the module docstring (docs/results.md)
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Wind speed (m/s) and the direction it blows FROM (degrees from north, clockwise);
+    `from_deg=None`: direction unknown, the worst one for the path is taken."""
+
+    speed_mps: float = 0.0
+    from_deg: float | None = None
+
+    def velocity_en(self) -> np.ndarray | None:
+        """The air's velocity (east, north) in m/s, None without a direction."""
+        if self.from_deg is None:
+            return None
+        a = math.radians(self.from_deg)
+        return -self.speed_mps * np.array([math.sin(a), math.cos(a)])
+
+    def describe(self) -> str:
+        if self.speed_mps == 0.0:
+            return "no wind"
+        where = "from the worst direction" if self.from_deg is None else f"from {self.from_deg:g} deg"
+        return f"wind {self.speed_mps:g} m/s {where}"
+
+
+CALM = Wind()
+
+
+def parse_wind(text: str) -> Wind:
+    """`SPEED[,FROM_DEG]` (m/s, degrees from north the wind blows from)."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        if len(parts) not in (1, 2):
+            raise ValueError
+        speed = float(parts[0])
+        from_deg = float(parts[1]) if len(parts) == 2 else None
+    except ValueError:
+        raise UserError(f"--wind {text}: expected SPEED or SPEED,FROM_DEG (m/s, degrees), e.g. 5 or 5,270") from None
+    if not (math.isfinite(speed) and 0.0 <= speed <= 40.0):
+        raise UserError(f"--wind {text}: speed must be 0..40 m/s")
+    if from_deg is not None and not (math.isfinite(from_deg) and -360.0 <= from_deg <= 360.0):
+        raise UserError(f"--wind {text}: direction must be -360..360 degrees")
+    return Wind(speed, None if from_deg is None else from_deg % 360.0)
+
+
+@dataclass(frozen=True)
+class NeededEnergy:
+    model_j: float  # the planner's model, still air
+    wind_j: float  # what the wind adds
+    time_s: float
+    margin: float  # relative margin applied on top
+
+    @property
+    def expected_j(self) -> float:
+        return self.model_j + self.wind_j
+
+    @property
+    def upper_j(self) -> float:
+        return self.expected_j * (1.0 + self.margin)
+
+    @property
+    def upper_wh(self) -> float:
+        return self.upper_j / 3600.0
+
+    @property
+    def mean_power_w(self) -> float:
+        return self.expected_j / self.time_s if self.time_s > 0 else 0.0
+
+    def as_dict(self) -> dict:
+        return {"model_wh": self.model_j / 3600.0, "wind_wh": self.wind_j / 3600.0,
+                "needed_wh": self.expected_j / 3600.0, "needed_upper_wh": self.upper_wh,
+                "time_s": self.time_s, "model_margin_pct": 100.0 * self.margin}
+
+
+WORST_CASE_DIRECTIONS = 36  # a wind of unknown direction: the worst of every 10 degrees
+
+
+def _leg_extra_w(model: PhysicsModel, unit: np.ndarray, air_en: np.ndarray) -> np.ndarray:
+    """Extra power on legs of direction `unit` (K, 2) in the air's velocity `air_en` (2,),
+    never below 0: a wind that would lower the power (translational lift) is not counted,
+    so the bound stays an upper bound."""
+    v = model.flight.v_max_mps
+    airspeed = np.hypot(*(v * unit - air_en).T)
+    p = model.power
+    return np.maximum(np.asarray(p.flight_power_w(airspeed)) - p.flight_power_w(v), 0.0)
+
+
+def leg_wind_j(model: PhysicsModel, xy: np.ndarray, wind: Wind) -> np.ndarray:
+    """Extra energy the wind costs on each leg of `xy` flown at the cruise speed (J, (N-1,)).
+    Without a direction: the direction that costs the whole path most."""
+    xy = np.asarray(xy, float)
+    if len(xy) < 2 or wind.speed_mps == 0.0:
+        return np.zeros(max(len(xy) - 1, 0))
+    d = np.diff(xy, axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    unit = d / np.maximum(length, 1e-9)[:, None]
+    time = length / model.flight.v_max_mps
+    air = wind.velocity_en()
+    if air is not None:
+        return time * _leg_extra_w(model, unit, air)
+    best = np.zeros(len(d))
+    for k in range(WORST_CASE_DIRECTIONS):
+        a = 2.0 * math.pi * k / WORST_CASE_DIRECTIONS
+        e = time * _leg_extra_w(model, unit, -wind.speed_mps * np.array([math.sin(a), math.cos(a)]))
+        if e.sum() > best.sum():
+            best = e
+    return best
+
+
+def vertical_wind_j(model: PhysicsModel, legs: list[tuple[float, float]], wind: Wind) -> float:
+    """Extra energy of vertical legs (duration, climb rate) hovering in the wind (never < 0)."""
+    if wind.speed_mps == 0.0:
+        return 0.0
+    p = model.power
+    return float(sum(d * max(p.flight_power_w(wind.speed_mps, climb_mps=c) - p.flight_power_w(0.0, climb_mps=c), 0.0)
+                     for d, c in legs))
+
+
+def needed_for_path(model: PhysicsModel, xy: np.ndarray, from_alt_m: float, cruise_alt_m: float,
+                    lands: bool, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+    """Fly `xy` (local metres) at the cruise altitude from `from_alt_m`, then land if `lands`."""
+    xy = np.asarray(xy, float)
+    t, e = model.route_cost(xy) if len(xy) >= 2 else (0.0, 0.0)
+    f = model.flight
+    legs = f.climb_legs(from_alt_m, cruise_alt_m) + (f.descent_legs(max(cruise_alt_m, from_alt_m)) if lands else [])
+    vt, ve = vertical_cost(model, legs)
+    w = float(leg_wind_j(model, xy, wind).sum()) + vertical_wind_j(model, legs, wind)
+    return NeededEnergy(float(e + ve), w, float(t + vt), margin)
+
+
+def needed_for_route(route: Route, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+    """A planned route flown as its mission: climb from the ground, the route, land."""
+    if not isinstance(route.model, PhysicsModel):
+        raise UserError(f"route {route.name}: the go/no-go needs the physics energy model (--model physics)")
+    return needed_for_path(route.model, route.xy, 0.0, route.alt_m, True, wind, margin)
+
+
+def remaining_path(mission: Mission, from_index: int, position: tuple[float, float, float],
+                   frame: LocalFrame) -> tuple[np.ndarray, float, bool]:
+    """The rest of a mission as local points in `frame`: (xy from the position on, cruise
+    altitude, whether it lands), as planner.predict.predict_remaining reads the items."""
+    items = mission.items[from_index:]
+    pts = [tuple(frame.to_local(position[0], position[1]))]
+    lands = False
+    for it in items:
+        if it.command == NAV_RETURN_TO_LAUNCH:
+            pts.append(tuple(frame.to_local(mission.home_lat, mission.home_lon)))
+            lands = True
+        elif it.has_position:
+            pts.append(tuple(frame.to_local(it.lat, it.lon)))
+            lands = lands or it.command == NAV_LAND
+    xy = np.array(pts, float)
+    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 0.01])
+    cruise = max((it.alt for it in items if it.has_position and it.command != NAV_LAND), default=position[2])
+    return xy[keep], float(cruise), lands
+
+
+def needed_remaining(mission: Mission, from_index: int, position: tuple[float, float, float],
+                     profile: VehicleProfile, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+    """The rest of `mission` from `position` (lat, lon, altitude above home)."""
+    model = make_model("physics", mission_profile(mission, profile))
+    frame = LocalFrame(mission.home_lat, mission.home_lon)
+    xy, cruise, lands = remaining_path(mission, from_index, position, frame)
+    return needed_for_path(model, xy, position[2], cruise, lands, wind, margin)
