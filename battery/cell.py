@@ -20,6 +20,7 @@ from battery.validate import (
     data_file,
     finite,
     increasing,
+    non_negative,
     positive,
     read_toml,
     series,
@@ -45,6 +46,7 @@ class CellParameters:
     # same type, or a table measured on this very cell (`eepp battery fit`). None: the
     # filter's default (battery.ekf.EkfNoise.ocv_sigma_v).
     ocv_sigma_v: float | None = None
+    ocv_drift_per_sqrt_soc_v: float | None = None  # how far its error may change per sqrt(dz)
     fit: dict | None = field(default=None, compare=False)  # provenance of a fitted set
 
 
@@ -64,9 +66,11 @@ def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
     strict_section(where, doc, ("name", "capacity_ah", "ocv", "ecm"),
                    ("chemistry", "coulombic_efficiency", "fit"))
     ocv_doc = strict_section(f"{where} [ocv]", doc["ocv"], ("soc", "voltage_v"),
-                             ("interpolation", "sigma_v"))
+                             ("interpolation", "sigma_v", "drift_per_sqrt_soc_v"))
     interpolation = ocv_doc.get("interpolation", "pchip")
     ocv_sigma = None if "sigma_v" not in ocv_doc else positive("ocv.sigma_v", ocv_doc["sigma_v"])
+    drift = ocv_doc.get("drift_per_sqrt_soc_v")
+    drift = None if drift is None else non_negative("ocv.drift_per_sqrt_soc_v", drift)
     fit = doc.get("fit")
     if fit is not None and not isinstance(fit, dict):
         raise BatteryInputError(f"{where}: [fit] must be a table, got {fit!r}")
@@ -96,6 +100,7 @@ def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
         chemistry=str(doc.get("chemistry", "")),
         source_path=path,
         ocv_sigma_v=ocv_sigma,
+        ocv_drift_per_sqrt_soc_v=drift,
         fit=fit,
     )
 

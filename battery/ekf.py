@@ -19,6 +19,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from battery.cell import CellModel
+from battery.errors import BatteryInputError
 from battery.validate import non_negative, positive
 
 
@@ -41,13 +42,21 @@ class EkfNoise:
     resistance_rw_per_sqrt_s: float = 1.0e-4
     initial_offset_sigma_a: float = 0.5  # current-sensor offset
     offset_rw_a_per_sqrt_s: float = 0.001
-    initial_capacity_sigma: float = 0.10  # relative: a cell may have 10 % more or less
+    initial_capacity_sigma: float = 0.20  # relative: a cell may have 20 % more or less (ageing)
     capacity_rw_per_sqrt_s: float = 1.0e-4
     current_rw_a_per_sqrt_s: float = 10.0  # voltage-only filter: how fast the load changes
     # voltage-only filter: its coulomb count integrates an estimated current, so the SOC is
     # allowed to drift more (keeps each cell's 3 sigma honest in the bench)
     voltage_only_soc_rw_per_sqrt_s: float = 6.0e-4
     initial_current_sigma_a: float = 2.0  # voltage-only: telemetry starts on the ground
+    # OCV-curve uncertainty (the `ocv_bias` state, V): the table is a published one, not
+    # this cell's. At the start the curve may sit ocv_sigma_v off (a cell file may state
+    # its own, e.g. a fitted one); as the SOC moves the error may change by
+    # ocv_bias_per_sqrt_soc x sqrt(|dz|) (the curves' shapes differ, more so where dOCV/dz
+    # differs); a slow time walk covers temperature.
+    ocv_sigma_v: float = 0.010
+    ocv_bias_per_sqrt_soc_v: float = 0.02
+    ocv_bias_rw_v_per_sqrt_s: float = 2.0e-5
 
     def __post_init__(self) -> None:
         for name in ("voltage_sigma_v", "current_sigma_a", "current_rw_a_per_sqrt_s",
@@ -57,8 +66,34 @@ class EkfNoise:
                      "initial_resistance_sigma", "resistance_rw_per_sqrt_s",
                      "initial_offset_sigma_a", "offset_rw_a_per_sqrt_s",
                      "initial_capacity_sigma", "capacity_rw_per_sqrt_s",
-                     "voltage_only_soc_rw_per_sqrt_s"):
+                     "voltage_only_soc_rw_per_sqrt_s", "ocv_sigma_v", "ocv_bias_per_sqrt_soc_v",
+                     "ocv_bias_rw_v_per_sqrt_s"):
             non_negative(f"noise.{name}", getattr(self, name))
+
+
+@dataclass(frozen=True)
+class StateBounds:
+    """Physical ranges of the filter's states; every update is projected into them (the
+    mean is clipped): a cell's SOC within [0, 1], its capacity and resistance within these
+    multiples of the nominal ones, a current-sensor offset within offset_max_c x Q (A), an
+    OCV error within ocv_bias_max_v. A state that leaves them is a filter gone wrong, never
+    a cell."""
+
+    capacity_min: float = 0.5
+    capacity_max: float = 1.5
+    resistance_min: float = 0.3
+    resistance_max: float = 3.0
+    offset_max_c: float = 0.2
+    ocv_bias_max_v: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("capacity_min", "capacity_max", "resistance_min", "resistance_max",
+                     "offset_max_c", "ocv_bias_max_v"):
+            positive(f"bounds.{name}", getattr(self, name))
+        if not (self.capacity_min < 1.0 < self.capacity_max
+                and self.resistance_min < 1.0 < self.resistance_max):
+            raise BatteryInputError("bounds: the nominal capacity and resistance (1.0) must "
+                                    "lie inside (min, max)")
 
 
 def scalar_update(
@@ -163,7 +198,11 @@ class CellEkf:
     - `capacity` (kappa): the cell's charge rate is (1 + kappa) times the nominal one, i.e.
       its capacity is Q / (1 + kappa) (cell-to-cell spread, ageing, a weak cell);
     - `resistance` (theta): every resistance is (1 + theta) times the table's (same time
-      constants), so the RC voltages and the ohmic drop all scale by (1 + theta).
+      constants), so the RC voltages and the ohmic drop all scale by (1 + theta);
+    - `ocv_bias` (V): the cell's OCV is the table's plus this (the OCV curve is not known
+      exactly; see EkfNoise.ocv_*): a random walk in SOC (its variance grows with |dz|)
+      and, slowly, in time.
+    After every update the states are projected into `bounds` (StateBounds).
     Without them a biased sensor or a cell that differs from the table makes the estimate
     drift by a few % while the filter's sigma keeps shrinking. v_c1 and v_c2 are kept at
     nominal resistance; the properties return the physical ones.
@@ -176,10 +215,16 @@ class CellEkf:
 
     def __init__(self, model: CellModel, soc0: np.ndarray, soc_sigma0: np.ndarray,
                  noise: EkfNoise | None = None, estimate_resistance: bool = False,
-                 estimate_offset: bool = False, estimate_capacity: bool = False) -> None:
+                 estimate_offset: bool = False, estimate_capacity: bool = False,
+                 estimate_ocv_bias: bool = False, bounds: StateBounds | None = None) -> None:
         self.model = model
         self.noise = noise or EkfNoise()
+        self.bounds = bounds = bounds or StateBounds()
         nz = self.noise
+        cell = model.params  # a cell file may state how well its OCV curve is known
+        ocv_sigma = nz.ocv_sigma_v if cell.ocv_sigma_v is None else cell.ocv_sigma_v
+        ocv_drift = (nz.ocv_bias_per_sqrt_soc_v if cell.ocv_drift_per_sqrt_soc_v is None
+                     else cell.ocv_drift_per_sqrt_soc_v)
         names = ["v_c1", "v_c2", "z"]
         p0 = [nz.initial_vc_sigma_v**2, nz.initial_vc_sigma_v**2, 0.0]
         q = [nz.vc_rw_v_per_sqrt_s**2, nz.vc_rw_v_per_sqrt_s**2, nz.soc_rw_per_sqrt_s**2]
@@ -188,6 +233,7 @@ class CellEkf:
             (estimate_capacity, "capacity", nz.initial_capacity_sigma, nz.capacity_rw_per_sqrt_s),
             (estimate_resistance, "resistance", nz.initial_resistance_sigma,
              nz.resistance_rw_per_sqrt_s),
+            (estimate_ocv_bias, "ocv_bias", ocv_sigma, nz.ocv_bias_rw_v_per_sqrt_s),
         ):
             if on:
                 names.append(name)
@@ -198,6 +244,20 @@ class CellEkf:
         self._ib = ib = names.index("offset") if estimate_offset else None
         self._ik = ik = names.index("capacity") if estimate_capacity else None
         self._it = it = names.index("resistance") if estimate_resistance else None
+        self._io = io = names.index("ocv_bias") if estimate_ocv_bias else None
+        # the projection: lower and upper bound of every state, clipped in one call
+        lo, hi = np.full(n_x, -np.inf), np.full(n_x, np.inf)
+        lo[2], hi[2] = 0.0, 1.0
+        if ib is not None:
+            lo[ib], hi[ib] = -bounds.offset_max_c * model.capacity_ah.min(), \
+                bounds.offset_max_c * model.capacity_ah.min()
+        if ik is not None:  # capacity Q / (1 + kappa) within [min, max] x Q
+            lo[ik], hi[ik] = 1.0 / bounds.capacity_max - 1.0, 1.0 / bounds.capacity_min - 1.0
+        if it is not None:
+            lo[it], hi[it] = bounds.resistance_min - 1.0, bounds.resistance_max - 1.0
+        if io is not None:
+            lo[io], hi[io] = -bounds.ocv_bias_max_v, bounds.ocv_bias_max_v
+        self._lo, self._hi = lo, hi
         self._n = n = model.n
         self.x = np.zeros((n, n_x))
         self.x[:, 2] = soc0
@@ -239,6 +299,11 @@ class CellEkf:
         self._g_b_rc, self._g_b_z = g[:, :2, n_x], g[:, 2, n_x]
         self._g_offset = None if ib is None else g[:, :3, ib]  # an offset acts like current
         self._g_capacity = None if ik is None else g[:, 2, ik]
+        # the OCV bias's process noise: sqrt of its variance rate, rewritten per step
+        self._g_q_bias = None if io is None else g[:, io, n_x + 1 + io]
+        self._q_bias_t = nz.ocv_bias_rw_v_per_sqrt_s**2
+        self._q_bias_z = ocv_drift**2
+        self._half_inv_sigma0 = 0.5 / max(ocv_sigma, 1e-6)
         self._dt = math.nan  # the dt that _m_dt and _k_dt hold
         self._k_dt = self._neg_k
 
@@ -249,6 +314,8 @@ class CellEkf:
         self._h_vc1, self._h_vc2, self._h_z = h[:, 0], h[:, 1], h[:, 2]
         self._h_offset = None if ib is None else h[:, ib]
         self._h_resistance = None if it is None else h[:, it]
+        if io is not None:
+            h[:, io] = 1.0  # the OCV bias adds to the voltage
         # the update [P | x] -= K [P H^T | predicted - measured voltage]^T
         w = np.zeros((n, 1, n_x + 1))
         self._w, self._w_pht, self._w_innovation = w, w[:, 0, :n_x], w[:, 0, n_x]
@@ -325,6 +392,14 @@ class CellEkf:
             self._g_offset[...] = self._g_b
         if ik is not None:
             np.multiply(k_dt, i_prev, out=self._g_capacity)
+        io = self._io
+        if io is not None:  # the OCV error may change as much as the SOC moves
+            # ... and more where the curve has shown itself wrong: a bias already beyond
+            # twice its prior says the table is not this cell's, so its shape is doubted
+            # as much (the drift's variance grows with (bias / 2 sigma0)^2)
+            wrong = np.maximum(1.0, (x[:, io] * self._half_inv_sigma0) ** 2)
+            np.sqrt(self._q_bias_t + self._q_bias_z * wrong * np.abs(b_z * i_prev) / dt_s,
+                    out=self._g_q_bias)
         self._m_p[...] = self.p
         self._m_x[...] = x
         pred = self._g @ self._m @ self._r  # [P | x] predicted
@@ -345,7 +420,8 @@ class CellEkf:
         if ib is not None:
             np.negative(scaled_r0, out=self._h_offset)
         r = self._var_v + (scaled_r0 * self._sigma_i) ** 2
-        np.subtract(self._ocv - scale * drop, voltage_v, out=self._w_innovation)
+        predicted = self._ocv - scale * drop if io is None else self._ocv + x_new[:, io] - scale * drop
+        np.subtract(predicted, voltage_v, out=self._w_innovation)
         pht = p @ self._h_col
         self._w_pht[...] = pht[:, :, 0]
         s = self._h_row @ pht + r.reshape(n, 1, 1)
@@ -355,7 +431,22 @@ class CellEkf:
             self._w_innovation[~mask] = 0.0
             gain = pht * (mask.reshape(n, 1, 1) / s)
         pred -= gain @ self._w
+        self._project(x_new, p)
         self.x, self.p = x_new, p
+
+    def _project(self, x: np.ndarray, p: np.ndarray) -> None:
+        """Move a state that left its physical range back onto the bound, and the states
+        correlated with it along (estimate projection, Simon & Chia 2002: x -= P e_j
+        (x_j - bound) / P_jj), so that e.g. a SOC held at 1 keeps what the measurement said
+        in the OCV bias instead of losing it. The covariance is kept."""
+        clipped = np.clip(x, self._lo, self._hi)
+        if np.array_equal(clipped, x):  # the usual case: one comparison
+            return
+        for j in np.flatnonzero((clipped != x).any(axis=0)):
+            excess = x[:, j] - np.clip(x[:, j], self._lo[j], self._hi[j])
+            pjj = p[:, j, j]
+            x -= p[:, :, j] * np.where(pjj > 0.0, excess / np.where(pjj > 0.0, pjj, 1.0), 0.0)[:, None]
+        np.clip(x, self._lo, self._hi, out=x)  # exactly on the bounds (and any other state)
 
 
 class VoltageOnlyEkf:

@@ -22,7 +22,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from battery.ekf import C1, C2, OCV, R0, R1, R2, CellEkf, CellLookup, EkfNoise, VoltageOnlyEkf
+from battery.ekf import (
+    C1,
+    C2,
+    OCV,
+    R0,
+    R1,
+    R2,
+    CellEkf,
+    CellLookup,
+    EkfNoise,
+    StateBounds,
+    VoltageOnlyEkf,
+)
 from battery.errors import BatteryInputError
 from battery.measurement import Measurement
 from battery.pack import PackSpec
@@ -71,7 +83,9 @@ class PackEstimate:
         }
 
 
-CELL_VOLTAGE_MAX_V = 5.0  # no lithium cell sits above this; a larger "cell" is a pack voltage
+CELL_VOLTAGE_MAX_V = 5.0
+# a first sample above this current (in C) is not a rested voltage: its SOC is doubted more
+UNDER_LOAD_C = 0.2  # no lithium cell sits above this; a larger "cell" is a pack voltage
 
 
 def _cell_vector(values: Sequence[float | None], ns: int) -> tuple[np.ndarray | None, float | None]:
@@ -138,8 +152,12 @@ class PackEstimator:
         estimate_offset: bool = True,
         estimate_capacity: bool = True,
         sop_interval_s: float = 1.0,
+        estimate_ocv_bias: bool = True,
+        bounds: StateBounds | None = None,
     ) -> None:
         self.spec = spec
+        self.estimate_ocv_bias = estimate_ocv_bias
+        self.bounds = bounds or StateBounds()
         self.estimate_resistance = estimate_resistance
         self.estimate_offset = estimate_offset
         self.estimate_capacity = estimate_capacity
@@ -198,25 +216,31 @@ class PackEstimator:
         # Started from a voltage under load, the RC branches hold somewhere between nothing
         # (load just applied) and their steady state R i: start them at nothing, with that
         # much doubt on them and on the SOC read through them.
-        vc_doubt = np.zeros((2, model.n))
+        vc_doubt = np.stack((ecm.r1, ecm.r2)) * abs(current)
         vc_ss = (ecm.r1 + ecm.r2) * abs(current)
+        # what the first voltage says: OCV = v + R0 i + v_c1 + v_c2, through the inverse OCV
+        # curve, with the doubt of the RC voltages and (under load) of R0 i as SOC
+        guess = np.where(np.isfinite(v), v, np.nanmean(v))
+        z_v = np.clip(model.ocv.soc(guess + ecm.r0 * current), 0.0, 1.0)
+        under_load = abs(current) > UNDER_LOAD_C * float(model.capacity_ah.min())
+        base = (0.05 if m.current_a is not None else 0.15) * (2.0 if under_load else 1.0)
+        slope = np.maximum(model.ocv.slope(z_v), 0.1)
+        sig_v = np.hypot(base, np.hypot(vc_ss, ecm.r0 * abs(current)) / slope)
         if self._soc0 is not None:
             z0 = self._soc0 if self.mode == PER_CELL else np.array([self._soc0.mean()])
             sig = np.full(model.n, self._sigma0 if self._sigma0 is not None else 0.1)
+            if np.all(np.isfinite(v)):
+                # fused with the voltage's SOC here, in SOC, rather than by the filter's
+                # first update, linearised at a SOC that may be 30 % off (it overshoots)
+                w = sig**2 / (sig**2 + sig_v**2)
+                z0, sig = z0 + w * (z_v - z0), np.sqrt(w) * sig_v
         else:
-            # voltage start: OCV = v + R0 i + v_c1 + v_c2, through the inverse OCV curve
-            guess = np.where(np.isfinite(v), v, np.nanmean(v))
-            z0 = np.clip(model.ocv.soc(guess + ecm.r0 * current), 0.0, 1.0)
-            if self._sigma0 is not None:
-                sig = np.full(model.n, self._sigma0)
-            else:
-                base = 0.05 if m.current_a is not None else 0.15
-                rc = vc_ss / np.maximum(model.ocv.slope(z0), 0.1)  # the RC doubt as SOC
-                sig = np.hypot(base, rc)
-                vc_doubt = np.stack((ecm.r1, ecm.r2)) * abs(current)
+            z0 = z_v
+            sig = np.full(model.n, self._sigma0) if self._sigma0 is not None else sig_v
         if self.current_mode == CURRENT_MEASURED:
             self.filter = CellEkf(model, z0, sig, self.noise, self.estimate_resistance,
-                                  self.estimate_offset, self.estimate_capacity)
+                                  self.estimate_offset, self.estimate_capacity,
+                                  self.estimate_ocv_bias, self.bounds)
             self.filter.p[:, 0, 0] += vc_doubt[0] ** 2
             self.filter.p[:, 1, 1] += vc_doubt[1] ** 2
         else:

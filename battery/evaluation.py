@@ -31,6 +31,7 @@ class SensorNoise:
     current_sigma_a: float = 0.1
     current_bias_a: float = 0.2  # a constant sensor offset, unknown to the filters
     drop_fraction: float = 0.2  # share of the 10 Hz samples lost: irregular time steps
+    current_gain: float = 1.0  # measured = gain x true + bias + noise (a cheap sensor's scale)
 
     def __post_init__(self) -> None:
         non_negative("cell_voltage_sigma_v", self.cell_voltage_sigma_v)
@@ -135,7 +136,8 @@ def telemetry(trace: PackTrace, noise: SensorNoise, seed: int, cells: bool = Tru
     if rows is None:
         rows = sample_rows(k, noise.drop_fraction, seed)
     v = trace.cell_voltages_v + noise.cell_voltage_sigma_v * rng.standard_normal((k, ns))
-    i = trace.current_a + noise.current_bias_a + noise.current_sigma_a * rng.standard_normal(k)
+    i = (noise.current_gain * trace.current_a + noise.current_bias_a
+         + noise.current_sigma_a * rng.standard_normal(k))
     pack_v = v.sum(axis=1)
     return rows, [
         Measurement(float(trace.t_s[j]), float(i[j]) if current else None,
