@@ -32,6 +32,7 @@ class PlanRequest:
     v_max_mps: float | None = None
     cruise_alt_m: float | None = None
     model: str = "physics"
+    method: str = "optimal"  # planner.plan.METHODS: "optimal" (the default) or "paper"
 
 
 @dataclass(frozen=True)
@@ -66,11 +67,18 @@ class PlanOutcome:
     map: Any  # planner.maps.ObstacleMap
     elapsed_s: float = 0.0
     notes: list[str] = field(default_factory=list)
+    # The lower bound of any collision-free mission's energy and EEPP's mission energy
+    # (climb, route, landing; Wh) and the gap between them (%): None for --method paper
+    # or a model without a power model.
+    lower_bound_wh: float | None = None
+    eepp_mission_wh: float | None = None
+    gap_pct: float | None = None
 
     def prediction(self, route: str) -> dict[str, Any]:
         """The planner's figures for `route`, for the flight recording's sidecar."""
         f = self.figures[route]
-        return {"route": route, "model": self.request.model, "distance_m": f.distance_m,
+        return {"route": route, "model": self.request.model, "method": self.request.method,
+                "distance_m": f.distance_m,
                 "time_s": f.time_s, "energy_wh": f.energy_wh, "soc_left_pct": f.soc_left_pct,
                 "peak_power_w": f.peak_power_w}
 
@@ -220,7 +228,7 @@ def run_plan(request: PlanRequest, progress: Progress | None = None) -> PlanOutc
     report(1, "planning SPP and EEPP…")
     try:
         result = plan_routes(obstacle_map, request.takeoff, request.landing, profile,
-                             model=request.model)
+                             model=request.model, method=request.method)
     except PlanError as exc:
         raise UserError(str(exc)) from exc
     report(2, "predicting the battery…")
@@ -240,8 +248,13 @@ def run_plan(request: PlanRequest, progress: Progress | None = None) -> PlanOutc
         except PlanError as exc:
             raise UserError(str(exc)) from exc
     report(PLAN_STEPS, "done")
+    bound = result.lower_bound_mission_j
     return PlanOutcome(request, profile, result.frame, _plan_scene(result, obstacle_map), result,
-                       figures, missions, obstacle_map, time.perf_counter() - started)
+                       figures, missions, obstacle_map, time.perf_counter() - started,
+                       notes=list(result.notes),
+                       lower_bound_wh=None if bound is None else bound / 3600.0,
+                       eepp_mission_wh=result.mission_energy_j(result.eepp) / 3600.0,
+                       gap_pct=result.gap_pct)
 
 
 def export_directory(outcome: PlanOutcome) -> Path:

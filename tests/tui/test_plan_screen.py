@@ -137,3 +137,29 @@ async def test_planner_error_and_bad_fields_are_notifications() -> None:
         app.screen.query_one("#takeoff", Input).value = f"{DEMO.takeoff[0]}, {DEMO.takeoff[1]}"
         await pilot.press("p")  # still works afterwards
         await wait_for(pilot, lambda: app.session.plan is not None, what="the plan")
+
+
+async def test_method_choice_and_the_lower_bound_are_shown() -> None:
+    from textual.widgets import RadioButton, Static
+
+    app = EeppApp(Session(map_path="demo"), live=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await _preview_loaded(pilot, app)
+        await pilot.press("p")
+        await wait_for(pilot, lambda: app.session.plan is not None, what="the default plan")
+        default = app.session.plan
+        status = str(app.screen.query_one("#plan-status", Static).render())
+        assert default.request.method == "optimal" and default.result.method == "optimal"
+        assert status.startswith(f"EEPP within {default.gap_pct:.1f} % of the best possible")
+        assert f"bound {default.lower_bound_wh:.2f} Wh" in status and "default method" in status
+        assert default.lower_bound_wh <= default.eepp_mission_wh
+        app.screen.query_one("#method-paper", RadioButton).value = True
+        await pilot.press("p")
+        await wait_for(pilot, lambda: app.session.plan is not default, what="the paper plan")
+        paper = app.session.plan
+        status = str(app.screen.query_one("#plan-status", Static).render())
+        assert paper.request.method == "paper" and paper.result.method == "paper"
+        assert "paper's method" in status and "best possible" not in status
+        assert paper.lower_bound_wh is None
+        # the default method's EEPP is predicted to cost less than the paper's
+        assert default.figures["eepp"].energy_wh < paper.figures["eepp"].energy_wh

@@ -28,6 +28,23 @@ LEGEND = ("[red3]obstacle[/] [dark_orange3]buffer[/] [grey50]roadmap[/] "
           "[dodger_blue1]SPP[/] [green3]EEPP[/]")
 
 
+def plan_status(outcome: plan_job.PlanOutcome) -> str:
+    """One line under the table, the most telling first (a narrow terminal cuts its end):
+    for the default method how close EEPP is to the lower bound of any collision-free
+    mission, then EEPP's saving over SPP, the method and the model."""
+    spp, eepp = outcome.figures["spp"], outcome.figures["eepp"]
+    parts = []
+    if outcome.lower_bound_wh is not None and outcome.gap_pct is not None:
+        parts.append(f"EEPP within {outcome.gap_pct:.1f} % of the best possible "
+                     f"(mission {outcome.eepp_mission_wh:.2f} Wh, bound {outcome.lower_bound_wh:.2f} Wh)")
+    saving = plan_job.saving_pct(spp, eepp)
+    if saving is not None:
+        parts.append(f"{saving:.1f} % less energy than SPP")
+    method = "default" if outcome.request.method == "optimal" else "paper's"
+    parts.append(f"{method} method, {outcome.request.model} model")
+    return "; ".join(parts + [f"[{note}]" for note in outcome.notes])
+
+
 class PlanScreen(Screen):
     BINDINGS = [
         Binding("o", "open_map", "Open map"),
@@ -179,10 +196,7 @@ class PlanScreen(Screen):
         self.query_one(ComparisonTable).show(route_figures(spp, eepp))
         self.canvas.set_pick(None)
         self._show_route_choice()
-        saving = plan_job.saving_pct(spp, eepp)
-        model = outcome.request.model
-        self._status(f"planned with the {model} model: EEPP needs {saving:.1f} % less energy "
-                     f"than SPP" if saving is not None else f"planned with the {model} model")
+        self._status(plan_status(outcome))
 
     def _show_route_choice(self) -> None:
         outcome = self.app.session.plan

@@ -48,6 +48,11 @@ class PlanForm(VerticalScroll):
                 with RadioSet(id="model", classes="compact"):
                     yield RadioButton("physics", value=True, id="model-physics")
                     yield RadioButton("paper", id="model-paper")
+            with Horizontal(classes="row"):
+                yield Label("method", classes="key")
+                with RadioSet(id="method", classes="compact"):
+                    yield RadioButton("default", value=True, id="method-optimal")
+                    yield RadioButton("paper", id="method-paper")
         with VerticalScroll(classes="panel", id="plan-actions") as box:
             box.border_title = "Routes"
             yield Horizontal(Button("Plan (p)", id="plan", variant="primary", classes="small"),
@@ -107,4 +112,5 @@ class PlanForm(VerticalScroll):
             v_max_mps=parse_number(text("#vmax"), "v max", minimum=0.1),
             cruise_alt_m=parse_number(text("#alt"), "altitude", minimum=1.0),
             model="paper" if self.query_one("#model-paper", RadioButton).value else "physics",
+            method="paper" if self.query_one("#method-paper", RadioButton).value else "optimal",
         )
