@@ -151,7 +151,7 @@ def method_comparison(profile, quick: bool) -> dict:
                "paper_eepp_smoothed_wh": wh(r.paper["paper_eepp_smoothed"]), "visibility_wh": wh(r.visibility),
                "spp_wh": wh(r.spp), "lower_bound_wh": r.lower_bound_mission_j / 3600.0, "gap_pct": r.gap_pct,
                "cpu_time_s": cpu, "eepp_from": r.eepp_from}
-        row["beats_all"] = row["eepp_wh"] <= min(row["paper_eepp_wh"], row["paper_eepp_smoothed_wh"], row["visibility_wh"]) + 1e-9
+        row["beats_all"] = bool(row["eepp_wh"] <= min(row["paper_eepp_wh"], row["paper_eepp_smoothed_wh"], row["visibility_wh"]) + 1e-9)
         row["vs_visibility_pct"] = 100.0 * (row["eepp_wh"] / row["visibility_wh"] - 1.0)
         rows[name] = row
         print(f"{name:12} {row['obstacles']:4d} {row['eepp_wh']:6.3f} {row['paper_eepp_wh']:6.3f} "

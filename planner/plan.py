@@ -15,13 +15,14 @@ import numpy as np
 
 from planner.energy import EnergyModel, make_model
 from planner.errors import PlanError
-from planner.freespace import FreeSpace
+from planner.freespace import CIRCUMSCRIBE, FreeSpace
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap
 from planner.profile import VehicleProfile
 from planner.roadmap import Roadmap, build_roadmap
 from planner.route import Route
 from planner.search import DirectedEdges, energy_optimal_path, join, shortest_path
+from planner.speed import turn_angles
 from planner.visibility import visibility_path
 
 MIN_TRIP_M = 1.0
@@ -189,10 +190,12 @@ def _plan_optimal(paper_spp: Route | None, paper_eepp: Route | None, fs: FreeSpa
     paper_len = min(paper_spp.distance_m, paper_eepp.distance_m) if papers else None
     vis = Route("visibility", visibility_path(fs, start, goal, paper_len), alt, frame, energy)
     clock.mark("visibility")
-    try:
-        spp_xy = visibility_path(corner_fs, start, goal, vis.distance_m * 1.05 + 10.0 * corner_fs.safety_radius_m)
-    except PlanError:
-        spp_xy = visibility_path(corner_fs, start, goal)
+    # Wrapping the same corners a margin further out lengthens a path by about the margin
+    # times its total turn: a first guess of the corner space's shortest length.
+    turns = float(np.sum(turn_angles(vis.xy))) if len(vis.xy) > 2 else 0.0
+    margin = corner_fs.safety_radius_m - fs.safety_radius_m
+    guess = vis.distance_m + 2.0 * margin * CIRCUMSCRIBE * turns + 1.0
+    spp_xy = visibility_path(corner_fs, start, goal, first_bound_m=guess)
     clock.mark("spp_search")
     smoothed = {f"{k}_smoothed": shortcut(xy, corner_fs) for k, xy in papers.items()}
     candidates = {"spp": spp_xy, **papers, **smoothed, "visibility": vis.xy}

@@ -23,7 +23,8 @@ FIRST_SLACK = 0.02
 SLACK_GROWTH = 4.0
 
 
-def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None = None) -> np.ndarray:
+def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None = None,
+                    first_bound_m: float | None = None) -> np.ndarray:
     """Euclidean shortest collision-free path start -> goal (vertices, (N, 2)).
 
     `upper_bound_m`, the length of any known collision-free path (e.g. SPP's), limits the
@@ -31,11 +32,17 @@ def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | Non
     search runs in narrower ellipses (2 %, 8 %, 32 %, ... longer than the straight line):
     the shortest path found inside one is the shortest of all whenever it is no longer
     than that ellipse's bound (every vertex of a shorter path lies inside), and on a map of
-    thousands of obstacles the narrow search tests a small fraction of them.
+    thousands of obstacles the narrow search tests a small fraction of them. `first_bound_m`,
+    a good guess of the length (e.g. of a similar map's shortest path), is tried first.
     """
     direct = float(np.hypot(*(np.asarray(goal_xy, float) - np.asarray(start_xy, float))))
     ceiling = math.inf if upper_bound_m is None else upper_bound_m
     slack = FIRST_SLACK
+    if first_bound_m is not None and first_bound_m < ceiling:
+        try:
+            return _search(fs, start_xy, goal_xy, first_bound_m)
+        except PlanError:
+            slack = max(slack, first_bound_m / direct - 1.0) * SLACK_GROWTH if direct > 0 else slack
     while direct * (1.0 + slack) < ceiling:
         try:
             return _search(fs, start_xy, goal_xy, direct * (1.0 + slack))

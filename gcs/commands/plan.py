@@ -133,6 +133,7 @@ def bound_figures(result) -> dict:
            "gap_pct": result.gap_pct}
     if result.method == "optimal":
         out["eepp_optimised_from"] = result.eepp_from
+        out["notes"] = list(result.notes)
     return out
 
 
@@ -177,6 +178,7 @@ def render(fig: dict, files: dict[str, str]) -> str:
         lines.append(f"Lower bound of any collision-free mission: {fig['lower_bound_energy_wh']:.2f} Wh "
                      f"(EEPP {fig['eepp_mission_energy_wh']:.2f} Wh is within {fig['gap_pct']:.1f} % of the best possible)")
     lines.append(f"Method: {fig.get('method', 'paper')}")
+    lines.extend(f"Note: {note}" for note in fig.get("notes", []))
     t = fig["planning_time_s"]
     lines.append(f"Planning time: SPP {t['spp_s'] * 1000:.0f} ms, EEPP {t['eepp_s'] * 1000:.0f} ms "
                  f"(roadmap {t['roadmap_s'] * 1000:.0f} ms, {fig['roadmap']['nodes']} nodes, {fig['roadmap']['edges']} edges)")
