@@ -56,9 +56,9 @@ def latlon_type(with_alt: bool = False):
 
     def parse(text: str) -> tuple[float, ...]:
         try:
-            return parse_latlon(text, with_alt=with_alt, what="")
+            return parse_latlon(text, with_alt=with_alt)
         except PlanError as exc:  # argparse adds "argument --from: "
-            raise argparse.ArgumentTypeError(str(exc).strip()) from None
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     parse.__name__ = "LAT,LON,ALT" if with_alt else "LAT,LON"
     return parse
@@ -67,9 +67,9 @@ def latlon_type(with_alt: bool = False):
 def bounds_type(text: str) -> tuple[float, float, float, float]:
     """An argparse `type=` for S,W,N,E in degrees."""
     try:
-        return parse_bounds(text, what="")
+        return parse_bounds(text)
     except PlanError as exc:
-        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -61,54 +61,57 @@ NUMBER_LIST_PATTERN = re.compile(
 )
 
 
-def parse_numbers(text: str, count: int, what: str) -> tuple[float, ...]:
-    """`count` finite comma-separated numbers, or a PlanError naming `what` (e.g. "--from")."""
-    parts = [p.strip() for p in str(text).split(",")]
+def _at(what: str, text: str) -> str:
+    """The start of a message: the option or field (if named) and the value as typed."""
+    return f"{what} {text!r}" if what else repr(text)
+
+
+def _numbers(text: str, count: int) -> tuple[float, ...] | None:
+    """`count` finite comma-separated numbers, None if `text` is not that."""
     try:
-        values = tuple(float(p) for p in parts)
+        values = tuple(float(p) for p in str(text).split(","))
     except ValueError:
-        values = ()
+        return None
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise PlanError(f"{what} {text!r}: expected {count} comma-separated finite numbers")
+        return None
     return values
 
 
-def parse_latlon(text: str, *, with_alt: bool = False, what: str = "coordinates"
+def parse_latlon(text: str, *, with_alt: bool = False, what: str = ""
                  ) -> tuple[float, float] | tuple[float, float, float]:
     """"LAT,LON" (or "LAT,LON,ALT" with `with_alt`) in degrees (and m) -> a range-checked tuple.
 
     The one parser of typed coordinates (planner, the CLI, the app, the built-in vehicle).
-    Raises PlanError with a message naming `what` (the option or field) and the value.
+    Raises PlanError with a message naming `what` (the option or field, if given) and the value.
     """
-    shape = "LAT,LON,ALT" if with_alt else "LAT,LON"
-    try:
-        values = parse_numbers(text, 3 if with_alt else 2, what)
-    except PlanError:
-        raise PlanError(f"{what} {text!r}: expected {shape} in degrees"
-                        f"{' and metres' if with_alt else ''}, e.g. -33.8568,151.2153"
-                        f"{',20' if with_alt else ''}") from None
+    at = _at(what, text)
+    values = _numbers(text, 3 if with_alt else 2)
+    if values is None:
+        shape, example = ("LAT,LON,ALT", "-33.8568,151.2153,20") if with_alt else ("LAT,LON", "-33.8568,151.2153")
+        raise PlanError(f"{at}: expected {shape} in degrees{' and metres' if with_alt else ''}, e.g. {example}")
     lat, lon = values[0], values[1]
     if not -90.0 <= lat <= 90.0:
-        raise PlanError(f"{what} {text!r}: latitude {lat:g} is outside -90..90")
+        raise PlanError(f"{at}: latitude {lat:g} is outside -90..90")
     if not -180.0 <= lon <= 180.0:
-        raise PlanError(f"{what} {text!r}: longitude {lon:g} is outside -180..180")
+        raise PlanError(f"{at}: longitude {lon:g} is outside -180..180")
     if not with_alt:
         return lat, lon
     alt = values[2]
     lo, hi = ALT_RANGE_M
     if not lo <= alt <= hi:
-        raise PlanError(f"{what} {text!r}: altitude {alt:g} m is outside {lo:g}..{hi:g} m")
+        raise PlanError(f"{at}: altitude {alt:g} m is outside {lo:g}..{hi:g} m")
     return lat, lon, alt
 
 
-def parse_bounds(text: str, what: str = "--bounds") -> tuple[float, float, float, float]:
-    """"S,W,N,E" in degrees -> (south, west, north, east), range-checked, south < north."""
-    try:
-        s, w, n, e = parse_numbers(text, 4, what)
-    except PlanError:
-        raise PlanError(f"{what} {text!r}: expected S,W,N,E in degrees, e.g. -33.86,151.20,-33.85,151.22") from None
+def parse_bounds(text: str, what: str = "") -> tuple[float, float, float, float]:
+    """"S,W,N,E" in degrees -> (south, west, north, east), range-checked."""
+    at = _at(what, text)
+    values = _numbers(text, 4)
+    if values is None:
+        raise PlanError(f"{at}: expected S,W,N,E in degrees, e.g. -33.86,151.20,-33.85,151.22")
+    s, w, n, e = values
     if not (-90.0 <= s < n <= 90.0):
-        raise PlanError(f"{what} {text!r}: needs -90 <= south < north <= 90")
+        raise PlanError(f"{at}: needs -90 <= south < north <= 90")
     if not (-180.0 <= w < e <= 180.0):
-        raise PlanError(f"{what} {text!r}: needs -180 <= west < east <= 180")
+        raise PlanError(f"{at}: needs -180 <= west < east <= 180")
     return s, w, n, e

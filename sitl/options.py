@@ -61,9 +61,9 @@ def _home(text: str) -> tuple[float, float, float]:
     # planner's one coordinate parser: its range checks keep the altitude inside what the
     # MAVLink position fields can carry (1e9 m overflowed GPS_RAW_INT after "ready").
     try:
-        return parse_latlon(text, with_alt=True, what="")  # type: ignore[return-value]
+        return parse_latlon(text, with_alt=True)  # type: ignore[return-value]
     except PlanError as exc:
-        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _speed(text: str) -> float:

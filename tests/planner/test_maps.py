@@ -219,3 +219,28 @@ def test_colour_mask_matches_the_float_distance():
     for tol in (0.0, 60.0, 150.5, 442.0):
         want = np.linalg.norm(rgb.astype(float) - target, axis=2) <= tol
         assert np.array_equal(colour_mask(rgb, target, tol), want)
+
+
+def test_the_one_coordinate_parser():
+    from planner.geo import NUMBER_LIST_PATTERN, parse_bounds, parse_latlon
+
+    assert parse_latlon("-33.8568, 151.2153") == (-33.8568, 151.2153)
+    assert parse_latlon("35,126,-420", with_alt=True) == (35.0, 126.0, -420.0)  # Dead Sea shore
+    for text, with_alt, says in [
+        ("35,126,1e9", True, "'35,126,1e9': altitude 1e+09 m is outside -500..10000 m"),
+        ("nan,1", False, "'nan,1': expected LAT,LON in degrees"),
+        ("1,2,3", False, "'1,2,3': expected LAT,LON in degrees"),
+        ("90.5,0", False, "'90.5,0': latitude 90.5 is outside -90..90"),
+        ("0,-180.5", False, "'0,-180.5': longitude -180.5 is outside -180..180"),
+    ]:
+        with pytest.raises(PlanError) as err:
+            parse_latlon(text, with_alt=with_alt)
+        assert str(err.value).startswith(says)
+    with pytest.raises(PlanError, match=r"^takeoff 'x': expected LAT,LON"):
+        parse_latlon("x", what="takeoff")
+    assert parse_bounds("-12.1,-77.1,-12.0,-77.0") == (-12.1, -77.1, -12.0, -77.0)
+    with pytest.raises(PlanError, match="south < north"):
+        parse_bounds("1,2,0,3")
+    # what argparse must take as a value, not an option
+    assert all(NUMBER_LIST_PATTERN.match(v) for v in ("-33.86,151.2", "-1e-3,5", "-5", "-33.86,-70.5,20"))
+    assert not any(NUMBER_LIST_PATTERN.match(v) for v in ("--from", "-x", "-1,b", "-"))
