@@ -111,8 +111,17 @@ def node_speed(len_in: float, turn_rad: float, len_out: float, flight: FlightLim
     that speed rather than at the law's lower value there (flown on PX4 SITL: the slowest
     setpoint speed at the demo route's corners is within 0.3 m/s of it)."""
     if is_px4(flight):
-        aim = min(corner_speed(turn_rad, flight), brake_speed(len_out, 0.0, flight))
-        return min(aim, plateau_speed(len_in, flight), plateau_speed(len_out, flight))
+        r = flight.acceptance_radius_m
+        # PX4 aims at 0 when the next waypoint lies within the acceptance radius ("waypoint
+        # overlap"), but accepts this one r before it: it passes at the law's speed there.
+        cap = brake_speed(len_out, 0.0, flight) if len_out >= r else brake_speed(r, 0.0, flight)
+        v = min(corner_speed(turn_rad, flight), cap)
+        # a segment shorter than 2 r is flown inside the two vertices' arcs (both waypoints are
+        # accepted as soon as the vehicle is within r), so only longer ones cap the speed
+        for length in (len_in, len_out):
+            if length >= 2.0 * r:
+                v = min(v, plateau_speed(length, flight))
+        return v
     return min(corner_speed(turn_rad, flight), plateau_speed(len_in, flight), plateau_speed(len_out, flight))
 
 
@@ -124,9 +133,10 @@ def end_speed(len_in: float, flight: FlightLimits) -> float:
     return 0.0
 
 
-def corner_arc_m(turn_rad: float, flight: FlightLimits) -> float:
-    """px4: length of the arc of tangent length r that replaces 2 r of track at a vertex."""
-    r = flight.acceptance_radius_m
+def corner_arc_m(turn_rad: float, flight: FlightLimits, tangent_m: float | None = None) -> float:
+    """px4: length of the arc of tangent length r (or `tangent_m`, when a neighbouring
+    segment is shorter than 2 r) that replaces twice that much track at a vertex."""
+    r = flight.acceptance_radius_m if tangent_m is None else tangent_m
     t = min(max(turn_rad, 0.0), math.pi)
     if t < 1e-6:
         return 2.0 * r
@@ -183,12 +193,18 @@ def half_phases(length_m: float, v_vertex: float, cut_m: float, outbound: bool,
     return [change, cruise] if outbound else [cruise, change]
 
 
-def corner_phases(turn_rad: float, v: float, flight: FlightLimits) -> list[Phase]:
+def corner_cut_m(len_in: float, len_out: float, flight: FlightLimits) -> float:
+    """px4: the track a vertex's arc takes from each neighbouring segment (at most half of it)."""
+    return min(flight.acceptance_radius_m, 0.5 * len_in, 0.5 * len_out)
+
+
+def corner_phases(turn_rad: float, v: float, flight: FlightLimits, cut_m: float | None = None) -> list[Phase]:
     """px4: the arc through an interior vertex at the acceptance-circle speed."""
-    arc = corner_arc_m(turn_rad, flight)
+    cut = flight.acceptance_radius_m if cut_m is None else cut_m
+    arc = corner_arc_m(turn_rad, flight, cut)
     if arc <= 0 or v <= 0:
         return []
-    return [Phase("cruise", v, v, arc / v, arc, 2.0 * flight.acceptance_radius_m)]
+    return [Phase("cruise", v, v, arc / v, arc, 2.0 * cut)]
 
 
 def vertex_phases(len_in: float | None, turn_rad: float, len_out: float | None,
@@ -201,11 +217,12 @@ def vertex_phases(len_in: float | None, turn_rad: float, len_out: float | None,
     if len_out is None:  # end: braking to the acceptance circle of the last waypoint
         return half_phases(len_in, end_speed(len_in, flight), r, False, flight)
     v = node_speed(len_in, turn_rad, len_out, flight)
+    r = corner_cut_m(len_in, len_out, flight)
     # PX4 smooths each axis on its own (VelocitySmoothing per axis, time-synchronised), so
     # after the turn the speed along the new leg starts from the old velocity's projection on
     # it: the sideways part has to be braked, not turned.
     v_out = v * max(math.cos(turn_rad), 0.0)
-    return (half_phases(len_in, v, r, False, flight) + corner_phases(turn_rad, v, flight)
+    return (half_phases(len_in, v, r, False, flight) + corner_phases(turn_rad, v, flight, r)
             + half_phases(len_out, v_out, r, True, flight))
 
 
@@ -443,8 +460,9 @@ def _px4_profile(xy: np.ndarray, lengths: np.ndarray, turns: np.ndarray, plateau
         own = vertex_phases(len_in, turn, len_out, flight)
         before = sum(ph.duration_s for ph in phases)
         # the vertex is passed in the middle of its arc (after the braking half)
-        n_in = len(half_phases(len_in, v[k], flight.acceptance_radius_m, False, flight)) if len_in else 0
-        arc = corner_phases(turn, v[k], flight) if len_in and len_out else []
+        cut = corner_cut_m(len_in, len_out, flight) if (len_in and len_out) else flight.acceptance_radius_m
+        n_in = len(half_phases(len_in, v[k], cut, False, flight)) if len_in else 0
+        arc = corner_phases(turn, v[k], flight, cut) if len_in and len_out else []
         times[k] = before + sum(ph.duration_s for ph in own[:n_in]) + 0.5 * sum(ph.duration_s for ph in arc)
         phases.extend(own)
     return SpeedProfile(xy, lengths, v, plateau, flight.a_max_mps2, np.zeros(n), times, phases, flight)

@@ -290,7 +290,7 @@ class Autopilot:
             self.mission_index = 0
             self.mission_done = False
         self._item_tasks_built = False
-        self.status(mavlink.MAV_SEVERITY_INFO, "Executing mission")
+        self.status(mavlink.MAV_SEVERITY_INFO, "Executing Mission")
 
     def _limits(self) -> nav.Limits:
         """PX4's trajectory constraints from the parameters (FlightTaskAuto::_updateTrajConstraints)."""
@@ -378,6 +378,8 @@ class Autopilot:
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             x, y, z = self._item_target(item)
             z = max(z, self.params["MIS_TAKEOFF_ALT"])
+            if self.landed:
+                self.status(mavlink.MAV_SEVERITY_INFO, f"Climb to {z:.1f} meters above home")  # as PX4
             self.tasks.extend(self._climb(start, z, self._accept_radius(item)))
         elif cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
             target = self._item_target(item)

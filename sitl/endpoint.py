@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl import autopilot as ap
 from sitl.autopilot import Autopilot
-from sitl.dynamics import RigidBody
+from sitl.dynamics import G, RigidBody
 from sitl.geo import Home
 from sitl.link import Link
 from sitl.params import ParamError, Params, encode
@@ -53,14 +53,20 @@ SENSORS = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
 # a ground station's vehicle clock needs).
 DEFAULT_INTERVALS = {
     "HEARTBEAT": 1.0,
-    "SYS_STATUS": 1.0,
+    "SYS_STATUS": 0.2,  # PX4 SITL: 5 Hz (as recorded in tests/px4/fixtures/px4_mission_flight.json)
     "BATTERY_STATUS": 0.2,
     "ATTITUDE": 0.1,
     "GLOBAL_POSITION_INT": 0.1,
     "LOCAL_POSITION_NED": 0.1,
     "GPS_RAW_INT": 0.2,
     "VFR_HUD": 0.25,
-    "EXTENDED_SYS_STATE": 1.0,
+    "EXTENDED_SYS_STATE": 0.2,  # PX4 SITL: 5 Hz
+    # Sent by PX4 and used by clients (MAVSDK's telemetry/imu, our decoder); PX4 sends them at
+    # 10-50 Hz, 10 Hz is enough to exercise every client path.
+    "HIGHRES_IMU": 0.1,
+    "ATTITUDE_QUATERNION": 0.1,
+    "ALTITUDE": 0.1,
+    "ESTIMATOR_STATUS": 1.0,
     "SYSTEM_TIME": 1.0,
     "MISSION_CURRENT": 1.0,
     "HOME_POSITION": 2.0,
@@ -291,6 +297,47 @@ class Endpoint:
         heading = int(round(math.degrees(_yaw_ned(b.yaw)))) % 360
         return self.mav.vfr_hud_encode(air, math.hypot(b.vx, b.vy), heading, throttle,
                                        self.home.alt_m + b.z, b.vz)
+
+    def _msg_highres_imu(self) -> Any:
+        """Body-frame specific force and rates, as PX4 (FRD: x forward, y right, z down)."""
+        b = self.body
+        cy, sy, cr, sr = math.cos(b.yaw), math.sin(b.yaw), math.cos(b.roll), math.sin(b.roll)
+        cp, spp = math.cos(b.pitch), math.sin(b.pitch)
+        # specific force in ENU (acceleration minus gravity), rotated into the body frame
+        fx, fy, fz = (0.0, 0.0, G) if b.on_ground else (b.ax, b.ay, b.az + G)  # the ground holds it up
+        hx, hy = cy * fx + sy * fy, -sy * fx + cy * fy  # heading frame
+        bx = cp * hx - spp * fz
+        by = sr * spp * hx + cr * hy + sr * cp * fz
+        bz = cr * spp * hx - sr * hy + cr * cp * fz
+        alt = self.home.alt_m + b.z
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588  # ISA barometric formula
+        return self.mav.highres_imu_encode(int(self.t * 1e6), bx, -by, -bz, b.roll_rate, -b.pitch_rate,
+                                           -b.yaw_rate, 0.2, 0.0, 0.4, pressure_hpa, 0.0, alt, 25.0,
+                                           0x1FFF, 0)
+
+    def _msg_attitude_quaternion(self) -> Any:
+        b = self.body
+        r, p, y = b.roll, -b.pitch, _yaw_ned(b.yaw)
+        cr, sr, cp, sp_, cy, sy = (math.cos(r / 2), math.sin(r / 2), math.cos(p / 2), math.sin(p / 2),
+                                   math.cos(y / 2), math.sin(y / 2))
+        q = (cr * cp * cy + sr * sp_ * sy, sr * cp * cy - cr * sp_ * sy,
+             cr * sp_ * cy + sr * cp * sy, cr * cp * sy - sr * sp_ * cy)
+        return self.mav.attitude_quaternion_encode(self._time_boot_ms(), *q, b.roll_rate, -b.pitch_rate,
+                                                   -b.yaw_rate, [0.0, 0.0, 0.0, 0.0])
+
+    def _msg_altitude(self) -> Any:
+        b, h = self.body, self.home
+        amsl = h.alt_m + b.z
+        return self.mav.altitude_encode(int(self.t * 1e6), amsl, amsl, b.z, b.z, max(b.z, 0.0), float("nan"))
+
+    def _msg_estimator_status(self) -> Any:
+        ok = self.ap.gps_fix
+        flags = (mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
+                 | mavlink.ESTIMATOR_POS_VERT_ABS | mavlink.ESTIMATOR_PRED_POS_HORIZ_REL)
+        if ok:
+            flags |= (mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
+                      | mavlink.ESTIMATOR_PRED_POS_HORIZ_ABS)
+        return self.mav.estimator_status_encode(int(self.t * 1e6), flags, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
 
     def _msg_extended_sys_state(self) -> Any:
         return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, self.ap.landed_state)

@@ -68,6 +68,12 @@ RELATIVE_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOB
 INT_FRAMES = {mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 
+INT_FRAMES = {
+    mavlink.MAV_FRAME_GLOBAL: mavlink.MAV_FRAME_GLOBAL_INT,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
+
 @dataclass(frozen=True)
 class MissionItem:
     """One item as MISSION_ITEM_INT carries it (x, y in degE7 for global frames)."""
@@ -280,8 +286,11 @@ class MissionProtocol:
             return
         it = store[seq]
         if as_int:
+            # PX4 hands items back in the *_INT frames (0 -> 5, 3 -> 6, 10 -> 11), whatever frame
+            # they were uploaded in (recorded: tests/px4/fixtures/px4_mission_flight.json)
+            frame = INT_FRAMES.get(it.frame, it.frame)
             msg = self.mav.mission_item_int_encode(
-                partner[0], partner[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
+                partner[0], partner[1], it.seq, frame, it.command, it.current, it.autocontinue,
                 it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
         else:
             scale = 1e-7 if it.frame in GLOBAL_FRAMES else 1.0

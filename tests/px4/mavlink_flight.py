@@ -93,7 +93,7 @@ class FlightRecord:
 
 
 class MavlinkFlight:
-    """A ground station on UDP `port` (the vehicle sends there), talking to system 1."""
+    """A ground station on UDP `port` (the vehicle sends there), talking to the first autopilot it hears."""
 
     def __init__(self, port: int, *, wall_timeout_s: float = 600.0) -> None:
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=245,
@@ -107,6 +107,7 @@ class MavlinkFlight:
         self.have_position = False
         self._last_hb = 0.0
         self._recording = False
+        self.sysid: int | None = None  # the vehicle's system id (from its heartbeat)
 
     def close(self) -> None:
         self.conn.close()
@@ -120,7 +121,15 @@ class MavlinkFlight:
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self._last_hb = now
         msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
-        if msg is None or msg.get_srcSystem() != 1:
+        if msg is None:
+            return None
+        if self.sysid is None:
+            # PX4 SITL instance I is system I + 1: take the first autopilot heartbeat's
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != mavlink.MAV_TYPE_GCS:
+                self.sysid = msg.get_srcSystem()
+            else:
+                return None
+        if msg.get_srcSystem() != self.sysid:
             return None
         self._observe(msg)
         return msg
@@ -202,7 +211,7 @@ class MavlinkFlight:
         out: dict[str, float] = {}
         for name in names:
             for _ in range(3):
-                self.conn.mav.param_request_read_send(1, 1, name.encode(), -1)
+                self.conn.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
                 try:
                     msg = self._wait(lambda m, n=name: m.get_type() == "PARAM_VALUE" and m.param_id == n,
                                      f"value of {name}", timeout_s / 3)
@@ -214,7 +223,7 @@ class MavlinkFlight:
 
     def upload(self, rows: list[Any], timeout_s: float = 30.0) -> None:
         mav = self.conn.mav
-        mav.mission_count_send(1, 1, len(rows), mavlink.MAV_MISSION_TYPE_MISSION)
+        mav.mission_count_send(self.sysid, 1, len(rows), mavlink.MAV_MISSION_TYPE_MISSION)
         end = time.monotonic() + timeout_s
         for _ in range(100_000):
             if time.monotonic() > end:
@@ -225,7 +234,7 @@ class MavlinkFlight:
             kind = msg.get_type()
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and msg.seq < len(rows):
                 r = rows[msg.seq]
-                mav.mission_item_int_send(1, 1, r.seq, r.frame, r.command, r.current, r.autocontinue,
+                mav.mission_item_int_send(self.sysid, 1, r.seq, r.frame, r.command, r.current, r.autocontinue,
                                           r.param1, r.param2, r.param3, r.param4, r.x, r.y, r.z,
                                           mavlink.MAV_MISSION_TYPE_MISSION)
             elif kind == "MISSION_ACK":
@@ -237,13 +246,13 @@ class MavlinkFlight:
 
     def download(self, timeout_s: float = 30.0) -> list[dict[str, Any]]:
         mav = self.conn.mav
-        mav.mission_request_list_send(1, 1, mavlink.MAV_MISSION_TYPE_MISSION)
+        mav.mission_request_list_send(self.sysid, 1, mavlink.MAV_MISSION_TYPE_MISSION)
         count = self._wait(lambda m: m.get_type() == "MISSION_COUNT", "MISSION_COUNT", timeout_s).count
         self.rec.download_count = count
         items: list[dict[str, Any]] = []
         for seq in range(count):
             for attempt in range(3):
-                mav.mission_request_int_send(1, 1, seq, mavlink.MAV_MISSION_TYPE_MISSION)
+                mav.mission_request_int_send(self.sysid, 1, seq, mavlink.MAV_MISSION_TYPE_MISSION)
                 try:
                     m = self._wait(lambda m, s=seq: m.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")
                                    and m.seq == s, f"mission item {seq}", timeout_s / 3)
@@ -256,13 +265,13 @@ class MavlinkFlight:
                               "params": [_num(m.param1), _num(m.param2), _num(m.param3), _num(m.param4)],
                               "x": m.x, "y": m.y, "z": round(float(m.z), 3)})
                 break
-        mav.mission_ack_send(1, 1, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
+        mav.mission_ack_send(self.sysid, 1, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
         self.rec.download = items
         return items
 
     def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
         p = list(params) + [0.0] * (7 - len(params))
-        self.conn.mav.command_long_send(1, 1, command, 0, *p)
+        self.conn.mav.command_long_send(self.sysid, 1, command, 0, *p)
         ack = self._wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
                          f"COMMAND_ACK for {command}", timeout_s)
         return int(ack.result)
@@ -290,9 +299,10 @@ class MavlinkFlight:
         self._pause(0.5)  # the last STATUSTEXTs after disarming
 
 
-def fly(port: int, mission: Any, *, wall_timeout_s: float = 900.0,
+def fly(port: int, mission: Any = None, *, rows: list[Any] | None = None, wall_timeout_s: float = 900.0,
         params: tuple[str, ...] = ()) -> FlightRecord:
-    """Upload, verify by download, arm, start, follow to disarm; return what was seen."""
+    """Upload (a planner Mission, or `rows` as gcs.link.mission_items.RawItem), verify by
+    download, arm, start, follow to disarm; return what was seen."""
     from gcs.link.mission_items import raw_items
 
     flight = MavlinkFlight(port, wall_timeout_s=wall_timeout_s)
@@ -300,7 +310,7 @@ def fly(port: int, mission: Any, *, wall_timeout_s: float = 900.0,
         flight.wait_ready()
         if params:
             flight.rec.params.update(flight.read_params(params))
-        flight.upload(raw_items(mission))
+        flight.upload(rows if rows is not None else raw_items(mission))
         flight.download()
         flight.arm()
         result = flight.start_mission()
