@@ -403,6 +403,11 @@ class MavsdkLink(VehicleLink):
                         break
                     elif exc.result == ParamResult.TIMEOUT and attempts > 1:
                         attempts -= 1  # a busy PX4 answers PARAM_REQUEST_READ late: ask again
+                    elif exc.result == ParamResult.TIMEOUT and self.watch.connected:
+                        # the MAVLink parameter protocol answers nothing for a name the
+                        # vehicle does not have (the built-in vehicle; PX4 sends PARAM_ERROR)
+                        log.info("parameter %s: no answer while the link is up: not on this vehicle", name)
+                        break
                     else:
                         raise self._refusal(f"read parameter {name}", exc.result.name, time.time()) from None
                 except TimeoutError:
