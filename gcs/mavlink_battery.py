@@ -9,6 +9,10 @@ post-flight analysis read a frame the same way.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pymavlink is imported by the callers (it reads MAVLINK20 at import)
+    from pymavlink.dialects.v20.common import MAVLink_message
 
 NO_CELL_MV = 65535
 # MAVLink 2 splits a pack above 65.534 V over the slots, with 65534 in slot 0.
@@ -42,7 +46,7 @@ def _unless_negative(value: float, scale: float = 1.0) -> float | None:
     return None if value < 0 else value * scale
 
 
-def battery_status_fields(msg) -> BatteryFields:
+def battery_status_fields(msg: MAVLink_message) -> BatteryFields:
     """Decode a BATTERY_STATUS message (pymavlink object)."""
     voltages = list(msg.voltages)
     slots = [v for v in voltages if v != NO_CELL_MV]
@@ -75,7 +79,7 @@ def battery_status_fields(msg) -> BatteryFields:
     )
 
 
-def sys_status_fields(msg) -> BatteryFields:
+def sys_status_fields(msg: MAVLink_message) -> BatteryFields:
     """Decode the battery part of a SYS_STATUS message: pack voltage only."""
     voltage_mv = msg.voltage_battery
     return BatteryFields(

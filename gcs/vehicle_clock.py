@@ -34,8 +34,7 @@ class VehicleClock:
     _vehicle_s: float | None = None
     _wall_s: float | None = None
     _rate: float = 1.0  # vehicle seconds per wall second
-    _origin_wall_s: float | None = None
-    _origin_vehicle_s: float | None = None
+    _origin: tuple[float, float] | None = None  # (wall_s, vehicle_s) of the first stamp since boot
     _spacing_s: float = 0.1  # running mean of the vehicle-time step between stamps
     reboots: int = 0
 
@@ -44,13 +43,13 @@ class VehicleClock:
         vehicle_s = time_boot_ms / 1000.0
         if self._vehicle_s is not None and vehicle_s + 1.0 < self._vehicle_s:
             self.reboots += 1
-            self._origin_wall_s = self._vehicle_s = None
-        if self._origin_wall_s is None:
-            self._origin_wall_s, self._origin_vehicle_s = wall_s, vehicle_s
+            self._origin = self._vehicle_s = None
+        if self._origin is None:
+            self._origin = (wall_s, vehicle_s)
         else:
-            wall_span = wall_s - self._origin_wall_s
+            wall_span = wall_s - self._origin[0]
             if wall_span > 0.5:
-                self._rate = max(1e-3, (vehicle_s - self._origin_vehicle_s) / wall_span)
+                self._rate = max(1e-3, (vehicle_s - self._origin[1]) / wall_span)
         if self._vehicle_s is not None and 0.0 < vehicle_s - self._vehicle_s < 5.0:
             self._spacing_s += 0.05 * (vehicle_s - self._vehicle_s - self._spacing_s)
         self._vehicle_s, self._wall_s = max(vehicle_s, self._vehicle_s or 0.0), wall_s

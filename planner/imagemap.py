@@ -15,6 +15,7 @@ map boundary.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,9 @@ from shapely.validation import explain_validity
 
 from planner.errors import PlanError
 from planner.maps import ObstacleMap
+
+# (rows, cols) of pixel centres -> (lat, lon) degrees, arrays of the same shape
+PixelToLatLon = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 # Largest image read, in pixels (50 Mpx, e.g. 7000 x 7000: 7 km square at 1 m per pixel).
 # Reading costs about 10 bytes per pixel at its peak (PIL's decoded image, our RGB bytes, the
@@ -92,7 +96,8 @@ def read_world_file(path: Path) -> np.ndarray:
     return np.array(values)
 
 
-def _georeference(path: Path, shape: tuple[int, int], bounds, crs: str):
+def _georeference(path: Path, shape: tuple[int, int], bounds: Sequence[float] | None,
+                  crs: str) -> PixelToLatLon:
     """A function (rows, cols) -> (lat, lon) for pixel-centre index coordinates."""
     h, w = shape
     if bounds is not None:
@@ -100,7 +105,7 @@ def _georeference(path: Path, shape: tuple[int, int], bounds, crs: str):
         if not (-90 <= s < n <= 90 and -180 <= west < e <= 180):
             raise PlanError(f"{path}: bounds {bounds} must be south < north, west < east in degrees")
 
-        def to_latlon(r, c):
+        def to_latlon(r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return n - (np.asarray(r) + 0.5) * (n - s) / h, west + (np.asarray(c) + 0.5) * (e - west) / w
 
         return to_latlon
@@ -112,7 +117,7 @@ def _georeference(path: Path, shape: tuple[int, int], bounds, crs: str):
                     f"({path.with_suffix(WORLD_SUFFIXES.get(path.suffix.lower(), ('.wld',))[0]).name}) beside it")
 
 
-def _world_transform(path: Path, world: np.ndarray, crs: str):
+def _world_transform(path: Path, world: np.ndarray, crs: str) -> PixelToLatLon:
     A, D, B, E, C, F = world
     transform = None
     if crs.upper() not in ("EPSG:4326", "WGS84"):
@@ -124,7 +129,7 @@ def _world_transform(path: Path, world: np.ndarray, crs: str):
         except CRSError as exc:
             raise PlanError(f"{path}: unknown CRS {crs!r} for its world file") from exc
 
-    def to_latlon(r, c):
+    def to_latlon(r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r, c = np.asarray(r, float), np.asarray(c, float)
         x, y = A * c + B * r + C, D * c + E * r + F
         if transform is not None:
@@ -158,7 +163,7 @@ def extract_polygons(mask: np.ndarray, tolerance_px: float = 0.25) -> list[np.nd
 
 def load_image_map(
     path: str | Path,
-    bounds=None,
+    bounds: Sequence[float] | None = None,
     color: str | None = None,
     tolerance: float | None = None,
     crs: str | None = None,

@@ -141,6 +141,7 @@ def run_estimator(
         skipped_samples=estimator.skipped_samples,
     )
     if track.current_mode == CURRENT_MEASURED and n >= 3:
+        assert estimator.filter is not None  # a current mode is set with the first filter
         model = estimator.filter.model
         k_cell = np.asarray(model.eta / (3600.0 * np.asarray(model.capacity_ah)), dtype=float)
         if track.cell_soc.shape[1] != np.size(k_cell):  # pack-voltage-only: one average cell
@@ -156,6 +157,8 @@ def _check_smoother(series: FlightSeries, track: SocTrack) -> None:
     sensor): keep the forward pass alone and say so, rather than report a confident wrong
     start."""
     zs, zf = track.cell_soc_smooth, track.cell_soc
+    if zs is None:  # nothing smoothed, nothing to check
+        return
     gap = np.abs(zs - zf) / np.maximum(track.cell_sigma, 1e-6)
     worst = float(100 * np.nanmax(np.abs(zs - zf)))
     if np.nanmax(gap) > SMOOTHER_GATE_SIGMA:

@@ -72,11 +72,13 @@ class FlightAnalysis:
             return NAN
         ok = np.isfinite(power_w(b))
         t, p = b.t_s[ok], power_w(b)[ok]
+        if not len(t):
+            return NAN
         inside = (t > phase.t_start_s) & (t < phase.t_end_s)
         # the phase's own edges, interpolated, so that the phases add up to the flight
-        edges = np.clip([phase.t_start_s, phase.t_end_s], t[0], t[-1]) if len(t) else []
-        grid = np.concatenate(([edges[0]], t[inside], [edges[1]])) if len(t) else t
-        return integrate(grid, np.interp(grid, t, p)) / 3600.0 if len(t) else NAN
+        edges = np.clip([phase.t_start_s, phase.t_end_s], t[0], t[-1])
+        grid = np.concatenate(([edges[0]], t[inside], [edges[1]]))
+        return integrate(grid, np.interp(grid, t, p)) / 3600.0
 
     def figures(self) -> dict[str, Any]:
         """The flight's figures as one JSON-ready dict (keys carry their unit)."""
@@ -167,7 +169,7 @@ def analyze_flight(series: FlightSeries, spec: PackSpec | None = None) -> Flight
         sop = track.sop_power_w[np.isfinite(track.sop_power_w)]
         if len(sop):
             a.sop_start_w, a.sop_min_w, a.sop_peak_w = float(sop[0]), float(sop.min()), float(sop.max())
-        _against_autopilot(a, track.soc)
+        _against_autopilot(a, track)
     a.notes = list(series.notes)
     gap = _telemetry_gap(series)
     if gap:
@@ -200,8 +202,8 @@ def _or_nan(value: float | None) -> float:
     return NAN if value is None else float(value)
 
 
-def _against_autopilot(a: FlightAnalysis, soc: np.ndarray) -> None:
-    b, t = a.series.battery, a.track
+def _against_autopilot(a: FlightAnalysis, track: SocTrack) -> None:
+    b, t, soc = a.series.battery, track, track.soc
     given = np.isfinite(b.remaining_pct)
     if not given.any():
         return

@@ -12,6 +12,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # before any backend is chosen: headless everywhere
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from gcs.analysis.compare import Comparison  # noqa: E402
@@ -29,7 +30,7 @@ def _png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _shade_phases(ax, a: FlightAnalysis) -> None:
+def _shade_phases(ax: Axes, a: FlightAnalysis) -> None:
     for ph in a.phases:
         if ph.name != "ground":
             ax.axvspan(ph.t_start_s, ph.t_end_s, color=PHASE_COLOURS[ph.name], alpha=0.08, lw=0)

@@ -48,7 +48,8 @@ def fmt_value(v: Any) -> str:
 
 
 def unique_stems(analyses: Sequence[FlightAnalysis]) -> list[str]:
-    stems, seen = [], {}
+    stems: list[str] = []
+    seen: dict[str, int] = {}
     for a in analyses:
         stem = Path(a.series.source).stem
         seen[stem] = seen.get(stem, 0) + 1
@@ -138,7 +139,8 @@ def write_report(
     return path
 
 
-def _markdown(analyses, stems, comparison, files) -> str:
+def _markdown(analyses: Sequence[FlightAnalysis], stems: Sequence[str],
+              comparison: Comparison | None, files: dict[str, dict[str, str]]) -> str:
     lines = ["# Flight analysis", ""]
 
     def table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
@@ -166,7 +168,8 @@ def _markdown(analyses, stems, comparison, files) -> str:
     return "\n".join(lines)
 
 
-def _html(analyses, stems, comparison, pngs) -> str:
+def _html(analyses: Sequence[FlightAnalysis], stems: Sequence[str],
+          comparison: Comparison | None, pngs: dict[str, dict[str, bytes]]) -> str:
     esc = html.escape
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>Flight analysis</title>",
              "<style>body{font-family:sans-serif;max-width:960px;margin:auto}"

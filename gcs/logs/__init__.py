@@ -120,6 +120,7 @@ def _check_complete(series: FlightSeries, sidecar: dict) -> None:
     if frames is not None and series.messages < frames:
         missing = f"{frames - series.messages:,} of {frames:,} frames"
     else:
+        assert size_recorded is not None  # short, and not by frames: by the byte count
         missing = f"{size_recorded - size:,} of {size_recorded:,} bytes"
     series.damage.append(Damage(size, "truncated", (
         f"the file ends early: the recording's sidecar says {missing} more were recorded "

@@ -86,8 +86,8 @@ def write_csv(series: FlightSeries, path: str | Path) -> Path:
     return atomic_write(path, f.getvalue().encode("utf-8"))
 
 
-def _json_default(value):
-    if hasattr(value, "tolist"):
+def _json_default(value: object) -> object:
+    if isinstance(value, np.ndarray | np.generic):
         return value.tolist()
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +37,8 @@ from gcs.px4_modes import px4_mode_name  # noqa: E402
 from gcs.vehicle_clock import VehicleClock  # noqa: E402
 
 MSG = mavlink
+# (tlog arrival time s, vehicle time s or None) -> vehicle seconds
+Stamp = Callable[[float, float | None], float]
 BATTERY_STATUS = MSG.MAVLINK_MSG_ID_BATTERY_STATUS
 SYS_STATUS = MSG.MAVLINK_MSG_ID_SYS_STATUS
 HEARTBEAT = MSG.MAVLINK_MSG_ID_HEARTBEAT
@@ -106,7 +109,7 @@ def read_tlog(
     vehicles: dict[int, _Vehicle] = defaultdict(_Vehicle)
     crc_damage: list[Damage] = []
 
-    def decode(frame: Frame):
+    def decode(frame: Frame) -> mavlink.MAVLink_message | None:
         try:
             return parser.decode(bytearray(data[frame.start : frame.end]))
         except MSG.MAVError as exc:
@@ -148,7 +151,7 @@ def read_tlog(
     return series
 
 
-def _take(vehicle: _Vehicle, msgid: int, msg, wall_s: float, compid: int) -> None:
+def _take(vehicle: _Vehicle, msgid: int, msg: mavlink.MAVLink_message, wall_s: float, compid: int) -> None:
     if msgid in (GLOBAL_POSITION_INT, LOCAL_POSITION_NED, SYSTEM_TIME, ATTITUDE):
         vehicle.clock.observe(int(msg.time_boot_ms), wall_s)
         vehicle.last_clock_wall_s = wall_s
@@ -267,7 +270,7 @@ def _main_boot(vehicle: _Vehicle) -> int:
     return max(counts, key=lambda b: (counts[b], -b)) if counts else 0
 
 
-def _stamper(series: FlightSeries, vehicle: _Vehicle):
+def _stamper(series: FlightSeries, vehicle: _Vehicle) -> Stamp:
     """Turns (wall_s, vehicle_s or None) into vehicle seconds; before the first timestamped
     message, wall time is mapped back from the first one (at the observed rate)."""
     if vehicle.first_sync is None:
@@ -314,7 +317,7 @@ def _battery_rows(series: FlightSeries, vehicle: _Vehicle, battery_id: int | Non
     return vehicle.sys_status.rows
 
 
-def _battery_samples(series: FlightSeries, rows: list[tuple], stamp) -> BatterySamples:
+def _battery_samples(series: FlightSeries, rows: list[tuple], stamp: Stamp) -> BatterySamples:
     rows = [r for r in rows if np.isfinite(r[3])]
     if not rows:
         return BatterySamples()
@@ -346,7 +349,7 @@ def _battery_samples(series: FlightSeries, rows: list[tuple], stamp) -> BatteryS
     return samples
 
 
-def _modes(rows: list[tuple], boot: int, stamp) -> ModeSamples:
+def _modes(rows: list[tuple], boot: int, stamp: Stamp) -> ModeSamples:
     rows = [r for r in rows if r[2] == boot]
     keep = [r for i, r in enumerate(rows) if i == 0 or r[3:] != rows[i - 1][3:]]
     return ModeSamples(
@@ -356,7 +359,7 @@ def _modes(rows: list[tuple], boot: int, stamp) -> ModeSamples:
     )
 
 
-def _mission(rows: list[tuple], boot: int, stamp) -> MissionSamples:
+def _mission(rows: list[tuple], boot: int, stamp: Stamp) -> MissionSamples:
     rows = [r for r in rows if r[2] == boot]
     keep = [r for i, r in enumerate(rows) if i == 0 or r[3:] != rows[i - 1][3:]]
     return MissionSamples(

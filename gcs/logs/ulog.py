@@ -154,7 +154,8 @@ def _battery(series: FlightSeries, topics: dict, battery_id: int | None) -> Batt
     )
 
 
-def _cells(series: FlightSeries, data: dict, keep: np.ndarray, voltage: np.ndarray):
+def _cells(series: FlightSeries, data: dict, keep: np.ndarray,
+           voltage: np.ndarray) -> np.ndarray | None:
     count = _field(data, "cell_count")
     columns = []
     i = 0

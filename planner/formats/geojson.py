@@ -5,18 +5,26 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import shapely
-from shapely.geometry import mapping
+from shapely.geometry import Polygon, mapping
 
 from planner.formats.atomic import atomic_write_text
 from planner.maps import ObstacleMap, obstacles_geojson_features
+
+if TYPE_CHECKING:  # the types only: writing a file needs none of the planning modules loaded
+    from planner.freespace import FreeSpace
+    from planner.plan import PlanResult
+    from planner.route import Route
 
 ROUTE_COLORS = {"spp": "#1f77b4", "eepp": "#2ca02c", "visibility": "#7f7f7f",
                 "spp_smoothed": "#aec7e8", "eepp_smoothed": "#98df8a"}
 
 
-def routes_feature_collection(m: ObstacleMap, routes: Mapping[str, object], buffers_lonlat=None) -> dict:
+def routes_feature_collection(m: ObstacleMap, routes: Mapping[str, Route],
+                              buffers_lonlat: list[Polygon] | None = None) -> dict[str, Any]:
     """Features: boundary, obstacles, buffer zones (if given), one LineString per route."""
     feats = obstacles_geojson_features(m)
     for poly in buffers_lonlat or []:
@@ -30,7 +38,7 @@ def routes_feature_collection(m: ObstacleMap, routes: Mapping[str, object], buff
             "geometry": {"type": "LineString",
                          "coordinates": [[round(float(lon), 8), round(float(lat), 8), float(alt)] for lat, lon, alt in gps]},
         })
-    props = {"name": m.name}
+    props: dict[str, Any] = {"name": m.name}
     if m.takeoff:
         props["takeoff"] = list(m.takeoff)
     if m.landing:
@@ -38,23 +46,24 @@ def routes_feature_collection(m: ObstacleMap, routes: Mapping[str, object], buff
     return {"type": "FeatureCollection", "properties": props, "features": feats}
 
 
-def _jsonable(obj):
-    if hasattr(obj, "tolist"):
+def _jsonable(obj: object) -> Any:
+    if isinstance(obj, np.ndarray | np.generic):
         return obj.tolist()
     raise TypeError(type(obj).__name__)
 
 
-def write_geojson(path: str | Path, m: ObstacleMap, routes: Mapping[str, object], buffers_lonlat=None) -> Path:
+def write_geojson(path: str | Path, m: ObstacleMap, routes: Mapping[str, Route],
+                  buffers_lonlat: list[Polygon] | None = None) -> Path:
     doc = routes_feature_collection(m, routes, buffers_lonlat)
     return atomic_write_text(path, json.dumps(doc, default=_jsonable) + "\n")
 
 
-def buffers_to_lonlat(free) -> list:
+def buffers_to_lonlat(free: FreeSpace) -> list[Polygon]:
     """The merged buffer zones of a FreeSpace, back in (lon, lat)."""
     frame = free.frame
     return [shapely.transform(p, lambda c: frame.xy_to_latlon(c)[:, ::-1]) for p in free.pieces]
 
 
-def write_routes(result, path: str | Path) -> Path:
+def write_routes(result: PlanResult, path: str | Path) -> Path:
     """A PlanResult's map, buffer zones and every route as one GeoJSON file."""
     return write_geojson(path, result.map, result.routes(), buffers_to_lonlat(result.free))

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import escape
+
+from shapely.geometry import Polygon
 
 from planner.formats.atomic import atomic_write_text
 from planner.maps import ObstacleMap
+
+if TYPE_CHECKING:  # the types only: writing a file needs none of the planning modules loaded
+    from planner.plan import PlanResult
+    from planner.route import Route
 
 # KML colours are aabbggrr.
 STYLES = {
@@ -21,11 +28,11 @@ STYLES = {
 }
 
 
-def _ring(coords) -> str:
+def _ring(coords: Iterable[tuple[float, ...]]) -> str:
     return " ".join(f"{lon:.8f},{lat:.8f},0" for lon, lat in coords)
 
 
-def _polygon(poly) -> str:
+def _polygon(poly: Polygon) -> str:
     inner = "".join(
         f"<innerBoundaryIs><LinearRing><coordinates>{_ring(r.coords)}</coordinates></LinearRing></innerBoundaryIs>"
         for r in poly.interiors
@@ -34,7 +41,7 @@ def _polygon(poly) -> str:
             f"</coordinates></LinearRing></outerBoundaryIs>{inner}</Polygon>")
 
 
-def kml_document(m: ObstacleMap, routes: Mapping[str, object]) -> str:
+def kml_document(m: ObstacleMap, routes: Mapping[str, Route]) -> str:
     styles = []
     for name, (fill, line) in STYLES.items():
         poly = f"<PolyStyle><color>{fill}</color></PolyStyle>" if fill else ""
@@ -59,10 +66,10 @@ def kml_document(m: ObstacleMap, routes: Mapping[str, object]) -> str:
             f"<name>{escape(m.name or 'eepp routes')}</name>" + "".join(styles) + "".join(marks) + "</Document></kml>\n")
 
 
-def write_kml(path: str | Path, m: ObstacleMap, routes: Mapping[str, object]) -> Path:
+def write_kml(path: str | Path, m: ObstacleMap, routes: Mapping[str, Route]) -> Path:
     return atomic_write_text(path, kml_document(m, routes))
 
 
-def write_routes(result, path: str | Path) -> Path:
+def write_routes(result: PlanResult, path: str | Path) -> Path:
     """A PlanResult's map and every route as one KML file for Google Earth."""
     return write_kml(path, result.map, result.routes())

@@ -66,8 +66,16 @@ def plan_dict(
     }
 
 
-def write_plan(mission: Mission, path: str | Path, **options) -> Path:
-    text = json.dumps(plan_dict(mission, **options), indent=4, allow_nan=False)
+def write_plan(
+    mission: Mission,
+    path: str | Path,
+    exclusion_polygons: Sequence[Sequence[tuple[float, float]]] = (),
+    cruise_speed_mps: float = 5.0,
+    inclusion_polygon: Sequence[tuple[float, float]] | None = None,
+) -> Path:
+    """`plan_dict` written to `path` (atomically)."""
+    doc = plan_dict(mission, exclusion_polygons, cruise_speed_mps, inclusion_polygon)
+    text = json.dumps(doc, indent=4, allow_nan=False)
     return atomic_write_text(path, text + "\n")
 
 
@@ -83,6 +91,8 @@ def loads_plan(text: str, source: str = "mission") -> Mission:
         raise PlanError(f"{source}: no mission items")
     home = mission.get("plannedHomePosition")
     try:
+        if not isinstance(home, list):  # a JSON object here would raise KeyError below
+            raise TypeError(type(home).__name__)
         result = Mission(float(home[0]), float(home[1]), float(home[2] or 0.0), [], Path(source).stem)
     except (TypeError, ValueError, IndexError) as exc:
         raise PlanError(f"{source}: mission.plannedHomePosition must be [lat, lon, alt]") from exc
