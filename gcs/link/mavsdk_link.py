@@ -45,6 +45,7 @@ PARAM_ATTEMPTS = 3
 TRANSFER_QUIET_S = 2.0  # no item request for this long: the vehicle dropped the transfer
 TRANSFER_END_WAIT_S = 15.0
 STATUS_WAIT_S = 1.5
+_SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
 _MISSION_REQUESTS = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST"})
 FrameListener = Callable[[int, bytes], Any]
 
@@ -453,11 +454,15 @@ class MavsdkLink(VehicleLink):
             raise self._refusal(name, exc.result.name, since) from None
 
     async def _status_after(self, since: float) -> None:
-        """Wait (at most STATUS_WAIT_S) for a STATUSTEXT sent since `since`: PX4 under load
-        sends its reason a few hundred milliseconds after the COMMAND_ACK."""
+        """Wait (at most STATUS_WAIT_S) for a warning STATUSTEXT sent since `since`: PX4
+        under load sends its reason a few hundred milliseconds after the COMMAND_ACK."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + STATUS_WAIT_S
-        while self.decoder.status_since(since - 0.2) is None and loop.time() < deadline:
+        def warned() -> bool:  # a warning or worse: the reason, not "[logger] ... .ulg"
+            return any(st.severity <= _SEVERITY_WARNING and st.wall_s >= since - 0.2
+                       for st in self.decoder.recent_status)
+
+        while not warned() and loop.time() < deadline:
             await asyncio.sleep(0.05)
 
     def _refusal(self, name: str, result: str, since: float) -> LinkError:

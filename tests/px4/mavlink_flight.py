@@ -188,8 +188,6 @@ class MavlinkFlight:
                 r.track.append(Sample(msg.time_boot_ms / 1000.0, msg.y, msg.x, -msg.z, msg.vy, msg.vx, -msg.vz))
                 if r.takeoff_t_s is None and -msg.z > 0.3:
                     r.takeoff_t_s = msg.time_boot_ms / 1000.0
-        elif kind == "PARAM_VALUE":
-            r.params[msg.param_id] = float(msg.param_value)
 
     def _wait(self, pred: Any, what: str, timeout_s: float) -> Any:
         end = time.monotonic() + timeout_s
