@@ -154,6 +154,9 @@ class PnrPlanner:
         descent = needed_for_path(self.model, v[-1:], self.cruise_alt_m, self.cruise_alt_m, self.lands,
                                   self.wind, self.margin)
         self.end_j = descent.upper_j  # the mission's own landing (0 if it does not land)
+        # the power to take the usable energy at: the whole mission's mean (model and wind)
+        whole = needed_for_path(self.model, v, 0.0, self.cruise_alt_m, self.lands, self.wind, self.margin)
+        self.power_w = whole.mean_power_w
         s = [0.0]
         for k in range(len(seg)):
             n = max(1, int(math.ceil(seg[k] / step)))

@@ -46,6 +46,7 @@ class CellStates:
     resistance_factor: np.ndarray  # relative to the spec's cells (1 = as the table)
     capacity_factor: np.ndarray  # relative to the spec's group capacity
     source: str  # "filter" (full EKF state) or "estimate" (SOC and sigma only)
+    ocv_bias_v: np.ndarray | None = None  # the filter's OCV error estimate (OCV = table + this)
 
     @classmethod
     def from_estimator(cls, est: PackEstimator) -> CellStates:
@@ -63,10 +64,12 @@ class CellStates:
             return np.repeat(a, ns) if a.size == 1 and ns > 1 else a.copy()
 
         cap_factor = per_cell(cap) / est.spec.group_capacity_ah
+        names = getattr(f, "state_names", ())
+        bias = per_cell(f.x[:, names.index("ocv_bias")]) if "ocv_bias" in names else None
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
                    per_cell(f.v_c1), per_cell(f.v_c2), per_cell(f.resistance_factor),
-                   cap_factor, "filter")
+                   cap_factor, "filter", bias)
 
     @classmethod
     def from_estimate(cls, e: PackEstimate) -> CellStates:
@@ -129,11 +132,12 @@ def discharge_energy(spec: PackSpec, cells: CellStates, power_w: float, soc_offs
     state = CellState(cells.v_c1.copy(), cells.v_c2.copy(), z)
     v_min = np.asarray(spec.v_min_v, float)
     q_min = float(model.capacity_ah.min())
+    bias = 0.0 if cells.ocv_bias_v is None else cells.ocv_bias_v
     energy = t = 0.0
     prev: tuple[float, float] | None = None  # (voltage margin, step length) of the last step
     while t < MAX_TIME_S:
         ecm = model.ecm_at(state.z)
-        emf = model.ocv.voltage(state.z) - state.v_c1 - state.v_c2
+        emf = model.ocv.voltage(state.z) + bias - state.v_c1 - state.v_c2
         sol = current_for_power(emf, ecm.r0, power_w)
         if sol.power_limited:
             return Discharge(energy, t, "power limit")

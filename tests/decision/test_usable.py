@@ -1,0 +1,83 @@
+"""Usable energy: below SOC x capacity, consistent with the battery plant (battery.pack.Pack,
+which is our own model of a pack: the same equivalent circuit, so this checks the
+integration, not the model against a real pack), and bounded below by the filter's 3 sigma."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from battery.errors import BatteryInputError
+from battery.estimator import PackEstimator
+from battery.measurement import Measurement
+from battery.pack import Pack, load_pack_spec
+from gcs.decision.go import charged_pack
+from gcs.decision.usable import CellStates, discharge_energy, usable_energy
+from tests.decision.sim import truth_usable_j
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_pack_spec()
+
+
+def _plant_to_floor(pack: Pack, power_w: float, dt_s: float = 0.5) -> float:
+    """Draw power_w from the plant until a cell's terminal voltage is below its floor."""
+    v_min = np.asarray(pack.spec.v_min_v)
+    e0 = pack.energy_drawn_j
+    for _ in range(200_000):
+        sol = pack.solve_power(power_w)
+        v = pack.model.terminal_voltage(pack.state, sol.current_a)
+        if sol.power_limited or np.any(v < v_min):
+            return pack.energy_drawn_j - e0
+        pack.step_power(power_w, dt_s)
+    raise AssertionError("the plant never reached its floor")
+
+
+@pytest.mark.parametrize("soc0, power_w", [(1.0, 400.0), (0.8, 250.0), (0.7, 150.0)])
+def test_usable_matches_the_plant_and_is_below_soc_times_capacity(spec, soc0, power_w):
+    pack = Pack(spec, seed=3, initial_soc=soc0)
+    pack.step_power(power_w, 20.0)  # under load: RC branches charged
+    predicted = truth_usable_j(pack, power_w)
+    flown = _plant_to_floor(pack, power_w)
+    assert predicted == pytest.approx(flown, rel=0.01, abs=50.0)
+    cells = CellStates(pack.state.z, np.zeros(4), pack.state.v_c1, pack.state.v_c2,
+                       pack.resistance_factor, pack.capacity_factor, "plant")
+    u = usable_energy(spec, cells, power_w)
+    assert u.energy_j < u.soc_capacity_j
+    if power_w >= 250.0:  # at high power the voltage floor costs a large share
+        assert u.energy_j < 0.6 * u.soc_capacity_j
+
+
+def test_steps_do_not_change_the_answer(spec):
+    cells = charged_pack(spec, 0.9)
+    coarse = discharge_energy(spec, cells, 220.0)
+    fine = discharge_energy(spec, cells, 220.0, step_s=0.5)
+    assert coarse.energy_j == pytest.approx(fine.energy_j, rel=0.005)
+    assert coarse.ended_by.startswith("voltage floor")
+
+
+def test_lower_bound_from_the_filter_bounds_the_plant(spec):
+    """The EKF reads the plant for 3 minutes of flight power; SOC - 3 sigma gives a usable
+    energy below what the plant can still give, and the mean estimate near it."""
+    pack = Pack(spec, seed=7, initial_soc=0.85)
+    est = PackEstimator(spec)
+    st = pack.step_power(0.0, 0.1)
+    est.update(Measurement(0.0, 0.0, [float(v) for v in st.cell_voltages_v], st.pack_voltage_v))
+    for k in range(1, 181):
+        st = pack.step_power(200.0 if k % 20 else 260.0, 1.0)
+        est.update(Measurement(float(k), st.current_a, [float(v) for v in st.cell_voltages_v], st.pack_voltage_v))
+    cells = CellStates.from_estimator(est)
+    assert cells.source == "filter"
+    u = usable_energy(spec, cells, 200.0)
+    truth = truth_usable_j(pack, 200.0)
+    assert u.lower_j < truth
+    assert u.lower_j < u.energy_j
+    assert u.energy_j == pytest.approx(truth, rel=0.15)
+
+
+def test_empty_pack_and_bad_power(spec):
+    low = CellStates.rested(spec, 0.1, 0.01)
+    assert usable_energy(spec, low, 200.0).energy_j == 0.0
+    with pytest.raises(BatteryInputError, match="power"):
+        usable_energy(spec, low, float("nan"))
