@@ -14,10 +14,14 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from battery.errors import BatteryInputError
 from gcs.errors import UserError
 from gcs.logs import LOG_SUFFIXES
+
+if TYPE_CHECKING:  # the workers import the analysis; the parent needs only the type
+    from gcs.analysis.flight import FlightAnalysis
 
 USER_ERRORS = (UserError, BatteryInputError, OSError)
 
@@ -25,7 +29,7 @@ USER_ERRORS = (UserError, BatteryInputError, OSError)
 @dataclass
 class BatchItem:
     path: Path
-    analysis: object | None = None  # FlightAnalysis
+    analysis: FlightAnalysis | None = None
     pngs: dict[str, bytes] = field(default_factory=dict)
     error: str | None = None
 

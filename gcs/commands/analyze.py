@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import UserError
 from gcs.output import format_table, print_json
+
+if TYPE_CHECKING:  # imported when the command runs (`eepp --help` stays fast)
+    from gcs.analysis.batch import BatchItem
+    from gcs.analysis.compare import Comparison
+    from gcs.analysis.flight import FlightAnalysis
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -47,7 +53,7 @@ class _Progress:
         self.tty = sys.stderr.isatty()
         self.total = total
 
-    def __call__(self, done: int, total: int, item: Any) -> None:
+    def __call__(self, done: int, total: int, item: BatchItem) -> None:
         if total < 2:
             return
         width = 30
@@ -98,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"eepp: error: {item.error}", file=sys.stderr)
     if not good:
         raise UserError(f"none of the {len(items)} logs could be analysed")
-    analyses = [i.analysis for i in good]
+    analyses = [i.analysis for i in good if i.analysis is not None]  # all of them
     comparison = None
     if args.compare:
         if len(analyses) < 2:
@@ -118,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     return 2 if failed else 0
 
 
-def _write_outputs(args, good, analyses, comparison) -> Path:
+def _write_outputs(args: argparse.Namespace, good: Sequence[BatchItem],
+                   analyses: Sequence[FlightAnalysis], comparison: Comparison | None) -> Path:
     from gcs.analysis.report import unique_stems, write_report
     from gcs.logs import write_csv
 
@@ -131,7 +138,8 @@ def _write_outputs(args, good, analyses, comparison) -> Path:
     return report
 
 
-def _print_text(analyses, comparison, report: Path | None) -> None:
+def _print_text(analyses: Sequence[FlightAnalysis], comparison: Comparison | None,
+                report: Path | None) -> None:
     from gcs.analysis.report import comparison_tables, flight_rows, fmt_value
 
     for a in analyses:

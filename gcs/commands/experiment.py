@@ -6,8 +6,13 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gcs.output import format_table, print_json
+
+if TYPE_CHECKING:  # imported when the command runs (`eepp --help` stays fast)
+    from gcs.experiment.results import FlightResult
+    from gcs.experiment.runner import ExperimentConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _config(args: argparse.Namespace):
+def _config(args: argparse.Namespace) -> ExperimentConfig:
     from gcs.experiment.runner import ExperimentConfig
 
     return ExperimentConfig(
@@ -65,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.experiment.report import write_report
     from gcs.experiment.runner import run_experiment
 
-    def progress(f) -> None:
+    def progress(f: FlightResult) -> None:
         status = f"{f.energy_wh:.2f} Wh in {f.time_s:.0f} s" if f.ok else f"failed: {f.error}"
         _say(f"  {f.route} repeat {f.repeat}: {status} ({f.wall_s:.0f} s wall)", args.json)
 
@@ -108,7 +113,7 @@ def _describe(s: dict) -> str:
     )
 
 
-def _run_ranking(args: argparse.Namespace, config) -> int:
+def _run_ranking(args: argparse.Namespace, config: ExperimentConfig) -> int:
     from gcs.experiment.ranking import run_ranking, write_ranking
 
     result = run_ranking(config, args.random_maps, args.first_map_seed, lambda t: _say(t, args.json))

@@ -22,13 +22,16 @@ from dataclasses import dataclass, fields, replace
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.optimize import least_squares
 
 from gcs.errors import UserError
+from gcs.logs.series import FlightSeries
 from planner.errors import PlanError
+from planner.formats.atomic import atomic_write_with
 from planner.power import G, PowerModel
 from planner.profile import Airframe, VehicleProfile, load_profile
 
@@ -77,7 +80,7 @@ def _smooth(values: np.ndarray, t_s: np.ndarray, window_s: float) -> np.ndarray:
     return uniform_filter1d(values, size=n, axis=0, mode="nearest")
 
 
-def samples_from_series(series, window_s: float = WINDOW_S) -> FlightSamples:
+def samples_from_series(series: FlightSeries, window_s: float = WINDOW_S) -> FlightSamples:
     """The fit's view of a `gcs.logs.FlightSeries`; UserError if it cannot be used."""
     b, p = series.battery, series.position
     where = series.source
@@ -211,7 +214,9 @@ class Calibration:
 
 
 def _airframe_with(base: Airframe, names: Sequence[str], values: np.ndarray) -> Airframe:
-    return replace(base, **{n: float(v) for n, v in zip(names, values, strict=True)})
+    # Any: the names are only known at run time (checked against FITTABLE by the caller)
+    changes: dict[str, Any] = {n: float(v) for n, v in zip(names, values, strict=True)}
+    return replace(base, **changes)
 
 
 def fit(
@@ -312,17 +317,20 @@ def calibrated_profile_text(text: str, calibration: Calibration, recordings: Seq
 
 
 def write_profile(path: Path, text: str) -> VehicleProfile:
-    """Write a calibrated profile atomically, after checking the planner accepts it."""
-    tmp = path.with_name(f".{path.name}.tmp")
+    """Write a calibrated profile atomically, after checking the planner accepts it (the
+    check reads the temporary file, so a profile the planner rejects never appears)."""
+    loaded: list[VehicleProfile] = []
+
+    def write_checked(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+        try:
+            loaded.append(load_profile(tmp))
+        except PlanError as exc:  # named as the file it would have been, not the temporary one
+            raise UserError(f"calibrated profile is not valid: {str(exc).replace(str(tmp), str(path))}") from exc
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp.write_text(text, encoding="utf-8")
-    try:
-        profile = load_profile(tmp)
-    except PlanError as exc:
-        tmp.unlink()
-        raise UserError(f"calibrated profile is not valid: {exc}") from exc
-    tmp.replace(path)
-    return profile
+    atomic_write_with(path, write_checked)
+    return loaded[0]
 
 
 def fit_names(text: str | None) -> tuple[str, ...]:

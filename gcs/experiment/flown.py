@@ -11,17 +11,22 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from battery.pack import PackSpec
 from gcs.analysis import analyze_flight
 from gcs.analysis.energy import integrate, power_w
+from gcs.analysis.flight import FlightAnalysis
 from gcs.experiment.results import FlightResult, FlownSeries, downsample
 from gcs.logs import read_flight
+from gcs.logs.series import FlightSeries
+
+# (t_s, pack SOC 0..1, SOC sigma, SOP W) of one EKF run
+EstimateSeries = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def armed_interval(series) -> tuple[float, float]:
+def armed_interval(series: FlightSeries) -> tuple[float, float]:
     """Vehicle times of the first arming and the last disarming (whole log if unknown)."""
     b = series.battery
     t0, t1 = float(b.t_s[0]), float(b.t_s[-1])
@@ -38,7 +43,7 @@ def armed_interval(series) -> tuple[float, float]:
     return t0, t1
 
 
-def recorded_energy_wh(series, interval: tuple[float, float] | None = None) -> float:
+def recorded_energy_wh(series: FlightSeries, interval: tuple[float, float] | None = None) -> float:
     """Integral of recorded pack voltage x current from arming to disarming (vehicle clock).
 
     The recording also holds the minutes before arming (connecting and uploading at 50x
@@ -49,7 +54,7 @@ def recorded_energy_wh(series, interval: tuple[float, float] | None = None) -> f
     return integrate(b.t_s[sel], power_w(b)[sel]) / 3600.0
 
 
-def flown_distance_m(series, interval: tuple[float, float]) -> float:
+def flown_distance_m(series: FlightSeries, interval: tuple[float, float]) -> float:
     p = series.position
     sel = (p.t_s >= interval[0]) & (p.t_s <= interval[1])
     if sel.sum() < 2:
@@ -57,7 +62,7 @@ def flown_distance_m(series, interval: tuple[float, float]) -> float:
     return float(np.hypot(np.diff(p.x_m[sel]), np.diff(p.y_m[sel])).sum())
 
 
-def max_speed_mps(series, interval: tuple[float, float]) -> float:
+def max_speed_mps(series: FlightSeries, interval: tuple[float, float]) -> float:
     """Highest ground speed, 1 s average (on a 10 Hz grid: telemetry stamps are irregular
     and a derivative over a near-zero step is noise)."""
     p = series.position
@@ -72,7 +77,7 @@ def max_speed_mps(series, interval: tuple[float, float]) -> float:
     return float(np.convolve(speed, np.ones(10) / 10, mode="valid").max())
 
 
-def flight_phases(series, interval: tuple[float, float], cruise_alt_m: float) -> dict[str, tuple[float, float]]:
+def flight_phases(series: FlightSeries, interval: tuple[float, float], cruise_alt_m: float) -> dict[str, tuple[float, float]]:
     """(time s, energy Wh) of the climb (arming to cruise altitude), the route (until the
     descent starts) and the descent (to disarming), from the recording."""
     p, b = series.position, series.battery
@@ -114,7 +119,8 @@ def truth_figures(path: Path | None, interval: tuple[float, float]) -> tuple[flo
 
 
 def analyse_recording(
-    recording: Path, truth: Path | None, result: FlightResult, spec: Any = None, cruise_alt_m: float = 30.0
+    recording: Path, truth: Path | None, result: FlightResult, spec: PackSpec | None = None,
+    cruise_alt_m: float = 30.0
 ) -> FlightResult:
     """Fill `result` with the figures of a recorded flight (`spec`: the pack, else the
     recording's sidecar profile or the default pack)."""
@@ -150,7 +156,7 @@ def analyse_recording(
     return result
 
 
-def _estimate_series(analysis: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def _estimate_series(analysis: FlightAnalysis) -> EstimateSeries | None:
     """(t_s, pack SOC 0..1, SOC sigma, SOP W) of the analysis' EKF run (smoothed SOC where
     the current was measured, as `eepp analyze` reports it)."""
     track = analysis.track
@@ -167,7 +173,8 @@ def _estimate_series(analysis: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     )
 
 
-def _figure_series(series, interval: tuple[float, float], est) -> FlownSeries:
+def _figure_series(series: FlightSeries, interval: tuple[float, float],
+                   est: EstimateSeries | None) -> FlownSeries:
     t0, t1 = interval
     b, p = series.battery, series.position
     out = FlownSeries()

@@ -11,20 +11,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from battery.pack import PackSpec
 from gcs.errors import UserError
 from gcs.experiment.results import ROUTES, RoutePrediction
 from gcs.planning import soc_left_pct_of_trace
-from planner.energy import make_model
+from planner.energy import PhysicsModel, make_model
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap, load_map
 from planner.mission import Mission
 from planner.profile import VehicleProfile, load_profile
-from planner.route import vertical_cost
+from planner.route import Route, vertical_cost
+
+if TYPE_CHECKING:  # planner.plan is imported when planning (it loads the whole planner)
+    from planner.plan import PlanResult
 
 
 @dataclass
@@ -36,7 +40,7 @@ class PlannedExperiment:
     obstacles_xy: list[list[list[float]]] = field(default_factory=list)
     boundary_xy: list[list[float]] = field(default_factory=list)
     pack: dict[str, Any] = field(default_factory=dict)  # the profile's [pack] section
-    plan: Any = None
+    plan: PlanResult | None = None
 
 
 def _endpoints(omap: ObstacleMap) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -45,19 +49,19 @@ def _endpoints(omap: ObstacleMap) -> tuple[tuple[float, float], tuple[float, flo
     return omap.takeoff, omap.landing
 
 
-def _ring_xy(frame: LocalFrame, poly) -> list[list[float]]:
+def _ring_xy(frame: LocalFrame, poly: Polygon) -> list[list[float]]:
     lons, lats = poly.exterior.coords.xy
     x, y = frame.to_local(np.asarray(lats), np.asarray(lons))
     return [[float(a), float(b)] for a, b in zip(x, y, strict=True)]
 
 
-def predict_route(route: Any, profile: VehicleProfile, plan_time_s: float) -> RoutePrediction:
+def predict_route(route: Route, profile: VehicleProfile, plan_time_s: float) -> RoutePrediction:
     """The planner's figures for a route flown as a mission (climb, route, descent)."""
     f = profile.flight
     xy = np.asarray(route.xy, float)
     _, paper_e = make_model("paper", profile).route_cost(xy)
     _, physics_e = make_model("physics", profile).route_cost(xy)  # route only
-    physics = make_model("physics", profile)
+    physics = PhysicsModel(profile)
     climb_t, climb_e = vertical_cost(physics, f.climb_legs(0.0, route.alt_m))
     descent_t, descent_e = vertical_cost(physics, f.descent_legs(route.alt_m))
     phases = {  # the planner's own legs (Route.vertical_energy_j, Route.power_trace)

@@ -245,7 +245,8 @@ def write_ranking(result: RankingResult, out_dir: Path) -> dict[str, Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gcs.experiment.report import _atomic_write, _write_json
+    from gcs.experiment.report import _write_json
+    from planner.formats.atomic import atomic_write_text, atomic_write_with
 
     out_dir.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6, 5))
@@ -264,8 +265,8 @@ def write_ranking(result: RankingResult, out_dir: Path) -> dict[str, Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths = {"figure": out_dir / "ranking.png", "report": out_dir / "ranking.md", "json": out_dir / "ranking.json"}
-    _atomic_write(paths["figure"], lambda p: fig.savefig(p, dpi=110, format="png"))
+    atomic_write_with(paths["figure"], lambda p: fig.savefig(p, dpi=110, format="png"))
     plt.close(fig)
-    _atomic_write(paths["json"], lambda p: _write_json(p, result.summary()))
-    _atomic_write(paths["report"], lambda p: p.write_text(ranking_markdown(result)))
+    atomic_write_with(paths["json"], lambda p: _write_json(p, result.summary()))
+    atomic_write_text(paths["report"], ranking_markdown(result))
     return paths

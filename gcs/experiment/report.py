@@ -8,7 +8,7 @@ never leaves a half-written report.
 from __future__ import annotations
 
 import math
-import os
+from functools import partial
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +20,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from gcs.experiment.results import FIGURES, PHASES, ROUTES, ExperimentResult  # noqa: E402
 from gcs.experiment.stats import error_pct  # noqa: E402
 from gcs.output import print_json  # noqa: E402
+from planner.formats.atomic import atomic_write_text, atomic_write_with  # noqa: E402
 
 COLOURS = {"spp": "tab:blue", "eepp": "tab:green"}
 LABELS = {"spp": "SPP", "eepp": "EEPP"}
@@ -265,33 +266,23 @@ def markdown(result: ExperimentResult, figure_prefix: str = "") -> str:
     return "\n".join(lines)
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def write_report(result: ExperimentResult, out_dir: Path) -> dict[str, Path]:
     """Write report.md, results.json and the figures into `out_dir`; returns the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
     for key, fig in render_figures(result).items():
         path = out_dir / FIGURE_FILES[key]
-        _atomic_write(path, lambda p, fig=fig: fig.savefig(p, dpi=110, format="png"))
+        atomic_write_with(path, partial(fig.savefig, dpi=110, format="png"))
         plt.close(fig)
         paths[key] = path
     summary = result.summary()
     paths["json"] = out_dir / "results.json"
-    _atomic_write(paths["json"], lambda p: _write_json(p, summary))
+    atomic_write_with(paths["json"], lambda p: _write_json(p, summary))
     paths["report"] = out_dir / "report.md"
-    _atomic_write(paths["report"], lambda p: p.write_text(markdown(result)))
+    atomic_write_text(paths["report"], markdown(result))
     return paths
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    with open(path, "w") as fh:
+    with open(path, "w", encoding="utf-8") as fh:
         print_json(obj, fh)

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from gcs.experiment.calibration import (
     Calibration,
@@ -76,7 +77,7 @@ def run_study(
     figs = out_md.parent / out_md.stem  # docs/results.md -> docs/results/
     base = ExperimentConfig(repeat=repeat, speed=speed, jobs=jobs)
 
-    def experiment(name: str, **changes) -> ExperimentResult:
+    def experiment(name: str, **changes: Any) -> ExperimentResult:  # ExperimentConfig fields
         cfg = replace(base, out_dir=figs / name, flights_dir=work_dir / name, **changes)
         cfg.command = _command(cfg)
         say(f"{name}: {2 * cfg.repeat} flights")
