@@ -1,0 +1,111 @@
+"""Go / no-go and point of no return: the cost of the per-second update and the seeded study.
+
+1. Per-second cost: a flight of the long test mission (tests/decision/sim.py: the battery
+   plant drawing the planner's power model, the EKF reading it once a second); each second
+   the decision's update is timed: the usable energy's lower bound from the filter's state
+   (gcs.decision.usable) and the point of no return (gcs.decision.pnr.PnrPlanner.update,
+   the home re-plans cached per sample). Target: p99 < 50 ms. The one-off set-up (every
+   home re-plan) is timed beside it. Wall time and this process's CPU time are both shown:
+   on a loaded machine the wall time includes waiting for a core.
+2. Seeded study: weak pack, headwind home, sagging cells; for each, where the warning came,
+   where the real point was (the plant flown out and back from each sample), the energy the
+   return started by the warning landed with, and without acting on it.
+
+Usage: python bench/decision.py [--quick]. Table first, one JSON object last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gcs.decision.needed import Wind  # noqa: E402
+from gcs.decision.pnr import PnrPlanner  # noqa: E402
+from gcs.decision.usable import CellStates, discharge_energy  # noqa: E402
+from gcs.output import format_table, print_json  # noqa: E402
+from tests.decision.sim import fly, long_mission, path_legs, run_case, start_flight  # noqa: E402
+
+STUDY = [  # name, wind, initial SOC, seed, weak cell (index, capacity factor, resistance factor)
+    ("weak pack", Wind(0.0), 0.72, 2, None),
+    ("weak pack", Wind(0.0), 0.70, 1, None),
+    ("headwind home 8 m/s", Wind(8.0, 270.0), 0.68, 3, None),
+    ("headwind home 10 m/s", Wind(10.0, 270.0), 0.70, 4, None),
+    ("sagging cell", Wind(0.0), 0.90, 5, (2, 0.85, 1.5)),
+    ("sagging cell + wind", Wind(6.0, 250.0), 0.80, 6, (1, 0.8, 1.3)),
+    ("badly sagging cell", Wind(0.0), 0.90, 7, (2, 0.7, 2.0)),
+]
+
+
+def per_second_cost(result, mission, profile, spec) -> dict:
+    t0 = time.perf_counter()
+    pl = PnrPlanner(mission, profile, result.free, Wind(5.0, 270.0))
+    setup_s = time.perf_counter() - t0
+    pack, est = start_flight(spec, 0.9, 0, None)
+    reserve = 0.2 * discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+    costs: list[float] = []
+    cpu: list[float] = []
+
+    def each(t, xy, alt, item):
+        a, b = time.perf_counter(), time.process_time()
+        u = discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+        pl.update((*pl.frame.to_gps(*xy), alt), item, u, reserve)
+        costs.append(time.perf_counter() - a)
+        cpu.append(time.process_time() - b)
+        return False
+
+    fly(pack, path_legs(pl, pl.vertices, Wind(5.0, 270.0), pl.vertex_item, 0.0, True), est, on_second=each)
+    c = np.array(costs) * 1000.0
+    cc = np.array(cpu) * 1000.0
+    return {"update_cpu_p50_ms": float(np.percentile(cc, 50)), "update_cpu_p99_ms": float(np.percentile(cc, 99)),
+            "setup_s": setup_s, "samples": int(len(pl.samples_s)), "updates": int(len(c)),
+            "update_p50_ms": float(np.percentile(c, 50)), "update_p99_ms": float(np.percentile(c, 99)),
+            "update_max_ms": float(c.max())}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the cost only, no study")
+    args = ap.parse_args()
+    result, mission, profile, spec = long_mission()
+    cost = per_second_cost(result, mission, profile, spec)
+    print(format_table(["per-second update", "value"], [
+        ("set-up, home re-planned from every sample (s)", cost["setup_s"]),
+        ("samples along the mission", cost["samples"]), ("updates timed", cost["updates"]),
+        ("update p50 (ms)", cost["update_p50_ms"]), ("update p99 (ms)", cost["update_p99_ms"]),
+        ("update max (ms)", cost["update_max_ms"]),
+        ("update p50, CPU time of this process (ms)", cost["update_cpu_p50_ms"]),
+        ("update p99, CPU time of this process (ms)", cost["update_cpu_p99_ms"])]))
+    rows, cases = [], []
+    for name, wind, soc0, seed, weak in ([] if args.quick else STUDY):
+        pl = PnrPlanner(mission, profile, result.free, wind)
+        o = run_case(spec, pl, wind, soc0, seed, weak)
+        before = o.warned_at_s is not None and o.warned_at_s <= o.truth_pnr_s
+        kept = o.landed_left_j >= o.reserve_j
+        cases.append({"case": name, "seed": seed, "initial_soc": soc0, "wind_mps": wind.speed_mps,
+                      "warned_at_m": o.warned_at_s, "true_pnr_m": o.truth_pnr_s,
+                      "reserve_wh": o.reserve_j / 3600, "landed_left_wh": o.landed_left_j / 3600,
+                      "unacted_left_wh": o.unacted_left_j / 3600, "warning_before_point": before,
+                      "reserve_kept": kept})
+        rows.append((name, seed, soc0, "-" if o.warned_at_s is None else round(o.warned_at_s), round(o.truth_pnr_s),
+                     o.reserve_j / 3600, o.landed_left_j / 3600, o.unacted_left_j / 3600,
+                     "yes" if before and kept else "NO"))
+    if rows:
+        print()
+        print(format_table(["case", "seed", "SOC0", "warned at (m)", "true point (m)", "reserve (Wh)",
+                            "landed with (Wh)", "not acting (Wh)", "ok"], rows))
+        ok = sum(1 for c in cases if c["warning_before_point"] and c["reserve_kept"])
+        print(f"\nwarning before the point and the reserve kept: {ok} of {len(cases)}")
+    print_json({**cost, "target_p99_ms": 50.0, "cases": cases,
+                "cases_ok": sum(1 for c in cases if c["warning_before_point"] and c["reserve_kept"]),
+                "cases_total": len(cases)})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
