@@ -1,0 +1,128 @@
+"""The decision for a flight: the go / no-go before arming and the point of no return once a
+second, from what a flight driver has (the mission, the profile, the pack estimator fed with
+the vehicle's battery telemetry, the position and MISSION_CURRENT).
+
+Kept here so that the flight driver needs two calls: `pre_arm(estimator)` before it arms
+(NO-GO: refuse unless overridden) and `tick(...)` with every position (it updates at most
+once a second). `return_mission(position)` is the way home along the re-planned path, for
+`--auto-return`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from battery.estimator import PackEstimator
+from battery.pack import PackSpec
+from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, decide
+from gcs.decision.needed import CALM, Wind, needed_remaining
+from gcs.decision.pnr import PnrPlanner, PnrStatus
+from gcs.decision.usable import CellStates, discharge_energy
+from gcs.errors import UserError
+from planner.freespace import FreeSpace
+from planner.geo import LocalFrame
+from planner.maps import ObstacleMap
+from planner.mission import (
+    FRAME_GLOBAL_RELATIVE_ALT,
+    NAV_LAND,
+    NAV_WAYPOINT,
+    Mission,
+    MissionItem,
+)
+from planner.profile import VehicleProfile
+
+UPDATE_S = 1.0
+OPEN_AREA_M = 5000.0  # without a map: free space this far around the mission (no obstacles)
+
+
+def mission_free_space(mission: Mission, profile: VehicleProfile, obstacle_map: ObstacleMap | None) -> FreeSpace:
+    """The free space to re-plan home in: the mission's map (buffers at the profile's safety
+    radius), or without one an open area around the mission (the way home is then straight)."""
+    frame = LocalFrame(mission.home_lat, mission.home_lon)
+    if obstacle_map is not None:
+        return FreeSpace.from_map(obstacle_map, frame, profile.flight.safety_radius_m)
+    pts = [frame.to_local(it.lat, it.lon) for it in mission.items if it.has_position] + [(0.0, 0.0)]
+    xy = np.array(pts, float)
+    lo, hi = xy.min(axis=0) - OPEN_AREA_M, xy.max(axis=0) + OPEN_AREA_M
+    box = [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
+    ll = frame.xy_to_latlon(np.array(box))
+    open_map = ObstacleMap(Polygon(ll[:, ::-1]), [], "open area", "open area (no map)")
+    return FreeSpace.from_map(open_map, frame, 0.0)
+
+
+class FlightDecision:
+    """Go / no-go and point of no return of one mission flown with one pack."""
+
+    def __init__(self, mission: Mission, profile: VehicleProfile, spec: PackSpec,
+                 obstacle_map: ObstacleMap | None = None, wind: Wind = CALM,
+                 reserve_pct: float = DEFAULT_RESERVE_PCT) -> None:
+        self.mission, self.profile, self.spec, self.wind = mission, profile, spec, wind
+        self.reserve_pct = reserve_pct
+        self.map_known = obstacle_map is not None
+        self.free = mission_free_space(mission, profile, obstacle_map)
+        self._planner: PnrPlanner | None = None  # set up on first use (the home re-plans)
+        self.reserve_j: float | None = None  # fixed by pre_arm (or the first tick)
+        self.decision: GoDecision | None = None
+        self.status: PnrStatus | None = None
+        self._last_t = -math.inf
+
+    @property
+    def planner(self) -> PnrPlanner:
+        if self._planner is None:
+            self._planner = PnrPlanner(self.mission, self.profile, self.free, self.wind)
+        return self._planner
+
+    def pre_arm(self, estimator: PackEstimator) -> GoDecision:
+        """The whole mission from home against the pack as the filter reads it now."""
+        if estimator.filter is None:
+            raise UserError("go / no-go: no battery telemetry from the vehicle yet, the pack cannot be judged")
+        home = (self.mission.home_lat, self.mission.home_lon, 0.0)
+        needed = needed_remaining(self.mission, 0, home, self.profile, self.wind)
+        self.decision = decide(needed, CellStates.from_estimator(estimator), self.spec, self.reserve_pct)
+        self.reserve_j = self.decision.reserve_j
+        return self.decision
+
+    def tick(self, t_s: float, position: tuple[float, float, float], mission_current: int | None,
+             estimator: PackEstimator) -> PnrStatus | None:
+        """The point of no return, at most once every UPDATE_S (None in between or without
+        battery telemetry)."""
+        if t_s - self._last_t < UPDATE_S or estimator.filter is None:
+            return None
+        self._last_t = t_s
+        pl = self.planner
+        usable = discharge_energy(self.spec, CellStates.from_estimator(estimator), pl.power_w, -3.0).energy_j
+        if self.reserve_j is None:
+            self.reserve_j = self.reserve_pct / 100.0 * usable
+        self.status = pl.update(position, mission_current, usable, self.reserve_j)
+        return self.status
+
+    def return_mission(self, position: tuple[float, float, float]) -> Mission:
+        """Home from `position` along the re-planned collision-free path, at cruise
+        altitude, and land there (what `--auto-return` uploads instead of a straight RTL)."""
+        pl = self.planner
+        xy = np.array(pl.frame.to_local(position[0], position[1]), float)
+        path = pl.home_path(xy)
+        ll = pl.frame.xy_to_latlon(path)
+        alt = pl.cruise_alt_m
+        r_acc = self.profile.flight.acceptance_radius_m
+        items = [MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0.0, r_acc, 0.0, float("nan")),
+                             float(lat), float(lon), alt) for lat, lon in ll[1:]]
+        items.append(MissionItem(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, float("nan")),
+                                 self.mission.home_lat, self.mission.home_lon, 0.0))
+        return Mission(self.mission.home_lat, self.mission.home_lon, self.mission.home_alt_m, items,
+                       f"{self.mission.name or 'mission'}-return")
+
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"map_known": self.map_known, "wind_mps": self.wind.speed_mps,
+                               "wind_from_deg": self.wind.from_deg}
+        if self.decision is not None:
+            out.update({f"preflight_{k}": v for k, v in self.decision.as_dict().items()
+                        if k in ("go", "verdict", "reason", "needed_upper_wh", "usable_lower_wh",
+                                 "reserve_pct", "reserve_wh", "margin_wh")})
+        if self.status is not None:
+            out["pnr"] = self.status.as_dict()
+        return out
