@@ -115,13 +115,14 @@ def track_energy_wh(rec: FlightRecord, profile: VehicleProfile) -> float:
 
 def fly_px4(missions: dict[str, Mission], routes: list[str], repeats: int, speed: float,
             workdir: Path) -> dict[str, list[FlightRecord]]:
-    """One PX4 SITL at the map's home flies every route `repeats` times in turn."""
-    first = next(iter(missions.values()))
+    """Every flight on a fresh PX4 SITL at the map's home (a mission ends at the goal, so the
+    next one must not start there), in turn: spp, eepp, spp, eepp, ..."""
     out: dict[str, list[FlightRecord]] = {r: [] for r in routes}
-    with Px4Sitl(home=(first.home_lat, first.home_lon, 0.0), speed=speed, workdir=workdir) as px4:
-        for _ in range(repeats):
-            for r in routes:
-                out[r].append(fly(px4.api_port, missions[r], params=PX4_FLIGHT_PARAMETERS))
+    for k in range(repeats):
+        for r in routes:
+            m = missions[r]
+            with Px4Sitl(home=(m.home_lat, m.home_lon, 0.0), speed=speed, workdir=workdir / f"{r}-{k}") as px4:
+                out[r].append(fly(px4.api_port, m, params=PX4_FLIGHT_PARAMETERS))
     return out
 
 
@@ -179,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
                 "flown_phases_s": {k: round(float(np.mean([g.phases_s[k] for g in got])), 2)
                                    for k in got[0].phases_s},
                 "params_read": sorted(read) == sorted(PX4_FLIGHT_PARAMETERS) or sorted(read),
+                "params_used": used,
             }
             results.append(res)
         for res in results:

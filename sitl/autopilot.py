@@ -362,6 +362,7 @@ class Autopilot:
             item = items[self.mission_index]
             if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and item.param2 > 0:
                 self.mission_speed = min(item.param2, self.v_max)
+            self.reached.append(item.seq)  # PX4 reports a DO item reached when it is applied
             self.mission_index += 1
         if self.mission_index >= len(items):
             self._finish_mission()
@@ -442,7 +443,8 @@ class Autopilot:
 
     def _item_complete(self) -> None:
         item = self.missions.items[self.mission_index]
-        self.reached.append(item.seq)
+        if item.command != mavlink.MAV_CMD_NAV_TAKEOFF:  # PX4 sends no MISSION_ITEM_REACHED for it
+            self.reached.append(item.seq)
         if item.command == mavlink.MAV_CMD_NAV_LAND or (
                 item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH and self.landed):
             self.mission_index += 1
