@@ -60,3 +60,11 @@ def demo_missions(tmp_path_factory: pytest.TempPathFactory) -> Path:
                        capture_output=True, text=True, timeout=300, cwd=REPO)
     assert r.returncode == 0, r.stderr
     return out
+
+
+@pytest.fixture(autouse=True)
+def _px4_in_the_report(request: pytest.FixtureRequest, record_property) -> None:
+    """Tag the px4-marked tests in the junit report: `.ci/run` counts the passed ones (the
+    contract test's replay and built-in cases live here too, and do not count)."""
+    if request.node.get_closest_marker("px4") is not None:
+        record_property("px4", "1")
