@@ -1,0 +1,126 @@
+"""Where the point of no return was in a recorded flight.
+
+From one of our recordings (`gcs.logs.read_flight`: the .tlog and its sidecar, which keeps
+the mission, the profile's pack and the map), the pack estimator is run over the battery
+samples and, once a second of vehicle time, the same update as in flight
+(`gcs.decision.live.FlightDecision.tick`) with the recorded position and MISSION_CURRENT.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from battery.estimator import PackEstimator
+from battery.measurement import Measurement
+from battery.pack import PackSpec
+from gcs.decision.live import FlightDecision
+from gcs.decision.needed import CALM, Wind
+from gcs.errors import UserError
+from gcs.logs.sidecar import map_rings, pack_section
+from planner.maps import ObstacleMap
+from planner.mission import Mission, MissionItem
+from planner.profile import VehicleProfile, load_profile
+
+
+@dataclass
+class PnrTrack:
+    t_s: list[float] = field(default_factory=list)
+    time_to_pnr_s: list[float | None] = field(default_factory=list)
+    crossed: list[bool] = field(default_factory=list)
+    home_wh: list[float] = field(default_factory=list)
+    usable_lower_wh: list[float] = field(default_factory=list)
+    crossed_at: dict[str, float] | None = None  # first crossing: t_s, lat_deg, lon_deg, item
+    map_known: bool = False
+
+    def figures(self) -> dict[str, Any]:
+        return {"pnr_updates": len(self.t_s), "pnr_crossed": self.crossed_at is not None,
+                "pnr_crossed_at": self.crossed_at, "pnr_map_known": self.map_known}
+
+
+def mission_from_sidecar(sidecar: dict[str, Any] | None) -> Mission:
+    """The mission our recorder kept (`gcs.logs.sidecar.mission_note`)."""
+    note = (sidecar or {}).get("mission")
+    if not isinstance(note, dict) or not isinstance(note.get("items"), list):
+        raise UserError("the recording's sidecar has no mission: the point of no return needs it")
+    try:
+        lat, lon, alt = (float(v) for v in note["home"])
+        items = [MissionItem(int(it["command"]), int(it["frame"]), tuple(_num(p) for p in it["params"]),
+                             _num(it["lat"]), _num(it["lon"]), _num(it["alt"]), bool(it.get("autocontinue", True)))
+                 for it in note["items"]]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"the recording's sidecar mission is malformed ({exc})") from None
+    return Mission(lat, lon, alt, items, str(note.get("name", "")))
+
+
+def _num(value: Any) -> float:
+    """A number of the sidecar's JSON; NaN is written as null there."""
+    return math.nan if value is None else float(value)
+
+
+def map_from_sidecar(sidecar: dict[str, Any] | None) -> ObstacleMap | None:
+    obstacles, boundary = map_rings(sidecar)
+    if boundary is None:
+        return None
+    poly = [Polygon([(lon, lat) for lat, lon in ring]) for ring in obstacles]
+    return ObstacleMap(Polygon([(lon, lat) for lat, lon in boundary]), poly, "recording", "recorded map",
+                       obstacle_names=[f"obstacle {i}" for i in range(len(poly))])
+
+
+def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = CALM,
+              reserve_pct: float = 20.0) -> PnrTrack:
+    """The point of no return over a recorded flight (`gcs.logs.FlightSeries` with our sidecar)."""
+    profile = profile or load_profile()
+    section = pack_section(series.sidecar) or profile.pack
+    spec = PackSpec.from_profile_section(section)
+    mission = mission_from_sidecar(series.sidecar)
+    decision = FlightDecision(mission, profile, spec, map_from_sidecar(series.sidecar), wind, reserve_pct)
+    b, pos, ms = series.battery, series.position, series.mission
+    if len(b) == 0 or len(pos) == 0:
+        raise UserError("the recording has no battery or no position samples: no point of no return")
+    est = PackEstimator(spec)
+    track = PnrTrack(map_known=decision.map_known)
+    cells = b.cell_voltages_v
+    armed_from = _first_armed(series)
+    for k in range(len(b)):
+        t = float(b.t_s[k])
+        current = float(b.current_a[k])
+        m = Measurement(t, None if math.isnan(current) else current,
+                        None if cells is None else [None if math.isnan(v) else float(v) for v in cells[k]],
+                        float(b.pack_voltage_v[k]))
+        est.update(m)
+        if armed_from is None or t < armed_from:
+            continue
+        if decision.reserve_j is None:
+            decision.pre_arm(est)  # the reserve as the flight would have fixed it
+        i = min(int(np.searchsorted(pos.t_s, t)), len(pos) - 1)
+        item = None
+        if len(ms):
+            j = int(np.searchsorted(ms.t_s, t, side="right")) - 1
+            item = int(ms.seq[j]) if j >= 0 else None
+        where = (float(pos.lat_deg[i]), float(pos.lon_deg[i]), float(pos.z_m[i]))
+        st = decision.tick(t, where, item, est)
+        if st is None:
+            continue
+        track.t_s.append(t)
+        track.time_to_pnr_s.append(st.time_to_pnr_s)
+        track.crossed.append(st.crossed)
+        track.home_wh.append(st.home_j / 3600.0)
+        track.usable_lower_wh.append(st.usable_lower_j / 3600.0)
+        if st.crossed and track.crossed_at is None:
+            track.crossed_at = {"t_s": t, "lat_deg": where[0], "lon_deg": where[1],
+                                "item": -1 if item is None else item}
+    return track
+
+
+def _first_armed(series: Any) -> float | None:
+    modes = series.modes
+    armed = np.asarray(getattr(modes, "armed", []), bool)
+    if armed.size == 0:
+        return float(series.battery.t_s[0])
+    idx = np.flatnonzero(armed)
+    return float(modes.t_s[idx[0]]) if idx.size else None
