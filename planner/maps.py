@@ -246,7 +246,7 @@ def _latlon_prop(value: Any, where: str) -> tuple[float, float] | None:
     return lat, lon
 
 
-def obstacles_geojson_features(m: ObstacleMap) -> list[dict]:
+def obstacles_geojson_features(m: ObstacleMap) -> list[dict[str, Any]]:
     """The map as GeoJSON features (boundary first), for export beside routes."""
     feats = [{"type": "Feature", "properties": {"role": "boundary", "name": "boundary"},
               "geometry": shapely.geometry.mapping(m.boundary)}]

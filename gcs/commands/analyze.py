@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # imported when the command runs (`eepp --help` stays fast)
     from gcs.analysis.flight import FlightAnalysis
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "analyze",
         help="analyse recorded flights (.tlog, .ulg, CSV): SOC/SOP, energy, reports",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from gcs.errors import UserError
 from gcs.experiment.calibration import (
@@ -21,7 +22,7 @@ from gcs.output import format_table, print_json
 from planner.profile import load_profile
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "calibrate",
         help="fit the physics energy model's coefficients to recorded flights",
@@ -80,7 +81,7 @@ def _mean_abs(values: list[float]) -> float:
     return sum(abs(v) for v in values) / len(values) if values else float("nan")
 
 
-def as_dict(c: Calibration, out: Path) -> dict:
+def as_dict(c: Calibration, out: Path) -> dict[str, Any]:
     return {
         "profile_out": str(out),
         "fitted": list(c.fitted),

@@ -6,7 +6,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from gcs.output import format_table, print_json
 
@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # imported when the command runs (`eepp --help` stays fast)
     from gcs.experiment.runner import ExperimentConfig
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "experiment",
         help="plan SPP and EEPP, fly both on the built-in vehicle, compare with the prediction",
@@ -86,14 +86,14 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["flights_ok"] == summary["flights"] else 1
 
 
-def _cell(spread: dict) -> str:
+def _cell(spread: dict[str, Any]) -> str:
     mean, sd, n = spread["mean"], spread["sd"], spread["n"]
     if not n or mean is None or not math.isfinite(mean):
         return "-"
     return f"{mean:.2f}" if n == 1 else f"{mean:.2f} ± {sd:.2f}"
 
 
-def _describe(s: dict) -> str:
+def _describe(s: dict[str, Any]) -> str:
     rows = []
     for route, r in s["routes"].items():
         p, f, e = r["predicted"], r["flown"], r["energy_error_pct"]

@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = subparsers.add_parser(
         "sitl",
         help="run the built-in simulated vehicle (a PX4-like quadrotor over MAVLink)",

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class MapOutcome:
     def flown_saving_pct(self) -> float:
         return 100.0 * (self.flown_spp_wh - self.flown_eepp_wh) / self.flown_spp_wh
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["predicted_saving_pct"] = self.predicted_saving_pct
         d["flown_saving_pct"] = self.flown_saving_pct
@@ -89,7 +90,7 @@ class RankingResult:
         d = self.clear_margin
         return 100.0 * sum(m.status == "confirmed" for m in d) / len(d) if d else math.nan
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         counts: dict[str, int] = {}
         for m in self.maps:
             counts[m.status] = counts.get(m.status, 0) + 1

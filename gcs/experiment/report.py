@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -283,6 +284,6 @@ def write_report(result: ExperimentResult, out_dir: Path) -> dict[str, Path]:
     return paths
 
 
-def _write_json(path: Path, obj: dict) -> None:
+def _write_json(path: Path, obj: dict[str, Any]) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         print_json(obj, fh)

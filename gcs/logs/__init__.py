@@ -8,6 +8,7 @@ export. Anything else is refused with one line saying so.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from gcs.errors import UserError
 from gcs.logs.csv_io import looks_like_series_csv, read_csv, write_csv
@@ -100,7 +101,7 @@ def _count(value: object) -> int | None:
     return value if isinstance(value, int) and not isinstance(value, bool) and value >= 0 else None
 
 
-def _check_complete(series: FlightSeries, sidecar: dict) -> None:
+def _check_complete(series: FlightSeries, sidecar: dict[str, Any]) -> None:
     """A .tlog shorter than its recorder says is truncated, even when cut at a frame boundary.
 
     A cut between two frames leaves nothing for the frame walk to see: only the recorder's

@@ -10,6 +10,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from planner.errors import PlanError
 from planner.formats.atomic import atomic_write_text
@@ -28,7 +29,7 @@ def plan_dict(
     exclusion_polygons: Sequence[Sequence[tuple[float, float]]] = (),
     cruise_speed_mps: float = 5.0,
     inclusion_polygon: Sequence[tuple[float, float]] | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """The .plan document; polygons are lists of (lat, lon) vertices, not closed."""
     items = []
     for i, it in enumerate(mission.items, start=1):
