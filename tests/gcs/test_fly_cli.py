@@ -250,3 +250,17 @@ def test_a_battery_failsafe_landing_ends_the_flight(tmp_path):
     assert summary["outcome"].startswith("landed before the end of the mission"), r.stderr
     assert "Critical battery level" in r.stderr and "Traceback" not in r.stderr
     assert summary["flight_time_s"] > 0 and summary["energy_used_wh"] > 0
+
+
+@pytest.mark.slow
+def test_a_vehicle_without_a_current_sensor_reports_energy_not_measured(tmp_path):
+    """The built-in vehicle imitating PX4 SITL's battery (pack voltage only, current -1):
+    the summary's energy is null with the reason, never a small number."""
+    mission = mission_file(tmp_path, [(0, 40)])
+    r = eepp("fly", str(mission), "--speed", str(SPEED), "--sitl-arg=--battery=px4sitl", "--json",
+             "--record-dir", str(tmp_path / "rec"), timeout=90)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["outcome"] == "completed"
+    assert summary["energy_used_wh"] is None
+    assert summary["energy_note"] == "not measured: the vehicle reports no battery current"
