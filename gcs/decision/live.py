@@ -84,6 +84,7 @@ class FlightDecision:
         needed = needed_remaining(self.mission, 0, home, self.profile, self.wind)
         self.decision = decide(needed, CellStates.from_estimator(estimator), self.spec, self.reserve_pct)
         self.reserve_j = self.decision.reserve_j
+        _ = self.planner  # the home re-plans now, on the ground, not in the first second of flight
         return self.decision
 
     def tick(self, t_s: float, position: tuple[float, float, float], mission_current: int | None,
