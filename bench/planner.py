@@ -233,7 +233,9 @@ def city_run(footprints: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a shorter series")
-    ap.add_argument("--skip-city", action="store_true", help="leave out the 10,000-footprint city")
+    ap.add_argument("--skip-city", action="store_true", help="leave out the city district")
+    ap.add_argument("--city", type=int, default=10000, metavar="N", help="footprints of the city district (10000)")
+    ap.add_argument("--city-timeout", type=float, default=600.0, metavar="S", help="give the city up after S s (600)")
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     args = ap.parse_args()
     if args.city_only:
@@ -309,14 +311,19 @@ def main() -> None:
 
     city = None
     if not args.skip_city:
-        n = 10000
+        n = args.city
         print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process)")
-        child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
-                               capture_output=True, text=True, timeout=900, check=False)
-        if child.returncode != 0:
+        try:
+            child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
+                                   capture_output=True, text=True, timeout=args.city_timeout, check=False)
+        except subprocess.TimeoutExpired:
+            child = None
+            print(f"did not finish within {args.city_timeout:g} s")
+            city = {"footprints": n, "finished": False, "timeout_s": args.city_timeout}
+        if child is not None and child.returncode != 0:
             print(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else f"exit {child.returncode}")
-        else:
-            city = json.loads(child.stdout.strip().splitlines()[-1])
+        elif child is not None:
+            city = {**json.loads(child.stdout.strip().splitlines()[-1]), "finished": True}
             print(f"{city['footprints']} footprints, {city['buffer_zones']} buffer zones: load {city['load_s']:.2f} s, "
                   f"plan {city['plan_s']:.2f} s wall ({city['cpu_plan_s']:.2f} s CPU), peak RSS {city['peak_rss_mb']:.0f} MB; "
                   f"SPP {city['spp_distance_m']:.0f} m, EEPP {city['eepp_distance_m']:.0f} m, gap {city['gap_pct']:.1f} %")
@@ -335,9 +342,10 @@ def main() -> None:
         "default_demo_le_50ms_cpu": figures["demo_optimal"]["cpu_eepp_time_s"] <= 0.05,
         "default_largest_le_2s": largest_opt["eepp_time_s"] <= 2.0,
         "default_largest_le_2s_cpu": largest_opt["cpu_eepp_time_s"] <= 2.0,
-        "city_le_10s": city["total_s"] <= 10.0 if city else None,
-        "city_le_10s_cpu": city["cpu_total_s"] <= 10.0 if city else None,
-        "city_le_1gb": city["peak_rss_mb"] <= 1024.0 if city else None,
+        "city_le_10s": city["finished"] and city["total_s"] <= 10.0 if city else None,
+        "city_le_10s_cpu": city["finished"] and city["cpu_total_s"] <= 10.0 if city else None,
+        "city_le_1gb": city["finished"] and city["peak_rss_mb"] <= 1024.0 if city else None,
+        "city_footprints": city["footprints"] if city else None,
         "demo_route_le_50ms": max(figures["demo_physics"]["spp_time_s"], figures["demo_physics"]["eepp_time_s"]) <= 0.05,
         "demo_route_le_50ms_cpu": max(figures["demo_physics"]["cpu_spp_time_s"], figures["demo_physics"]["cpu_eepp_time_s"]) <= 0.05,
         "largest_le_2s": max(largest["spp_time_s"], largest["eepp_time_s"]) <= 2.0,
