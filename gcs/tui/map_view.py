@@ -8,6 +8,7 @@ and its trail); `Viewport` maps metres to braille dots and back (for mouse picks
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -203,3 +204,57 @@ def _draw_scale_and_north(canvas: BrailleCanvas, view: Viewport) -> None:
     canvas.label(label_col, canvas.height - 1, label, STYLES["scale"])
     canvas.label(canvas.width - 2, 0, "N", STYLES["north"])
     canvas.label(canvas.width - 2, 1, "↑", STYLES["north"])
+
+
+class FlyMap:
+    """The Fly map's scene: the planned map and chosen route (if planned in this session),
+    the mission the vehicle really holds (as uploaded), the trail and the vehicle, all in
+    the plan's frame (or one centred on the mission's home, or on the first fix)."""
+
+    def __init__(self) -> None:
+        self._mission: tuple[object, object, np.ndarray | None] | None = None
+        self._home: tuple[object, object] | None = None  # (mission, frame on its home)
+
+    def scene(self, plan: object, chosen: str, mission: object,
+              trail: Sequence[tuple[float, float]]) -> MapScene:
+        """`plan` a `gcs.tui.plan_job.PlanOutcome` or None, `mission` a `Mission` or None,
+        `trail` (lat, lon) pairs."""
+        from planner.geo import LocalFrame
+
+        scene = MapScene()
+        frame = None
+        if plan is not None:
+            base = plan.scene
+            frame = plan.frame
+            scene = MapScene(obstacles=base.obstacles, buffers=base.buffers,
+                             boundary=base.boundary, takeoff=base.takeoff,
+                             landing=base.landing, chosen=chosen,
+                             routes={chosen: base.routes[chosen]} if chosen in base.routes
+                             else {})
+        if frame is None and mission is not None:
+            if self._home is None or self._home[0] is not mission:
+                self._home = (mission, LocalFrame(mission.home_lat, mission.home_lon))
+            frame = self._home[1]
+        if frame is None and trail:
+            frame = LocalFrame(*trail[0])
+        if frame is not None and mission is not None:
+            scene.mission = self._mission_xy(mission, frame)
+        if frame is not None and trail:
+            arr = np.asarray(trail, dtype=float)
+            scene.trail = np.column_stack(frame.to_local(arr[:, 0], arr[:, 1]))
+            scene.vehicle = (float(scene.trail[-1, 0]), float(scene.trail[-1, 1]))
+        return scene
+
+    def _mission_xy(self, mission: object, frame: object) -> np.ndarray | None:
+        """The items with a position, in `frame`; the same array while nothing changed
+        (the canvas keeps its static layer for it)."""
+        cached = self._mission
+        if cached is not None and cached[0] is mission and cached[1] is frame:
+            return cached[2]
+        points = [(it.lat, it.lon) for _, it in mission.positions()]
+        xy = None
+        if len(points) > 1:
+            arr = np.asarray(points, dtype=float)
+            xy = np.column_stack(frame.to_local(arr[:, 0], arr[:, 1]))
+        self._mission = (mission, frame, xy)
+        return xy

@@ -121,3 +121,20 @@ def test_energy_without_a_current_sensor_is_not_measured() -> None:
     assert summary["energy_note"] == "not measured: the vehicle reports no battery current"
     measured = fixed_flight(PATH, duration_s=30.0).summary()
     assert measured["energy_used_wh"] > 0 and "energy_note" not in measured
+
+
+def test_the_fly_map_draws_the_uploaded_mission() -> None:
+    """The mission the vehicle holds, even without a plan in this session (a mission file),
+    in a frame centred on its home; the same array while it is unchanged."""
+    from gcs.tui.map_view import FlyMap
+    from tests.gcs.helpers import short_mission
+
+    mission = short_mission([(0, 150), (150, 150)])
+    fly_map = FlyMap()
+    scene = fly_map.scene(None, "eepp", mission, [])
+    points = [it for _, it in mission.positions()]
+    assert scene.mission is not None and scene.mission.shape == (len(points), 2)
+    x, y = scene.mission.max(axis=0)
+    assert abs(x - 150) < 1.0 and abs(y - 150) < 1.0  # east 150 m, north 150 m of home
+    again = fly_map.scene(None, "eepp", mission, [(mission.home_lat, mission.home_lon)])
+    assert again.mission is scene.mission and again.vehicle is not None

@@ -7,7 +7,6 @@ bounds, SOP, mode and progress, the link and the warnings at a glance."""
 
 from __future__ import annotations
 
-import numpy as np
 from textual import events, on
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -17,7 +16,7 @@ from textual.widgets import Button, Footer, Header, Input
 
 from gcs.live.state import FlightState
 from gcs.tui.alerts import assess
-from gcs.tui.map_view import MapScene
+from gcs.tui.map_view import FlyMap
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.widgets.battery_panel import BatteryPanel
 from gcs.tui.widgets.connection_panel import ConnectionPanel
@@ -88,6 +87,7 @@ class FlyScreen(Screen):
         self._seen_revision = -1
         self._status_seen = 0
         self._ticks = 0
+        self._fly_map = FlyMap()
         self._alert_keys: set[str] = set()
         self._trail_len = -1
         flight = self.app.flight
@@ -168,48 +168,10 @@ class FlyScreen(Screen):
 
     def _draw_map(self) -> None:
         flight = self.app.flight
-        state = flight.state
-        plan = self.app.session.plan
-        scene = MapScene()
-        frame = None
-        if plan is not None:
-            base = plan.scene
-            frame = plan.frame
-            chosen = self.app.session.chosen_route
-            scene = MapScene(obstacles=base.obstacles, buffers=base.buffers,
-                             boundary=base.boundary, takeoff=base.takeoff,
-                             landing=base.landing, chosen=chosen,
-                             routes={chosen: base.routes[chosen]} if chosen in base.routes
-                             else {})
-        mission = flight.mission
-        if frame is None and mission is not None:
-            from planner.geo import LocalFrame
-
-            frame = LocalFrame(mission.home_lat, mission.home_lon)
-        if frame is None and state.trail:
-            from planner.geo import LocalFrame
-
-            frame = LocalFrame(*state.trail[0])
-        if frame is not None and mission is not None:
-            scene.mission = self._mission_xy(mission, frame)
-        if frame is not None and state.trail:
-            trail = np.asarray(state.trail, dtype=float)
-            scene.trail = np.column_stack(frame.to_local(trail[:, 0], trail[:, 1]))
-            scene.vehicle = (float(scene.trail[-1, 0]), float(scene.trail[-1, 1]))
+        session = self.app.session
+        scene = self._fly_map.scene(session.plan, session.chosen_route, flight.mission,
+                                    flight.state.trail)
         self._map().set_scene(scene)
-
-    def _mission_xy(self, mission: object, frame: object) -> np.ndarray | None:
-        """The uploaded items with a position, in the map's frame (kept while unchanged)."""
-        cached = getattr(self, "_mission_cache", None)
-        if cached is not None and cached[0] is mission and cached[1] is frame:
-            return cached[2]
-        points = [(it.lat, it.lon) for _, it in mission.positions()]
-        xy = None
-        if len(points) > 1:
-            arr = np.asarray(points, dtype=float)
-            xy = np.column_stack(frame.to_local(arr[:, 0], arr[:, 1]))
-        self._mission_cache = (mission, frame, xy)
-        return xy
 
     def _draw_plots(self) -> None:
         state = self.app.flight.state
