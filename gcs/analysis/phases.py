@@ -8,6 +8,7 @@ otherwise); runs shorter than `min_phase_s` merge into the phase before them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -68,14 +69,14 @@ def flight_phases(p: PositionSamples, min_phase_s: float = 3.0) -> list[Phase]:
     labels = label_samples(p)
     if not len(labels):
         return []
-    runs: list[list] = []
+    runs: list[list[Any]] = []  # [name, first index, last index]
     for i, name in enumerate(labels):
         if runs and runs[-1][0] == name:
             runs[-1][2] = i
         else:
             runs.append([name, i, i])
     t = p.t_s
-    merged: list[list] = []
+    merged: list[list[Any]] = []
     for name, i0, i1 in runs:
         short = t[i1] - t[i0] < min_phase_s
         if merged and (short or merged[-1][0] == name):

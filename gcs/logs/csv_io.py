@@ -103,7 +103,7 @@ def read_csv(path: str | Path) -> FlightSeries:
         except json.JSONDecodeError as exc:
             raise UserError(f"{path}: line 1: unreadable metadata ({exc})") from None
         reader = csv.DictReader(f)
-        rows: dict[str, list[dict]] = {"battery": [], "position": [], "mode": [], "mission": []}
+        rows: dict[str, list[dict[str, str]]] = {"battery": [], "position": [], "mode": [], "mission": []}
         for line, row in enumerate(reader, start=3):
             stream = row.get("stream")
             if stream not in rows:
@@ -136,11 +136,11 @@ def read_csv(path: str | Path) -> FlightSeries:
     return series
 
 
-def _col(rows: list[dict], name: str) -> np.ndarray:
+def _col(rows: list[dict[str, str]], name: str) -> np.ndarray:
     return np.array([float(r[name]) if r[name] != "" else np.nan for r in rows], dtype=float)
 
 
-def _battery(rows: list[dict]) -> BatterySamples:
+def _battery(rows: list[dict[str, str]]) -> BatterySamples:
     if not rows:
         return BatterySamples()
     cell_names = sorted(

@@ -159,4 +159,4 @@ def looks_like_tlog(head: bytes) -> bool:
     """True when the file starts like a .tlog: a plausible timestamp then a magic byte."""
     if len(head) < 9 or head[8] not in (MAGIC_V1, MAGIC_V2):
         return False
-    return _TS_MIN_US <= _TS.unpack_from(head, 0)[0] <= _TS_MAX_US
+    return bool(_TS_MIN_US <= _TS.unpack_from(head, 0)[0] <= _TS_MAX_US)

@@ -33,7 +33,7 @@ def read_sidecar(log_path: str | Path) -> dict[str, Any] | None:
     return data
 
 
-def _number(d: dict, *keys: str) -> float | None:
+def _number(d: dict[str, Any], *keys: str) -> float | None:
     for key in keys:
         value = d.get(key)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -87,8 +87,9 @@ def route_name(sidecar: dict[str, Any] | None) -> str | None:
     for holder in (sidecar, sidecar.get("prediction"), sidecar.get("mission")):
         if isinstance(holder, dict):
             for key in ("route", "route_name", "kind"):
-                if isinstance(holder.get(key), str):
-                    return holder[key]
+                value = holder.get(key)
+                if isinstance(value, str):
+                    return value
     prediction = sidecar.get("prediction")
     if isinstance(prediction, dict) and isinstance(prediction.get("source"), str):
         # `eepp fly` writes {"source": "planned eepp route", ...}
@@ -101,9 +102,8 @@ def route_name(sidecar: dict[str, Any] | None) -> str | None:
 def pack_section(sidecar: dict[str, Any] | None) -> dict[str, Any] | None:
     """The vehicle profile's [pack] section, if the sidecar carries the profile."""
     profile = (sidecar or {}).get("profile")
-    if isinstance(profile, dict) and isinstance(profile.get("pack"), dict):
-        return profile["pack"]
-    return None
+    pack = profile.get("pack") if isinstance(profile, dict) else None
+    return pack if isinstance(pack, dict) else None
 
 
 def profile_note(profile: Any) -> dict[str, Any]:
