@@ -170,9 +170,11 @@ class MavsdkLink(VehicleLink):
         except (MavsdkConnectionError, OSError) as exc:
             await self.close()
             raise LinkError(f"cannot open {url}: {_one_line(exc)}") from None
+        waited = loop.time()
         system = await self._first_autopilot(url, timeout_s)
         if system is None:
-            why = self._silence_reason(url, timeout_s)
+            # the time really waited: MAVSDK's wait also ends early (Ctrl-C on the terminal)
+            why = self._silence_reason(url, loop.time() - waited)
             await self.close()
             raise LinkError(why)
         from mavsdk.asyncio.plugins.action import ActionAsync
@@ -224,11 +226,11 @@ class MavsdkLink(VehicleLink):
             return f"{url}: data arrives but it is not MAVLink from an autopilot{hint}"
         if url.startswith(("udpin", "tcpin")):
             return (
-                f"no vehicle heard on {url} within {timeout_s:g} s: nothing sends MAVLink "
+                f"no vehicle heard on {url} within {timeout_s:.1f} s: nothing sends MAVLink "
                 f"there (wrong port, or the vehicle is not running){hint}"
             )
         return (
-            f"no vehicle answered at {url} within {timeout_s:g} s: unreachable or wrong "
+            f"no vehicle answered at {url} within {timeout_s:.1f} s: unreachable or wrong "
             f"port{hint}"
         )
 

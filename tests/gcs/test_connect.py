@@ -55,3 +55,33 @@ def test_a_bad_connection_url_is_one_line_and_leaves_no_recording(tmp_path, url)
     assert r.stderr.startswith("eepp: error: ") and r.stderr.count("\n") == 1, r.stderr
     assert url in r.stderr
     assert not rec.exists() or list(rec.iterdir()) == []
+
+
+def test_sessions_aborted_before_a_vehicle_leave_no_recording(tmp_path):
+    """A bad --sitl-arg, and Ctrl-C while waiting for a vehicle: no empty .tlog left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.gcs.helpers import REPO
+
+    plan = REPO / "tests" / "px4" / "data" / "qgc-mixed-frames.plan"
+    bad, waiting = tmp_path / "bad", tmp_path / "waiting"
+    r = subprocess.run([sys.executable, "-m", "gcs", "fly", str(plan), "--sitl-arg=--bogus",
+                        "--record-dir", str(bad)], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert r.returncode == 2 and "--bogus" in r.stderr, r.stderr
+    p = subprocess.Popen([sys.executable, "-m", "gcs", "fly", str(plan), "--connect",
+                          f"udpin://127.0.0.1:{free_udp_port()}", "--timeout", "60",
+                          "--record-dir", str(waiting)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    deadline = time.monotonic() + 60
+    while not waiting.exists() and time.monotonic() < deadline:  # the session has begun
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert p.poll() is None  # still waiting for a vehicle
+    p.send_signal(signal.SIGINT)
+    _out, err = p.communicate(timeout=60)
+    assert p.returncode != 0 and "Traceback" not in err, err
+    for folder in (bad, waiting):
+        assert not folder.exists() or list(folder.iterdir()) == [], list(folder.iterdir())
