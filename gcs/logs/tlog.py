@@ -15,6 +15,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,8 @@ from gcs.vehicle_clock import VehicleClock  # noqa: E402
 MSG = mavlink
 # (tlog arrival time s, vehicle time s or None) -> vehicle seconds
 Stamp = Callable[[float, float | None], float]
+# one sample as kept: (wall_s, vehicle_s or None, boot, the message's values...)
+Row = tuple[Any, ...]
 BATTERY_STATUS = MSG.MAVLINK_MSG_ID_BATTERY_STATUS
 SYS_STATUS = MSG.MAVLINK_MSG_ID_SYS_STATUS
 HEARTBEAT = MSG.MAVLINK_MSG_ID_HEARTBEAT
@@ -72,7 +75,7 @@ UINT16_MAX = 65535
 class _Rows:
     """Rows of one stream: (wall_s, vehicle_s or None, boot index, *values)."""
 
-    rows: list[tuple] = field(default_factory=list)
+    rows: list[Row] = field(default_factory=list)
 
 
 @dataclass
@@ -191,7 +194,7 @@ def _take(vehicle: _Vehicle, msgid: int, msg: mavlink.MAVLink_message, wall_s: f
         )
 
 
-def _row_values(fields: BatteryFields) -> tuple:
+def _row_values(fields: BatteryFields) -> tuple[Any, ...]:
     """(pack V, cells V tuple or None, current A, remaining %, consumed mAh, consumed Wh)."""
 
     def nan_if_none(value: float | None, scale: float = 1.0) -> float:
@@ -253,7 +256,7 @@ def _choose(
             series.position = positions_from_local(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], series)
 
 
-def _ids(candidates: dict) -> str:
+def _ids(candidates: dict[int, _Vehicle]) -> str:
     return ", ".join(str(s) for s in sorted(candidates)) or "none"
 
 
@@ -293,7 +296,7 @@ def _stamper(series: FlightSeries, vehicle: _Vehicle) -> Stamp:
     return stamp
 
 
-def _battery_rows(series: FlightSeries, vehicle: _Vehicle, battery_id: int | None) -> list[tuple]:
+def _battery_rows(series: FlightSeries, vehicle: _Vehicle, battery_id: int | None) -> list[Row]:
     if vehicle.battery:
         if battery_id is None:
             battery_id = min(vehicle.battery)
@@ -317,7 +320,7 @@ def _battery_rows(series: FlightSeries, vehicle: _Vehicle, battery_id: int | Non
     return vehicle.sys_status.rows
 
 
-def _battery_samples(series: FlightSeries, rows: list[tuple], stamp: Stamp) -> BatterySamples:
+def _battery_samples(series: FlightSeries, rows: list[Row], stamp: Stamp) -> BatterySamples:
     rows = [r for r in rows if np.isfinite(r[3])]
     if not rows:
         return BatterySamples()
@@ -349,7 +352,7 @@ def _battery_samples(series: FlightSeries, rows: list[tuple], stamp: Stamp) -> B
     return samples
 
 
-def _modes(rows: list[tuple], boot: int, stamp: Stamp) -> ModeSamples:
+def _modes(rows: list[Row], boot: int, stamp: Stamp) -> ModeSamples:
     rows = [r for r in rows if r[2] == boot]
     keep = [r for i, r in enumerate(rows) if i == 0 or r[3:] != rows[i - 1][3:]]
     return ModeSamples(
@@ -359,7 +362,7 @@ def _modes(rows: list[tuple], boot: int, stamp: Stamp) -> ModeSamples:
     )
 
 
-def _mission(rows: list[tuple], boot: int, stamp: Stamp) -> MissionSamples:
+def _mission(rows: list[Row], boot: int, stamp: Stamp) -> MissionSamples:
     rows = [r for r in rows if r[2] == boot]
     keep = [r for i, r in enumerate(rows) if i == 0 or r[3:] != rows[i - 1][3:]]
     return MissionSamples(

@@ -35,6 +35,10 @@ TOPICS = [
     "mission_result",
 ]
 ARMING_STATE_ARMED = 2
+# pyulog's data of one topic instance (field name -> values), and every instance by
+# (topic name, multi id)
+TopicData = dict[str, np.ndarray]
+Topics = dict[tuple[str, int], TopicData]
 # ULog message types (https://docs.px4.io/main/en/dev_log/ulog_file_format.html)
 _ULOG_TYPES = frozenset(b"BFIMPQARDLCSO")
 
@@ -87,14 +91,14 @@ def scan_ulog(data: bytes) -> list[Damage]:
     return []
 
 
-def _field(data: dict, *names: str) -> np.ndarray | None:
+def _field(data: TopicData, *names: str) -> np.ndarray | None:
     for name in names:
         if name in data:
             return np.asarray(data[name])
     return None
 
 
-def _battery(series: FlightSeries, topics: dict, battery_id: int | None) -> BatterySamples:
+def _battery(series: FlightSeries, topics: Topics, battery_id: int | None) -> BatterySamples:
     instances = {}
     for (name, multi_id), data in topics.items():
         if name != "battery_status":
@@ -154,7 +158,7 @@ def _battery(series: FlightSeries, topics: dict, battery_id: int | None) -> Batt
     )
 
 
-def _cells(series: FlightSeries, data: dict, keep: np.ndarray,
+def _cells(series: FlightSeries, data: TopicData, keep: np.ndarray,
            voltage: np.ndarray) -> np.ndarray | None:
     count = _field(data, "cell_count")
     columns = []
@@ -188,7 +192,7 @@ def _cells(series: FlightSeries, data: dict, keep: np.ndarray,
     return cells
 
 
-def _position(series: FlightSeries, topics: dict) -> None:
+def _position(series: FlightSeries, topics: Topics) -> None:
     gp = topics.get(("vehicle_global_position", 0))
     if gp is not None and len(gp["timestamp"]):
         series.position = positions_from_global(
@@ -232,7 +236,7 @@ def _position(series: FlightSeries, topics: dict) -> None:
     series.note("no position topic in the log: no flight phases or track")
 
 
-def _modes(data: dict | None) -> ModeSamples:
+def _modes(data: TopicData | None) -> ModeSamples:
     if data is None or not len(data["timestamp"]):
         return ModeSamples()
     nav = _field(data, "nav_state")
@@ -248,7 +252,7 @@ def _modes(data: dict | None) -> ModeSamples:
     return ModeSamples(t_s=data["timestamp"] / 1e6, mode=modes, armed=armed.astype(bool))
 
 
-def _mission(data: dict | None) -> MissionSamples:
+def _mission(data: TopicData | None) -> MissionSamples:
     if data is None or not len(data["timestamp"]):
         return MissionSamples()
     seq = _field(data, "seq_current")
