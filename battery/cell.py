@@ -47,6 +47,7 @@ class CellParameters:
     # filter's default (battery.ekf.EkfNoise.ocv_sigma_v).
     ocv_sigma_v: float | None = None
     ocv_drift_per_sqrt_soc_v: float | None = None  # how far its error may change per sqrt(dz)
+    ocv_rw_v_per_sqrt_s: float | None = None  # ... and per sqrt(s) (slow voltage the ECM misses)
     fit: dict | None = field(default=None, compare=False)  # provenance of a fitted set
 
 
@@ -66,11 +67,14 @@ def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
     strict_section(where, doc, ("name", "capacity_ah", "ocv", "ecm"),
                    ("chemistry", "coulombic_efficiency", "fit"))
     ocv_doc = strict_section(f"{where} [ocv]", doc["ocv"], ("soc", "voltage_v"),
-                             ("interpolation", "sigma_v", "drift_per_sqrt_soc_v"))
+                             ("interpolation", "sigma_v", "drift_per_sqrt_soc_v",
+                              "rw_v_per_sqrt_s"))
     interpolation = ocv_doc.get("interpolation", "pchip")
     ocv_sigma = None if "sigma_v" not in ocv_doc else positive("ocv.sigma_v", ocv_doc["sigma_v"])
     drift = ocv_doc.get("drift_per_sqrt_soc_v")
     drift = None if drift is None else non_negative("ocv.drift_per_sqrt_soc_v", drift)
+    rw = ocv_doc.get("rw_v_per_sqrt_s")
+    rw = None if rw is None else non_negative("ocv.rw_v_per_sqrt_s", rw)
     fit = doc.get("fit")
     if fit is not None and not isinstance(fit, dict):
         raise BatteryInputError(f"{where}: [fit] must be a table, got {fit!r}")
@@ -101,6 +105,7 @@ def _cell_from_doc(doc: dict, path: Path) -> CellParameters:
         source_path=path,
         ocv_sigma_v=ocv_sigma,
         ocv_drift_per_sqrt_soc_v=drift,
+        ocv_rw_v_per_sqrt_s=rw,
         fit=fit,
     )
 

@@ -225,15 +225,21 @@ class CellEkf:
         ocv_sigma = nz.ocv_sigma_v if cell.ocv_sigma_v is None else cell.ocv_sigma_v
         ocv_drift = (nz.ocv_bias_per_sqrt_soc_v if cell.ocv_drift_per_sqrt_soc_v is None
                      else cell.ocv_drift_per_sqrt_soc_v)
+        ocv_rw = nz.ocv_bias_rw_v_per_sqrt_s if cell.ocv_rw_v_per_sqrt_s is None else cell.ocv_rw_v_per_sqrt_s
+        # a fitted cell knows its capacity (the fit's 1-sigma, at least 2 %)
+        cap_sigma = nz.initial_capacity_sigma
+        fit_q = (cell.fit or {}).get("capacity_sigma_ah")
+        if isinstance(fit_q, (int, float)) and fit_q > 0:
+            cap_sigma = max(float(fit_q) / cell.capacity_ah, 0.02)
         names = ["v_c1", "v_c2", "z"]
         p0 = [nz.initial_vc_sigma_v**2, nz.initial_vc_sigma_v**2, 0.0]
         q = [nz.vc_rw_v_per_sqrt_s**2, nz.vc_rw_v_per_sqrt_s**2, nz.soc_rw_per_sqrt_s**2]
         for on, name, sigma0, rw in (
             (estimate_offset, "offset", nz.initial_offset_sigma_a, nz.offset_rw_a_per_sqrt_s),
-            (estimate_capacity, "capacity", nz.initial_capacity_sigma, nz.capacity_rw_per_sqrt_s),
+            (estimate_capacity, "capacity", cap_sigma, nz.capacity_rw_per_sqrt_s),
             (estimate_resistance, "resistance", nz.initial_resistance_sigma,
              nz.resistance_rw_per_sqrt_s),
-            (estimate_ocv_bias, "ocv_bias", ocv_sigma, nz.ocv_bias_rw_v_per_sqrt_s),
+            (estimate_ocv_bias, "ocv_bias", ocv_sigma, ocv_rw),
         ):
             if on:
                 names.append(name)
@@ -301,7 +307,7 @@ class CellEkf:
         self._g_capacity = None if ik is None else g[:, 2, ik]
         # the OCV bias's process noise: sqrt of its variance rate, rewritten per step
         self._g_q_bias = None if io is None else g[:, io, n_x + 1 + io]
-        self._q_bias_t = nz.ocv_bias_rw_v_per_sqrt_s**2
+        self._q_bias_t = ocv_rw**2
         self._q_bias_z = ocv_drift**2
         self._half_inv_sigma0 = 0.5 / max(ocv_sigma, 1e-6)
         self._dt = math.nan  # the dt that _m_dt and _k_dt hold

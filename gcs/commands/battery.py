@@ -1,8 +1,12 @@
-"""`eepp battery ...`: simulate a flight and score the SOC estimators; print the OCV curve."""
+"""`eepp battery ...`: simulate a flight and score the SOC estimators; print the OCV curve;
+fit a pack to the user's own data."""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import math
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +55,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _pack_options(ocv)
     ocv.add_argument("--json", action="store_true", help="print one JSON object")
     ocv.set_defaults(func=run_ocv)
+
+    fit = sub.add_parser(
+        "fit", help="identify a pack (OCV, capacity, R0/R1/C1/R2/C2) from your own data",
+        description="From a bench discharge CSV with rests (columns t_s,current_a,voltage_v; "
+        "start at rest when full, pulses each followed by >= 5 min of rest, down to the "
+        "cut-off): the OCV curve, the capacity and the 2-RC ECM with their 1-sigma and the "
+        "fit residual. From recorded flights (.tlog/.ulg/our CSV, started at rest): the ECM "
+        "only, on the base pack's OCV and capacity. Writes a pack TOML (and its cell file "
+        "next to it) that plan, fly and analyze take with --pack / the profile's [pack].",
+    )
+    fit.add_argument("inputs", nargs="+", metavar="RECORDING|DISCHARGE.csv")
+    fit.add_argument("--out", required=True, metavar="PACK.toml", help="the pack file to write")
+    fit.add_argument("--name", default=None, help="pack name (default: the file's stem)")
+    fit.add_argument("--ns", type=int, default=None,
+                     help="cells in series of the pack written (default: the base pack's)")
+    fit.add_argument("--csv-cells", type=int, default=1, metavar="N",
+                     help="the CSV's voltage_v is of N cells in series (default 1)")
+    fit.add_argument("--interpolation", choices=("linear", "pchip"), default="linear",
+                     help="how the measured OCV table is interpolated (default linear)")
+    fit.add_argument("--v-min", type=float, default=None, help="per-cell minimum voltage "
+                     "for SOP (default: the base pack's lowest)")
+    fit.add_argument("--v-max", type=float, default=None, help="per-cell maximum voltage")
+    fit.add_argument("--c-rate", type=float, default=None, help="the pack's C-rate limit")
+    _pack_options(fit)
+    fit.add_argument("--json", action="store_true", help="print one JSON object")
+    fit.set_defaults(func=run_fit)
 
 
 def _pack_options(parser: argparse.ArgumentParser) -> None:
@@ -193,4 +223,119 @@ def run_ocv(args: argparse.Namespace) -> int:
           f"(resistance x {spec.resistance_scale:g}) for pack {spec.name}")
     print(format_table(["SOC %", "OCV V", "dOCV/dz V", "R0 mΩ", "R1 mΩ", "τ1 s", "R2 mΩ", "τ2 s"],
                        [list(p.values()) for p in points]))
+    return 0
+
+
+def _read_discharge_csv(path: Path, cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """t_s, current_a, voltage_v (per cell) of a bench CSV; bad rows named by line."""
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(line for line in fh if not line.startswith("#")))
+    except OSError as exc:
+        raise BatteryInputError(f"{path}: cannot read: {exc.strerror}") from None
+    if not rows:
+        raise BatteryInputError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    need = ("t_s", "current_a", "voltage_v")
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise BatteryInputError(f"{path}: line 1: missing column {missing[0]!r} "
+                                f"(need {', '.join(need)}; got {', '.join(header)})")
+    cols = [header.index(c) for c in need]
+    out = np.empty((len(rows) - 1, 3))
+    for k, row in enumerate(rows[1:]):
+        for j, c in enumerate(cols):
+            try:
+                value = float(row[c])
+            except (IndexError, ValueError):
+                raise BatteryInputError(
+                    f"{path}: line {k + 2}: {need[j]} is not a number: "
+                    f"{row[c] if c < len(row) else ''!r}") from None
+            if not math.isfinite(value):
+                raise BatteryInputError(f"{path}: line {k + 2}: {need[j]} = {value!r} is not finite")
+            out[k, j] = value
+    return out[:, 0], out[:, 1], out[:, 2] / cells
+
+
+def _is_discharge_csv(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    lines = [ln for ln in head.decode("utf-8", "replace").splitlines()
+             if ln.strip() and not ln.startswith("#")]
+    return bool(lines) and lines[0].replace(" ", "").startswith("t_s,")
+
+
+def _flight_record(path: Path, spec: PackSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from gcs.logs import read_flight  # gcs may use its own log reader
+
+    b = read_flight(path).battery
+    keep = np.isfinite(b.current_a) & np.isfinite(b.pack_voltage_v) & (b.pack_voltage_v > 0)
+    if keep.sum() < 10:
+        raise BatteryInputError(f"{path}: fewer than 10 battery samples with a measured "
+                                "current and voltage: nothing to fit")
+    t = b.t_s[keep]
+    _, first = np.unique(t, return_index=True)  # one sample per time
+    v = b.pack_voltage_v[keep][first] / spec.ns  # the average cell
+    return t[first], b.current_a[keep][first], v
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    from battery.fit import fit_bench_discharge, fit_flights, write_pack
+
+    base = _spec(args)
+    paths = [Path(p) for p in args.inputs]
+    for p in paths:
+        if not p.is_file():
+            raise BatteryInputError(f"{p}: no such file")
+    if args.csv_cells < 1:
+        raise BatteryInputError(f"--csv-cells must be >= 1, got {args.csv_cells}")
+    csvs = [p for p in paths if _is_discharge_csv(p)]
+    if csvs and len(paths) > 1:
+        raise BatteryInputError("give one bench discharge CSV, or one or more flight recordings")
+    if csvs:
+        t, i, v = _read_discharge_csv(csvs[0], args.csv_cells)
+        result = fit_bench_discharge(t, i, v, interpolation=args.interpolation)
+    else:
+        records = [_flight_record(p, base) for p in paths]
+        soc0 = [float(np.clip(base.cell.ocv.soc(r[2][0]), 0.0, 1.0)) for r in records]
+        result = fit_flights(records, base.cell, base.group_capacity_ah, soc0)
+    out = Path(args.out)
+    ns = args.ns if args.ns is not None else base.ns
+    if ns < 1:
+        raise BatteryInputError(f"--ns must be >= 1, got {ns}")
+    v_min = args.v_min if args.v_min is not None else min(base.v_min_v)
+    v_max = args.v_max if args.v_max is not None else max(base.v_max_v)
+    c_rate = args.c_rate if args.c_rate is not None else base.c_rate
+    for name, value in (("--v-min", v_min), ("--v-max", v_max), ("--c-rate", c_rate)):
+        if not math.isfinite(value) or value <= 0:
+            raise BatteryInputError(f"{name} must be a number > 0, got {value!r}")
+    if v_min >= v_max:
+        raise BatteryInputError(f"--v-min {v_min} must be below --v-max {v_max}")
+    pack_path, cell_path = write_pack(
+        result, out, name=args.name or out.stem, ns=ns, v_min_v=v_min, v_max_v=v_max,
+        c_rate=c_rate, sources=[p.name for p in paths])
+    load_pack_spec(pack_path)  # what we wrote reads back (or this raises, naming the key)
+    report = {
+        "pack_file": str(pack_path), "cell_file": str(cell_path),
+        "capacity_ah": result.capacity_ah, "capacity_sigma_ah": result.capacity_sigma_ah,
+        "ocv_points": len(result.ocv_soc), "ocv_sigma_v": result.ocv_sigma_v,
+        "interpolation": result.interpolation, "ecm": result.ecm, "ecm_sigma": result.ecm_sigma,
+        "residual_rms_v": result.residual_rms_v, "samples": result.samples,
+        "rests": result.rests, "notes": list(result.notes),
+    }
+    if args.json:
+        print_json({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in report.items()})
+        return 0
+    print(f"wrote {pack_path} and {cell_path.name}: {result.samples} samples, "
+          f"{result.rests} rests, RMS residual {1e3 * result.residual_rms_v:.2f} mV")
+    rows = [["capacity Ah", f"{result.capacity_ah:.4g}", f"{result.capacity_sigma_ah:.2g}"]]
+    for k in ("r0_ohm", "r1_ohm", "c1_f", "r2_ohm", "c2_f"):
+        rows.append([k, f"{result.ecm[k]:.4g}", f"{result.ecm_sigma[k]:.2g}"])
+    print(format_table(["parameter", "value", "1-sigma"], rows))
+    for note in result.notes:
+        print(f"note: {note}")
     return 0

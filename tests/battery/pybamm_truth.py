@@ -97,7 +97,9 @@ def _run(solution: pybamm.Solution, soc0: float) -> CellRun:
     v = solution["Voltage [V]"].entries
     # charge drawn, integrated by PyBaMM itself (exact for its current)
     q = solution["Discharge capacity [A.h]"].entries
-    t, keep = np.unique(t, return_index=True)  # experiment steps repeat their boundary time
+    # experiment steps repeat their boundary time (to within rounding): one sample per ms
+    keep = np.concatenate(([True], np.diff(t) > 1e-3))
+    t = t[keep]
     return CellRun(t, i[keep], v[keep], soc0 - q[keep] / capacity_ah(), capacity_ah())
 
 

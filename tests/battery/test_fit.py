@@ -1,0 +1,85 @@
+"""`eepp battery fit`: a pack identified from a PyBaMM bench discharge, then used."""
+
+import numpy as np
+import pytest
+
+from battery.fit import fit_bench_discharge
+from battery.mismatch import run_case, trace_from_arrays
+from battery.pack import load_pack_spec
+from gcs.cli import main
+from tests.battery import pybamm_truth
+
+
+@pytest.fixture(scope="module")
+def bench_csv(tmp_path_factory):
+    """What a battery tester logs: 1 mV and 5 mA of noise (seeded)."""
+    run = pybamm_truth.bench_discharge()
+    i, v = run.noisy(11, voltage_sigma_v=0.001, current_sigma_a=0.005)
+    path = tmp_path_factory.mktemp("fit") / "m50_gitt.csv"
+    with open(path, "w") as fh:
+        fh.write("# LG M50 (PyBaMM Chen2020 SPMe), 1C pulses of 5 %, 30 min rests\n")
+        fh.write("t_s,current_a,voltage_v\n")
+        for row in zip(run.t_s, i, v, strict=True):
+            fh.write(",".join(f"{x:.6f}" for x in row) + "\n")
+    return path, run, i, v
+
+
+@pytest.fixture(scope="module")
+def fitted_pack(bench_csv, tmp_path_factory):
+    path = tmp_path_factory.mktemp("pack") / "m50.toml"
+    rc = main(["battery", "fit", str(bench_csv[0]), "--out", str(path), "--ns", "1",
+               "--v-min", "2.5", "--v-max", "4.2", "--c-rate", "3", "--pack", "f450_4s1p_3300"])
+    assert rc == 0
+    return load_pack_spec(path)
+
+
+def test_fit_recovers_the_cell(bench_csv):
+    _, run, i, v = bench_csv
+    fit = fit_bench_discharge(run.t_s, i, v)
+    assert fit.capacity_ah == pytest.approx(run.capacity_ah, rel=0.03)
+    z = np.linspace(0.15, 0.95, 33)
+    assert np.max(np.abs(fit.ocv_curve().voltage(z) - pybamm_truth.ocv(z))) < 0.03
+    assert fit.rests >= 15 and fit.residual_rms_v < 0.025
+    for k, value in fit.ecm.items():
+        assert value > 0 and 0 < fit.ecm_sigma[k] < value, k
+    assert fit.ecm["r1_ohm"] * fit.ecm["c1_f"] < fit.ecm["r2_ohm"] * fit.ecm["c2_f"]
+
+
+def test_fitted_pack_file_is_a_pack(fitted_pack):
+    spec = fitted_pack
+    assert spec.ns == 1 and spec.cell.ocv.interpolation == "linear"
+    assert spec.cell.ocv_sigma_v is not None and spec.cell.fit["residual_rms_v"] > 0
+    # the tables as fitted: no capacity scaling of R
+    assert spec.cell_model().ecm_at(np.array([0.5])).r0[0] == pytest.approx(
+        spec.cell.ecm[0, 0])
+
+
+@pytest.mark.parametrize("seed, soc0, minutes", [
+    (22, 0.9, 15.0), (23, 0.7, 15.0),
+    pytest.param(21, 1.0, 20.0, marks=[pytest.mark.slow, pytest.mark.xfail(
+        strict=True, reason="known gap: 20 min at 1.2-2.6C from full, the SPMe's slow "
+        "diffusion is read as a current offset (3.4 % RMSE, 17 % inside 3 sigma)")]),
+])
+def test_ekf_on_a_different_flight_with_the_fitted_pack(fitted_pack, seed, soc0, minutes):
+    run = pybamm_truth.flight(seed, minutes, soc0)
+    trace = trace_from_arrays(run.t_s, run.current_a, run.voltage_v[:, None], run.soc[:, None])
+    r = run_case("fitted", fitted_pack, trace, seed=seed)
+    assert r.nonphysical_samples == 0
+    assert r.soc_rmse <= 0.02, r.as_dict()
+    assert r.inside_3sigma >= 0.95, r.as_dict()
+
+
+def test_fit_says_what_is_wrong_with_a_bad_file(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,current_a,voltage_v\n0,1.0,3.9\n1,1.0,oops\n")
+    assert main(["battery", "fit", str(bad), "--out", str(tmp_path / "p.toml"),
+                 "--pack", "f450_4s1p_3300"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("eepp: error:") and "line 3" in err and "\n" not in err
+    assert not (tmp_path / "p.toml").exists()
+    short = tmp_path / "norest.csv"
+    short.write_text("t_s,current_a,voltage_v\n" + "".join(
+        f"{k},5.0,{4.1 - 0.001 * k}\n" for k in range(50)))
+    assert main(["battery", "fit", str(short), "--out", str(tmp_path / "p.toml"),
+                 "--pack", "f450_4s1p_3300"]) == 2
+    assert "rests" in capsys.readouterr().err
