@@ -53,7 +53,7 @@ MAX_SWEEPS_PER_STEP = 4
 DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
-POLISH_TOP = 2
+POLISH_TOP = 3
 
 
 def corner_allowance_m(flight: FlightLimits) -> float:
@@ -164,16 +164,16 @@ def _window_cost(model: EnergyModel, xy: np.ndarray, k: int) -> float:
     return model.route_cost(xy[lo:hi])[1]
 
 
-def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel) -> np.ndarray:
-    """Replace runs of vertices wrapping an obstacle by the point where the run's first and
-    last legs meet, where that is safe and cheaper."""
+def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int = 12) -> np.ndarray:
+    """Replace runs of up to `max_run` vertices wrapping an obstacle by the point where the
+    run's first and last legs meet, where that is safe and cheaper."""
     xy = np.asarray(xy, dtype=float)
     out = [xy[0]]
     i = 1
     while i < len(xy) - 1:
         p0, p1 = out[-1], xy[i]
         best_j, best_x = None, None
-        for j in range(min(len(xy) - 2, i + 12), i, -1):
+        for j in range(min(len(xy) - 2, i + max_run - 1), i, -1):
             x = _meet(p0, p1, xy[j], xy[j + 1])
             if x is None:
                 continue
@@ -292,11 +292,14 @@ def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: Energy
         if not check.route_ok(xy):
             continue
         priced[name] = (model.route_cost(xy)[1], xy)
-        line = simplify(xy, check, model)
-        e = model.route_cost(line)[1]
-        priced[f"{name}+simplified"] = (e, line)
-        if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
-            simplified.append((e, name, line))
+        # Merging long runs finds the few-corner routes; merging only pairs keeps two
+        # gentle turns where one sharp turn would cost more.
+        for label, run in (("", 12), ("+pairs", 2)):
+            line = simplify(xy, check, model, max_run=run)
+            e = model.route_cost(line)[1]
+            priced[f"{name}{label}+simplified"] = (e, line)
+            if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
+                simplified.append((e, f"{name}{label}", line))
     if not priced:
         raise ValueError("no safe candidate route")
     for _, name, line in sorted(simplified, key=lambda c: c[0])[:polish_top]:
