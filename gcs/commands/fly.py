@@ -28,9 +28,9 @@ def register(subparsers: Any) -> None:
         help="upload and fly a mission with live SOC/SOP, recording it",
         description="Upload a mission (a file, or a route planned on a map), verify it, arm, "
         "fly it with a live status line, land, and print a summary. Every MAVLink frame is "
-        "recorded as a .tlog (+ sidecar .json). Without --connect the built-in simulated "
-        "vehicle is started at the mission's home. Ctrl-C asks the vehicle to hold, then "
-        "to return to launch.",
+        "recorded as a .tlog (+ sidecar .json) and the flight goes into the logbook. Without "
+        "--connect the built-in simulated vehicle is started at the mission's home. Ctrl-C "
+        "asks the vehicle to hold, then to return to launch.",
     )
     p.add_argument("mission", nargs="?", help="mission file: QGC WPL 110 (.txt/.waypoints) or .plan")
     p.add_argument("--map", help="obstacle map (GeoJSON, KML, image) to plan a route on")
@@ -42,6 +42,10 @@ def register(subparsers: Any) -> None:
                    help="built-in vehicle only: simulation speed factor (default 1)")  # fmt: skip
     p.add_argument("--profile", help="vehicle profile TOML (default: the F450 profile)")
     p.add_argument("--record-dir", help="folder for the recording (default: per-user data dir)")
+    p.add_argument("--pack", metavar="NAME",
+                   help="the physical pack that flies, for the logbook (see docs/logbook.md)")
+    p.add_argument("--logbook", metavar="PATH",
+                   help="logbook the flight goes into (default: the per-user one)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle")
     p.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for the built-in vehicle (repeatable)")  # fmt: skip
@@ -103,6 +107,9 @@ def _check_options(args: argparse.Namespace) -> None:
         raise UserError("--speed and --sitl-arg are for the built-in vehicle: drop them with --connect")
     if not args.timeout > 0:
         raise UserError(f"--timeout {args.timeout:g}: must be a positive number of seconds")
+    if args.logbook is not None and Path(args.logbook).is_dir():  # said now, not after the flight
+        raise UserError(f"--logbook {args.logbook}: is a folder; give a file (e.g. "
+                        f"{Path(args.logbook) / 'logbook.sqlite'})")
 
 
 class _Console:
@@ -158,6 +165,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
             url = vehicle.url
             console.message(f"started the built-in vehicle (speed {args.speed:g}x) on {url}")
         driver = FlightDriver(profile=profile, record_dir=args.record_dir, app_version="eepp fly",
+                              logbook=args.logbook, pack=args.pack,
                               on_message=console.message, on_status=console.status,
                               vehicle_alive=vehicle.check_alive if vehicle else None)
         try:

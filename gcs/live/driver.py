@@ -108,6 +108,8 @@ class FlightDriver:
         preflight: Preflight | None = None,
         max_flight_s: float = 3600.0,
         give_up_after_loss_s: float = 120.0,
+        logbook: str | Path | None = None,
+        pack: str | None = None,
     ) -> None:
         self._factory = link_factory
         self.profile = profile
@@ -128,6 +130,8 @@ class FlightDriver:
         self.preflight_check = preflight
         self.max_flight_s = max_flight_s
         self.give_up_after_loss_s = give_up_after_loss_s
+        self.logbook = logbook  # None: the per-user logbook (gcs.logbook.default_path)
+        self.pack = pack  # the physical pack's name (docs/logbook.md); None: remembered or none
         self.state = FlightState()
         self.link: VehicleLink | None = None
         self.info: Any = None
@@ -612,7 +616,8 @@ class FlightDriver:
     # -- the end ---------------------------------------------------------------------------
 
     async def close(self, summary: dict[str, Any] | None = None) -> None:
-        """Close the link (MAVSDK with it) and the recording (with `summary`, if given)."""
+        """Close the link (MAVSDK with it) and the recording (with `summary`, if given); a
+        recorded flight then goes into the logbook (`self.logbook`, with `self.pack`)."""
         link, self.link = self.link, None
         if link is not None:
             with contextlib.suppress(Exception):
@@ -628,6 +633,12 @@ class FlightDriver:
                 recorder.close(**(summary or {}))
             except Exception as exc:  # noqa: BLE001 - a full disk must not hide the flight's end
                 self._say(f"the recording could not be closed: {exc}")
+            else:
+                if self.state.flew:  # a connection that never left the ground is no flight
+                    from gcs.logbook import record_flight  # the analysis: imported when needed
+
+                    await asyncio.to_thread(record_flight, recorder.tlog_path,
+                                            logbook=self.logbook, pack=self.pack)
         if self.state.link_state in ("connected", "lost", "connecting"):
             self.state.link_state = "closed"
         if self.state.phase != "idle":

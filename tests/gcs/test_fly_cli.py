@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,12 @@ from tests.gcs.relay import UdpRelay
 SPEED = 8.0
 
 
+@pytest.fixture(autouse=True)
+def _own_data_folder(tmp_path, monkeypatch):
+    """Every `eepp fly` here keeps its per-user data (the logbook) in tmp, never the user's."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+
+
 @pytest.mark.slow
 def test_full_mission_flown_and_every_frame_recorded(tmp_path):
     """Vehicle -> relay (counts the frames the vehicle sent) -> eepp fly -> .tlog."""
@@ -37,7 +44,8 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
     truth = tmp_path / "truth.csv"
     with UdpRelay(gcs_port) as relay, vehicle(relay.vehicle_port, SPEED, truth) as veh:
         r = eepp("fly", str(mission), "--connect", f"udpin://127.0.0.1:{gcs_port}", "--json",
-                 "--record-dir", str(tmp_path / "rec"), "--timeout", "15")  # fmt: skip
+                 "--record-dir", str(tmp_path / "rec"), "--timeout", "15",
+                 "--pack", "blue-1", "--logbook", str(tmp_path / "book.sqlite"))  # fmt: skip
         sent = list(relay.vehicle_frames)
         veh.stop()
     assert r.returncode == 0, r.stderr
@@ -63,6 +71,15 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
     end_soc = float(np.interp(t["t_s"][-1], t["t_s"], t["soc_pack"]))
     assert abs(summary["soc_pct"] / 100.0 - end_soc) < 0.02
     assert summary["energy_used_wh"] > 0.5
+
+    # the flight went into the logbook, once, with its pack
+    from gcs.logbook import Logbook
+
+    with Logbook.open(tmp_path / "book.sqlite") as book:
+        rows = book.flights()
+    assert [(Path(r["path"]).name, r["pack"]) for r in rows] == [
+        (Path(summary["recording"]).name, "blue-1")]
+    assert not (tmp_path / "data").exists() or not list((tmp_path / "data").rglob("logbook.sqlite"))
 
 
 @pytest.mark.slow
@@ -151,6 +168,12 @@ def test_unreachable_url(tmp_path):
     )
     assert f"tcpout://127.0.0.1:{port}" in line and "unreachable" in line
     assert not list((tmp_path / "rec").glob("*")), "a failed connection must leave no recording"
+
+
+def test_a_folder_as_logbook_is_refused_before_flying(tmp_path):
+    line = _one_error_line(eepp("fly", str(mission_file(tmp_path, [(0, 20)])), "--logbook",
+                                str(tmp_path)))  # fmt: skip
+    assert f"--logbook {tmp_path}: is a folder" in line
 
 
 def test_invalid_url(tmp_path):
