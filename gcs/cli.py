@@ -11,7 +11,7 @@ import argparse
 import importlib
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from battery.errors import BatteryInputError
 from gcs import __version__
@@ -51,7 +51,7 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"eepp: error: {' '.join(message.split())} (see `{self.prog} --help`)\n")
 
 
-def latlon_type(with_alt: bool = False):
+def latlon_type(with_alt: bool = False) -> Callable[[str], tuple[float, ...]]:
     """An argparse `type=` for LAT,LON (or LAT,LON,ALT): planner.geo.parse_latlon's checks."""
 
     def parse(text: str) -> tuple[float, ...]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any, overload
 
 import numpy as np
 from pyproj import Proj
@@ -26,12 +27,22 @@ class LocalFrame:
         # A bare projection (no CRS-to-CRS operation search): about 1 ms to set up.
         self._proj = Proj(proj="aeqd", lat_0=self.lat0, lon_0=self.lon0, x_0=0, y_0=0, ellps="WGS84", units="m")
 
-    def to_local(self, lat, lon):
+    @overload
+    def to_local(self, lat: float, lon: float) -> tuple[float, float]: ...
+    @overload
+    def to_local(self, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def to_local(self, lat: float | np.ndarray, lon: float | np.ndarray) -> tuple[Any, Any]:
         """(lat, lon) degrees -> (x east, y north) metres; scalars or arrays."""
         x, y = self._proj(lon, lat)
         return x, y
 
-    def to_gps(self, x, y):
+    @overload
+    def to_gps(self, x: float, y: float) -> tuple[float, float]: ...
+    @overload
+    def to_gps(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def to_gps(self, x: float | np.ndarray, y: float | np.ndarray) -> tuple[Any, Any]:
         """(x east, y north) metres -> (lat, lon) degrees; scalars or arrays."""
         lon, lat = self._proj(x, y, inverse=True)
         return lat, lon

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Point, Polygon, box
@@ -101,7 +102,7 @@ def latlon_of(rmap: RandomMap, xy: tuple[float, float]) -> tuple[float, float]:
     return float(lat), float(lon)
 
 
-def to_geojson(rmap: RandomMap) -> dict:
+def to_geojson(rmap: RandomMap) -> dict[str, Any]:
     """The map as the planner's GeoJSON: lon, lat order, roles boundary/obstacle/takeoff/landing."""
     frame = LocalFrame(*rmap.origin_latlon)
 
