@@ -408,7 +408,8 @@ class MavsdkLink(VehicleLink):
                         attempts -= 1  # a busy PX4 answers PARAM_REQUEST_READ late: ask again
                     elif exc.result == ParamResult.TIMEOUT and self.watch.connected:
                         # the MAVLink parameter protocol answers nothing for a name the
-                        # vehicle does not have (the built-in vehicle; PX4 sends PARAM_ERROR)
+                        # vehicle does not have (the built-in vehicle; with PX4 MAVSDK says
+                        # DOES_NOT_EXIST at once)
                         log.info("parameter %s: no answer while the link is up: not on this vehicle", name)
                         break
                     else:
