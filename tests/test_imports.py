@@ -30,12 +30,13 @@ FORBIDDEN = {
     "gcs": {"sitl"},
 }
 # docs/app.md, "For developers": the logic in plain modules
-DOCUMENTED_PLAIN = ("plan_job", "analyse_job", "alerts", "braille", "map_view", "figures", "bars")
+DOCUMENTED_PLAIN = ("plan_job", "analyse_job", "alerts", "braille", "map_view", "figures", "bars",
+                    "series")
+# The flight driver and its state: shared by `eepp fly`, the app and the experiment
+PLAIN_ELSEWHERE = ("gcs.live.state", "gcs.live.driver")
 # Violations found by this test in files their owners still have to fix: strict xfail, so the
 # test fails (and this entry must go) as soon as the import is gone.
-KNOWN_TEXTUAL = {
-    "gcs.tui.analyse_job": "imports Series from gcs.tui.widgets.plots, a Textual widget module (line 18)",
-}
+KNOWN_TEXTUAL: dict[str, str] = {}
 NO_TEXTUAL = re.compile(r"\b(no|without) Textual\b", re.IGNORECASE)
 
 
@@ -96,7 +97,7 @@ def test_package_rules_of_docs_interfaces():
 
 
 def plain_modules() -> list[str]:
-    names = {f"gcs.tui.{m}" for m in DOCUMENTED_PLAIN}
+    names = {f"gcs.tui.{m}" for m in DOCUMENTED_PLAIN} | set(PLAIN_ELSEWHERE)
     for path in _sources("gcs"):
         head = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
         if NO_TEXTUAL.search(head):

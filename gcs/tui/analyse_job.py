@@ -15,7 +15,7 @@ from gcs.analysis.compare import METRICS  # the paper's rows, one definition
 from gcs.errors import UserError
 from gcs.tui.figures import Figure
 from gcs.tui.map_view import MapScene
-from gcs.tui.widgets.plots import Series
+from gcs.tui.series import Series
 
 SLOTS = ("flight a", "flight b")
 SLOT_COLOURS = (("cyan", "yellow"), ("green", "red"))

@@ -18,10 +18,11 @@ from gcs.live.state import FlightState
 from gcs.tui.alerts import assess
 from gcs.tui.map_view import FlyMap
 from gcs.tui.screens.confirm import ConfirmScreen
+from gcs.tui.series import Series
 from gcs.tui.widgets.battery_panel import BatteryPanel
 from gcs.tui.widgets.connection_panel import ConnectionPanel
 from gcs.tui.widgets.map_canvas import MapCanvas
-from gcs.tui.widgets.plots import PlotGrid, Series
+from gcs.tui.widgets.plots import PlotGrid
 from gcs.tui.widgets.recording_indicator import RecordingIndicator
 from gcs.tui.widgets.vehicle_panel import VehiclePanel
 from gcs.tui.widgets.warnings_panel import WarningsPanel

@@ -4,35 +4,14 @@ analyse screen's recorded ones. Data in, one redraw; no clocks of their own."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 from textual.app import ComposeResult
 from textual.containers import Grid
 from textual_plotext import PlotextPlot
 
-MAX_POINTS = 100  # per series: plotext's cost grows with points, the screen shows ~80 columns
+from gcs.tui.series import MAX_POINTS, Series, decimate  # the plain data, also for screens
 
-
-def decimate(t_s: Sequence[float], values: Sequence[float],
-             max_points: int = MAX_POINTS) -> tuple[list[float], list[float]]:
-    """At most `max_points` evenly strided samples, always keeping the last one."""
-    n = len(t_s)
-    if n <= max_points:
-        return list(t_s), list(values)
-    step = -(-n // max_points)
-    index = list(range(0, n, step))
-    if index[-1] != n - 1:
-        index.append(n - 1)
-    t, v = list(t_s), list(values)
-    return [t[i] for i in index], [v[i] for i in index]
-
-
-@dataclass(frozen=True)
-class Series:
-    label: str
-    t_s: Sequence[float]
-    values: Sequence[float]
-    color: str = "cyan"
+__all__ = ["MAX_POINTS", "PlotGrid", "Series", "TimePlot", "decimate"]
 
 
 class TimePlot(PlotextPlot):
