@@ -359,7 +359,14 @@ def main() -> None:
     figures["load_average_1min"] = load
     print("\nTargets: " + ", ".join(f"{k} = {v}" for k, v in targets.items()))
     print(f"(1-minute load average at the end: {load:.1f} on {os.cpu_count()} cores; other processes slow every figure)")
-    print(json.dumps(figures))
+    print(json.dumps(figures, default=_plain))
+
+
+def _plain(value):
+    """numpy scalars (np.bool_, np.float64 results of comparisons) as Python values."""
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON: {type(value).__name__}")
 
 
 if __name__ == "__main__":
