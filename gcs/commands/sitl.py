@@ -4,6 +4,11 @@ The vehicle is its own process (`python -m sitl`): the ground station never impo
 talks to it over MAVLink only, as it would to PX4. Every argument is passed through
 (`eepp sitl --help` shows the vehicle's options); SIGINT and SIGTERM are forwarded so the
 vehicle shuts down cleanly, and its exit code is ours.
+
+Not `gcs.link.builtin.BuiltinVehicle`: that one runs the vehicle for a ground station in
+the same process (its own port, `--connect` and `--speed` added, output into a log file, its
+own session, dying with its parent), while here the operator's own options, `--help` among
+them, go through untouched and the vehicle talks to the terminal in the foreground.
 """
 
 from __future__ import annotations

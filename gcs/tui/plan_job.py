@@ -17,6 +17,7 @@ import shapely
 from gcs.errors import UserError
 from gcs.tui.map_view import MapScene
 from planner.errors import PlanError
+from planner.geo import parse_latlon as geo_parse_latlon
 
 Progress = Callable[[int, str], None]  # (step 0..3, what is happening)
 PLAN_STEPS = 3
@@ -84,16 +85,14 @@ class PlanOutcome:
 
 
 def parse_latlon(text: str, what: str) -> tuple[float, float]:
-    """'lat, lon' (comma or space separated) in degrees; UserError naming `what` if not."""
-    parts = text.replace(",", " ").split()
+    """A form's 'lat, lon' through the one parser (planner.geo.parse_latlon); UserError
+    naming `what` if it is not one, with the app's hint for an empty field."""
     if not text.strip():
         raise UserError(f"{what}: no position: type 'lat, lon' or click on the map")
     try:
-        lat, lon = (float(p) for p in parts)
-    except ValueError:
-        raise UserError(f"{what}: '{text}' is not 'lat, lon' in degrees") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-        raise UserError(f"{what}: {lat}, {lon} is not a latitude, longitude")
+        lat, lon = geo_parse_latlon(text, what=what)[:2]
+    except PlanError as exc:
+        raise UserError(str(exc)) from None
     return lat, lon
 
 

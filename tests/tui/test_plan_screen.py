@@ -139,6 +139,23 @@ async def test_planner_error_and_bad_fields_are_notifications() -> None:
         await wait_for(pilot, lambda: app.session.plan is not None, what="the plan")
 
 
+def test_the_form_parses_positions_with_the_planners_one_parser() -> None:
+    from gcs.errors import UserError
+    from gcs.tui.plan_job import parse_latlon
+    from planner.errors import PlanError
+    from planner.geo import parse_latlon as one_parser
+
+    assert parse_latlon("-33.8568, 151.2153", "takeoff") == (-33.8568, 151.2153)
+    for bad in ("95, 10", "1, 2, 3", "nan, 4"):
+        with pytest.raises(PlanError) as planner_says:
+            one_parser(bad, what="takeoff")
+        with pytest.raises(UserError) as form_says:
+            parse_latlon(bad, "takeoff")
+        assert str(form_says.value) == str(planner_says.value)
+    with pytest.raises(UserError, match="click on the map"):
+        parse_latlon("  ", "landing")
+
+
 async def test_method_choice_and_the_lower_bound_are_shown() -> None:
     from textual.widgets import RadioButton, Static
 
