@@ -10,9 +10,16 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import UserError
+
+if TYPE_CHECKING:  # the types only: reading a log needs none of the planner loaded
+    from shapely.geometry import Polygon
+
+    from planner.maps import ObstacleMap
+    from planner.mission import Mission
+    from planner.profile import VehicleProfile
 
 
 def sidecar_path(log_path: str | Path) -> Path:
@@ -106,17 +113,17 @@ def pack_section(sidecar: dict[str, Any] | None) -> dict[str, Any] | None:
     return pack if isinstance(pack, dict) else None
 
 
-def profile_note(profile: Any) -> dict[str, Any]:
+def profile_note(profile: VehicleProfile) -> dict[str, Any]:
     """What the sidecar keeps of a vehicle profile: where it came from and its [pack]
     section as data, so an analysis of the recording uses the pack that flew."""
-    return {"source": str(getattr(profile, "source", "") or "bundled f450"),
+    return {"source": profile.source or "bundled f450",
             "pack": dict(profile.pack)}
 
 
-def mission_note(mission: Any) -> dict[str, Any]:
+def mission_note(mission: Mission) -> dict[str, Any]:
     """A `planner.mission.Mission` as data: home and every item's MAVLink fields."""
     return {
-        "name": getattr(mission, "name", ""),
+        "name": mission.name,
         "home": [mission.home_lat, mission.home_lon, mission.home_alt_m],
         "items": [
             {"command": it.command, "frame": it.frame, "params": list(it.params),
@@ -126,14 +133,14 @@ def mission_note(mission: Any) -> dict[str, Any]:
     }
 
 
-def map_note(obstacle_map: Any) -> dict[str, Any]:
+def map_note(obstacle_map: ObstacleMap) -> dict[str, Any]:
     """The obstacles and boundary a mission was planned around, as [lat, lon] rings, so an
     analysis (the app's Analyse track) can draw them under the flown track."""
 
-    def ring(polygon: Any) -> list[list[float]]:
+    def ring(polygon: Polygon) -> list[list[float]]:
         return [[float(lat), float(lon)] for lon, lat in polygon.exterior.coords[:-1]]
 
-    return {"name": getattr(obstacle_map, "name", "") or "",
+    return {"name": obstacle_map.name or "",
             "obstacles": [ring(p) for p in obstacle_map.obstacles],
             "boundary": ring(obstacle_map.boundary) if obstacle_map.boundary is not None else None}
 
