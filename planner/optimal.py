@@ -5,20 +5,23 @@ The paper's routes follow the Voronoi roadmap, midway between obstacles; a route
 clicks round the obstacles is shorter, and with the speed profile a route with few, long,
 gently turning legs is cheaper still. This module finds such routes:
 
-1. Free space for corners (`corner_free_space`). PX4 turns inside the acceptance radius
-   (the fillet of `corner_speed_rule = "fillet"`), so the flown track cuts every corner by
-   up to r_acc sin(turn / 2) towards the inside of the bend. A route that bends round a
-   buffer polygon's vertex turns at most by that vertex's exterior angle, 30 degrees with
-   round joins of 3 segments per quarter circle (planner.freespace), so buffers grown by
-   delta = r_acc sin(15 deg) more (and the boundary shrunk by delta) keep the flown track
-   out of the user's buffer zone at every such corner. Corners that turn more are checked
-   directly: the chord between the points at r_acc before and after the vertex must stay in
-   the user's free space (`route_violations` checks the finished route with shapely).
-2. SPP = the Euclidean shortest path through that free space (the visibility graph,
-   planner.visibility): the true shortest collision-free route.
-3. EEPP: candidates (the shortest path, the paper's roadmap routes and their shortcuts),
-   each simplified (a run of vertices wrapping an obstacle replaced by the single point
-   where its first and last legs meet, where that is collision-free) and then locally
+1. Safety with cut corners (`route_violations`, `_Checker`). PX4 turns inside the
+   acceptance radius (the fillet of `corner_speed_rule = "fillet"`), so the flown track
+   cuts every corner by up to r_acc sin(turn / 2) towards the inside of the bend. A route
+   is safe when its legs and the chord at each corner (between the points r_acc before
+   and after the vertex; the cut lies in the triangle it closes) stay inside the boundary
+   and at least the safety radius from every obstacle as drawn.
+   A route that bends round a buffer polygon's vertex turns at most by that vertex's
+   exterior angle, 30 degrees with round joins of 3 segments per quarter circle
+   (planner.freespace), so in the buffers grown by r_acc sin(15 deg) more (and the
+   boundary shrunk by as much: `corner_allowance_m`, `FreeSpace.grown`) every shortest
+   path is safe.
+2. SPP = the Euclidean shortest path through that grown free space (the visibility graph,
+   planner.visibility): the true shortest route of that space.
+3. EEPP: candidates (the shortest path, the paper's roadmap routes and their shortcuts,
+   the plain visibility path), each simplified (a run of vertices wrapping an obstacle
+   replaced by the single point where its first and last legs meet, where that is safe
+   and cheaper) and the cheapest few locally
    optimised (`optimise`): a pattern search over waypoint positions and removals, moves
    kept only where every leg and corner chord stays clear, priced with the energy model's
    public `route_cost` (so the turns, stops and the speed profile count as they will be
