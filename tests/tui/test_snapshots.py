@@ -58,7 +58,7 @@ def test_fly_screen(snap_compare, size: tuple[int, int], demo_plan) -> None:
 def test_analyse_screen(snap_compare, size: tuple[int, int], sample_ulog_dir,
                         monkeypatch) -> None:
     monkeypatch.chdir(REPO)  # relative paths: the same picture wherever the repo lives
-    logs = [Path("..", "shared", "data", "ulog", name)
+    logs = [(sample_ulog_dir / name).relative_to(REPO)  # the repo's own copies (tests/conftest.py)
             for name in ("sample_log_small.ulg", "sample_px4_events.ulg")]
     app = EeppApp(Session(analyse_paths=logs), live=False)
 
