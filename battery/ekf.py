@@ -445,10 +445,12 @@ class CellEkf:
         correlated with it along (estimate projection, Simon & Chia 2002: x -= P e_j
         (x_j - bound) / P_jj), so that e.g. a SOC held at 1 keeps what the measurement said
         in the OCV bias instead of losing it. The covariance is kept."""
-        clipped = np.clip(x, self._lo, self._hi)
-        if np.array_equal(clipped, x):  # the usual case: one comparison
+        out = np.less(x, self._lo)
+        out |= np.greater(x, self._hi)
+        if not out.any():  # the usual case: three cheap calls
             return
-        for j in np.flatnonzero((clipped != x).any(axis=0)):
+        clipped = np.clip(x, self._lo, self._hi)
+        for j in np.flatnonzero(out.any(axis=0)):
             excess = x[:, j] - np.clip(x[:, j], self._lo[j], self._hi[j])
             pjj = p[:, j, j]
             x -= p[:, :, j] * np.where(pjj > 0.0, excess / np.where(pjj > 0.0, pjj, 1.0), 0.0)[:, None]

@@ -7,6 +7,8 @@ with 5 mV Gaussian noise, current with 0.1 A noise and a +0.2 A sensor bias, at 
 SOC (sigma 30 %); the PX4-style baseline starts the way PX4 does, from the voltage. Scores are for the pack SOC (the weakest cell, equation 27) and for
 the worst single cell.
 
+Then issue 14's mismatch cases (battery.mismatch; the PyBaMM ones need the `test` extra).
+
 Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0]
 """
 
@@ -68,6 +70,73 @@ def update_throughput(spec, sensor: SensorNoise, seed: int, minutes: float = 5.0
             est.update(m)
         best = max(best, len(samples) * spec.ns / max(time.process_time() - t0, 1e-9))
     return best
+
+
+def mismatch_section(spec, seed: int) -> dict:
+    """Issue 14: the filter's model is not the cell. Our ECM with changed parameters, a
+    start under load, noise, an offset (battery.mismatch.ecm_cases), and, where PyBaMM is
+    installed (the `test` extra), a cell of another chemistry (Chen2020 NMC811 SPMe) read
+    through our LiPo table, from full, and the same cell with a pack fitted to its bench
+    discharge (`eepp battery fit`), on flights the fit did not see."""
+    from battery.mismatch import TARGET_INSIDE_3SIGMA, TARGET_RMSE, ecm_cases, run_case
+
+    results = [run_case(name, spec, trace, seed=seed, **kw)
+               for name, trace, kw in ecm_cases(spec, seed=seed)]
+    try:
+        results += _pybamm_cases(spec)
+    except ImportError as exc:  # PyBaMM is a test dependency
+        print(f"(PyBaMM cases skipped: {exc})")
+    print(f"\nmismatch cases (issue 14), seed {seed}: targets SOC RMSE <= {100 * TARGET_RMSE:g} %, "
+          f">= {100 * TARGET_INSIDE_3SIGMA:g} % inside 3σ, no non-physical state")
+    print(f"{'case':<40}{'RMSE %':>8}{'in 3σ %':>9}{'bad':>6}{'end err %':>11}{'end σ %':>9}{'met':>5}")
+    out = {}
+    for r in results:
+        print(f"{r.name:<40}{fmt(100 * r.soc_rmse):>8}{fmt(100 * r.inside_3sigma, 1):>9}"
+              f"{r.nonphysical_samples:>6}{fmt(100 * r.final_error):>11}{fmt(100 * r.final_sigma):>9}"
+              f"{'yes' if r.met else 'NO':>5}")
+        name = r.name.lower().replace("+", "plus ").replace("-", "minus ")
+        key = "mismatch_" + "_".join("".join(c if c.isalnum() else " " for c in name).split())
+        out[f"{key}_soc_rmse_pct"] = 100 * r.soc_rmse
+        out[f"{key}_inside_3sigma_pct"] = 100 * r.inside_3sigma
+        out[f"{key}_nonphysical_samples"] = r.nonphysical_samples
+    out["mismatch_cases_met"] = sum(r.met for r in results)
+    out["mismatch_cases"] = len(results)
+    return out
+
+
+def _pybamm_cases(spec) -> list:
+    import tempfile
+    from pathlib import Path
+
+    from battery.fit import fit_bench_discharge, write_pack
+    from battery.mismatch import run_case, trace_from_arrays
+    from battery.pack import load_pack_spec
+    from tests.battery import pybamm_truth as pt
+
+    chem = spec.with_overrides({"ns": 1, "capacity_ah": 5.0, "ecm_capacity_ah": 5.0,
+                                "resistance_scale": 1.0, "v_min_v": 2.5, "v_max_v": 4.2,
+                                "c_rate": 3.0})
+    bench = pt.bench_discharge()
+    i, v = bench.noisy(11, voltage_sigma_v=0.001, current_sigma_a=0.005)
+    with tempfile.TemporaryDirectory() as tmp:
+        path, _ = write_pack(fit_bench_discharge(bench.t_s, i, v), Path(tmp) / "m50.toml",
+                             name="m50", ns=1, v_min_v=2.5, v_max_v=4.2, c_rate=3.0,
+                             sources=["PyBaMM bench"])
+        fitted = load_pack_spec(path)
+    out = []
+    for label, pack, seed, soc0, minutes in (
+        ("NMC, LiPo table, from full", chem, 1, 1.0, 20.0),
+        ("NMC, LiPo table, from full", chem, 2, 1.0, 20.0),
+        ("NMC, LiPo table, from full", chem, 3, 1.0, 20.0),
+        ("NMC, LiPo table, from full", chem, 5, 1.0, 25.0),
+        ("NMC, fitted pack", fitted, 21, 1.0, 20.0),
+        ("NMC, fitted pack", fitted, 22, 0.9, 15.0),
+        ("NMC, fitted pack", fitted, 23, 0.7, 15.0),
+    ):
+        run = pt.flight(seed, minutes, soc0)
+        trace = trace_from_arrays(run.t_s, run.current_a, run.voltage_v[:, None], run.soc[:, None])
+        out.append(run_case(f"{label} (flight {seed})", pack, trace, seed=seed))
+    return out
 
 
 def fmt(x: float, digits: int = 2) -> str:
@@ -174,6 +243,8 @@ def main() -> None:
             "mc_cell_inside_3sigma_min_pct": 100 * cov,
         })
 
+    figures_mismatch = mismatch_section(spec, args.seed)
+
     batch_rate = float(np.mean(batch_rates))
     rate_update = update_throughput(spec, sensor, args.seed)
     rate_step = throughput(spec, spec.ns)
@@ -215,6 +286,7 @@ def main() -> None:
         "batched_256_cells_cell_steps_per_s": rate256,
         "batched_monte_carlo_cell_steps_per_s": batch_rate,
     })
+    out.update(figures_mismatch)
     out.update({f"target_{k}_met": v for k, v in checks.items()})
     print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                       for k, v in out.items()}))
