@@ -367,7 +367,8 @@ def res_dir(s: Study, res: ExperimentResult) -> Path:
 
 def _paper_table(calm: ExperimentResult, windy: ExperimentResult) -> str:
     """The paper's reported figures (section 6, tables 2 and 4) beside ours."""
-    rows = [
+    # (figure, paper simulation, paper experiment, ours from one experiment)
+    rows: list[tuple[str, str, str, Callable[[ExperimentResult], str]]] = [
         ("SPP distance (m)", "204.63 / 193.30", "205.75 / 174.11",
          lambda r: f"{_f(r.predictions['spp'].distance_m, 1)} / {r.flown('spp', 'distance_m').text(1)}"),
         ("EEPP distance (m)", "208.76 / 201.08", "212.17 / 183.64",
