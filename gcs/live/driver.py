@@ -14,8 +14,9 @@ and feeds the live estimator and the recorder, so every caller sees the same pic
 Commands are retried when the vehicle does not answer, and a command whose
 acknowledgement was lost but whose effect shows in the telemetry counts as done. The
 operator's interrupt (Ctrl-C in `eepp fly`) asks the vehicle to hold, then to return to
-launch (or to land, if it refuses); a second interrupt leaves it returning. The driver never
-leaves a vehicle flying without an instruction.
+launch (or to land, if it refuses); a second interrupt leaves it returning. The app's quit
+calls `leave()` (after the operator confirms): return to launch in the air, disarm on the
+ground. The driver never leaves a vehicle flying without an instruction.
 
 Phases (`driver.state.phase`): connecting, connected, uploading, preflight, arming,
 starting, following, holding, returning, landing, landed, done (and closed).
@@ -569,6 +570,43 @@ class FlightDriver:
             self._say("return refused: asking the vehicle to land here")
             self._phase("landing")
             await self._safely("land")
+
+    # -- the operator leaves -----------------------------------------------------------------
+
+    def needs_instruction(self) -> str | None:
+        """What the vehicle will be told if the operator leaves now (the app quits), for
+        the question to ask first: "return to launch" in the air (or with its landed
+        state unknown), "disarm" armed on the ground, None when there is nothing to say
+        (not connected, disarmed, or already returning or landing)."""
+        s = self.state
+        if self.link is None or not s.armed:
+            return None
+        if s.on_ground:
+            return "disarm"
+        if mode_is(s.mode, "RTL") or mode_is(s.mode, "LAND"):
+            return None
+        return "return to launch"
+
+    async def leave(self) -> str | None:
+        """Before the link is closed under a vehicle that is still armed: tell it to return
+        to launch (to land here if it refuses), or to disarm on the ground, so it is never
+        left flying without an instruction; returns what it was told (None: nothing)."""
+        what = self.needs_instruction()
+        if what is None:
+            return None
+        if what == "disarm":
+            await self._safely("disarm")
+            return what
+        self._say("the operator is leaving: asking the vehicle to return to launch")
+        self.outcome = "operator left: returning to launch"
+        self._phase("returning")
+        if not await self._safely("rtl"):
+            self._say("return refused: asking the vehicle to land here")
+            self._phase("landing")
+            await self._safely("land")
+            return "land"
+        await self._shows(COMMAND_EFFECTS["rtl"])  # so the recording shows it returning
+        return what
 
     # -- the summary ---------------------------------------------------------------------------
 

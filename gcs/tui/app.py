@@ -19,6 +19,7 @@ from textual.screen import Screen
 from gcs.errors import UserError
 from gcs.live.driver import FLYING_PHASES, FlightDriver, Unacknowledged
 from gcs.tui.screens.analyse import AnalyseScreen
+from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.logbook import LogbookScreen
 from gcs.tui.screens.plan import PlanScreen
@@ -163,11 +164,33 @@ class EeppApp(App[int]):
         self.screen.set_focus(None)
 
     async def action_quit(self) -> None:
+        """Quit; with a vehicle still armed, first ask, then tell it what to do (return to
+        launch in the air, disarm on the ground: `FlightDriver.leave`) before the link closes."""
+        what = self.flight.needs_instruction()
+        if what is None:
+            self.exit(0)
+            return
+        if isinstance(self.screen, ConfirmScreen):
+            return  # the question is on the screen already
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self._leave_vehicle(what)
+
+        phase = self.flight.state.phase
+        self.push_screen(ConfirmScreen(f"The vehicle is armed ({phase}). Quit and command it "
+                                       f"to {what}?"), answered)
+
+    @work(exclusive=True, group="quit")
+    async def _leave_vehicle(self, what: str) -> None:
+        self.notify(f"commanding {what} before quitting…", title="Quit", timeout=3)
+        await self.flight.leave()
         self.exit(0)
 
     async def on_unmount(self) -> None:
-        """However the app ends, the link (and MAVSDK, and the recording) is closed."""
-        await self.flight.close()
+        """However the app ends, the link (and MAVSDK, and the recording, with the flight's
+        summary) is closed."""
+        await self.flight.close(self.flight.summary())
 
 
 def run_app(
