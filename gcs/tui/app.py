@@ -14,10 +14,12 @@ from pathlib import Path
 from textual import work
 from textual.app import App, SystemCommand
 from textual.binding import Binding
+from textual.dom import DOMNode
 from textual.screen import Screen
 
 from gcs.errors import UserError
 from gcs.live.driver import FLYING_PHASES, FlightDriver, Unacknowledged
+from gcs.tui.keymap import load_keymap
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.screens.fly import FlyScreen
@@ -55,6 +57,8 @@ class EeppApp(App[int]):
         if self.flight.on_message is None:
             self.flight.on_message = self._driver_said
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
+        self.keymap_file: Path | None = None
+        self._clashes_said: set[frozenset[tuple[str, str]]] = set()
 
     def notify(self, message: str, *, title: str = "", severity: str = "information",
                timeout: float | None = None, markup: bool = False) -> None:
@@ -70,8 +74,29 @@ class EeppApp(App[int]):
             self.notify(text, title="Flight", timeout=4)
 
     def on_mount(self) -> None:
+        self._apply_keymap()
         if self.session.connect_url:
             self.connect_vehicle(self.session.connect_url)
+
+    def _apply_keymap(self) -> None:
+        """The operator's keys (keymap.toml); any problem is said, and the defaults stay."""
+        keymap = load_keymap()
+        self.keymap_file = keymap.path
+        for problem in keymap.problems:
+            self.notify(f"{problem}; the default keys are used", title="Keymap",
+                        severity="error", timeout=15)
+        if keymap.keys:
+            self.set_keymap(keymap.keys)
+
+    def handle_bindings_clash(self, clashed_bindings: set[Binding], node: DOMNode) -> None:
+        """A remapped key that another command had: say so once (Textual asks per key press)."""
+        said = frozenset((b.key, b.description) for b in clashed_bindings)
+        if said in self._clashes_said:
+            return
+        self._clashes_said.add(said)
+        lost = ", ".join(f"{b.description or b.action} ({b.key})" for b in clashed_bindings)
+        self.notify(f"{self.keymap_file}: a remapped key takes the key of {lost}",
+                    title="Keymap", severity="warning", timeout=15)
 
     # -- vehicle work, shared by the plan and fly screens ---------------------------------
 

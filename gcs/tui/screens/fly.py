@@ -16,6 +16,7 @@ from textual.widgets import Button, Footer, Header, Input
 
 from gcs.live.state import FlightState
 from gcs.tui.alerts import assess
+from gcs.tui.keymap import FLY_COMMANDS
 from gcs.tui.map_view import FlyMap
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.series import Series
@@ -46,15 +47,12 @@ PLOTS = {"voltage": "pack V", "current": "current A", "soc": "SOC % (grey ±3σ)
 
 
 class FlyScreen(Screen):
+    # ids and defaults in gcs.tui.keymap (the operator remaps them in keymap.toml); the help
+    # panel shows each one's id and default key
     BINDINGS = [
-        Binding("c", "connect", "Connect"),
-        Binding("u", "vehicle('upload')", "Upload"),
-        Binding("a", "vehicle('arm')", "Arm"),
-        Binding("s", "vehicle('start')", "Start"),
-        Binding("h", "vehicle('hold')", "Hold"),
-        Binding("r", "vehicle('resume')", "Resume"),
-        Binding("t", "vehicle('rtl')", "RTL"),
-        Binding("l", "vehicle('land')", "Land"),
+        Binding(cmd.key, cmd.action, cmd.description, id=binding_id,
+                tooltip=f"{binding_id}, default {cmd.key}")
+        for binding_id, cmd in FLY_COMMANDS.items()
     ]
 
     def compose(self) -> ComposeResult:
