@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import pickle
 import sys
 import time
 from dataclasses import dataclass
@@ -72,8 +73,11 @@ def track_phases(rec: FlightRecord, cruise_m: float, accept_m: float) -> dict[st
     z = np.array([s.z_m for s in rec.track])
     early = t < (rec.armed_t_s or t[0]) + 0.5
     h = z - (float(np.median(z[early])) if early.any() else float(z[0]))
+    high = np.nonzero(h >= cruise_m - 1.5)[0]
+    if not len(high):  # never reached the cruise altitude: no phases to show
+        return {"climb": math.nan, "route": math.nan, "descent": math.nan, "landed_wait": math.nan}
     t_top = float(t[np.argmax(h >= cruise_m - accept_m)])
-    t_end = float(t[np.nonzero(h >= cruise_m - 1.5)[0][-1]])
+    t_end = float(t[high[-1]])
     down = (t > t_end) & (h < 0.2)
     t_touch = float(t[np.argmax(down)]) if down.any() else float(t[-1])
     return {"climb": t_top - rec.armed_t_s, "route": t_end - t_top, "descent": t_touch - t_end,
@@ -122,7 +126,9 @@ def fly_px4(missions: dict[str, Mission], routes: list[str], repeats: int, speed
         for r in routes:
             m = missions[r]
             with Px4Sitl(home=(m.home_lat, m.home_lon, 0.0), speed=speed, workdir=workdir / f"{r}-{k}") as px4:
-                out[r].append(fly(px4.api_port, m, params=PX4_FLIGHT_PARAMETERS))
+                rec = fly(px4.api_port, m, params=PX4_FLIGHT_PARAMETERS)
+            out[r].append(rec)
+            (workdir / f"{r}-{k}" / "flight.pickle").write_bytes(pickle.dumps(rec))  # for a post-mortem
     return out
 
 
