@@ -63,12 +63,15 @@ class Fly:
             time.sleep(0.1)
 
     def finish(self, timeout_s: float = FLY_TIMEOUT_S) -> tuple[int, dict]:
+        # not communicate(): it would read stderr too, racing the reader thread for lines
         try:
-            out, _ = self.proc.communicate(timeout=timeout_s)
+            self.proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            self.proc.communicate()
+            self.proc.wait(10)
             raise AssertionError(f"eepp fly did not finish within {timeout_s:g} s:\n{self.stderr}") from None
+        assert self.proc.stdout is not None
+        out = self.proc.stdout.read()  # only the summary: small enough never to fill the pipe
         self._reader.join(5)
         summary = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
         return self.proc.returncode, summary
@@ -146,8 +149,8 @@ def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(px4: Px4Sitl, demo_m
 
 def test_ctrl_c_holds_then_returns_and_lands(px4: Px4Sitl, demo_missions: Path, tmp_path: Path) -> None:
     fly = Fly(px4, demo_missions / "demo-eepp.plan", tmp_path)
-    fly.wait_for("Takeoff detected", 240)
-    fly.wait_for(" wp 2/", 240)  # on the way to the first waypoint after takeoff and speed
+    fly.wait_for("Takeoff detected", 300)
+    time.sleep(2.0)  # in the air, climbing out (the status line is printed too seldom to wait on)
     fly.proc.send_signal(signal.SIGINT)
     code, summary = fly.finish()
     assert code == EXIT_INTERRUPTED, fly.stderr
@@ -163,7 +166,8 @@ def test_ctrl_c_holds_then_returns_and_lands(px4: Px4Sitl, demo_missions: Path, 
 def test_link_loss_is_detected_marked_as_a_gap_and_the_flight_goes_on(
         px4: Px4Sitl, demo_missions: Path, tmp_path: Path) -> None:
     fly = Fly(px4, demo_missions / "demo-eepp.plan", tmp_path)
-    fly.wait_for(" wp 2/", 300)
+    fly.wait_for("Takeoff detected", 300)
+    time.sleep(2.0)  # in the air
     px4.pause()  # nothing at all comes from the vehicle
     try:
         fly.wait_for("link lost", 30)
