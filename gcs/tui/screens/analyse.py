@@ -12,13 +12,13 @@ from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input, Label, Static
 
 from gcs.errors import UserError
 from gcs.logs.sidecar import map_note, map_rings
 from gcs.tui import analyse_job
 from gcs.tui.map_view import MapScene
+from gcs.tui.screens.base import EeppScreen
 from gcs.tui.screens.file_open import FileOpenScreen
 from gcs.tui.widgets.comparison_table import ComparisonTable
 from gcs.tui.widgets.map_canvas import MapCanvas
@@ -30,7 +30,7 @@ PLOTS = {"soc": "SOC (%) ±3σ", "sop": "SOP and draw (W)", "voltage": "pack vol
          "current": "current (A)"}
 
 
-class AnalyseScreen(Screen):
+class AnalyseScreen(EeppScreen):
     BINDINGS = [
         Binding("o", "open('a')", "Open flight"),
         Binding("b", "open('b')", "Open 2nd flight"),
@@ -142,7 +142,7 @@ class AnalyseScreen(Screen):
         if a is not None and b is not None:
             table.show(analyse_job.compare(a, b), a.label, b.label)
         else:
-            only = a or b
+            only = shown[0]
             table.show(analyse_job.summary(only), only.label, "")
         self._note(" | ".join(f.describe() for f in shown))
 

@@ -11,13 +11,13 @@ from textual import events, on
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
-from textual.screen import Screen
 from textual.widgets import Button, Footer, Header, Input
 
-from gcs.live.state import FlightState
+from gcs.live.state import FlightState, History
 from gcs.tui.alerts import assess
 from gcs.tui.keymap import FLY_COMMANDS
 from gcs.tui.map_view import FlyMap
+from gcs.tui.screens.base import EeppScreen
 from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.series import Series
 from gcs.tui.widgets.battery_panel import BatteryPanel
@@ -46,7 +46,7 @@ PLOTS = {"voltage": "pack V", "current": "current A", "soc": "SOC % (grey ±3σ)
          "sop": "SOP W (green), draw (red)"}
 
 
-class FlyScreen(Screen):
+class FlyScreen(EeppScreen):
     # ids and defaults in gcs.tui.keymap (the operator remaps them in keymap.toml); the help
     # panel shows each one's id and default key
     BINDINGS = [
@@ -175,7 +175,7 @@ class FlyScreen(Screen):
     def _draw_plots(self) -> None:
         state = self.app.flight.state
 
-        def series(label: str, history: object, color: str) -> Series:
+        def series(label: str, history: History, color: str) -> Series:
             return Series(label, list(history.t_s), list(history.values), color)
 
         soc = series("SOC", state.soc, "cyan")

@@ -12,12 +12,12 @@ from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import Screen
 from textual.widgets import Checkbox, Footer, Header, Input, ProgressBar, RadioSet, Static
 
 from gcs.errors import UserError
 from gcs.tui import plan_job
 from gcs.tui.figures import route_figures
+from gcs.tui.screens.base import EeppScreen
 from gcs.tui.screens.file_open import FileOpenScreen
 from gcs.tui.widgets.comparison_table import ComparisonTable
 from gcs.tui.widgets.map_canvas import MapCanvas
@@ -45,7 +45,7 @@ def plan_status(outcome: plan_job.PlanOutcome) -> str:
     return "; ".join(parts + [f"[{note}]" for note in outcome.notes])
 
 
-class PlanScreen(Screen):
+class PlanScreen(EeppScreen):
     BINDINGS = [
         Binding("o", "open_map", "Open map"),
         Binding("p", "plan", "Plan"),
@@ -139,7 +139,11 @@ class PlanScreen(Screen):
             return
         lat, lon = frame.to_gps(event.x_m, event.y_m)
         which = self.form.picking
-        self.form.fill(**{which: (float(lat), float(lon))})
+        point = (float(lat), float(lon))
+        if which == "takeoff":
+            self.form.fill(takeoff=point)
+        else:
+            self.form.fill(landing=point)
         self.canvas.set_pick((event.x_m, event.y_m))
         self.notify(f"{which} set to {lat:.6f}, {lon:.6f}", timeout=3)
 
