@@ -126,15 +126,14 @@ def _pack_rows(state: FlightState, battery: Any, live: Any, est: Any) -> Rows:
 
 
 class BatteryPanel(Static):
+    # the border and padding are the app's `.panel` (app.tcss), as every panel's
     DEFAULT_CSS = """
-    BatteryPanel {
-        border: round $primary 40%; border-title-color: $text-accent; padding: 0 1;
-        text-wrap: nowrap; text-overflow: ellipsis;
-    }
+    BatteryPanel { text-wrap: nowrap; text-overflow: ellipsis; }
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("no battery telemetry yet", **kwargs)
+        self.add_class("panel")
         self.border_title = "Battery"
         self.spec: Any = None
         self.updates = 0  # redraws with new data (the fly tests watch it move)

@@ -19,8 +19,9 @@ NARROW_BELOW = 100
 
 
 class ComparisonTable(DataTable):
+    # header and the rows of the Plan screen's comparison; the Analyse screen sizes its own
     DEFAULT_CSS = """
-    ComparisonTable { height: auto; }
+    ComparisonTable { height: 7; }
     """
 
     def __init__(self, a_name: str = "SPP", b_name: str = "EEPP", **kwargs: object) -> None:
