@@ -14,7 +14,6 @@ from pathlib import Path
 from textual import work
 from textual.app import App, SystemCommand
 from textual.binding import Binding
-from textual.dom import DOMNode
 from textual.screen import Screen
 
 from gcs.errors import UserError
@@ -58,7 +57,6 @@ class EeppApp(App[int]):
             self.flight.on_message = self._driver_said
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
         self.keymap_file: Path | None = None
-        self._clashes_said: set[frozenset[tuple[str, str]]] = set()
 
     def notify(self, message: str, *, title: str = "", severity: str = "information",
                timeout: float | None = None, markup: bool = False) -> None:
@@ -80,23 +78,14 @@ class EeppApp(App[int]):
 
     def _apply_keymap(self) -> None:
         """The operator's keys (keymap.toml); any problem is said, and the defaults stay."""
-        keymap = load_keymap()
+        reserved = {b.key for b in self.BINDINGS if isinstance(b, Binding)} | {"ctrl+p"}
+        keymap = load_keymap(reserved=frozenset(reserved))
         self.keymap_file = keymap.path
         for problem in keymap.problems:
             self.notify(f"{problem}; the default keys are used", title="Keymap",
                         severity="error", timeout=15)
         if keymap.keys:
             self.set_keymap(keymap.keys)
-
-    def handle_bindings_clash(self, clashed_bindings: set[Binding], node: DOMNode) -> None:
-        """A remapped key that another command had: say so once (Textual asks per key press)."""
-        said = frozenset((b.key, b.description) for b in clashed_bindings)
-        if said in self._clashes_said:
-            return
-        self._clashes_said.add(said)
-        lost = ", ".join(f"{b.description or b.action} ({b.key})" for b in clashed_bindings)
-        self.notify(f"{self.keymap_file}: a remapped key takes the key of {lost}",
-                    title="Keymap", severity="warning", timeout=15)
 
     # -- vehicle work, shared by the plan and fly screens ---------------------------------
 

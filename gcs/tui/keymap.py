@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -74,9 +75,11 @@ def _flat(table: dict[str, object], prefix: str = "") -> dict[str, object]:
     return out
 
 
-def load_keymap(path: Path | None = None,
-                commands: dict[str, Command] = FLY_COMMANDS) -> Keymap:
-    """The operator's keys from `path` (default: `keymap_path()`); no file: the defaults."""
+def load_keymap(path: Path | None = None, commands: dict[str, Command] = FLY_COMMANDS,
+                reserved: frozenset[str] = frozenset()) -> Keymap:
+    """The operator's keys from `path` (default: `keymap_path()`); no file: the defaults.
+    A key given to two commands, or one of `reserved` (the app's own keys), is a problem:
+    Textual would quietly take it from the other command."""
     path = keymap_path() if path is None else path
     result = Keymap(path)
     try:
@@ -114,9 +117,27 @@ def load_keymap(path: Path | None = None,
                                    "(e.g. \"a\", \"f8\", \"ctrl+a\"; several: \"f8,ctrl+r\")")
         else:
             result.keys[binding_id] = ",".join(k.strip() for k in keys.split(","))
+    _clashes(result, commands, reserved, at)
     if result.problems:
         result.keys = {}  # the defaults, all of them
     return result
+
+
+def _clashes(result: Keymap, commands: dict[str, Command], reserved: frozenset[str],
+             at: Callable[[str], str]) -> None:
+    owner: dict[str, str] = {}  # key -> the command that has it after the remapping
+    for binding_id, cmd in commands.items():
+        for key in result.keys.get(binding_id, cmd.key).split(","):
+            if key in reserved:
+                result.problems.append(f"{at(binding_id)}: {binding_id} = {key!r} is the "
+                                       "app's own key")
+            elif key in owner:
+                first, second = sorted((owner[key], binding_id),
+                                       key=lambda i: i not in result.keys)  # the remapped one
+                result.problems.append(f"{at(first)}: {first} = {key!r} is also {second}'s "
+                                       "key (give that one another key too)")
+            else:
+                owner[key] = binding_id
 
 
 __all__ = ["FLY_COMMANDS", "Command", "Keymap", "keymap_path", "load_keymap"]

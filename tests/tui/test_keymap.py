@@ -66,6 +66,9 @@ async def test_a_remapped_key_commands_the_vehicle_and_shows_in_the_footer() -> 
     ('[keymap]\n"fly.arm" = x\n', "", "not TOML: Invalid value (at line 2"),
     ('[keymap]\n\n"fly.hold" = "ctrl+"\n', ":3:", "is not a key"),
     ('[keys]\n"fly.arm" = "x"\n', ":1:", "unknown table or key 'keys'"),
+    # Textual would take "s" from start without a word
+    ('[keymap]\n"fly.arm" = "s"\n', ":2:", "fly.arm = 's' is also fly.start's key"),
+    ('[keymap]\n"fly.hold" = "x"\n"fly.arm" = "f1"\n', ":3:", "'f1' is the app's own key"),
 ])
 async def test_a_bad_keymap_is_said_with_its_line_and_the_defaults_stay(
         text: str, where: str, why: str) -> None:
@@ -78,3 +81,4 @@ async def test_a_bad_keymap_is_said_with_its_line_and_the_defaults_stay(
         assert "the default keys are used" in error
         assert await _asks(pilot, app, "a")  # arm kept its default key
         assert not await _asks(pilot, app, "x")
+
