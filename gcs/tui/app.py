@@ -14,6 +14,7 @@ from pathlib import Path
 from textual import work
 from textual.app import App, SystemCommand
 from textual.binding import Binding
+from textual.notifications import SeverityLevel
 from textual.screen import Screen
 
 from gcs.errors import UserError
@@ -58,7 +59,7 @@ class EeppApp(App[int]):
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
         self.keymap_file: Path | None = None
 
-    def notify(self, message: str, *, title: str = "", severity: str = "information",
+    def notify(self, message: str, *, title: str = "", severity: SeverityLevel = "information",
                timeout: float | None = None, markup: bool = False) -> None:
         """Show a notification and keep it in `message_log` (what the operator was told)."""
         self.message_log.append((severity, f"{title}: {message}" if title else message))
