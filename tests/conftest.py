@@ -17,6 +17,14 @@ REPO = Path(__file__).resolve().parents[1]
 SAMPLE_ULOG = REPO / "tests" / "data" / "ulog"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _no_user_data_folder(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Recordings, the logbook every recorded flight goes into, and the keymap live in tmp for
+    the whole session (module-scoped flights included), never in the user's own folders."""
+    for name in ("XDG_DATA_HOME", "XDG_CONFIG_HOME"):
+        os.environ[name] = str(tmp_path_factory.mktemp(name.lower()))
+
+
 @pytest.fixture
 def udp_port() -> int:
     return free_udp_port()
