@@ -32,6 +32,7 @@ Where each number acts in PX4 (PX4-Autopilot at the commit of ../shared/px4-sitl
 from __future__ import annotations
 
 from dataclasses import fields, replace
+from typing import Any
 
 from planner.errors import PlanError
 from planner.profile import FlightLimits, VehicleProfile
@@ -92,7 +93,7 @@ def flight_limits_from_px4(params: dict[str, float], base: FlightLimits) -> tupl
                  "MPC_Z_V_AUTO_UP", "MPC_Z_VEL_MAX_DN", "MPC_LAND_SPEED", "MPC_YAWRAUTO_MAX"):
         if p[name] <= 0:
             raise PlanError(f"PX4 parameter {name} = {p[name]:g}: must be positive to predict a flight")
-    changes = {
+    changes: dict[str, Any] = {
         "trajectory": "px4",
         "corner_speed_rule": "fillet",
         "v_max_mps": min(p["MPC_XY_CRUISE"], p["MPC_XY_VEL_MAX"]) if p["MPC_XY_VEL_MAX"] > 0 else p["MPC_XY_CRUISE"],
