@@ -50,6 +50,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for the built-in vehicle (repeatable)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--reserve", type=float, default=20.0, metavar="PCT",
+                   help="go / no-go: energy kept in reserve, %% of the usable energy (default 20)")
+    p.add_argument("--wind", metavar="SPEED[,FROM_DEG]",
+                   help="go / no-go and point of no return: wind in m/s, from FROM_DEG (default: calm)")
+    p.add_argument("--override-no-go", action="store_true",
+                   help="arm even when the go / no-go says the pack cannot fly the mission with the reserve")
+    p.add_argument("--auto-return", action="store_true",
+                   help="at the point of no return, return home (RTL)")
     p.set_defaults(func=run)
 
 
@@ -98,6 +106,20 @@ def _predict(mission: Any, profile: Any) -> dict[str, Any]:
     return {"source": "planner.predict over the mission file, whole mission (physics)",
             "mission_energy_wh": r.energy_needed_j / 3600.0,
             "mission_time_s": r.time_needed_s}  # fmt: skip
+
+
+def _decision(args: argparse.Namespace, mission: Any, profile: Any, planned_on: dict[str, Any] | None) -> Any:
+    """gcs.decision for this flight: go / no-go before arming, the point of no return."""
+    from battery.pack import PackSpec
+    from gcs.decision.go import check_reserve
+    from gcs.decision.live import FlightDecision
+    from gcs.decision.needed import CALM, parse_wind
+    from gcs.decision.replay import map_from_sidecar
+
+    wind = parse_wind(args.wind) if args.wind else CALM
+    obstacle_map = map_from_sidecar({"map": planned_on}) if planned_on is not None else None
+    return FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack), obstacle_map,
+                          wind, check_reserve(args.reserve))
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -151,6 +173,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
     _check_options(args)
     profile = load_profile(args.profile)
     mission, prediction, planned_on = load_mission(args, profile)
+    decision = _decision(args, mission, profile, planned_on)
     console = _Console()
     vehicle = None
     driver: FlightDriver | None = None
@@ -168,6 +191,8 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
                               logbook=args.logbook, pack=args.pack,
                               on_message=console.message, on_status=console.status,
                               vehicle_alive=vehicle.check_alive if vehicle else None)
+        driver.decision = decision
+        driver.override_no_go, driver.auto_return = args.override_no_go, args.auto_return
         try:
             info = await driver.connect(url, timeout_s=args.timeout)
         except UserError:
@@ -191,6 +216,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
         summary["predicted_mission_time_s"] = prediction["mission_time_s"]
         summary["prediction_source"] = prediction["source"]
         summary["url"] = url
+        summary["decision"] = decision.summary()
     finally:
         if driver is not None:
             recording = driver.recording_path

@@ -89,6 +89,9 @@ def _default_link() -> VehicleLink:
     return MavsdkLink()
 
 
+PRE_ARM_BATTERY_WAIT_S = 10.0  # go / no-go: how long to wait for a first battery sample
+
+
 class FlightDriver:
     def __init__(
         self,
@@ -142,6 +145,15 @@ class FlightDriver:
         self.mission: Any = None
         self.prediction: dict[str, Any] | None = None
         self.preflight_report: dict[str, Any] | None = None
+        # gcs.decision.live.FlightDecision, set by the caller: go / no-go before arming (NO-GO
+        # refuses unless override_no_go), the point of no return once a second in flight
+        # (auto_return: return home (RTL) when it says so)
+        self.decision: Any = None
+        self.override_no_go = False
+        self.auto_return = False
+        self.pnr: Any = None  # the last gcs.decision.pnr.PnrStatus
+        self._pnr_said: tuple[bool, int] | None = None
+        self._returning_home = False
         self.upload_report: Any = None
         self.outcome = "not started"
         self.messages: list[str] = []  # everything said to the operator
@@ -456,6 +468,7 @@ class FlightDriver:
                 if not await self._wait_ready():
                     self.outcome = "interrupted before takeoff"
                     return self.summary()
+                await self._go_no_go()
                 await self._acknowledged("arm")
             self._phase("starting")
             await self._acknowledged("start")
@@ -519,7 +532,9 @@ class FlightDriver:
                 self.outcome = "interrupted: returning to launch"
             if s.on_ground and not s.armed and (s.flew or self.interrupts):
                 self._phase("landed")
-                if s.mission_finished and not self.interrupts:
+                if self._returning_home and not self.interrupts:
+                    self.outcome = "returned home at the point of no return (--auto-return)"
+                elif s.mission_finished and not self.interrupts:
                     self.outcome = "completed"
                 elif not self.interrupts:
                     self.outcome = f"landed before the end of the mission (in {s.mode})"
@@ -545,6 +560,7 @@ class FlightDriver:
                     await self._safely("disarm")
             if self.vehicle_alive is not None:
                 self.vehicle_alive()
+            await self._point_of_no_return()
             if s.link_lost and s.health is not None:
                 silent = s.health.last_frame_age_s or 0.0
                 if silent > self.give_up_after_loss_s:
@@ -558,6 +574,60 @@ class FlightDriver:
                     await self._safely("rtl")
                     started = None
             await self._wait_change(0.5)
+
+    def _pack_estimator(self) -> Any:
+        return getattr(self.estimator, "_estimator", None)  # LiveEstimator's PackEstimator
+
+    async def _go_no_go(self) -> None:
+        """Before arming: the mission against the pack as the filter reads it (gcs.decision)."""
+        if self.decision is None:
+            return
+        deadline = time.monotonic() + PRE_ARM_BATTERY_WAIT_S
+        while getattr(self._pack_estimator(), "filter", None) is None and time.monotonic() < deadline:
+            await self._wait_change(0.5)  # the first battery sample may not have come yet
+        try:
+            d = self.decision.pre_arm(self._pack_estimator())
+        except (UserError, AttributeError) as exc:
+            reason = f"go / no-go: {exc}" if isinstance(exc, UserError) else "go / no-go: no pack estimator"
+            if not self.override_no_go:
+                self.outcome = "refused to arm: no go / no-go"
+                raise UserError(f"refusing to arm: {reason} (--override-no-go to fly anyway)") from None
+            self._say(f"{reason}; overridden (--override-no-go)")
+            return
+        self.note("go_no_go", d.as_dict())
+        self._say(f"pre-arm {d.reason}")
+        if not d.go:
+            if not self.override_no_go:
+                self.outcome = "refused to arm: NO-GO"
+                raise UserError(f"refusing to arm: {d.reason} (--override-no-go to fly anyway)")
+            self._say("NO-GO overridden (--override-no-go): arming anyway")
+
+    async def _point_of_no_return(self) -> None:
+        """Once a second in flight: the PNR line when it changes, and --auto-return."""
+        s = self.state
+        pack = self._pack_estimator()
+        if (self.decision is None or pack is None or not s.flew or s.lat_deg is None
+                or s.vehicle_s is None or self._returning_home):
+            return
+        st = self.decision.tick(s.vehicle_s, (s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0),
+                                s.mission_current, pack)
+        if st is None:
+            return
+        self.pnr = st
+        said = (st.crossed, -1 if st.time_to_pnr_s is None else int(st.time_to_pnr_s // 30))
+        if said != self._pnr_said:  # on crossing, and every 30 s of time to it
+            self._pnr_said = said
+            self._say(st.line())
+        if self.auto_return and st.should_return:
+            self._returning_home = True
+            self._say("point of no return: returning home (--auto-return)")
+            self._phase("returning")
+            back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
+            if len(back.items) > 2:
+                # uploading the re-planned route in flight did not fly it on the built-in
+                # vehicle (it landed where it was): not used until that is understood
+                self._say("the way home goes around obstacles, but RTL flies straight: watch it")
+            await self._safely("rtl")
 
     async def _hold_then_return(self) -> None:
         self._say("interrupted: asking the vehicle to hold")

@@ -1,0 +1,85 @@
+"""`eepp fly` and the flight driver refuse to arm a mission the pack cannot fly with the
+reserve (the built-in vehicle at --initial-soc 0.3, MAVLink over UDP), unless overridden."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from battery.pack import PackSpec
+from gcs.decision.live import FlightDecision
+from gcs.errors import UserError
+from gcs.link import events as ev
+from gcs.live.driver import FlightDriver
+from planner.profile import load_profile
+from tests.conftest import free_udp_port
+from tests.gcs.helpers import eepp, mission_file, short_mission, vehicle
+
+LEGS = [(0, 300), (300, 300), (300, 0)]
+
+
+async def _refused(tmp_path) -> tuple[str, list[bool], list[str]]:
+    profile = load_profile()
+    mission = short_mission(LEGS, alt_m=20.0)
+    armed: list[bool] = []
+    port = free_udp_port()
+    with vehicle(port, 5.0, initial_soc=0.3):
+        driver = FlightDriver(profile=profile, record_dir=tmp_path, record_name="nogo",
+                              on_event=lambda e: armed.append(e.armed) if isinstance(e, ev.Armed) else None)
+        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack))
+        try:
+            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
+            with pytest.raises(UserError) as err:
+                await asyncio.wait_for(driver.run(mission), 60)
+            await asyncio.sleep(1.0)  # an arm, had it been sent, would show by now
+        finally:
+            await driver.close()
+    return str(err.value), armed, driver.messages
+
+
+def test_driver_refuses_to_arm_on_no_go(tmp_path):
+    text, armed, messages = asyncio.run(_refused(tmp_path))
+    assert text.startswith("refusing to arm: NO-GO") and "--override-no-go" in text
+    assert not any(armed), "the vehicle was armed"
+    assert any(m.startswith("pre-arm NO-GO") for m in messages)
+
+
+def test_eepp_fly_refuses_with_one_line(tmp_path):
+    path = mission_file(tmp_path, LEGS, alt_m=20.0)
+    r = eepp("fly", str(path), "--speed", "5", "--record-dir", str(tmp_path), "--sitl-arg=--initial-soc=0.3",
+             timeout=120)
+    assert r.returncode == 2, r.stderr
+    errors = [line for line in r.stderr.splitlines() if line.startswith("eepp: error:")]
+    assert len(errors) == 1 and "refusing to arm: NO-GO" in errors[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+async def _auto_return(tmp_path):
+    profile = load_profile()
+    mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
+    port = free_udp_port()
+    with vehicle(port, 10.0, initial_soc=0.62):
+        driver = FlightDriver(profile=profile, record_dir=tmp_path, record_name="auto")
+        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack))
+        driver.auto_return = True
+        driver.override_no_go = True  # the pack is too weak for the mission: that is the case
+        summary = {}
+        try:
+            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
+            summary = await asyncio.wait_for(driver.run(mission), 180)
+        finally:
+            await driver.close(summary)
+    return driver, mission, summary
+
+
+@pytest.mark.slow
+def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
+    from planner.geo import LocalFrame
+
+    driver, mission, summary = asyncio.run(_auto_return(tmp_path))
+    assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
+    assert any("point of no return" in m for m in driver.messages)
+    s = driver.state
+    x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
+    assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
