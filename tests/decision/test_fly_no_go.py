@@ -83,3 +83,11 @@ def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
     s = driver.state
     x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
     assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
+
+
+def test_eepp_fly_bad_reserve_and_wind_are_one_line(tmp_path):
+    path = mission_file(tmp_path, LEGS, alt_m=20.0)
+    for opt, value in (("--reserve", "150"), ("--wind", "fast")):
+        r = eepp("fly", str(path), opt, value, "--record-dir", str(tmp_path), timeout=60)
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().splitlines()[-1].startswith(f"eepp: error: {opt} "), r.stderr
