@@ -43,13 +43,29 @@ def predict_remaining(
     """Energy/time from `position` (lat, lon, altitude above home in m) through items
     `from_index`.. of `mission` (0-based item index, as MAVLink's mission current)."""
     energy = model if isinstance(model, EnergyModel) else make_model(model, profile)
+    lat, lon, alt = position
+    xy, cruise, lands = remaining_path(mission, from_index, position, LocalFrame(lat, lon))
+    t, e = energy.route_cost(xy) if len(xy) >= 2 else (0.0, 0.0)
+    distance = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) >= 2 else 0.0
+    if isinstance(energy, PhysicsModel):
+        f = energy.flight
+        legs = f.climb_legs(alt, cruise) + (f.descent_legs(max(cruise, alt)) if lands else [])
+        vt, ve = vertical_cost(energy, legs)
+        t, e = t + vt, e + ve
+    items = mission.items[from_index:]
+    return Remaining(float(e), float(t), distance, len(items))
+
+
+def remaining_path(mission: Mission, from_index: int, position: tuple[float, float, float],
+                   frame: LocalFrame) -> tuple[np.ndarray, float, bool]:
+    """The rest of a mission as local points in `frame`: (xy from `position` on, its cruise
+    altitude above home, whether it ends on the ground). The one reading of the items that
+    the live prediction and the go / no-go decision share."""
     if from_index < 0:
         raise PlanError(f"mission item index {from_index} is negative")
-    lat, lon, alt = position
-    frame = LocalFrame(lat, lon)
-    pts = [(0.0, 0.0)]
-    lands = False
     items = mission.items[from_index:]
+    pts = [tuple(frame.to_local(position[0], position[1]))]
+    lands = False
     for it in items:
         if it.command == NAV_RETURN_TO_LAUNCH:
             pts.append(tuple(frame.to_local(mission.home_lat, mission.home_lon)))
@@ -57,16 +73,9 @@ def predict_remaining(
         elif it.has_position:
             pts.append(tuple(frame.to_local(it.lat, it.lon)))
             lands = lands or it.command == NAV_LAND
-    xy = _dedupe(np.array(pts, dtype=float))
-    t, e = energy.route_cost(xy) if len(xy) >= 2 else (0.0, 0.0)
-    distance = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) >= 2 else 0.0
-    if isinstance(energy, PhysicsModel):
-        f = energy.flight
-        cruise = max((it.alt for it in items if it.has_position and it.command != NAV_LAND), default=alt)
-        legs = f.climb_legs(alt, cruise) + (f.descent_legs(max(cruise, alt)) if lands else [])
-        vt, ve = vertical_cost(energy, legs)
-        t, e = t + vt, e + ve
-    return Remaining(float(e), float(t), distance, len(items))
+    cruise = max((it.alt for it in items if it.has_position and it.command != NAV_LAND),
+                 default=position[2])
+    return _dedupe(np.array(pts, dtype=float)), float(cruise), lands
 
 
 def _dedupe(xy: np.ndarray) -> np.ndarray:

@@ -27,8 +27,8 @@ import numpy as np
 from gcs.errors import UserError
 from planner.energy import PhysicsModel, make_model
 from planner.geo import LocalFrame
-from planner.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Mission
-from planner.predict import mission_profile
+from planner.mission import Mission
+from planner.predict import mission_profile, remaining_path
 from planner.profile import VehicleProfile
 from planner.route import Route, vertical_cost
 
@@ -167,26 +167,6 @@ def needed_for_route(route: Route, wind: Wind = CALM, margin: float = MODEL_MARG
     if not isinstance(route.model, PhysicsModel):
         raise UserError(f"route {route.name}: the go/no-go needs the physics energy model (--model physics)")
     return needed_for_path(route.model, route.xy, 0.0, route.alt_m, True, wind, margin)
-
-
-def remaining_path(mission: Mission, from_index: int, position: tuple[float, float, float],
-                   frame: LocalFrame) -> tuple[np.ndarray, float, bool]:
-    """The rest of a mission as local points in `frame`: (xy from the position on, cruise
-    altitude, whether it lands), as planner.predict.predict_remaining reads the items."""
-    items = mission.items[from_index:]
-    pts = [tuple(frame.to_local(position[0], position[1]))]
-    lands = False
-    for it in items:
-        if it.command == NAV_RETURN_TO_LAUNCH:
-            pts.append(tuple(frame.to_local(mission.home_lat, mission.home_lon)))
-            lands = True
-        elif it.has_position:
-            pts.append(tuple(frame.to_local(it.lat, it.lon)))
-            lands = lands or it.command == NAV_LAND
-    xy = np.array(pts, float)
-    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 0.01])
-    cruise = max((it.alt for it in items if it.has_position and it.command != NAV_LAND), default=position[2])
-    return xy[keep], float(cruise), lands
 
 
 def needed_remaining(mission: Mission, from_index: int, position: tuple[float, float, float],

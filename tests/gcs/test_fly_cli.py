@@ -135,7 +135,7 @@ def test_refused_arm_shows_the_vehicle_reason(tmp_path):
     """A vehicle booted on a nearly empty pack refuses to arm, and says why (STATUSTEXT)."""
     mission = mission_file(tmp_path, [(0, 20)])
     r = eepp("fly", str(mission), "--speed", str(SPEED), "--sitl-arg=--initial-soc=0.1",
-             "--record-dir", str(tmp_path / "rec"), timeout=60)  # fmt: skip
+             "--override-no-go", "--record-dir", str(tmp_path / "rec"), timeout=60)  # fmt: skip
     assert r.returncode == 2
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("eepp: error: vehicle refused arm (COMMAND_DENIED): "), r.stderr
@@ -267,7 +267,7 @@ def test_a_battery_failsafe_landing_ends_the_flight(tmp_path):
     end that never came)."""
     mission = mission_file(tmp_path, [(0, 1000), (1000, 1000), (1000, 0)])
     r = eepp("fly", str(mission), "--speed", "20", "--sitl-arg=--initial-soc=0.22", "--json",
-             "--record-dir", str(tmp_path / "rec"), timeout=150)  # fmt: skip
+             "--override-no-go", "--record-dir", str(tmp_path / "rec"), timeout=150)  # fmt: skip
     assert r.returncode == 1, r.stderr
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["outcome"].startswith("landed before the end of the mission"), r.stderr
