@@ -87,7 +87,7 @@ def test_spp_is_the_shortest_path_of_its_free_space(obstacles):
     result = _plan(obstacles)
     start, goal = result.spp.xy[0], result.spp.xy[-1]
     assert result.spp.distance_m == pytest.approx(
-        brute_force_visibility_length(result.corner_free, start, goal), rel=1e-9)
+        brute_force_visibility_length(result.corner_free, start, goal), rel=1e-6)  # shapely rounding
     # ... and no shorter than the shortest path keeping only the plain buffer
     assert result.spp.distance_m >= result.visibility.distance_m - 1e-6
 
