@@ -449,7 +449,6 @@ class CellEkf:
         out |= np.greater(x, self._hi)
         if not out.any():  # the usual case: three cheap calls
             return
-        clipped = np.clip(x, self._lo, self._hi)
         for j in np.flatnonzero(out.any(axis=0)):
             excess = x[:, j] - np.clip(x[:, j], self._lo[j], self._hi[j])
             pjj = p[:, j, j]
