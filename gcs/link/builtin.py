@@ -11,6 +11,7 @@ import signal
 import socket
 import subprocess
 import sys
+import math
 import tempfile
 import time
 from collections.abc import Sequence
@@ -40,6 +41,22 @@ def _pdeathsig_setter():
 
 
 DIE_WITH_PARENT = _pdeathsig_setter()
+
+PX4_DISARM_PREFLIGHT_S = 10.0  # PX4's COM_DISARM_PRFLT default
+
+
+def preflight_disarm_param(speed: float) -> str:
+    """COM_DISARM_PRFLT for a vehicle running `speed` times faster than the wall clock.
+
+    The vehicle counts PX4's preflight auto-disarm (armed, no takeoff) in its own time, as
+    PX4 does, but the ground station's arm-to-start is wall time: the arm's COMMAND_ACK back
+    through MAVSDK, then the mission-start command out again, 0.1 to 0.4 s on a loaded
+    machine, which is 10 to 40 vehicle seconds at 100x, past PX4's 10 s. So the window
+    keeps PX4's 10 s in the ground station's time: 10 s x speed of vehicle time (off at
+    an unbounded speed, where any wall time is too long)."""
+    if not math.isfinite(speed):
+        return "COM_DISARM_PRFLT=-1"
+    return f"COM_DISARM_PRFLT={PX4_DISARM_PREFLIGHT_S * max(speed, 1.0):g}"
 
 
 class BuiltinVehicle:
@@ -77,6 +94,8 @@ class BuiltinVehicle:
             cmd += ["--home", f"{lat:.8f},{lon:.8f},{alt:.2f}"]
         if self.truth_path is not None:
             cmd += ["--truth", str(self.truth_path)]
+        # before the caller's own arguments: a COM_DISARM_PRFLT there wins (applied later)
+        cmd += ["--param", preflight_disarm_param(self.speed)]
         return cmd + self.extra_args
 
     def start(self) -> BuiltinVehicle:
