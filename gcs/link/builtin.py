@@ -6,12 +6,12 @@ over MAVLink on 127.0.0.1, so what works here works against PX4.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
 import subprocess
 import sys
-import math
 import tempfile
 import time
 from collections.abc import Sequence
