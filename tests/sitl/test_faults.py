@@ -47,15 +47,26 @@ def test_failed_gps_refuses_arming_with_the_reason():
     with running_vehicle(speed=10, fail_sensor=["gps"]) as v:
         g = Gcs(v.port)
         try:
-            time.sleep(0.3)
-            g.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            # Bounded by time, not by a count of messages (10x telemetry is ~900 a second). A
+            # command left unanswered is sent again each second with the confirmation count
+            # raised, as the MAVLink command protocol has a ground station do: on UDP an ACK
+            # can be lost however the client reads, and PX4 answers every refused arm again.
             seen = {}
-            end = time.monotonic() + 3.0
+            end = time.monotonic() + 10.0
+            confirmation = 0
             while len(seen) < 2 and time.monotonic() < end:
-                m = g.recv(["COMMAND_ACK", "STATUSTEXT"], timeout_s=1.0,
-                           where=lambda m: m.get_type() == "COMMAND_ACK" or "Arming denied" in m.text)
-                if m is not None:
-                    seen[m.get_type()] = m
+                g.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, confirmation,
+                                        1, 0, 0, 0, 0, 0, 0)
+                confirmation = min(confirmation + 1, 255)
+                retry_at = time.monotonic() + 1.0
+                while len(seen) < 2 and time.monotonic() < retry_at:
+                    m = g.recv(["COMMAND_ACK", "STATUSTEXT"], timeout_s=retry_at - time.monotonic(),
+                               where=lambda m: (m.get_type() == "COMMAND_ACK"
+                                                and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+                               or (m.get_type() == "STATUSTEXT" and "Arming denied" in m.text))
+                    if m is not None:
+                        seen[m.get_type()] = m
+            assert set(seen) == {"COMMAND_ACK", "STATUSTEXT"}, f"within 10 s the vehicle answered only {sorted(seen)}"
             assert seen["COMMAND_ACK"].result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             assert "GPS" in seen["STATUSTEXT"].text
             assert g.recv("GPS_RAW_INT").fix_type == mavlink.GPS_FIX_TYPE_NO_FIX

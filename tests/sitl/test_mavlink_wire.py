@@ -18,12 +18,23 @@ from tests.vehicle import free_udp_port, running_vehicle  # noqa: E402
 pytestmark = pytest.mark.timeout(60)
 
 
+RCVBUF_BYTES = 4 << 20  # Linux's usual rmem_max; the kernel clamps a larger request to it
+
+
 class Gcs:
-    """A pymavlink ground station listening where the vehicle sends."""
+    """A pymavlink ground station listening where the vehicle sends.
+
+    At 10x the vehicle streams ~900 datagrams a wall second. The default UDP receive buffer
+    (rmem_default, ~208 KiB; a small datagram costs ~1 KiB of it) holds a fraction of a
+    second of that, and the kernel silently drops what arrives while it is full, a
+    COMMAND_ACK as readily as an ATTITUDE. So the socket asks for a few MiB: seconds of
+    telemetry may wait while the test is busy elsewhere.
+    """
 
     def __init__(self, port: int) -> None:
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250,
                                                source_component=190)
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         hb = self.conn.wait_heartbeat(timeout=10)
         assert hb is not None, "no HEARTBEAT from the vehicle"
         self.heartbeat = hb
