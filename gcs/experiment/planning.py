@@ -96,7 +96,9 @@ def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str) -> PlannedEx
     from planner.plan import plan_routes
 
     start, goal = _endpoints(omap)
-    plan = plan_routes(omap, start, goal, profile, model="physics")
+    # the experiment reproduces the paper's: its Voronoi SPP/EEPP (docs/results.md's tables),
+    # not the default optimal method, whose routes `eepp plan` compares beside them
+    plan = plan_routes(omap, start, goal, profile, model="physics", method="paper")
     frame = LocalFrame(start[0], start[1])
     predictions, missions = {}, {}
     for route_name in ROUTES:
