@@ -91,14 +91,15 @@ def predict_route(route: Route, profile: VehicleProfile, plan_time_s: float) -> 
     )
 
 
-def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str) -> PlannedExperiment:
+def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str,
+             method: str = "paper") -> PlannedExperiment:
     """Plan SPP and EEPP on a map and predict both missions."""
     from planner.plan import plan_routes
 
     start, goal = _endpoints(omap)
     # the experiment reproduces the paper's: its Voronoi SPP/EEPP (docs/results.md's tables),
     # not the default optimal method, whose routes `eepp plan` compares beside them
-    plan = plan_routes(omap, start, goal, profile, model="physics", method="paper")
+    plan = plan_routes(omap, start, goal, profile, model="physics", method=method)
     frame = LocalFrame(start[0], start[1])
     predictions, missions = {}, {}
     for route_name in ROUTES:

@@ -229,7 +229,7 @@ def test_the_recorded_prediction_is_the_whole_mission_as_the_experiment_predicts
 
     demo = load_map("demo")
     profile = load_profile()
-    planned = plan_map(demo, profile, "demo")
+    planned = plan_map(demo, profile, "demo", method="optimal")  # the routes `eepp fly --map` flies
     for route in ("spp", "eepp"):
         args = argparse.Namespace(mission=None, map="demo", route=route,
                                   start=tuple(demo.takeoff), goal=tuple(demo.landing))
