@@ -116,6 +116,7 @@ class TelemetryDecoder:
         self._mission_reached: int | None = None
         self._mission_current: int | None = None
         self._last_battery_status_wall: float | None = None
+        self._prearm_ready: bool | None = None
         self.recent_status: deque[ev.StatusText] = deque(maxlen=20)
         self.decode_errors: Counter[str] = Counter()  # frames by type that could not be used
         self._status_chunks: dict[int, tuple[float, int, list[str]]] = {}  # id: first, severity, parts
@@ -319,6 +320,19 @@ class TelemetryDecoder:
         return [_battery_event(battery_status_fields(msg), wall_s, vt, msg.id, "BATTERY_STATUS")]
 
     def _sys_status(self, msg, wall_s, vt):
+        return self._prearm(msg, wall_s, vt) + self._sys_status_battery(msg, wall_s, vt)
+
+    def _prearm(self, msg, wall_s, vt):
+        bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        reports = (msg.onboard_control_sensors_present & bit
+                   or self.autopilot == mavlink.MAV_AUTOPILOT_PX4)
+        ready = bool(msg.onboard_control_sensors_health & bit)
+        if not reports or ready == self._prearm_ready:
+            return []
+        self._prearm_ready = ready
+        return [ev.Prearm(wall_s=wall_s, vehicle_s=vt, ready=ready)]
+
+    def _sys_status_battery(self, msg, wall_s, vt):
         # Only for a vehicle that sends no BATTERY_STATUS (none for a while, or none since
         # its first frame): otherwise the filter would start on the pack voltage alone.
         last = self._last_battery_status_wall

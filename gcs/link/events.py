@@ -110,6 +110,16 @@ class StatusText(TelemetryEvent):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Prearm(TelemetryEvent):
+    """SYS_STATUS's pre-arm check bit (MAV_SYS_STATUS_PREARM_CHECK in the health mask):
+    whether the vehicle's own arming checks pass now. Emitted when it changes, and only by a
+    vehicle that reports the bit (PX4 sets it in the health mask alone; others declare it in
+    the present mask)."""
+
+    ready: bool
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Battery(TelemetryEvent):
     """BATTERY_STATUS (or SYS_STATUS when the vehicle sends no BATTERY_STATUS).
 

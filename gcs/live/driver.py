@@ -499,18 +499,26 @@ class FlightDriver:
         return None
 
     async def _wait_ready(self) -> bool:
-        """Wait for a 3D fix and a home position; past the deadline arm anyway, so a
-        vehicle without GPS says itself why it will not arm. False if interrupted."""
+        """Wait for a 3D fix, a home position and (from a vehicle that reports them) passing
+        pre-arm checks; past the deadline arm anyway, so the vehicle says itself why it will
+        not arm. False if interrupted."""
         s = self.state
+
+        def ready() -> bool:
+            return (s.gps_fix is not None and s.gps_fix >= 3 and s.home is not None
+                    and s.armable is not False)
+
         deadline = time.monotonic() + READY_TIMEOUT_S
         said = False
-        while s.gps_fix is None or s.gps_fix < 3 or s.home is None:
+        while not ready():
             if self.interrupts:
                 return False
             if time.monotonic() > deadline:
                 break
             if not said:
-                self._say("waiting for the vehicle to be ready (GPS fix, home position)")
+                why = f": {s.preflight_problem}" if s.preflight_problem else ""
+                self._say("waiting for the vehicle to be ready (GPS fix, home position, "
+                          f"pre-arm checks){why}")
                 said = True
             await self._wait_change(0.5)
         return not self.interrupts

@@ -83,7 +83,9 @@ class FlightState:
     current_measured: bool = False  # a battery sample with a current has arrived
     status_texts: deque[tuple[int, str]] = field(default_factory=lambda: deque(maxlen=6))
     status_total: int = 0  # status texts ever received (the deque keeps the last few)
-    failsafe: str | None = None
+    failsafe: str | None = None  # the vehicle's last critical text while armed
+    armable: bool | None = None  # the vehicle's pre-arm checks pass (None: it does not say)
+    preflight_problem: str | None = None  # its last error text on the ground, until armable
     trail: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TRAIL_POINTS))
     voltage: History = field(default_factory=History)
     current: History = field(default_factory=History)
@@ -198,6 +200,7 @@ def _mode(state: FlightState, e: ev.FlightMode) -> None:
 def _armed(state: FlightState, e: ev.Armed) -> None:
     state.armed = e.armed
     if e.armed:
+        state.preflight_problem = None
         if state.armed_at_s is None or state.disarmed_at_s is not None:
             state.armed_at_s, state.disarmed_at_s = e.vehicle_s, None
             state.flew = state.landed in ("takeoff", "in_air", "landing")
@@ -229,8 +232,19 @@ def _home(state: FlightState, e: ev.Home) -> None:
 def _status(state: FlightState, e: ev.StatusText) -> None:
     state.status_texts.append((e.severity, e.text))
     state.status_total += 1
-    if e.severity <= 2 or "failsafe" in e.text.lower():
+    serious = e.severity <= 2 or "failsafe" in e.text.lower()
+    if state.armed and serious:
         state.failsafe = e.text
+    elif not state.armed and e.severity <= 3 and state.armable is not True:
+        # On the ground these are pre-arm check results ("Preflight Fail: heading estimate
+        # not stable" while PX4's EKF settles): a reason not to arm yet, not a failsafe.
+        state.preflight_problem = e.text
+
+
+def _prearm(state: FlightState, e: ev.Prearm) -> None:
+    state.armable = e.ready
+    if e.ready:
+        state.preflight_problem = None
 
 
 def _battery(state: FlightState, e: ev.Battery) -> None:
@@ -271,6 +285,7 @@ _HANDLERS = {
     ev.Gps: _gps,
     ev.Home: _home,
     ev.StatusText: _status,
+    ev.Prearm: _prearm,
     ev.Battery: _battery,
     ev.LinkHealth: _health,
 }

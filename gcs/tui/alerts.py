@@ -42,6 +42,8 @@ def assess(state: FlightState, limits: Limits = Limits()) -> list[Alert]:
         alerts.append(Alert("link", "error", f"link lost{since}"))
     if state.failsafe:
         alerts.append(Alert("failsafe", "error", f"failsafe: {state.failsafe}"))
+    if state.preflight_problem and not state.armed:
+        alerts.append(Alert("preflight", "warning", f"not ready to arm: {state.preflight_problem}"))
     live = state.estimate
     if live is not None:
         alerts.extend(_battery_alerts(state, live, limits))

@@ -91,11 +91,41 @@ def test_cells_beyond_ten_come_from_voltages_ext():
 def test_sys_status_is_used_only_without_battery_status():
     d = decoder_with_vehicle()  # first vehicle frame at t = 100 s
     sys_status = mavlink.MAVLink_sys_status_message(0, 0, 0, 500, 16100, 1200, 80, 0, 0, 0, 0, 0, 0)
-    assert d.decode(frame(sys_status), 101.0) == []  # BATTERY_STATUS may still come
-    (b,) = d.decode(frame(sys_status), 106.0)
+    assert _batteries(d.decode(frame(sys_status), 101.0)) == []  # BATTERY_STATUS may still come
+    (b,) = _batteries(d.decode(frame(sys_status), 106.0))
     assert b.source == "SYS_STATUS" and b.pack_voltage_v == 16.1 and b.current_a == 12.0
     d.decode(battery([4000] * 4), 107.0)
-    assert d.decode(frame(sys_status), 108.0) == []
+    assert _batteries(d.decode(frame(sys_status), 108.0)) == []
+
+
+def _batteries(events):
+    return [e for e in events if isinstance(e, ev.Battery)]
+
+
+def _sys_status(present: int, health: int):
+    return frame(mavlink.MAVLink_sys_status_message(present, present, health, 500, 16100, -1, -1,
+                                                    0, 0, 0, 0, 0, 0))
+
+
+def test_pre_arm_checks_from_px4_which_sets_the_bit_in_the_health_mask_only():
+    """As PX4 SITL sends it (measured): present and enabled never carry the bit, health does
+    from the moment commander says "Ready for takeoff"; emitted on a change only."""
+    bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    d = decoder_with_vehicle()  # a PX4 heartbeat
+    (booting,) = [e for e in d.decode(_sys_status(0, 0), 100.1) if isinstance(e, ev.Prearm)]
+    assert booting.ready is False
+    assert not [e for e in d.decode(_sys_status(0, 0), 100.3) if isinstance(e, ev.Prearm)]
+    (ready,) = [e for e in d.decode(_sys_status(0, bit), 102.0) if isinstance(e, ev.Prearm)]
+    assert ready.ready is True
+
+
+def test_pre_arm_checks_not_claimed_for_a_vehicle_that_does_not_report_them():
+    d = TelemetryDecoder()
+    d.decode(frame(mavlink.MAVLink_heartbeat_message(2, 3, 1, 0, 4, 3)), 100.0)  # ArduPilot
+    assert not [e for e in d.decode(_sys_status(0, 0), 100.1) if isinstance(e, ev.Prearm)]
+    bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    (e,) = [e for e in d.decode(_sys_status(bit, 0), 100.2) if isinstance(e, ev.Prearm)]
+    assert e.ready is False
 
 
 def test_lost_frames_counted_from_sequence_gaps():

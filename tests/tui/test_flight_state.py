@@ -67,6 +67,23 @@ def test_failsafe_status_text_and_small_sop_headroom() -> None:
     assert {"failsafe", "sop"} <= keys
 
 
+def test_a_pre_arm_failure_on_the_ground_is_a_reason_to_wait_not_a_failsafe() -> None:
+    """PX4 SITL says "Preflight Fail: heading estimate not stable" (critical) while its EKF
+    settles after boot, then sets the pre-arm bit: a warning until then, never a failsafe."""
+    state = FlightState()
+    state.fold(ev.Prearm(wall_s=0, vehicle_s=None, ready=False))
+    state.fold(ev.StatusText(wall_s=0, vehicle_s=None, severity=2,
+                             text="Preflight Fail: heading estimate not stable"))
+    (alert,) = assess(state)
+    assert alert.key == "preflight" and alert.level == "warning"
+    assert "heading estimate" in alert.text and state.failsafe is None
+    state.fold(ev.Prearm(wall_s=1, vehicle_s=None, ready=True))
+    assert assess(state) == [] and state.armable is True
+    state.fold(ev.Armed(wall_s=2, vehicle_s=None, armed=True))
+    state.fold(ev.StatusText(wall_s=3, vehicle_s=None, severity=2, text="Failsafe: RC lost"))
+    assert {a.key for a in assess(state)} == {"failsafe"}
+
+
 def test_empty_state_renders() -> None:
     assert "no battery telemetry" in str(render_battery(FlightState()))
 

@@ -156,14 +156,16 @@ class FlyScreen(EeppScreen):
         self._alert_keys = keys
 
     def _notify_status_texts(self, state: FlightState) -> None:
-        """The vehicle's own errors (MAV_SEVERITY error or worse) as notifications."""
+        """The vehicle's own errors (MAV_SEVERITY error or worse) as notifications: errors
+        in flight, warnings on the ground (there they are pre-arm check results; a refused
+        arm is reported as an error by the command itself)."""
         new = min(state.status_total - self._status_seen, len(state.status_texts))
         self._status_seen = state.status_total
         if new <= 0:
             return
         for severity, text in list(state.status_texts)[-new:]:
             if severity <= 3:
-                self.notify(text, title="Vehicle", severity="error")
+                self.notify(text, title="Vehicle", severity="error" if state.armed else "warning")
 
     def _draw_map(self) -> None:
         flight = self.app.flight
