@@ -1,5 +1,9 @@
 """`eepp battery ...`: simulate a flight and score the SOC estimators; print the OCV curve;
-fit a pack to the user's own data."""
+fit a pack to the user's own data.
+
+The battery package is imported when an action runs (the pack model alone brings scipy, most
+of a second): `eepp --help`, which registers every command, does not pay for it.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +11,21 @@ import argparse
 import csv
 import math
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from battery.errors import BatteryInputError
-from battery.evaluation import FlightRun, SensorNoise, run_flight
-from battery.flights import FLIGHTS
-from battery.pack import PackSpec, load_pack_spec
 from gcs.output import format_table, print_json
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from battery.evaluation import FlightRun
+    from battery.pack import PackSpec
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from battery.flights import FLIGHTS  # numpy, not the pack model
+
     parser = subparsers.add_parser(
         "battery", help="battery model and SOC/SOP estimators (simulate, ocv)",
         description="The pack model, the per-cell EKF and the PX4-style baseline.",
@@ -92,6 +100,8 @@ def _pack_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _spec(args: argparse.Namespace) -> PackSpec:
+    from battery.pack import PackSpec, load_pack_spec
+
     if args.pack is not None:
         return load_pack_spec(args.pack)
     from planner.profile import load_profile  # gcs may use the planner's profile loader
@@ -100,20 +110,22 @@ def _spec(args: argparse.Namespace) -> PackSpec:
 
 
 def _fraction_pct(name: str, value: float, lo: float, hi: float) -> float:
-    if not np.isfinite(value) or not lo <= value <= hi:
+    if not math.isfinite(value) or not lo <= value <= hi:
         raise BatteryInputError(f"{name} must be within [{lo}, {hi}], got {value!r}")
     return value / 100.0
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    if not np.isfinite(args.minutes) or not 0.0 < args.minutes <= 60.0:
+    from battery.evaluation import SensorNoise, run_flight
+
+    if not math.isfinite(args.minutes) or not 0.0 < args.minutes <= 60.0:
         raise BatteryInputError(f"--minutes must be in (0, 60], got {args.minutes!r}")
     spec = _spec(args)
     initial = _fraction_pct("--initial-soc-pct", args.initial_soc_pct, 0.0, 100.0)
     start_error = _fraction_pct("--start-error-pct", args.start_error_pct, -100.0, 100.0)
     for name in ("noise_mv", "current_noise_a", "current_bias_a"):
         value = getattr(args, name)
-        if not np.isfinite(value) or (name != "current_bias_a" and value < 0):
+        if not math.isfinite(value) or (name != "current_bias_a" and value < 0):
             raise BatteryInputError(f"--{name.replace('_', '-')} must be a finite number >= 0, got {value!r}")
     weaken = None
     if args.weak_cell is not None:
@@ -138,6 +150,8 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def _report(spec: PackSpec, run: FlightRun, args: argparse.Namespace) -> dict:
+    import numpy as np
+
     tr = run.trace
     return {
         "pack": spec.name,
@@ -200,6 +214,8 @@ def _text(spec: PackSpec, run: FlightRun, r: dict, args: argparse.Namespace) -> 
 
 
 def run_ocv(args: argparse.Namespace) -> int:
+    import numpy as np
+
     spec = _spec(args)
     model = spec.cell_model()
     points = []
@@ -228,6 +244,8 @@ def run_ocv(args: argparse.Namespace) -> int:
 
 def _read_discharge_csv(path: Path, cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """t_s, current_a, voltage_v (per cell) of a bench CSV; bad rows named by line."""
+    import numpy as np
+
     try:
         with open(path, newline="") as fh:
             rows = list(csv.reader(line for line in fh if not line.startswith("#")))
@@ -269,6 +287,8 @@ def _is_discharge_csv(path: Path) -> bool:
 
 
 def _flight_record(path: Path, spec: PackSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    import numpy as np
+
     from gcs.logs import read_flight  # gcs may use its own log reader
 
     b = read_flight(path).battery
@@ -283,7 +303,10 @@ def _flight_record(path: Path, spec: PackSpec) -> tuple[np.ndarray, np.ndarray, 
 
 
 def run_fit(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from battery.fit import fit_bench_discharge, fit_flights, write_pack
+    from battery.pack import load_pack_spec
 
     base = _spec(args)
     paths = [Path(p) for p in args.inputs]
