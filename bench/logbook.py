@@ -3,6 +3,7 @@ a 2-worker Dask LocalCluster (the three logbooks must agree row for row), then
 `eepp logbook packs` over 10 000 flights (target: under 1 s).
 
 Run: .venv/bin/python bench/logbook.py [--logs 200] [--flights 10000] [--seconds 120]
+     .venv/bin/python bench/logbook.py --packs-only [--logs 4]   # the command times only, ~1 min
 Prints a table, then as the last line one JSON object of the figures.
 
 The logs are distinct flights (tests/logbook/fleet.py: own seed, length, load and pack
@@ -17,8 +18,9 @@ spread over 50 packs of 200 flights each, then `eepp logbook packs --json` is ru
 fresh process (what a user waits for: Python start, imports, the query) and the query
 alone (`gcs.logbook.trend.pack_summaries`) is timed in this process, best of --repeat;
 wall and CPU time both (on a loaded machine the wall time is several times the CPU time).
-`eepp --version` is timed beside it: what every eepp command pays to start (Python and the
-imports of all command modules), the part of the wait that is not the logbook's.
+`eepp --version` (Python, the gcs package and the parser: what every command pays to start)
+and `eepp --help` (which imports every command module to list them) are timed beside it.
+`--packs-only` skips the three import runs: a few logs imported serially make the rows.
 """
 
 from __future__ import annotations
@@ -97,8 +99,9 @@ def main() -> None:
     ap.add_argument("--flights", type=int, default=10_000)
     ap.add_argument("--seconds", type=float, default=120.0, help="mean flight length")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--packs-only", action="store_true",
+                    help="only the `eepp logbook packs` and start-up times (rows from --logs logs)")  # fmt: skip
     args = ap.parse_args()
-    from distributed import LocalCluster
 
     with tempfile.TemporaryDirectory(prefix="eepp-bench-logbook-") as tmp:
         tmp = Path(tmp)
@@ -109,32 +112,41 @@ def main() -> None:
         mb = sum(p.stat().st_size for p in logs.iterdir()) / 1e6
         runs = {}
         runs["serial"] = _import(tmp / "serial.sqlite", logs, jobs=1)
-        runs["2 processes"] = _import(tmp / "processes.sqlite", logs, jobs=2)
-        t0 = time.perf_counter()
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster:  # fmt: skip
-            t_cluster = time.perf_counter() - t0
-            runs["dask 2 workers"] = _import(tmp / "dask.sqlite", logs, dask=cluster.scheduler_address)
         serial = _rows(tmp / "serial.sqlite")
-        other = {"2 processes": _rows(tmp / "processes.sqlite"),
-                 "dask 2 workers": _rows(tmp / "dask.sqlite")}  # fmt: skip
-        agree = {name: rows == serial for name, rows in other.items()}
-        differ = {name: _differences(serial, rows) for name, rows in other.items()}
+        t_cluster, agree, differ = None, {}, {}
+        if not args.packs_only:
+            from distributed import LocalCluster
+
+            runs["2 processes"] = _import(tmp / "processes.sqlite", logs, jobs=2)
+            t0 = time.perf_counter()
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:  # fmt: skip
+                t_cluster = time.perf_counter() - t0
+                runs["dask 2 workers"] = _import(tmp / "dask.sqlite", logs, dask=cluster.scheduler_address)
+            other = {"2 processes": _rows(tmp / "processes.sqlite"),
+                     "dask 2 workers": _rows(tmp / "dask.sqlite")}  # fmt: skip
+            agree = {name: rows == serial for name, rows in other.items()}
+            differ = {name: _differences(serial, rows) for name, rows in other.items()}
         load = os.getloadavg()[0]
 
         big = tmp / "big.sqlite"
         _big_logbook(big, list(serial.values()), args.flights)
-        cmd = [sys.executable, "-m", "gcs", "logbook", "packs", "--logbook", str(big), "--json"]
-        floor = [sys.executable, "-m", "gcs", "--version"]  # any eepp command starts so
-        t_cmd, cpu_cmd, t_floor = [], [], []
+        eepp = [sys.executable, "-m", "gcs"]
+        commands = {
+            "packs": [*eepp, "logbook", "packs", "--logbook", str(big), "--json"],
+            "version": [*eepp, "--version"],  # what any eepp command pays to start
+            "help": [*eepp, "--help"],  # every command module imported
+        }
+        wall: dict[str, list[float]] = {name: [] for name in commands}
+        cpu: dict[str, list[float]] = {name: [] for name in commands}
         for _ in range(args.repeat):
-            t0, c0 = time.perf_counter(), _child_cpu()
-            done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
-            t_cmd.append(time.perf_counter() - t0)
-            cpu_cmd.append(_child_cpu() - c0)
-            t0 = time.perf_counter()
-            subprocess.run(floor, cwd=REPO, capture_output=True, check=True)
-            t_floor.append(time.perf_counter() - t0)
+            for name, cmd in commands.items():
+                t0, c0 = time.perf_counter(), _child_cpu()
+                done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
+                wall[name].append(time.perf_counter() - t0)
+                cpu[name].append(_child_cpu() - c0)
+                if name == "packs":
+                    packs_out = done.stdout
         t_query, cpu_query = [], []
         with Logbook.open(big) as book:
             for _ in range(args.repeat):
@@ -143,43 +155,57 @@ def main() -> None:
                 t_query.append(time.perf_counter() - t0)
                 cpu_query.append(time.process_time() - c0)
             n_big = book.count()
-        assert len(packs) == PACKS and '"packs"' in done.stdout
+        assert len(packs) == PACKS and '"packs"' in packs_out
 
     rows = [[name, args.logs, added, failed, round(t, 2), round(args.logs / t, 2),
              "-" if name == "serial" else ("yes" if agree[name] else "NO")]
             for name, (t, added, failed) in runs.items()]  # fmt: skip
+    cluster = "" if t_cluster is None else f"Dask cluster start {t_cluster:.1f} s; "
     print(f"{args.logs} distinct logs, {mb:.1f} MB, written in {t_write:.1f} s; "
-          f"Dask cluster start {t_cluster:.1f} s; load average {load:.1f}")
+          f"{cluster}load average {load:.1f}")
     print(format_table(["run", "logs", "added", "failed", "time s", "files/s", "rows = serial"], rows))
     for name, cols in differ.items():
         if cols:
             print(f"{name}: rows differ from serial in {cols}")
     print()
+    print(f"{n_big} flights, {PACKS} packs; best of {args.repeat}; "
+          "a command is a fresh process: Python start, imports, the work")
     print(format_table(
-        ["logbook of", "`eepp logbook packs` s", "its CPU s", "`eepp --version` s",
-         "query s", "query CPU s", "target s"],
-        [[f"{n_big} flights, {PACKS} packs", round(min(t_cmd), 3), round(min(cpu_cmd), 3),
-          round(min(t_floor), 3), round(min(t_query), 4), round(min(cpu_query), 4), 1.0]]))  # fmt: skip
-    print_json({
+        ["what", "wall s", "CPU s", "target s"],
+        [["`eepp logbook packs --json` (whole command)", round(min(wall["packs"]), 3),
+          round(min(cpu["packs"]), 3), 1.0],
+         ["its query alone (pack_summaries)", round(min(t_query), 4), round(min(cpu_query), 4), "-"],
+         ["`eepp --version` (start-up floor)", round(min(wall["version"]), 3),
+          round(min(cpu["version"]), 3), "-"],
+         ["`eepp --help` (every command module)", round(min(wall["help"]), 3),
+          round(min(cpu["help"]), 3), 1.0]]))  # fmt: skip
+    figures = {
         "logs": args.logs,
         "log_mb": mb,
         "serial_files_per_s": args.logs / runs["serial"][0],
-        "processes2_files_per_s": args.logs / runs["2 processes"][0],
-        "dask2_files_per_s": args.logs / runs["dask 2 workers"][0],
-        "dask_cluster_start_s": t_cluster,
-        "rows_agree": all(agree.values()),
-        "rows_differ_columns": {k: v for k, v in differ.items() if v},
         "failed": sum(f for _, _, f in runs.values()),
         "load_average_1min": load,
         "logbook_flights": n_big,
-        "packs_command_s": min(t_cmd),
-        "packs_command_cpu_s": min(cpu_cmd),
-        "eepp_version_command_s": min(t_floor),
+        "packs_command_s": min(wall["packs"]),
+        "packs_command_cpu_s": min(cpu["packs"]),
         "packs_query_s": min(t_query),
         "packs_query_cpu_s": min(cpu_query),
+        "eepp_version_command_s": min(wall["version"]),
+        "eepp_help_command_s": min(wall["help"]),
+        "eepp_help_command_cpu_s": min(cpu["help"]),
         "packs_target_s": 1.0,
-        "packs_under_target": min(t_cmd) < 1.0,
-    })
+        "packs_under_target": min(wall["packs"]) < 1.0,
+        "help_under_target": min(wall["help"]) < 1.0,
+    }
+    if not args.packs_only:
+        figures |= {
+            "processes2_files_per_s": args.logs / runs["2 processes"][0],
+            "dask2_files_per_s": args.logs / runs["dask 2 workers"][0],
+            "dask_cluster_start_s": t_cluster,
+            "rows_agree": all(agree.values()),
+            "rows_differ_columns": {k: v for k, v in differ.items() if v},
+        }
+    print_json(figures)
 
 
 if __name__ == "__main__":
