@@ -30,7 +30,9 @@ SOC_STEP_S = 0.5
 def soc_left_pct_of_trace(spec: PackSpec, t_s: np.ndarray, power_w: np.ndarray) -> float:
     """Pack SOC (weakest cell, %) the pack model leaves after drawing this power trace
     from a full pack: the one computation of "SOC left" (plan, app, experiment)."""
-    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))
+    # simulate_power_trace's hint says Sequence[float], but it reads any array (check_trace)
+    # and an ndarray is no Sequence to mypy: drop this ignore once battery's hint takes arrays.
+    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))  # type: ignore[arg-type]
     return 100.0 * trace.final_soc
 
 
@@ -108,7 +110,7 @@ def write_outputs(result: PlanResult, profile: VehicleProfile, out_dir: str | Pa
     boundary = [(lat, lon) for lon, lat in result.map.boundary.exterior.coords[:-1]]
     written: dict[str, str] = {}
     for name in COMPARED:
-        mission = Mission.from_route(getattr(result, name), profile, home_alt_m=home_alt_m, name=name)
+        mission = Mission.from_route(result.routes()[name], profile, home_alt_m=home_alt_m, name=name)
         written[f"{name}_wpl"] = str(write_wpl(mission, out / f"{stem}-{name}.waypoints"))
         written[f"{name}_plan"] = str(write_plan(
             mission, out / f"{stem}-{name}.plan", exclusion_polygons=exclusions,

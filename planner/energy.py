@@ -85,7 +85,7 @@ class EnergyModel(ABC):
         return t + ct, e + ce
 
 
-def make_model(name: str, profile: VehicleProfile, **options) -> EnergyModel:
+def make_model(name: str, profile: VehicleProfile, **options: str) -> EnergyModel:
     if name == "physics":
         return PhysicsModel(profile)
     if name == "paper":

@@ -131,12 +131,11 @@ def plan_routes(
         # The paper's routes are only compared against here; on a map this large their
         # roadmap would cost more than the whole plan (and its sites too sparse for streets).
         rm = Roadmap(nx.MultiGraph(), start, goal, 0, 0)
-        result = PlanResult(None, None, None, None, None, obstacle_map, fs, rm, DirectedEdges.from_roadmap(rm),
-                            energy, profile)
-        result.notes.append(f"{len(fs.pieces)} buffer zones: the paper's roadmap routes were not planned to "
-                            f"compare with (only up to {ROADMAP_MAX_PIECES})")
+        basis = _Basis(obstacle_map, fs, rm, DirectedEdges.from_roadmap(rm), energy, profile)
+        note = (f"{len(fs.pieces)} buffer zones: the paper's roadmap routes were not planned to "
+                f"compare with (only up to {ROADMAP_MAX_PIECES})")
         clock.mark("roadmap")
-        return _plan_optimal(None, None, fs, start, goal, (start_latlon, goal_latlon), clock, result)
+        return _plan_optimal(None, basis, start, goal, (start_latlon, goal_latlon), clock, [note])
     rm = build_roadmap(fs, start, goal, spacing)
     edges = DirectedEdges.from_roadmap(rm)
     clock.mark("roadmap")
@@ -148,8 +147,8 @@ def plan_routes(
     spp = Route("spp", join(edges, spp_path), alt, frame, energy)
     eepp = Route("eepp", join(edges, eepp_path), alt, frame, energy)
     if method == "optimal":
-        return _plan_optimal(spp, eepp, fs, start, goal, (start_latlon, goal_latlon), clock,
-                             PlanResult(spp, eepp, spp, None, None, obstacle_map, fs, rm, edges, energy, profile))
+        return _plan_optimal((spp, eepp), _Basis(obstacle_map, fs, rm, edges, energy, profile), start, goal,
+                             (start_latlon, goal_latlon), clock, [])
     spp_s = eepp_s = None
     if smooth:
         spp_s = Route("spp_smoothed", shortcut(spp.xy, fs), alt, frame, energy)
@@ -163,12 +162,27 @@ def plan_routes(
     return PlanResult(spp, eepp, vis, spp_s, eepp_s, obstacle_map, fs, rm, edges, energy, profile, timings)
 
 
-def _plan_optimal(paper_spp: Route | None, paper_eepp: Route | None, fs: FreeSpace, start: np.ndarray, goal: np.ndarray,
-                  ends_latlon: tuple, clock: _Clock, result: PlanResult) -> PlanResult:
-    """The `optimal` method (planner.optimal), given the paper's roadmap routes as candidates."""
+@dataclass(frozen=True)
+class _Basis:
+    """What a plan is made from, shared by every method's result."""
+
+    map: ObstacleMap
+    free: FreeSpace
+    roadmap: Roadmap
+    edges: DirectedEdges
+    model: EnergyModel
+    profile: VehicleProfile
+
+
+def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start: np.ndarray, goal: np.ndarray,
+                  ends_latlon: tuple[tuple[float, float], tuple[float, float]], clock: _Clock,
+                  notes: list[str]) -> PlanResult:
+    """The `optimal` method (planner.optimal), given the paper's (SPP, EEPP) roadmap routes as
+    candidates (None: not planned)."""
     from planner import optimal
 
-    energy, profile, frame = result.model, result.profile, fs.frame
+    fs = basis.free
+    energy, profile, frame = basis.model, basis.profile, fs.frame
     flight = profile.flight
     alt = flight.cruise_alt_m
     r_acc = 0.0 if flight.corner_speed_rule == "stop" else flight.acceptance_radius_m
@@ -181,13 +195,13 @@ def _plan_optimal(paper_spp: Route | None, paper_eepp: Route | None, fs: FreeSpa
                 "than the safety radius so that corners cut inside the acceptance radius stay clear "
                 "(move the point, or plan with --method paper)")
     check = optimal._Checker(fs, r_acc)
-    papers = {"paper_spp": paper_spp.xy, "paper_eepp": paper_eepp.xy} if paper_spp is not None else {}
+    papers = {"paper_spp": paper_routes[0].xy, "paper_eepp": paper_routes[1].xy} if paper_routes is not None else {}
     clock.mark("corner_space")
     # The paper's routes keep the plain buffer: the shortest of them bounds its visibility
     # search. The corner free space is a little smaller: its shortest path is rarely much
     # longer, so a bound of a few per cent more prunes its search; only when that finds no
     # path is the search repeated without a bound (it stays exact either way).
-    paper_len = min(paper_spp.distance_m, paper_eepp.distance_m) if papers else None
+    paper_len = min(r.distance_m for r in paper_routes) if paper_routes is not None else None
     vis = Route("visibility", visibility_path(fs, start, goal, paper_len), alt, frame, energy)
     clock.mark("visibility")
     # Wrapping the same corners a margin further out lengthens a path by about the margin
@@ -208,17 +222,17 @@ def _plan_optimal(paper_spp: Route | None, paper_eepp: Route | None, fs: FreeSpa
         if bad:  # never hand out a route that cuts into a buffer (a bug if it happens)
             raise PlanError(f"the {route.name.upper()} route found {bad[0]}: refusing it")
     paper = {}
-    if papers:
+    if paper_routes is not None:
+        paper_spp, paper_eepp = paper_routes
         paper_eepp_s = Route("paper_eepp_smoothed", shortcut(paper_eepp.xy, fs), alt, frame, energy)
         paper = {"paper_spp": _renamed(paper_spp, "paper_spp"), "paper_eepp": _renamed(paper_eepp, "paper_eepp"),
                  "paper_eepp_smoothed": paper_eepp_s}
-    result.spp, result.eepp, result.visibility = spp, eepp, vis
-    result.method, result.paper, result.corner_free = "optimal", paper, corner_fs
-    result.candidates_j, result.eepp_from = priced, name
-    result.lower_bound_route_j = optimal.lower_bound_route_j(energy, vis.distance_m)
+    lower_bound_j = optimal.lower_bound_route_j(energy, vis.distance_m)
     clock.mark("smoothing")
-    result.timings_s = clock.timings(spp=("corner_space", "spp_search"), eepp=None)
-    return result
+    timings = clock.timings(spp=("corner_space", "spp_search"), eepp=None)
+    return PlanResult(spp, eepp, vis, None, None, basis.map, fs, basis.roadmap, basis.edges, energy, profile,
+                      timings, method="optimal", paper=paper, candidates_j=priced, corner_free=corner_fs,
+                      lower_bound_route_j=lower_bound_j, eepp_from=name, notes=notes)
 
 
 def _renamed(route: Route, name: str) -> Route:

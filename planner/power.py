@@ -19,6 +19,8 @@ shaft / (motor+ESC efficiency) + avionics.
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 
 from planner.profile import Airframe
@@ -27,7 +29,13 @@ G = 9.80665
 NEWTON_STEPS = 8  # quadratic convergence from v_h: far below 1e-9 m/s after 8 steps
 
 
-def _out(x):
+# A flight-state quantity: one value or many (numpy broadcasting). All floats give a float;
+# a 0-d array counts as one value and gives a float too, which the overloads cannot tell apart
+# from a longer array (they say array).
+Values = float | np.ndarray
+
+
+def _out(x: np.ndarray) -> Values:
     return float(x) if np.ndim(x) == 0 else x
 
 
@@ -41,12 +49,26 @@ class PowerModel:
         self._profile_share = 1.0 / a.figure_of_merit - a.induced_power_factor
         self._weight_n = a.mass_kg * G
 
-    def drag_n(self, airspeed_mps):
+    @overload
+    def drag_n(self, airspeed_mps: float) -> float: ...
+    @overload
+    def drag_n(self, airspeed_mps: np.ndarray) -> np.ndarray: ...
+    def drag_n(self, airspeed_mps: Values) -> Values:
         """Body drag at this airspeed."""
         a = self.airframe
         return _out(0.5 * a.air_density_kgpm3 * a.drag_area_m2 * np.square(airspeed_mps))
 
-    def thrust_n(self, airspeed_mps=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0):
+    @overload
+    def thrust_n(self, airspeed_mps: float = 0.0, accel_mps2: float = 0.0,
+                 vertical_accel_mps2: float = 0.0) -> float: ...
+    @overload
+    def thrust_n(self, airspeed_mps: np.ndarray, accel_mps2: Values = 0.0,
+                 vertical_accel_mps2: Values = 0.0) -> np.ndarray: ...
+    @overload
+    def thrust_n(self, airspeed_mps: Values = 0.0, accel_mps2: Values = 0.0,
+                 vertical_accel_mps2: Values = 0.0) -> Values: ...
+    def thrust_n(self, airspeed_mps: Values = 0.0, accel_mps2: Values = 0.0,
+                 vertical_accel_mps2: Values = 0.0) -> Values:
         """Total thrust balancing weight, body drag and the commanded acceleration.
 
         `accel_mps2` is along the direction of flight (negative when braking).
@@ -56,7 +78,14 @@ class PowerModel:
         vertical = m * (G + np.asarray(vertical_accel_mps2, dtype=float))
         return _out(np.hypot(horizontal, vertical))
 
-    def induced_velocity_mps(self, thrust_per_rotor_n, airspeed_mps, climb_mps):
+    @overload
+    def induced_velocity_mps(self, thrust_per_rotor_n: float, airspeed_mps: float, climb_mps: float) -> float: ...
+    @overload
+    def induced_velocity_mps(self, thrust_per_rotor_n: np.ndarray, airspeed_mps: Values,
+                             climb_mps: Values) -> np.ndarray: ...
+    @overload
+    def induced_velocity_mps(self, thrust_per_rotor_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values: ...
+    def induced_velocity_mps(self, thrust_per_rotor_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values:
         """Glauert induced velocity, by Newton's method from the hover value."""
         tr = np.maximum(np.asarray(thrust_per_rotor_n, dtype=float), 0.0)
         vh2 = tr / self._two_rho_area
@@ -71,7 +100,13 @@ class PowerModel:
             v = np.maximum(v - f / np.maximum(df, 1e-12), 0.0)
         return _out(v)
 
-    def shaft_power_w(self, thrust_n, airspeed_mps, climb_mps):
+    @overload
+    def shaft_power_w(self, thrust_n: float, airspeed_mps: float, climb_mps: float) -> float: ...
+    @overload
+    def shaft_power_w(self, thrust_n: np.ndarray, airspeed_mps: Values, climb_mps: Values) -> np.ndarray: ...
+    @overload
+    def shaft_power_w(self, thrust_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values: ...
+    def shaft_power_w(self, thrust_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values:
         a = self.airframe
         T = np.maximum(np.asarray(thrust_n, dtype=float), 0.0)
         V = np.asarray(airspeed_mps, dtype=float)
@@ -88,13 +123,29 @@ class PowerModel:
         parasite = 0.5 * a.air_density_kgpm3 * a.drag_area_m2 * np.abs(V) ** 3
         return _out(np.maximum(induced + profile + parasite, 0.0))
 
-    def electrical_power_w(self, thrust_n, airspeed_mps, climb_mps):
+    @overload
+    def electrical_power_w(self, thrust_n: float, airspeed_mps: float, climb_mps: float) -> float: ...
+    @overload
+    def electrical_power_w(self, thrust_n: np.ndarray, airspeed_mps: Values, climb_mps: Values) -> np.ndarray: ...
+    @overload
+    def electrical_power_w(self, thrust_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values: ...
+    def electrical_power_w(self, thrust_n: Values, airspeed_mps: Values, climb_mps: Values) -> Values:
         """Power drawn from the battery (W) for total thrust, airspeed and climb rate."""
         a = self.airframe
         return _out(np.asarray(self.shaft_power_w(thrust_n, airspeed_mps, climb_mps)) / a.motor_esc_efficiency
                     + a.avionics_power_w)
 
-    def flight_power_w(self, speed_mps, accel_mps2=0.0, climb_mps=0.0, vertical_accel_mps2=0.0):
+    @overload
+    def flight_power_w(self, speed_mps: float, accel_mps2: float = 0.0, climb_mps: float = 0.0,
+                       vertical_accel_mps2: float = 0.0) -> float: ...
+    @overload
+    def flight_power_w(self, speed_mps: np.ndarray, accel_mps2: Values = 0.0, climb_mps: Values = 0.0,
+                       vertical_accel_mps2: Values = 0.0) -> np.ndarray: ...
+    @overload
+    def flight_power_w(self, speed_mps: Values, accel_mps2: Values = 0.0, climb_mps: Values = 0.0,
+                       vertical_accel_mps2: Values = 0.0) -> Values: ...
+    def flight_power_w(self, speed_mps: Values, accel_mps2: Values = 0.0, climb_mps: Values = 0.0,
+                       vertical_accel_mps2: Values = 0.0) -> Values:
         """Electrical power flying at `speed_mps`, accelerating along track, climbing."""
         thrust = self.thrust_n(speed_mps, accel_mps2, vertical_accel_mps2)
         return self.electrical_power_w(thrust, speed_mps, climb_mps)

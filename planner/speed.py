@@ -32,6 +32,7 @@ Locality is kept: every piece still depends on one vertex and its two segments o
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -229,7 +230,8 @@ def vertex_phases(len_in: float | None, turn_rad: float, len_out: float | None,
 GAUSS = np.polynomial.legendre.leggauss(8)
 
 
-def phase_energy_j(phase: Phase, power_w, flight: FlightLimits) -> float:
+def phase_energy_j(phase: Phase, power_w: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                   flight: FlightLimits) -> float:
     """Energy of one phase; `power_w(speed, accel)` (numpy-vectorised) gives the power."""
     if phase.duration_s <= 0:
         return 0.0
@@ -451,9 +453,9 @@ def _px4_profile(xy: np.ndarray, lengths: np.ndarray, turns: np.ndarray, plateau
         len_in = float(lengths[k - 1]) if k > 0 else None
         len_out = float(lengths[k]) if k < n - 1 else None
         turn = float(turns[k - 1]) if 0 < k < n - 1 else 0.0
-        if k == 0:
+        if len_in is None:  # k == 0
             v[k] = 0.0
-        elif k == n - 1:
+        elif len_out is None:  # k == n - 1
             v[k] = end_speed(float(lengths[-1]), flight)
         else:
             v[k] = node_speed(len_in, turn, len_out, flight)
