@@ -18,7 +18,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -65,14 +64,13 @@ GLOBAL_FRAMES = {
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
 }
 RELATIVE_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-INT_FRAMES = {mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-
-
-INT_FRAMES = {
+# A frame -> its *_INT twin (the frames PX4 hands items back in).
+INT_FRAMES: dict[int, int] = {
     mavlink.MAV_FRAME_GLOBAL: mavlink.MAV_FRAME_GLOBAL_INT,
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
 }
+
 
 @dataclass(frozen=True)
 class MissionItem:
@@ -109,7 +107,7 @@ class MissionItem:
         return self.frame in GLOBAL_FRAMES and not (self.x == 0 and self.y == 0)
 
 
-def item_from_message(msg: Any) -> MissionItem:
+def item_from_message(msg: mavlink.MAVLink_message) -> MissionItem:
     """MISSION_ITEM_INT as is; legacy float MISSION_ITEM converted to degE7."""
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":
@@ -160,7 +158,7 @@ class _Upload:
     last_request: float
 
 
-Sender = Callable[[Any], None]
+Sender = Callable[[mavlink.MAVLink_message], None]
 
 
 class MissionProtocol:
@@ -183,7 +181,7 @@ class MissionProtocol:
         return self.stores[mavlink.MAV_MISSION_TYPE_MISSION]
 
     # -- incoming ---------------------------------------------------------------------
-    def handle(self, msg: Any) -> bool:
+    def handle(self, msg: mavlink.MAVLink_message) -> bool:
         """Process one mission-protocol message; False if it is not one."""
         kind = msg.get_type()
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
@@ -245,7 +243,7 @@ class MissionProtocol:
         self._ack_repeats = []
         self._request(self.upload)
 
-    def _item(self, partner: tuple[int, int], msg: Any) -> None:
+    def _item(self, partner: tuple[int, int], msg: mavlink.MAVLink_message) -> None:
         up = self.upload
         mtype = getattr(msg, "mission_type", 0)
         if up is None or up.partner != partner or up.mission_type != mtype:

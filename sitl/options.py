@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
 from planner.errors import PlanError
 from planner.geo import NUMBER_LIST_PATTERN, parse_latlon
@@ -20,16 +21,16 @@ class OptionError(ValueError):
 
 
 class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         # "--home -33.86,151.2,20": a list of numbers is a value, not an option
         self._negative_number_matcher = NUMBER_LIST_PATTERN
 
-    def error(self, message: str) -> None:  # one line, not usage + message
+    def error(self, message: str) -> NoReturn:  # one line, not usage + message
         raise OptionError(message)
 
 
-def _probability(name: str):
+def _probability(name: str) -> Callable[[str], float]:
     def parse(text: str) -> float:
         v = _float(name, text)
         if not 0.0 <= v <= 1.0:
@@ -48,7 +49,7 @@ def _float(name: str, text: str) -> float:
     return v
 
 
-def _non_negative(name: str):
+def _non_negative(name: str) -> Callable[[str], float]:
     def parse(text: str) -> float:
         v = _float(name, text)
         if v < 0:
@@ -61,6 +62,7 @@ def _home(text: str) -> tuple[float, float, float]:
     # planner's one coordinate parser: its range checks keep the altitude inside what the
     # MAVLink position fields can carry (1e9 m overflowed GPS_RAW_INT after "ready").
     try:
+        # with_alt=True gives three numbers; parse_latlon's union return type cannot say so
         return parse_latlon(text, with_alt=True)  # type: ignore[return-value]
     except PlanError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
