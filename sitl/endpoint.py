@@ -26,6 +26,7 @@ from sitl.geo import Home
 from sitl.link import Link
 from sitl.params import ParamError, Params, encode
 from sitl.powertrain import BatteryReport, PowerTrain
+from sitl.wind import WindEstimate
 
 SYSID, COMPID = 1, 1
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # 1.15.0 official
@@ -70,6 +71,9 @@ DEFAULT_INTERVALS = {
     "SYSTEM_TIME": 1.0,
     "MISSION_CURRENT": 1.0,
     "HOME_POSITION": 2.0,
+    # PX4 sends it only while EKF2 estimates the wind (sent at 10 Hz on the API link, 0.5 Hz on
+    # the GCS link, when the vehicle_wind topic is published); 1 Hz here, as the decision reads it.
+    "WIND_COV": 1.0,
 }
 MAX_RATE_HZ = 50.0
 
@@ -131,6 +135,7 @@ class Endpoint:
         self.faults = faults
         self.rng = random.Random(seed * 31 + 5)
         self.wind = (0.0, 0.0, 0.0)
+        self.wind_estimate = WindEstimate()  # stepped by the simulation while EKF2_DRAG_CTRL is set
         self.bad_frames = 0
         self.t = 0.0
         self.wall_unix0 = time.time()
@@ -176,7 +181,9 @@ class Endpoint:
                 continue
             if t >= due:
                 if not (msg_id == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS and self.faults.battery_failed):
-                    self.send(self.builders[msg_id]())
+                    msg = self.builders[msg_id]()
+                    if msg is not None:  # a stream with nothing to say (no wind estimate)
+                        self.send(msg)
                 due = max(due + interval, t)
                 self.next_due[msg_id] = due
             nxt = min(nxt, due)
@@ -341,6 +348,15 @@ class Endpoint:
 
     def _msg_extended_sys_state(self) -> Any:
         return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, self.ap.landed_state)
+
+    def _msg_wind_cov(self) -> Any:
+        """As PX4's WIND_COV stream: north/east of the estimate, var_horiz the sum of both
+        axes' variances, no vertical wind, the altitude AMSL, no accuracies (0)."""
+        w = self.wind_estimate
+        if not w.active:
+            return None
+        return self.mav.wind_cov_encode(int(self.t * 1e6), w.north, w.east, 0.0, 2.0 * w.var_axis, 0.0,
+                                        self.home.alt_m + self.body.z, 0.0, 0.0)
 
     def _msg_system_time(self) -> Any:
         return self.mav.system_time_encode(int((self.wall_unix0 + self.t) * 1e6), self._time_boot_ms())

@@ -150,6 +150,9 @@ def default_params(flight: FlightLimits, n_cells: int, capacity_mah: float) -> P
         "BAT1_CAPACITY": (capacity_mah, f),
         "BAT1_V_CHARGED": (4.05, f),
         "BAT1_V_EMPTY": (3.6, f),
+        # Drag fusion on: EKF2 estimates the wind and PX4 sends WIND_COV in flight. PX4's
+        # default is 0 (no wind estimate, no WIND_COV without an airspeed sensor); set 0 for that.
+        "EKF2_DRAG_CTRL": (1, i),
         "SIM_BAT_DRAIN": (60.0, f),
         "SIM_BAT_MIN_PCT": (50.0, f),
     })

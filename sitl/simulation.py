@@ -19,7 +19,7 @@ from pathlib import Path
 
 from battery.pack import PackSpec
 from planner.profile import load_profile
-from sitl.autopilot import Autopilot, Health
+from sitl.autopilot import LANDED_ON_GROUND, Autopilot, Health
 from sitl.control import Controller
 from sitl.dynamics import RigidBody, RigidBodyParams
 from sitl.endpoint import Endpoint, Faults, encoder, send_statustext
@@ -115,6 +115,8 @@ class Simulation:
         if args.drop_link_at is not None:
             self.link.down = args.drop_link_at <= self.t < args.drop_link_at + args.drop_link_for
         self.endpoint.wind = wind
+        if self.params["EKF2_DRAG_CTRL"]:
+            self.endpoint.wind_estimate.step(wind, ap.landed_state != LANDED_ON_GROUND, DT)
         self.endpoint.tick(self.t)
 
     def _fail(self, sensor: str) -> None:

@@ -37,6 +37,7 @@ class GoDecision:
     needed: NeededEnergy
     usable: UsableEnergy
     reserve_pct: float
+    wind_note: str = ""  # which wind the energy was priced with (gcs.decision.wind.WindInUse)
 
     @property
     def go(self) -> bool:
@@ -59,6 +60,9 @@ class GoDecision:
 
     @property
     def reason(self) -> str:
+        return self._verdict_line() + (f"; {self.wind_note}" if self.wind_note else "")
+
+    def _verdict_line(self) -> str:
         n, u = self.needed.upper_j / 3600.0, self.usable.lower_j / 3600.0
         r = self.reserve_j / 3600.0
         if self.go:
@@ -77,11 +81,12 @@ class GoDecision:
                 "usable_wh": self.usable.energy_wh, "reserve_pct": self.reserve_pct,
                 "reserve_wh": self.reserve_j / 3600.0, "margin_wh": self.margin_j / 3600.0,
                 "margin_pct": self.margin_pct if math.isfinite(self.margin_pct) else None,
+                "wind_note": self.wind_note,
                 "needed": self.needed.as_dict(), "usable": self.usable.as_dict()}
 
 
 def decide(needed: NeededEnergy, cells: CellStates, spec: PackSpec,
-           reserve_pct: float = DEFAULT_RESERVE_PCT) -> GoDecision:
+           reserve_pct: float = DEFAULT_RESERVE_PCT, wind_note: str = "") -> GoDecision:
     """The verdict for `needed` with the pack in state `cells`."""
     reserve_pct = check_reserve(reserve_pct)
     power = needed.mean_power_w
@@ -89,7 +94,7 @@ def decide(needed: NeededEnergy, cells: CellStates, spec: PackSpec,
         raise UserError("the flight needs no energy: nothing to decide")
     usable = usable_energy(spec, cells, power)
     ok = needed.upper_j <= usable.lower_j * (1.0 - reserve_pct / 100.0) and usable.lower_j > 0.0
-    return GoDecision(GO if ok else NO_GO, needed, usable, reserve_pct)
+    return GoDecision(GO if ok else NO_GO, needed, usable, reserve_pct, wind_note)
 
 
 def charged_pack(spec: PackSpec, soc: float = 1.0) -> CellStates:

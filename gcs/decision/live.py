@@ -6,11 +6,18 @@ Kept here so that the flight driver needs two calls: `pre_arm(estimator)` before
 (NO-GO: refuse unless overridden) and `tick(...)` with every position (it updates at most
 once a second). `return_mission(position)` is the way home along the re-planned path, for
 `--auto-return`.
+
+Wind: the vehicle's own estimate (WIND_COV, `FlightState.wind`) replaces the user's wind
+when it is recent (`gcs.decision.wind.wind_in_use`). `follow(state)` hands the decision the
+flight driver's `FlightState`, which it then reads by itself at every call; `tick` also takes
+the estimate directly (`wind_estimate=`). The tables are re-priced when the wind in use
+changes enough to matter; the verdict and every status line say which wind was used.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -22,7 +29,9 @@ from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, decide
 from gcs.decision.needed import CALM, Wind, needed_remaining
 from gcs.decision.pnr import PnrPlanner, PnrStatus
 from gcs.decision.usable import CellStates, discharge_energy
+from gcs.decision.wind import WindInUse, differs, wind_in_use
 from gcs.errors import UserError
+from gcs.link.events import WindEstimate
 from planner.freespace import FreeSpace
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap
@@ -60,7 +69,11 @@ class FlightDecision:
     def __init__(self, mission: Mission, profile: VehicleProfile, spec: PackSpec,
                  obstacle_map: ObstacleMap | None = None, wind: Wind = CALM,
                  reserve_pct: float = DEFAULT_RESERVE_PCT) -> None:
-        self.mission, self.profile, self.spec, self.wind = mission, profile, spec, wind
+        self.mission, self.profile, self.spec = mission, profile, spec
+        self.user_wind = wind  # --wind (calm if none): used while the vehicle sends no estimate
+        self.wind_used: WindInUse = wind_in_use(wind, None, None)
+        self.flight_state: Any = None  # gcs.live.state.FlightState, read for its `wind` (follow)
+        self.reprices = 0  # how often the tables were priced again for a new wind
         self.reserve_pct = reserve_pct
         self.map_known = obstacle_map is not None
         self.free = mission_free_space(mission, profile, obstacle_map)
@@ -71,34 +84,61 @@ class FlightDecision:
         self._last_t = -math.inf
 
     @property
+    def wind(self) -> Wind:
+        """The wind the decision prices with now."""
+        return self.wind_used.wind
+
+    @property
     def planner(self) -> PnrPlanner:
         if self._planner is None:
             self._planner = PnrPlanner(self.mission, self.profile, self.free, self.wind)
         return self._planner
 
-    def pre_arm(self, estimator: PackEstimator) -> GoDecision:
+    def follow(self, state: Any) -> None:
+        """Read the vehicle's wind estimate from this `gcs.live.state.FlightState` from now on."""
+        self.flight_state = state
+
+    def _update_wind(self, estimate: WindEstimate | None, now_s: float | None) -> None:
+        if estimate is None and self.flight_state is not None:
+            estimate = self.flight_state.wind
+            now_s = now_s if now_s is not None else self.flight_state.vehicle_s
+        used = wind_in_use(self.user_wind, estimate, now_s)
+        if used.source != self.wind_used.source or differs(self.wind_used.wind, used.wind):
+            self.wind_used = used
+            if self._planner is not None:
+                self._planner.set_wind(used.wind)
+                self.reprices += 1
+        elif used.source == self.wind_used.source:
+            self.wind_used = WindInUse(self.wind_used.wind, used.source, used.estimate, used.age_s)
+
+    def pre_arm(self, estimator: PackEstimator, wind_estimate: WindEstimate | None = None,
+                now_s: float | None = None) -> GoDecision:
         """The whole mission from home against the pack as the filter reads it now."""
         if estimator.filter is None:
             raise UserError("go / no-go: no battery telemetry from the vehicle yet, the pack cannot be judged")
+        self._update_wind(wind_estimate, now_s)
         home = (self.mission.home_lat, self.mission.home_lon, 0.0)
         needed = needed_remaining(self.mission, 0, home, self.profile, self.wind)
-        self.decision = decide(needed, CellStates.from_estimator(estimator), self.spec, self.reserve_pct)
+        self.decision = decide(needed, CellStates.from_estimator(estimator), self.spec, self.reserve_pct,
+                               self.wind_used.describe())
         self.reserve_j = self.decision.reserve_j
         _ = self.planner  # the home re-plans now, on the ground, not in the first second of flight
         return self.decision
 
     def tick(self, t_s: float, position: tuple[float, float, float], mission_current: int | None,
-             estimator: PackEstimator) -> PnrStatus | None:
+             estimator: PackEstimator, wind_estimate: WindEstimate | None = None) -> PnrStatus | None:
         """The point of no return, at most once every UPDATE_S (None in between or without
-        battery telemetry)."""
+        battery telemetry). `t_s` is vehicle time, as the estimate's `vehicle_s`."""
         if t_s - self._last_t < UPDATE_S or estimator.filter is None:
             return None
         self._last_t = t_s
         pl = self.planner
+        self._update_wind(wind_estimate, t_s)
         usable = discharge_energy(self.spec, CellStates.from_estimator(estimator), pl.power_w, -3.0).energy_j
         if self.reserve_j is None:
             self.reserve_j = self.reserve_pct / 100.0 * usable
-        self.status = pl.update(position, mission_current, usable, self.reserve_j)
+        self.status = replace(pl.update(position, mission_current, usable, self.reserve_j),
+                              wind=self.wind_used.short())
         return self.status
 
     def return_mission(self, position: tuple[float, float, float]) -> Mission:
@@ -119,7 +159,8 @@ class FlightDecision:
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"map_known": self.map_known, "wind_mps": self.wind.speed_mps,
-                               "wind_from_deg": self.wind.from_deg}
+                               "wind_from_deg": self.wind.from_deg, "wind": self.wind_used.as_dict(),
+                               "wind_reprices": self.reprices}
         if self.decision is not None:
             out.update({f"preflight_{k}": v for k, v in self.decision.as_dict().items()
                         if k in ("go", "verdict", "reason", "needed_upper_wh", "usable_lower_wh",

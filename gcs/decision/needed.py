@@ -119,25 +119,54 @@ def _leg_extra_w(model: PhysicsModel, unit: np.ndarray, air_en: np.ndarray) -> n
     return np.maximum(np.asarray(p.flight_power_w(airspeed)) - p.flight_power_w(v), 0.0)
 
 
+def _leg_vectors(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit direction (K, 2) and length (K,) of each leg of `xy`."""
+    d = np.diff(np.asarray(xy, float), axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    return d / np.maximum(length, 1e-9)[:, None], length
+
+
+def _worst_direction_air() -> list[np.ndarray]:
+    return [np.array([math.sin(a), math.cos(a)]) * -1.0
+            for a in (2.0 * math.pi * k / WORST_CASE_DIRECTIONS for k in range(WORST_CASE_DIRECTIONS))]
+
+
 def leg_wind_j(model: PhysicsModel, xy: np.ndarray, wind: Wind) -> np.ndarray:
     """Extra energy the wind costs on each leg of `xy` flown at the cruise speed (J, (N-1,)).
     Without a direction: the direction that costs the whole path most."""
     xy = np.asarray(xy, float)
     if len(xy) < 2 or wind.speed_mps == 0.0:
         return np.zeros(max(len(xy) - 1, 0))
-    d = np.diff(xy, axis=0)
-    length = np.hypot(d[:, 0], d[:, 1])
-    unit = d / np.maximum(length, 1e-9)[:, None]
+    unit, length = _leg_vectors(xy)
     time = length / model.flight.v_max_mps
     air = wind.velocity_en()
     if air is not None:
         return time * _leg_extra_w(model, unit, air)
-    best = np.zeros(len(d))
-    for k in range(WORST_CASE_DIRECTIONS):
-        a = 2.0 * math.pi * k / WORST_CASE_DIRECTIONS
-        e = time * _leg_extra_w(model, unit, -wind.speed_mps * np.array([math.sin(a), math.cos(a)]))
+    best = np.zeros(len(unit))
+    for toward in _worst_direction_air():
+        e = time * _leg_extra_w(model, unit, wind.speed_mps * toward)
         if e.sum() > best.sum():
             best = e
+    return best
+
+
+def paths_wind_j(model: PhysicsModel, paths: list[np.ndarray], wind: Wind) -> np.ndarray:
+    """`leg_wind_j` summed over each of many paths at once (J, (P,)): the ways home from every
+    sample of a mission, priced again when the wind estimate changes in flight."""
+    n = len(paths)
+    pieces = [(_leg_vectors(p), k) for k, p in enumerate(paths) if len(p) >= 2]
+    if not pieces or wind.speed_mps == 0.0:
+        return np.zeros(n)
+    unit = np.vstack([u for (u, _), _ in pieces])
+    time = np.concatenate([length for (_, length), _ in pieces]) / model.flight.v_max_mps
+    owner = np.concatenate([np.full(len(length), k) for (_, length), k in pieces])
+    air = wind.velocity_en()
+    if air is not None:
+        return np.bincount(owner, time * _leg_extra_w(model, unit, air), minlength=n)
+    best = np.zeros(n)
+    for toward in _worst_direction_air():
+        best = np.maximum(best, np.bincount(owner, time * _leg_extra_w(model, unit, wind.speed_mps * toward),
+                                            minlength=n))
     return best
 
 
@@ -150,16 +179,39 @@ def vertical_wind_j(model: PhysicsModel, legs: list[tuple[float, float]], wind: 
                      for d, c in legs))
 
 
-def needed_for_path(model: PhysicsModel, xy: np.ndarray, from_alt_m: float, cruise_alt_m: float,
-                    lands: bool, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+@dataclass(frozen=True)
+class StillAirPath:
+    """A path's cost in still air and the vertical legs it flies: priced once, then in any
+    wind without pricing the path again (the point of no return re-prices its tables when
+    the vehicle's wind estimate changes)."""
+
+    xy: np.ndarray
+    model_j: float
+    time_s: float
+    vertical_legs: list[tuple[float, float]]  # (duration s, climb rate m/s)
+
+    def wind_j(self, model: PhysicsModel, wind: Wind) -> float:
+        return float(leg_wind_j(model, self.xy, wind).sum()) + vertical_wind_j(model, self.vertical_legs, wind)
+
+    def in_wind(self, model: PhysicsModel, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+        return NeededEnergy(self.model_j, self.wind_j(model, wind), self.time_s, margin)
+
+
+def still_air_path(model: PhysicsModel, xy: np.ndarray, from_alt_m: float, cruise_alt_m: float,
+                   lands: bool) -> StillAirPath:
     """Fly `xy` (local metres) at the cruise altitude from `from_alt_m`, then land if `lands`."""
     xy = np.asarray(xy, float)
     t, e = model.route_cost(xy) if len(xy) >= 2 else (0.0, 0.0)
     f = model.flight
     legs = f.climb_legs(from_alt_m, cruise_alt_m) + (f.descent_legs(max(cruise_alt_m, from_alt_m)) if lands else [])
     vt, ve = vertical_cost(model, legs)
-    w = float(leg_wind_j(model, xy, wind).sum()) + vertical_wind_j(model, legs, wind)
-    return NeededEnergy(float(e + ve), w, float(t + vt), margin)
+    return StillAirPath(xy, float(e + ve), float(t + vt), legs)
+
+
+def needed_for_path(model: PhysicsModel, xy: np.ndarray, from_alt_m: float, cruise_alt_m: float,
+                    lands: bool, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
+    """Fly `xy` (local metres) at the cruise altitude from `from_alt_m`, then land if `lands`."""
+    return still_air_path(model, xy, from_alt_m, cruise_alt_m, lands).in_wind(model, wind, margin)
 
 
 def needed_for_route(route: Route, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:

@@ -25,7 +25,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.decision.needed import CALM, MODEL_MARGIN, Wind, leg_wind_j, needed_for_path
+from gcs.decision.needed import (
+    CALM,
+    MODEL_MARGIN,
+    Wind,
+    leg_wind_j,
+    needed_for_path,
+    paths_wind_j,
+    still_air_path,
+    vertical_wind_j,
+)
 from planner.energy import PhysicsModel, make_model
 from planner.errors import PlanError
 from planner.freespace import FreeSpace
@@ -54,6 +63,7 @@ class PnrStatus:
     can_finish: bool  # the mission ends with at least the reserve left
     action: str  # the recommended action, one line
     should_return: bool  # --auto-return: command the return now
+    wind: str = ""  # which wind it was priced with (gcs.decision.wind.WindInUse.short)
 
     @property
     def home_margin_j(self) -> float:
@@ -68,15 +78,17 @@ class PnrStatus:
         else:
             m, s = divmod(int(round(self.time_to_pnr_s)), 60)
             head = f"point of no return in {m}:{s:02d}, at item {self.pnr_item}"
+        wind = f"; {self.wind}" if self.wind else ""
         return f"{head}; home {self.home_j / 3600:.2f} Wh, usable {self.usable_lower_j / 3600:.2f} Wh " \
-               f"(reserve {self.reserve_j / 3600:.2f} Wh): {self.action}"
+               f"(reserve {self.reserve_j / 3600:.2f} Wh): {self.action}{wind}"
 
     def as_dict(self) -> dict:
         return {"pnr_crossed": self.crossed, "time_to_pnr_s": self.time_to_pnr_s, "pnr_item": self.pnr_item,
                 "pnr_distance_m": self.pnr_distance_m, "home_wh": self.home_j / 3600.0,
                 "finish_wh": self.finish_j / 3600.0, "land_here_wh": self.land_here_j / 3600.0,
                 "usable_lower_wh": self.usable_lower_j / 3600.0, "reserve_wh": self.reserve_j / 3600.0,
-                "can_finish": self.can_finish, "action": self.action, "should_return": self.should_return}
+                "can_finish": self.can_finish, "action": self.action, "should_return": self.should_return,
+                "wind": self.wind}
 
 
 class PnrPlanner:
@@ -91,8 +103,10 @@ class PnrPlanner:
         self.lead_s = lead_s  # --auto-return commands the return this long before the point
         self.home_xy = np.array(self.frame.to_local(mission.home_lat, mission.home_lon), float)
         self._path_from_mission(mission)
-        self._price_path(sample_m)
-        self.home_j = np.array([self._home_cost(xy, k) for k, xy in enumerate(self.samples_xy)])
+        self._sample_path(sample_m)
+        # the re-planned ways home do not depend on the wind: planned once, priced per wind
+        self._still_air()
+        self.set_wind(wind)
 
     # -- set-up ----------------------------------------------------------------------------
     def _path_from_mission(self, mission: Mission) -> None:
@@ -130,41 +144,62 @@ class PnrPlanner:
         self.cruise_alt_m = max(alts, default=self.profile.flight.cruise_alt_m)
         self.lands = lands
 
-    def _price_path(self, sample_m: float) -> None:
-        """Arc length, cumulative time and energy (upper bound) at each vertex and sample."""
+    def _sample_path(self, sample_m: float) -> None:
+        """Arc length at each vertex, and the samples along the path (every `sample_m`)."""
         v = self.vertices
         seg = np.hypot(*np.diff(v, axis=0).T) if len(v) >= 2 else np.zeros(0)
         self.vertex_s = np.concatenate([[0.0], np.cumsum(seg)])
         total = float(self.vertex_s[-1])
         step = max(sample_m, total / MAX_SAMPLES) if total > 0 else sample_m
-        # Per-leg costs scaled to the whole path's (the model prices corners on the whole path)
-        if len(v) >= 2:
-            t_total, e_total = self.model.route_cost(v)
-            legs = [self.model.route_cost(v[k:k + 2]) for k in range(len(v) - 1)]
-            t_leg = np.array([c[0] for c in legs]) * (t_total / max(sum(c[0] for c in legs), 1e-9))
-            e_leg = np.array([c[1] for c in legs]) * (e_total / max(sum(c[1] for c in legs), 1e-9))
-            e_leg = (e_leg + leg_wind_j(self.model, v, self.wind)) * (1.0 + self.margin)
-        else:
-            t_leg = e_leg = np.zeros(0)
-        # the climb at the start is flown before the first leg: priced at s = 0
-        climb = needed_for_path(self.model, v[:1], 0.0, self.cruise_alt_m, False, self.wind, self.margin)
-        self.climb_j, self.climb_s = climb.upper_j, climb.time_s
-        self.vertex_t = np.concatenate([[0.0], np.cumsum(t_leg)])
-        self.vertex_e = np.concatenate([[0.0], np.cumsum(e_leg)])
-        descent = needed_for_path(self.model, v[-1:], self.cruise_alt_m, self.cruise_alt_m, self.lands,
-                                  self.wind, self.margin)
-        self.end_j = descent.upper_j  # the mission's own landing (0 if it does not land)
-        # the power to take the usable energy at: the whole mission's mean (model and wind)
-        whole = needed_for_path(self.model, v, 0.0, self.cruise_alt_m, self.lands, self.wind, self.margin)
-        self.power_w = whole.mean_power_w
         s = [0.0]
         for k in range(len(seg)):
             n = max(1, int(math.ceil(seg[k] / step)))
             s.extend(self.vertex_s[k] + seg[k] * np.arange(1, n + 1) / n)
         self.samples_s = np.array(s)
         self.samples_xy = self._at(self.samples_s, self.vertices)
+
+    def _still_air(self) -> None:
+        """What does not depend on the wind, priced once: each leg's time and model energy,
+        the climb, the landing, the whole mission, and the re-planned way home from every
+        sample (the expensive part: one collision-free path per sample)."""
+        v, m, alt = self.vertices, self.model, self.cruise_alt_m
+        if len(v) >= 2:  # per-leg costs scaled to the whole path's (the model prices corners on the whole path)
+            t_total, e_total = m.route_cost(v)
+            legs = [m.route_cost(v[k:k + 2]) for k in range(len(v) - 1)]
+            self._t_leg = np.array([c[0] for c in legs]) * (t_total / max(sum(c[0] for c in legs), 1e-9))
+            self._e_leg = np.array([c[1] for c in legs]) * (e_total / max(sum(c[1] for c in legs), 1e-9))
+        else:
+            self._t_leg = self._e_leg = np.zeros(0)
+        self._climb = still_air_path(m, v[:1], 0.0, alt, False)  # flown before the first leg: at s = 0
+        self._descent = still_air_path(m, v[-1:], alt, alt, self.lands)  # the mission's own landing
+        self._whole = still_air_path(m, v, 0.0, alt, self.lands)
+        self.home_paths = [self.home_path(xy, k) for k, xy in enumerate(self.samples_xy)]
+        self._home = [still_air_path(m, path, alt, alt, True) for path in self.home_paths]
+        self._home_model_j = np.array([h.model_j for h in self._home])
+        self.vertex_t = np.concatenate([[0.0], np.cumsum(self._t_leg)])
         self.samples_t = np.interp(self.samples_s, self.vertex_s, self.vertex_t)
+
+    def set_wind(self, wind: Wind) -> None:
+        """Price the tables in `wind` (a few ms: the paths are kept, only the wind's share is
+        computed again): cumulative energy (upper bound) at each vertex and sample, the climb,
+        the landing, the way home from every sample, the power to take the usable energy at."""
+        self.wind = wind
+        m, k = self.model, 1.0 + self.margin
+        e_leg = (self._e_leg + leg_wind_j(m, self.vertices, wind)) * k if len(self._e_leg) else self._e_leg
+        climb = self._climb.in_wind(m, wind, self.margin)
+        self.climb_j, self.climb_s = climb.upper_j, climb.time_s
+        self.vertex_e = np.concatenate([[0.0], np.cumsum(e_leg)])
+        self.end_j = self._descent.in_wind(m, wind, self.margin).upper_j  # 0 if it does not land
+        # the power to take the usable energy at: the whole mission's mean (model and wind)
+        self.power_w = self._whole.in_wind(m, wind, self.margin).mean_power_w
         self.samples_e = np.interp(self.samples_s, self.vertex_s, self.vertex_e)
+        by_legs: dict[tuple[tuple[float, float], ...], float] = {}  # every way home lands alike
+        for h in self._home:
+            key = tuple(h.vertical_legs)
+            if key not in by_legs:
+                by_legs[key] = vertical_wind_j(m, h.vertical_legs, wind)
+        vertical = np.array([by_legs[tuple(h.vertical_legs)] for h in self._home])
+        self.home_j = (self._home_model_j + paths_wind_j(m, self.home_paths, wind) + vertical) * k
 
     def _at(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(s, self.vertex_s, values[:, j]) for j in range(values.shape[1])])
@@ -178,11 +213,6 @@ class PnrPlanner:
             s = self.samples_s[sample] if sample is not None else self.project(xy)[0]
             back = self.vertices[self.vertex_s < s][::-1]
             return np.vstack([xy[None, :], back])
-
-    def _home_cost(self, xy: np.ndarray, sample: int) -> float:
-        path = self.home_path(xy, sample)
-        return needed_for_path(self.model, path, self.cruise_alt_m, self.cruise_alt_m, True,
-                               self.wind, self.margin).upper_j
 
     # -- per second ------------------------------------------------------------------------
     def project(self, xy: np.ndarray, item: int | None = None) -> tuple[float, int]:

@@ -9,6 +9,7 @@ stamp the recorder writes.
 from __future__ import annotations
 
 import logging
+import math
 import os
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -345,6 +346,18 @@ class TelemetryDecoder:
             return []
         return [_battery_event(fields, wall_s, vt, 0, "SYS_STATUS")]
 
+    def _wind_cov(self, msg, wall_s, vt):
+        north, east, down = msg.wind_x, msg.wind_y, msg.wind_z
+        if not (math.isfinite(north) and math.isfinite(east)):
+            return []  # no estimate in this frame
+        var = msg.var_horiz
+        alt = msg.wind_alt
+        return [ev.WindEstimate(
+            wall_s=wall_s, vehicle_s=vt, air_east_mps=float(east), air_north_mps=float(north),
+            air_up_mps=-float(down) if math.isfinite(down) else 0.0,
+            variance_horiz_m2s2=float(var) if math.isfinite(var) and var >= 0.0 else None,
+            alt_amsl_m=float(alt) if math.isfinite(alt) else None)]
+
     # -- link health ------------------------------------------------------------------------
 
     def health(self, wall_s: float, connected: bool) -> ev.LinkHealth:
@@ -408,4 +421,5 @@ _HANDLERS = {
     "STATUSTEXT": TelemetryDecoder._statustext,
     "BATTERY_STATUS": TelemetryDecoder._battery_status,
     "SYS_STATUS": TelemetryDecoder._sys_status,
+    "WIND_COV": TelemetryDecoder._wind_cov,
 }

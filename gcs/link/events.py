@@ -11,6 +11,7 @@ did not say" (MAVLink's -1 / 65535 / NaN sentinels never reach consumers).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -141,6 +142,39 @@ class Battery(TelemetryEvent):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class WindEstimate(TelemetryEvent):
+    """WIND_COV: the vehicle's own estimate of the wind (PX4: EKF2's wind states, which are
+    active only with an airspeed sensor, sideslip fusion or drag fusion, EKF2_DRAG_CTRL), as
+    the velocity of the air (where it blows TO), NED turned ENU.
+
+    `variance_horiz_m2s2` is what PX4 puts in `var_horiz`: the sum of its north and east
+    variances (m^2/s^2), not the RMS the MAVLink text describes; `alt_amsl_m` where it was
+    estimated (None: the vehicle did not say). PX4 fills neither accuracy field (0).
+    """
+
+    air_east_mps: float
+    air_north_mps: float
+    air_up_mps: float
+    variance_horiz_m2s2: float | None
+    alt_amsl_m: float | None
+
+    @property
+    def speed_mps(self) -> float:
+        return math.hypot(self.air_east_mps, self.air_north_mps)
+
+    @property
+    def from_deg(self) -> float:
+        """The direction the wind blows FROM, degrees clockwise from north (meteorological)."""
+        return math.degrees(math.atan2(-self.air_east_mps, -self.air_north_mps)) % 360.0
+
+    @property
+    def sigma_mps(self) -> float | None:
+        """One standard deviation of the horizontal estimate (per axis), None if not sent."""
+        v = self.variance_horiz_m2s2
+        return None if v is None else math.sqrt(max(v, 0.0) / 2.0)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class LinkHealth(TelemetryEvent):
     """Emitted about twice a second by the link itself, and at once when `connected` flips.
 
@@ -174,6 +208,8 @@ EVENT_TYPES: tuple[type[TelemetryEvent], ...] = (
     MissionProgress,
     Gps,
     StatusText,
+    Prearm,
     Battery,
+    WindEstimate,
     LinkHealth,
 )

@@ -73,6 +73,7 @@ class FlightState:
     mission_total: int | None = None
     mission_reached: int | None = None
     battery: ev.Battery | None = None
+    wind: ev.WindEstimate | None = None  # the vehicle's own last estimate (WIND_COV), if it sends one
     estimate: Any = None  # gcs.live.LiveEstimate
     vehicle_s: float | None = None
     armed_at_s: float | None = None
@@ -268,6 +269,10 @@ def _battery(state: FlightState, e: ev.Battery) -> None:
         state.energy_used_j += 0.5 * (power + last[1]) * (e.vehicle_s - last[0])
 
 
+def _wind(state: FlightState, e: ev.WindEstimate) -> None:
+    state.wind = e
+
+
 def _health(state: FlightState, e: ev.LinkHealth) -> None:
     state.health = e
     state.heartbeat_age_s = e.heartbeat_age_s
@@ -287,6 +292,7 @@ _HANDLERS = {
     ev.StatusText: _status,
     ev.Prearm: _prearm,
     ev.Battery: _battery,
+    ev.WindEstimate: _wind,
     ev.LinkHealth: _health,
 }
 

@@ -235,3 +235,43 @@ def test_a_chunked_statustext_whose_end_never_comes_is_still_shown():
     later = d.decode(frame(mavlink.MAVLink_attitude_message(7000, 0, 0, 0, 0, 0, 0)), 101.6)
     assert [e.text for e in later if isinstance(e, ev.StatusText)] == [text]
     assert d.status_since(100.9) == text
+
+
+def wind_cov(north, east, var_horiz=0.16, alt=35.2, t_us=69_436_000):
+    """WIND_COV as PX4 fills it (WIND_COV.hpp): no vertical wind, no accuracies."""
+    return frame(mavlink.MAVLink_wind_cov_message(t_us, north, east, 0.0, var_horiz, 0.0, alt, 0.0, 0.0))
+
+
+def test_wind_cov_is_the_air_velocity_turned_enu_with_where_it_blows_from():
+    d = decoder_with_vehicle()
+    (w,) = d.decode(wind_cov(-3.0, -4.0), 101.0)  # air moving south-west: a north-east wind
+    assert isinstance(w, ev.WindEstimate)
+    assert (w.air_east_mps, w.air_north_mps, w.air_up_mps) == (-4.0, -3.0, 0.0)
+    assert w.speed_mps == 5.0
+    assert abs(w.from_deg - 53.13) < 0.01  # from the north-east, clockwise from north
+    assert abs(w.variance_horiz_m2s2 - 0.16) < 1e-6 and abs(w.sigma_mps - 0.2828) < 1e-4
+    assert abs(w.alt_amsl_m - 35.2) < 1e-4
+    assert w.vehicle_s is not None and w.wall_s == 101.0
+
+
+def test_wind_from_the_west_blows_east():
+    (w,) = decoder_with_vehicle().decode(wind_cov(0.0, 6.0), 101.0)
+    assert abs(w.from_deg - 270.0) < 1e-9 and w.speed_mps == 6.0
+
+
+def test_wind_cov_without_an_estimate_gives_nothing_and_unknown_fields_are_none():
+    d = decoder_with_vehicle()
+    assert d.decode(wind_cov(float("nan"), float("nan")), 101.0) == []
+    (w,) = d.decode(wind_cov(1.0, 0.0, var_horiz=float("nan"), alt=float("nan")), 102.0)
+    assert w.variance_horiz_m2s2 is None and w.sigma_mps is None and w.alt_amsl_m is None
+    assert sum(d.decode_errors.values()) == 0
+
+
+def test_the_flight_state_keeps_the_last_wind_estimate():
+    from gcs.live.state import FlightState
+
+    d, s = decoder_with_vehicle(), FlightState()
+    assert s.wind is None
+    for e in d.decode(wind_cov(0.0, 2.0), 101.0) + d.decode(wind_cov(0.0, 3.0), 102.0):
+        s.fold(e)
+    assert s.wind is not None and s.wind.speed_mps == 3.0 and s.vehicle_s == s.wind.vehicle_s

@@ -1,0 +1,91 @@
+"""Which wind the decision prices: the vehicle's own estimate (WIND_COV) when it sends a
+recent one, else the user's (`--wind`), else calm; and the line that says which.
+
+The vehicle's estimate enters as an upper bound: its speed plus 3 sigma of its own doubt
+(PX4's `var_horiz`), from the estimated direction; when the doubt is as large as the wind
+(speed <= 3 sigma, e.g. just after take-off, when EKF2's wind states start at zero with a
+1 m/s doubt), the direction means nothing and the worst one for the path is taken.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gcs.decision.needed import CALM, Wind
+from gcs.link.events import WindEstimate
+
+VEHICLE_WIND_MAX_AGE_S = 10.0  # vehicle seconds; an older estimate is not "now" (PX4 sends 0.5-10 Hz)
+SIGMAS = 3.0
+# Re-price the point-of-no-return tables only for a change the energy notices (gusts move
+# the estimate every second; each re-pricing costs a few ms).
+REPRICE_SPEED_MPS = 0.5
+REPRICE_DIRECTION_DEG = 15.0
+
+USER, VEHICLE, NONE = "user", "vehicle", "none"
+
+
+@dataclass(frozen=True)
+class WindInUse:
+    wind: Wind  # what the energy is priced with (for the vehicle's: the upper bound)
+    source: str  # "vehicle" (WIND_COV) | "user" (--wind) | "none" (calm)
+    estimate: WindEstimate | None = None
+    age_s: float | None = None
+
+    def describe(self) -> str:
+        if self.source == VEHICLE and self.estimate is not None:
+            e = self.estimate
+            doubt = "" if e.sigma_mps is None else f" +- {SIGMAS * e.sigma_mps:.1f}"
+            return (f"{self.wind.describe()} (the vehicle's estimate, WIND_COV: {e.speed_mps:.1f}{doubt} m/s "
+                    f"from {e.from_deg:.0f} deg, {self.age_s or 0.0:.0f} s old)")
+        if self.source == USER:
+            return f"{self.wind.describe()} (given with --wind)"
+        return "no wind (none given, none estimated by the vehicle)"
+
+    def short(self) -> str:
+        """For the live line: 'wind <= 4.1 m/s from 268 deg (vehicle, WIND_COV)'."""
+        if self.source == VEHICLE:
+            return f"wind <= {self.wind.describe()[5:]} (vehicle, WIND_COV)"
+        if self.source == USER:
+            return f"{self.wind.describe()} (--wind)"
+        return "no wind (none given or estimated)"
+
+    def as_dict(self) -> dict:
+        out: dict = {"source": self.source, "speed_mps": self.wind.speed_mps, "from_deg": self.wind.from_deg}
+        if self.estimate is not None:
+            out.update({"estimate_speed_mps": self.estimate.speed_mps, "estimate_from_deg": self.estimate.from_deg,
+                        "estimate_sigma_mps": self.estimate.sigma_mps, "estimate_age_s": self.age_s})
+        return out
+
+
+def vehicle_wind_bound(e: WindEstimate) -> Wind:
+    """The vehicle's estimate as a wind to price with: speed + 3 sigma, its direction (or the
+    worst direction when the doubt is as large as the wind)."""
+    sigma = e.sigma_mps or 0.0
+    speed = e.speed_mps
+    bound = round(speed + SIGMAS * sigma, 1)  # rounded: it is said to the operator
+    if speed <= SIGMAS * sigma:
+        return Wind(bound, None)
+    return Wind(bound, float(round(e.from_deg)) % 360.0)
+
+
+def wind_in_use(user: Wind, estimate: WindEstimate | None, now_s: float | None,
+                max_age_s: float = VEHICLE_WIND_MAX_AGE_S) -> WindInUse:
+    """The vehicle's estimate if there is one no older than `max_age_s` (vehicle time), else
+    the user's wind (calm when none was given)."""
+    if estimate is not None and estimate.vehicle_s is not None and now_s is not None:
+        age = now_s - estimate.vehicle_s
+        if -1.0 <= age <= max_age_s:
+            return WindInUse(vehicle_wind_bound(estimate), VEHICLE, estimate, max(age, 0.0))
+    if user.speed_mps > 0.0:
+        return WindInUse(user, USER)
+    return WindInUse(CALM, NONE)
+
+
+def differs(a: Wind, b: Wind) -> bool:
+    """Whether pricing in `b` instead of `a` is worth re-pricing the tables."""
+    if abs(a.speed_mps - b.speed_mps) >= REPRICE_SPEED_MPS or (a.from_deg is None) != (b.from_deg is None):
+        return True
+    if a.from_deg is None or b.from_deg is None or min(a.speed_mps, b.speed_mps) == 0.0:
+        return False
+    turn = abs((a.from_deg - b.from_deg + 180.0) % 360.0 - 180.0)
+    return turn >= REPRICE_DIRECTION_DEG
