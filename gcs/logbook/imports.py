@@ -112,12 +112,18 @@ def import_logs(
 
 def store_row(book: Logbook, row: dict[str, Any], pack: str | None = None,
               vehicle: str | None = None) -> int | None:
-    """Name the row's pack (given > the vehicle's remembered pack > none) and commit it."""
+    """Name the row's pack and commit it: the given name; else the pack with the battery
+    serial the log carried (a new pack `serial <S>` the first time); else the vehicle's
+    remembered pack; else none. The serial comes before the remembered pack: it names the
+    battery that flew, the remembered name only the one the vehicle flew last time."""
     row = dict(row)
     if vehicle:
         row["vehicle"] = vehicle
+    serial = row.get("battery_serial")
     if pack:
         row["pack"], row["pack_source"] = pack, "given"
+    elif serial:
+        row["pack"], row["pack_source"] = book.pack_of_serial(serial) or f"serial {serial}", "serial"
     elif (remembered := book.pack_of_vehicle(row["vehicle"])) is not None:
         row["pack"], row["pack_source"] = remembered, "remembered"
     else:

@@ -2,7 +2,8 @@
 
 Runs in the worker (a local process or a Dask worker), so only the row travels back, not
 the flight's time series. The pack's name is decided by the importer (it needs the
-logbook); everything else comes from the log and `gcs.analysis`.
+logbook: a given name, the pack that has the battery's serial, the vehicle's remembered
+pack); everything else comes from the log and `gcs.analysis`.
 """
 
 from __future__ import annotations
@@ -68,6 +69,19 @@ def point_of_no_return_s(sidecar: dict | None) -> float | None:
     return _num(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
+def battery_serial(path: Path, series: Any) -> str | None:
+    """The serial number the autopilot sent for the analysed battery (None: it sent none)."""
+    if series.format == "tlog":
+        from gcs.logs.tlog import battery_serial as tlog_serial
+
+        return tlog_serial(path, series.system_id, series.battery_id)
+    if series.format == "ulog":
+        from gcs.logs.ulog import battery_serial as ulog_serial
+
+        return ulog_serial(path, series.battery_id)
+    return None  # our CSV export has no serial
+
+
 def mission_name(sidecar: dict | None) -> str | None:
     mission = (sidecar or {}).get("mission")
     if isinstance(mission, dict):
@@ -93,6 +107,7 @@ def flight_row(path: Path, file_hash: str, analysis: Any) -> dict[str, Any]:
         "format": s.format,
         "started_utc": started_utc(s),
         "vehicle": vehicle_name(s),
+        "battery_serial": battery_serial(Path(path), s),
         "pack_spec": a.spec.name,
         "mission": mission_name(s.sidecar),
         "route": a.route,

@@ -77,7 +77,14 @@ CREATE INDEX flights_pack_health ON flights(pack, started_utc IS NULL, started_u
     capacity_ah, resistance_factor, charge_ah, energy_wh, cycles, resistance_ohm);
 """
 
-MIGRATIONS: tuple[str, ...] = (_V1, _V2)
+# Version 3: each flight keeps the battery serial its log carried (SMART_BATTERY_INFO,
+# PX4's battery_status.serial_number); a serial names at most one pack.
+_V3 = """
+ALTER TABLE flights ADD COLUMN battery_serial TEXT;
+CREATE UNIQUE INDEX packs_by_serial ON packs(serial) WHERE serial IS NOT NULL;
+"""
+
+MIGRATIONS: tuple[str, ...] = (_V1, _V2, _V3)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -14,6 +14,7 @@ import sqlite3
 from collections.abc import Iterable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 from gcs.errors import UserError
@@ -80,14 +81,9 @@ class Logbook:
         cols = ", ".join(row)
         marks = ", ".join(f":{k}" for k in row)
         with self._transaction():
-            if row.get("pack"):
-                self.conn.execute(
-                    "INSERT OR IGNORE INTO packs (name, spec, nominal_capacity_ah, created_utc) "
-                    "VALUES (?, ?, ?, ?)",
-                    (row["pack"], row.get("pack_spec"), row.get("nominal_capacity_ah"), utc_now()),
-                )
-                if remember_pack:
-                    self._remember(row["vehicle"], row["pack"])
+            self._add_pack(row)
+            if row.get("pack") and remember_pack:
+                self._remember(row["vehicle"], row["pack"])
             cur = self.conn.execute(f"INSERT OR IGNORE INTO flights ({cols}) VALUES ({marks})", row)
             return cur.lastrowid if cur.rowcount == 1 else None
 
@@ -100,16 +96,28 @@ class Logbook:
                 row.setdefault("imported_utc", utc_now())
                 if isinstance(row.get("notes"), list):
                     row["notes"] = json.dumps(row["notes"])
-                if row.get("pack"):
-                    self.conn.execute(
-                        "INSERT OR IGNORE INTO packs (name, spec, nominal_capacity_ah, created_utc)"
-                        " VALUES (?, ?, ?, ?)",
-                        (row["pack"], row.get("pack_spec"), row.get("nominal_capacity_ah"), utc_now()),
-                    )
+                self._add_pack(row)
                 cols, marks = ", ".join(row), ", ".join(f":{k}" for k in row)
                 added += self.conn.execute(
                     f"INSERT OR IGNORE INTO flights ({cols}) VALUES ({marks})", row).rowcount
         return added
+
+    def _add_pack(self, row: Mapping[str, Any]) -> None:
+        """The row's pack into `packs` if new; the flight's battery serial becomes the pack's
+        when neither has one yet (a serial names at most one pack)."""
+        if not row.get("pack"):
+            return
+        self.conn.execute(
+            "INSERT OR IGNORE INTO packs (name, spec, nominal_capacity_ah, created_utc) "
+            "VALUES (?, ?, ?, ?)",
+            (row["pack"], row.get("pack_spec"), row.get("nominal_capacity_ah"), utc_now()),
+        )
+        if row.get("battery_serial"):
+            self.conn.execute(
+                "UPDATE packs SET serial = :serial WHERE name = :name AND serial IS NULL "
+                "AND NOT EXISTS (SELECT 1 FROM packs WHERE serial = :serial)",
+                {"serial": row["battery_serial"], "name": row["pack"]},
+            )
 
     def remember_pack(self, vehicle: str, pack: str) -> None:
         """From now on `vehicle` flies `pack` (until told another)."""
@@ -133,6 +141,11 @@ class Logbook:
     def pack_of_vehicle(self, vehicle: str) -> str | None:
         row = self.conn.execute("SELECT pack FROM vehicle_packs WHERE vehicle = ?", (vehicle,)).fetchone()
         return row["pack"] if row else None
+
+    def pack_of_serial(self, serial: str) -> str | None:
+        """The pack whose battery serial this is (None: no pack has it yet)."""
+        row = self.conn.execute("SELECT name FROM packs WHERE serial = ?", (serial,)).fetchone()
+        return row["name"] if row else None
 
     def known_hashes(self, hashes: Iterable[str]) -> dict[str, int]:
         """Which of `hashes` are in the logbook already: hash -> flight id."""
@@ -201,5 +214,6 @@ class _Transaction:
     def __enter__(self) -> None:
         self.conn.execute("BEGIN IMMEDIATE")
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         self.conn.execute("ROLLBACK" if exc_type else "COMMIT")

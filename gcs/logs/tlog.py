@@ -69,6 +69,13 @@ WANTED = frozenset(
 )
 MAX_CRC_REPORTS = 20
 UINT16_MAX = 65535
+# the messages that carry a battery's serial number: SMART_BATTERY_INFO (370), and
+# BATTERY_INFO (372) once pymavlink's dialect defines it (2.4.50's does not)
+BATTERY_INFO_IDS = frozenset(
+    getattr(MSG, name)
+    for name in ("MAVLINK_MSG_ID_SMART_BATTERY_INFO", "MAVLINK_MSG_ID_BATTERY_INFO")
+    if hasattr(MSG, name)
+)
 
 
 @dataclass
@@ -152,6 +159,41 @@ def read_tlog(
         )
     _choose(series, vehicles, system_id, battery_id)
     return series
+
+
+def battery_serial(
+    path: str | Path, system_id: int | None = None, battery_id: int | None = None
+) -> str | None:
+    """The serial number the vehicle sent for a battery (SMART_BATTERY_INFO.serial_number),
+    None when it sent none or an empty one.
+
+    `system_id` and `battery_id` are the vehicle and battery a flight was analysed for
+    (`FlightSeries.system_id`, `.battery_id`); None: any vehicle, the lowest battery id.
+    A separate walk of the file: only the few info frames are decoded, so it costs a small
+    part of `read_tlog`; damage is read_tlog's to report, a bad frame is only passed over.
+    """
+    data = Path(path).read_bytes()
+    parser = MSG.MAVLink(None)
+    serials: dict[int, str] = {}
+    for frame in FrameWalk(data, wanted=BATTERY_INFO_IDS):
+        if system_id is not None and frame.sysid != system_id:
+            continue
+        try:
+            msg = parser.decode(bytearray(data[frame.start : frame.end]))
+        except MSG.MAVError:
+            continue
+        if msg is not None and (serial := _text(msg.serial_number)):
+            serials[int(msg.id)] = serial  # the last one sent
+    if not serials:
+        return None
+    return serials.get(battery_id if battery_id is not None else min(serials))
+
+
+def _text(value: str | bytes) -> str:
+    """A MAVLink char[] as text: up to the first NUL, printable characters only."""
+    if isinstance(value, bytes):
+        value = value.decode("ascii", "replace")
+    return "".join(c for c in value.split("\0", 1)[0] if c.isprintable()).strip()
 
 
 def _take(vehicle: _Vehicle, msgid: int, msg: mavlink.MAVLink_message, wall_s: float, compid: int) -> None:

@@ -98,7 +98,8 @@ def _field(data: TopicData, *names: str) -> np.ndarray | None:
     return None
 
 
-def _battery(series: FlightSeries, topics: Topics, battery_id: int | None) -> BatterySamples:
+def _battery_instances(topics: Topics) -> dict[int, TopicData]:
+    """battery_status instances by the MAVLink battery id PX4 sends for them."""
     instances = {}
     for (name, multi_id), data in topics.items():
         if name != "battery_status":
@@ -106,6 +107,33 @@ def _battery(series: FlightSeries, topics: Topics, battery_id: int | None) -> Ba
         ids = _field(data, "id")
         mav_id = int(ids[0]) - 1 if ids is not None and len(ids) and ids[0] > 0 else multi_id
         instances[mav_id] = data
+    return instances
+
+
+def battery_serial(path: str | Path, battery_id: int | None = None) -> str | None:
+    """battery_status.serial_number of a battery (`FlightSeries.battery_id`; None: the
+    lowest id), None when PX4 logged 0 (no serial: a battery that is not a smart one).
+
+    Reads only the battery_status topic; an unreadable file is read_ulog's to report.
+    """
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            ulog = ULog(str(path), ["battery_status"])
+    except Exception:  # noqa: BLE001 - pyulog raises bare exceptions on bad headers
+        return None
+    instances = _battery_instances({(d.name, d.multi_id): d.data for d in ulog.data_list})
+    if not instances:
+        return None
+    data = instances.get(battery_id if battery_id is not None else min(instances))
+    serials = _field(data, "serial_number") if data is not None else None
+    if serials is None:
+        return None
+    known = serials[serials > 0]
+    return str(int(known[-1])) if len(known) else None
+
+
+def _battery(series: FlightSeries, topics: Topics, battery_id: int | None) -> BatterySamples:
+    instances = _battery_instances(topics)
     series.batteries_seen = sorted(instances)
     if not instances:
         where = f" before the damage ({series.describe_damage()})" if series.partial else ""

@@ -162,4 +162,4 @@ def test_an_older_logbook_is_migrated_keeping_its_flights(tmp_path, few_logs):
         assert book.count() == 2
     assert "flights_pack_health" in indexes
     with sqlite3.connect(db) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
