@@ -11,10 +11,10 @@ import re
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 from gcs.errors import UserError
 from gcs.link.events import TelemetryEvent
+from planner.mission import Mission
 
 
 class LinkError(UserError):
@@ -75,7 +75,7 @@ class UploadReport:
     time_s: float = 0.0
 
 
-ProgressCallback = Callable[[float], Any]  # called with 0..1
+ProgressCallback = Callable[[float], object]  # called with 0..1; what it returns is ignored
 
 
 class VehicleLink(ABC):
@@ -90,8 +90,8 @@ class VehicleLink(ABC):
         """Connect to `url` and wait (at most `timeout_s`) for the vehicle's heartbeat."""
 
     @abstractmethod
-    async def upload(self, mission: Any, progress: ProgressCallback | None = None) -> UploadReport:
-        """Upload a `planner.mission.Mission` item for item, then read it back and compare."""
+    async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
+        """Upload the mission item for item, then read it back and compare."""
 
     @abstractmethod
     async def clear(self) -> None: ...

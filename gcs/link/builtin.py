@@ -14,7 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from gcs.link.base import LinkError
@@ -27,7 +27,7 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def _pdeathsig_setter():
+def _pdeathsig_setter() -> Callable[[], object] | None:
     """On Linux, a function for the child (run between fork and exec) that asks the kernel
     for SIGTERM when the ground station dies, so a killed `eepp fly` never leaves a vehicle
     simulating on its own. Resolved here, in the parent: the child only makes the call."""

@@ -19,7 +19,7 @@ class EventHub:
     """Every subscriber gets every event from the moment it subscribes, in order."""
 
     def __init__(self) -> None:
-        self._queues: set[asyncio.Queue] = set()
+        self._queues: set[asyncio.Queue[ev.TelemetryEvent | None]] = set()  # None: the end
         self._state: dict[type, ev.TelemetryEvent] = {}
         self.closed = False
         self.subscribed = asyncio.Event()
@@ -31,9 +31,9 @@ class EventHub:
             queue.put_nowait(event)
 
     async def subscribe(self) -> AsyncIterator[ev.TelemetryEvent]:
-        queue: asyncio.Queue = asyncio.Queue()
-        for event in self._state.values():
-            queue.put_nowait(event)
+        queue: asyncio.Queue[ev.TelemetryEvent | None] = asyncio.Queue()
+        for latest in self._state.values():
+            queue.put_nowait(latest)
         if self.closed:
             queue.put_nowait(None)
         self._queues.add(queue)

@@ -35,6 +35,7 @@ from gcs.link.decode import TelemetryDecoder, with_header
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mission_items import RawItem, compare_items, raw_items
 from gcs.link.udp_proxy import UdpProxy
+from planner.mission import Mission
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +48,7 @@ TRANSFER_END_WAIT_S = 15.0
 STATUS_WAIT_S = 1.5
 _SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
 _MISSION_REQUESTS = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST"})
-FrameListener = Callable[[int, bytes], Any]
+FrameListener = Callable[[int, bytes], object]  # what it returns is ignored
 
 # MAVSDK's own log goes to Python logging; its warnings are kept to explain a failure.
 _mavsdk_warnings: deque[str] = deque(maxlen=20)
@@ -76,7 +77,7 @@ class _Tap(asyncio.DatagramProtocol):
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
 
-    def datagram_received(self, data: bytes, addr: Any) -> None:
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         wall_us = time.time_ns() // 1000
         try:
             msgs = self.parser.parse_buffer(data) or []
@@ -106,7 +107,7 @@ class MavsdkLink(VehicleLink):
         self._mission: Any = None
         self._param: Any = None
         self._tap_transport: asyncio.DatagramTransport | None = None
-        self._health_task: asyncio.Task | None = None
+        self._health_task: asyncio.Task[None] | None = None
         self._hub = EventHub()
         self._frame_listeners: list[FrameListener] = []
         self._closed = False
@@ -252,10 +253,10 @@ class MavsdkLink(VehicleLink):
     def remove_frame_listener(self, listener: FrameListener) -> None:
         self._frame_listeners.remove(listener)
 
-    def _on_proxied(self, wall_us: int, msg: Any, from_vehicle: bool) -> None:
+    def _on_proxied(self, wall_us: int, msg: mavlink.MAVLink_message, from_vehicle: bool) -> None:
         self._on_frame(wall_us, msg)
 
-    def _on_frame(self, wall_us: int, msg: Any) -> None:
+    def _on_frame(self, wall_us: int, msg: mavlink.MAVLink_message) -> None:
         frame = bytes(msg.get_msgbuf())
         for listener in self._frame_listeners:
             listener(wall_us, frame)
@@ -287,7 +288,7 @@ class MavsdkLink(VehicleLink):
 
     # -- mission ---------------------------------------------------------------------------
 
-    async def upload(self, mission: Any, progress: ProgressCallback | None = None) -> UploadReport:
+    async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
         from mavsdk.asyncio.plugins.mission_raw import MissionRawError
 
         self._require_vehicle()

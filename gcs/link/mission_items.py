@@ -8,8 +8,11 @@ items, and a leading item that merely repeats home (frame 0, NAV_WAYPOINT at hom
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Protocol
+
+from planner.mission import Mission, MissionItem
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_FRAME_GLOBAL = 0
@@ -33,26 +36,46 @@ class RawItem:
     z: float
 
 
-def _params(item: Any) -> tuple[float, float, float, float]:
-    if hasattr(item, "param1"):
-        values = (item.param1, item.param2, item.param3, item.param4)
-    else:
-        values = tuple(item.params)[:4]
-    return tuple(float("nan") if v is None else float(v) for v in values)  # type: ignore[return-value]
+class MissionRow(Protocol):
+    """The fields of a MISSION_ITEM_INT that the read-back compares: a `RawItem`, or an item
+    the vehicle sent back (MAVSDK's MissionRaw.MissionItem)."""
+
+    @property
+    def frame(self) -> int: ...
+    @property
+    def command(self) -> int: ...
+    @property
+    def param1(self) -> float: ...
+    @property
+    def param2(self) -> float: ...
+    @property
+    def param3(self) -> float: ...
+    @property
+    def param4(self) -> float: ...
+    @property
+    def x(self) -> int: ...
+    @property
+    def y(self) -> int: ...
+    @property
+    def z(self) -> float: ...
 
 
-def _is_home_row(item: Any, mission: Any) -> bool:
-    home = getattr(mission, "home_lat", None), getattr(mission, "home_lon", None)
+def _params(item: MissionItem) -> tuple[float, float, float, float]:
+    # a None (how JSON writes NaN, should a caller's params come from there) goes up as NaN
+    p1, p2, p3, p4 = (float("nan") if v is None else float(v) for v in item.params[:4])
+    return p1, p2, p3, p4
+
+
+def _is_home_row(item: MissionItem, mission: Mission) -> bool:
     return (
         int(item.frame) == MAV_FRAME_GLOBAL
         and int(item.command) == MAV_CMD_NAV_WAYPOINT
-        and home[0] is not None
-        and abs(float(item.lat) - float(home[0])) < 1e-7
-        and abs(float(item.lon) - float(home[1])) < 1e-7
+        and abs(float(item.lat) - float(mission.home_lat)) < 1e-7
+        and abs(float(item.lon) - float(mission.home_lon)) < 1e-7
     )
 
 
-def raw_items(mission: Any) -> list[RawItem]:
+def raw_items(mission: Mission) -> list[RawItem]:
     """The rows to upload, numbered from 0, exactly as the mission says (no added items)."""
     items = list(mission.items)
     if items and _is_home_row(items[0], mission):
@@ -66,7 +89,7 @@ def raw_items(mission: Any) -> list[RawItem]:
                 frame=int(item.frame) if int(item.command) in POSITION_COMMANDS else MAV_FRAME_MISSION,
                 command=int(item.command),
                 current=1 if seq == 0 else 0,
-                autocontinue=1 if getattr(item, "autocontinue", True) else 0,
+                autocontinue=1 if item.autocontinue else 0,
                 param1=p1,
                 param2=p2,
                 param3=p3,
@@ -111,7 +134,7 @@ def _same_angle_deg(a: float, b: float) -> bool:
     return abs(d) < 1e-3  # degrees -> radians -> degrees in float32
 
 
-def compare_items(sent: list[RawItem], got: list[Any]) -> list[str]:
+def compare_items(sent: Sequence[RawItem], got: Sequence[MissionRow]) -> list[str]:
     """Differences in MEANING between what was uploaded and what the vehicle sent back
     (empty: same). A frame equals its *_INT twin, lat/lon agree to 1e-7 degree, a yaw agrees
     modulo 360 degrees, and the frame and position of a command without a position are not

@@ -26,6 +26,7 @@ from gcs.link.base import (
 from gcs.link.decode import TelemetryDecoder
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mavsdk_link import GROUND_SYSID, _autopilot_name, _vehicle_type_name
+from planner.mission import Mission
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -41,7 +42,7 @@ class ReplayLink(VehicleLink):
         self.decoder = TelemetryDecoder(ground_sysid=GROUND_SYSID)
         self.watch = LinkWatch(self.decoder)
         self._hub = EventHub()
-        self._task: asyncio.Task | None = None
+        self._task: asyncio.Task[None] | None = None
         self._reader: Any = None
         self.info: VehicleInfo | None = None
         self.frames_played = 0
@@ -89,14 +90,15 @@ class ReplayLink(VehicleLink):
                     self._hub.publish(self.watch.tick(next_health))
                 self.frames_played += 1
                 decoded = self.decoder.decode(msg, rec_s)
-                if msg.get_srcSystem() == self.decoder.vehicle_sysid:
+                sysid = self.decoder.vehicle_sysid
+                if sysid is not None and msg.get_srcSystem() == sysid:
                     back = self.watch.frame_arrived(rec_s)
                     if back is not None:
                         self._hub.publish(back)
                     if self.info is not None and self.info.system_id == 0:
                         self.info = VehicleInfo(
                             url=self.info.url,
-                            system_id=self.decoder.vehicle_sysid,
+                            system_id=sysid,
                             autopilot=_autopilot_name(self.decoder.autopilot),
                             vehicle_type=_vehicle_type_name(self.decoder.vehicle_type),
                         )
@@ -153,7 +155,7 @@ class ReplayLink(VehicleLink):
             reader.close()
         return found
 
-    async def upload(self, mission: Any, progress: ProgressCallback | None = None) -> UploadReport:
+    async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
         raise self._refuse("upload")
 
     async def clear(self) -> None:

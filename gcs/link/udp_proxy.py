@@ -28,7 +28,6 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -38,7 +37,7 @@ from gcs.link.decode import with_header
 log = logging.getLogger(__name__)
 
 # (wall_us, frame, from_vehicle)
-FrameSink = Callable[[int, Any, bool], None]
+FrameSink = Callable[[int, mavlink.MAVLink_message, bool], None]
 
 RECEIVE_BUFFER_BYTES = 4 << 20  # what Linux allows by default (net.core.rmem_max)
 _POLL_S = 0.1  # how often the relay thread looks whether it should stop
@@ -67,7 +66,7 @@ class UdpProxy:
         self.datagrams_in = 0
         self._outer: socket.socket | None = None
         self._inner: socket.socket | None = None
-        self._vehicle_addr: Any = None
+        self._vehicle_addr: tuple[str, int] | None = None
         self._mavsdk_addr: tuple[str, int] | None = None
         self._parse_vehicle = mavlink.MAVLink(None)
         self._parse_vehicle.robust_parsing = True
@@ -111,21 +110,25 @@ class UdpProxy:
     # -- the relay thread --------------------------------------------------------------------
 
     def _relay(self) -> None:
-        assert self._outer is not None and self._inner is not None
+        outer, inner = self._outer, self._inner
+        assert outer is not None and inner is not None
         with selectors.DefaultSelector() as sel:
-            sel.register(self._outer, selectors.EVENT_READ, True)
-            sel.register(self._inner, selectors.EVENT_READ, False)
+            sel.register(outer, selectors.EVENT_READ, True)
+            sel.register(inner, selectors.EVENT_READ, False)
             while not self._stop.is_set():
                 for key, _ in sel.select(_POLL_S):
+                    from_vehicle: bool = key.data
+                    # from the vehicle on the outer socket, on to MAVSDK by the inner; and back
+                    here, onward = (outer, inner) if from_vehicle else (inner, outer)
                     try:
-                        data, addr = key.fileobj.recvfrom(65535)  # type: ignore[union-attr]
+                        data, addr = here.recvfrom(65535)
                     except OSError as exc:
                         self._error(exc)
                         continue
-                    self._pass_on(data, addr, key.data)
+                    self._pass_on(data, addr, from_vehicle, onward)
 
-    def _pass_on(self, data: bytes, addr: Any, from_vehicle: bool) -> None:
-        """Relay at once; queue a copy for the loop."""
+    def _pass_on(self, data: bytes, addr: tuple[str, int], from_vehicle: bool, onward: socket.socket) -> None:
+        """Relay at once (by the `onward` socket); queue a copy for the loop."""
         wall_us = time.time_ns() // 1000
         try:
             if from_vehicle:
@@ -133,12 +136,12 @@ class UdpProxy:
                 if self._vehicle_addr is None or addr != self._vehicle_addr:
                     self._vehicle_addr = addr  # udpin: answer whoever talks to us (the latest)
                 if self._mavsdk_addr is not None:
-                    self._inner.sendto(data, self._mavsdk_addr)  # type: ignore[union-attr]
+                    onward.sendto(data, self._mavsdk_addr)
             else:
                 self._mavsdk_addr = addr
                 if self._vehicle_addr is None:
                     return  # nobody to send to yet (udpin before the vehicle spoke)
-                self._outer.sendto(data, self._vehicle_addr)  # type: ignore[union-attr]
+                onward.sendto(data, self._vehicle_addr)
         except OSError as exc:
             self._error(exc)
         with self._lock:
@@ -169,7 +172,7 @@ class UdpProxy:
         assert self._loop is not None
         self._loop.call_soon(self._drain)  # a backlog: let the rest of the loop (the app) run too
 
-    def _frames(self, parser: Any, data: bytes) -> list:
+    def _frames(self, parser: mavlink.MAVLink, data: bytes) -> list[mavlink.MAVLink_message]:
         try:
             msgs = parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - MAVError, or struct errors from a malformed frame
@@ -179,7 +182,7 @@ class UdpProxy:
         self.bad_frames += len(msgs) - len(good)
         return good
 
-    def _hand_over(self, wall_us: int, msgs: list, from_vehicle: bool) -> None:
+    def _hand_over(self, wall_us: int, msgs: list[mavlink.MAVLink_message], from_vehicle: bool) -> None:
         """Each frame to the sink on its own: an exception there must not escape (asyncio
         would print a traceback per datagram) nor cost the datagram's other frames."""
         for msg in msgs:
