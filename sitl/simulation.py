@@ -108,7 +108,7 @@ class Simulation:
         if self.power.accumulate(b.thrust_n, airspeed, b.vz, DT, ap.armed):
             ap.battery_remaining = self.power.gauge()
             if self.truth is not None:
-                self._truth_row(airspeed)
+                self._truth_row(self.truth, airspeed)
         while self.pending_failures and self.pending_failures[-1][0] <= self.t:
             self._fail(self.pending_failures.pop()[1])
         args = self.args
@@ -132,14 +132,14 @@ class Simulation:
             f.cells_failed = True
         self.autopilot.sensor_failed(sensor)
 
-    def _truth_row(self, airspeed: float) -> None:
+    def _truth_row(self, truth: TruthWriter, airspeed: float) -> None:
         s, b = self.power.state, self.body
         lat, lon, alt = self.home.to_geodetic(b.x, b.y, b.z)
-        self.truth.row([self.t, *[float(z) for z in s.cell_soc], float(min(s.cell_soc)), b.x, b.y, b.z,
-                        lat, lon, alt, float(s.current_a), float(s.pack_voltage_v), float(s.energy_drawn_j),
-                        float(s.charge_drawn_c), *[float(v) for v in s.cell_voltages_v], float(s.power_w),
-                        airspeed, b.thrust_n, int(self.autopilot.armed), self.autopilot.custom_mode,
-                        self.autopilot.mission_index, self.power.gauge()])
+        truth.row([self.t, *[float(z) for z in s.cell_soc], float(min(s.cell_soc)), b.x, b.y, b.z,
+                   lat, lon, alt, float(s.current_a), float(s.pack_voltage_v), float(s.energy_drawn_j),
+                   float(s.charge_drawn_c), *[float(v) for v in s.cell_voltages_v], float(s.power_w),
+                   airspeed, b.thrust_n, int(self.autopilot.armed), self.autopilot.custom_mode,
+                   self.autopilot.mission_index, self.power.gauge()])
 
     # -- the loop --------------------------------------------------------------------------
     def run(self) -> None:
