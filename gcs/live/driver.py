@@ -83,6 +83,15 @@ class Unacknowledged(UserError):
     """A command the vehicle did not acknowledge but visibly carried out (a warning)."""
 
 
+class NoGo(UserError):
+    """The pre-arm go / no-go refused the flight (`reason`: the decision's line, or why the
+    pack could not be judged); `override_no_go` flies it anyway."""
+
+    def __init__(self, reason: str, hint: str) -> None:
+        super().__init__(f"refusing to arm: {reason} ({hint})")
+        self.reason = reason
+
+
 def _default_link() -> VehicleLink:
     from gcs.link.mavsdk_link import MavsdkLink
 
@@ -150,8 +159,10 @@ class FlightDriver:
         # (auto_return: return home (RTL) when it says so)
         self.decision: Any = None
         self.override_no_go = False
+        self.override_hint = "--override-no-go to fly anyway"  # how the caller overrides
         self.auto_return = False
         self.pnr: Any = None  # the last gcs.decision.pnr.PnrStatus
+        self.pnr_usable_j: float | None = None  # usable energy (the estimate) at that update
         self._pnr_said: tuple[bool, int] | None = None
         self._returning_home = False
         self.upload_report: Any = None
@@ -584,31 +595,38 @@ class FlightDriver:
             await self._wait_change(0.5)
 
     def _pack_estimator(self) -> Any:
-        return getattr(self.estimator, "_estimator", None)  # LiveEstimator's PackEstimator
+        """The live estimator's per-cell filter (None before the first connection)."""
+        return None if self.estimator is None else self.estimator.pack_estimator
 
     async def _go_no_go(self) -> None:
         """Before arming: the mission against the pack as the filter reads it (gcs.decision)."""
         if self.decision is None:
             return
+        # the homes from every point of the mission are re-planned once (seconds on a long
+        # mission): off the event loop, so an app on the same loop keeps drawing
+        await asyncio.to_thread(lambda: self.decision.planner)
         deadline = time.monotonic() + PRE_ARM_BATTERY_WAIT_S
         while getattr(self._pack_estimator(), "filter", None) is None and time.monotonic() < deadline:
             await self._wait_change(0.5)  # the first battery sample may not have come yet
+        pack = self._pack_estimator()
         try:
-            d = self.decision.pre_arm(self._pack_estimator())
-        except (UserError, AttributeError) as exc:
-            reason = f"go / no-go: {exc}" if isinstance(exc, UserError) else "go / no-go: no pack estimator"
+            if pack is None:
+                raise UserError("no pack estimator")
+            d = self.decision.pre_arm(pack)
+        except UserError as exc:
+            reason = f"go / no-go: {exc}"
             if not self.override_no_go:
                 self.outcome = "refused to arm: no go / no-go"
-                raise UserError(f"refusing to arm: {reason} (--override-no-go to fly anyway)") from None
-            self._say(f"{reason}; overridden (--override-no-go)")
+                raise NoGo(reason, self.override_hint) from None
+            self._say(f"{reason}; overridden")
             return
         self.note("go_no_go", d.as_dict())
         self._say(f"pre-arm {d.reason}")
         if not d.go:
             if not self.override_no_go:
                 self.outcome = "refused to arm: NO-GO"
-                raise UserError(f"refusing to arm: {d.reason} (--override-no-go to fly anyway)")
-            self._say("NO-GO overridden (--override-no-go): arming anyway")
+                raise NoGo(d.reason, self.override_hint)
+            self._say("NO-GO overridden: arming anyway")
 
     async def _point_of_no_return(self) -> None:
         """Once a second in flight: the PNR line when it changes, and --auto-return."""
@@ -622,6 +640,7 @@ class FlightDriver:
         if st is None:
             return
         self.pnr = st
+        self.pnr_usable_j = self._usable_estimate_j(pack)
         said = (st.crossed, -1 if st.time_to_pnr_s is None else int(st.time_to_pnr_s // 30))
         if said != self._pnr_said:  # on crossing, and every 30 s of time to it
             self._pnr_said = said
@@ -636,6 +655,14 @@ class FlightDriver:
                 # vehicle (it landed where it was): not used until that is understood
                 self._say("the way home goes around obstacles, but RTL flies straight: watch it")
             await self._safely("rtl")
+
+    def _usable_estimate_j(self, pack: Any) -> float:
+        """The usable energy itself (the point of no return judges by its lower bound), at
+        the same power, for the operator to see both."""
+        from gcs.decision.usable import CellStates, discharge_energy
+
+        power = self.decision.planner.power_w
+        return float(discharge_energy(self.decision.spec, CellStates.from_estimator(pack), power).energy_j)
 
     async def _hold_then_return(self) -> None:
         self._say("interrupted: asking the vehicle to hold")
@@ -761,4 +788,4 @@ class FlightDriver:
             self.state.phase = "closed"
 
 
-__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "Unacknowledged"]
+__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "NoGo", "Unacknowledged"]

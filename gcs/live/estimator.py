@@ -70,7 +70,9 @@ class LiveEstimator:
     """Feed it a link's events; read `latest` (or the return of `feed`) for the figures.
 
     `spec` is the pack (`PackSpec.from_profile_section(profile.pack)`); `profile` and
-    `mission` (optional) enable the remaining-mission prediction.
+    `mission` (optional) enable the remaining-mission prediction. `pack_estimator` is the
+    per-cell filter itself (its cell states are what the go / no-go and the point of no
+    return judge the pack by, `gcs.decision.usable.CellStates.from_estimator`).
     """
 
     def __init__(
@@ -85,7 +87,7 @@ class LiveEstimator:
         self.spec = spec
         self.profile = profile
         self.mission = mission
-        self._estimator = PackEstimator(spec, **estimator_options)
+        self.pack_estimator = PackEstimator(spec, **estimator_options)
         self._power_window_s = power_window_s
         self._power: deque[tuple[float, float]] = deque()
         self._position: ev.Position | None = None
@@ -116,7 +118,7 @@ class LiveEstimator:
             return None
         if self.latest is not None and m.t_s <= self.latest.measurement.t_s:
             return None  # a duplicate or reordered frame: the EKF needs time to move forward
-        estimate = self._estimator.update(m)
+        estimate = self.pack_estimator.update(m)
         if self.keep_fed:
             self.fed.append(m)
         mean_power = self._mean_power(m)

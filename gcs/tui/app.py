@@ -10,6 +10,7 @@ import asyncio
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from textual import work
 from textual.app import App, SystemCommand
@@ -18,7 +19,7 @@ from textual.notifications import SeverityLevel
 from textual.screen import Screen
 
 from gcs.errors import UserError
-from gcs.live.driver import FLYING_PHASES, FlightDriver, Unacknowledged
+from gcs.live.driver import FLYING_PHASES, FlightDriver, NoGo, Unacknowledged
 from gcs.tui.keymap import load_keymap
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.confirm import ConfirmScreen
@@ -26,6 +27,9 @@ from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.logbook import LogbookScreen
 from gcs.tui.screens.plan import PlanScreen
 from gcs.tui.session import Session
+
+if TYPE_CHECKING:
+    from gcs.decision.live import FlightDecision
 
 
 class EeppApp(App[int]):
@@ -56,6 +60,7 @@ class EeppApp(App[int]):
         self.flight = flight or FlightDriver(app_version="terminal app")
         if self.flight.on_message is None:
             self.flight.on_message = self._driver_said
+        self.flight.override_hint = "the override is offered in the next question"
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
         self.keymap_file: Path | None = None
 
@@ -128,6 +133,18 @@ class EeppApp(App[int]):
         checked = "verified" if report.verified else "NOT verified"
         self.notify(f"{route.upper()} uploaded: {report.items} items, read-back {checked}",
                     title="Upload", severity="information" if report.verified else "warning")
+        self.flight.decision = self._flight_decision()
+        self.flight.override_no_go = False  # an override is for one start of one mission
+
+    def _flight_decision(self) -> FlightDecision:
+        """The go / no-go before arming and the point of no return of the uploaded mission,
+        with the Plan screen's reserve and wind, as `eepp fly` sets them up."""
+        from battery.pack import PackSpec
+        from gcs.decision.live import FlightDecision
+
+        session, plan = self.session, self.session.plan
+        return FlightDecision(session.mission, plan.profile, PackSpec.from_profile_section(plan.profile.pack),
+                              plan.map, session.wind, session.reserve_pct)
 
     @work(exclusive=True, group="flight")
     async def fly_mission(self) -> None:
@@ -138,12 +155,53 @@ class EeppApp(App[int]):
         except Unacknowledged as exc:
             self.notify(str(exc), title="start", severity="warning", timeout=10)
             return
+        except NoGo as exc:
+            self.notify(exc.reason, title="Start refused before arming", severity="error", timeout=20)
+            self._offer_override(exc.reason)
+            return
         except UserError as exc:
             self.notify(str(exc), title="start", severity="error", timeout=10)
             return
+        finally:
+            self.flight.override_no_go = False
         outcome = summary.get("outcome", "")
         self.notify(f"flight {outcome}", title="Flight",
                     severity="information" if outcome == "completed" else "warning")
+
+    def _offer_override(self, reason: str) -> None:
+        """After a refusal: the operator may fly anyway, explicitly, for this one start."""
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.flight.override_no_go = True
+                self.notify("NO-GO overridden by the operator: starting", title="Flight",
+                            severity="warning")
+                self.fly_mission()
+
+        reserve = getattr(self.flight.decision, "reserve_pct", self.session.reserve_pct)
+        self.push_screen(ConfirmScreen(
+            f"The go / no-go refused to arm for this mission ({reserve:g} % reserve). "
+            "Override it, arm and start anyway?",
+            detail=reason, yes_label="Override and start", danger=True), answered)
+
+    def set_auto_return(self, on: bool) -> None:
+        """`--auto-return` in the app: at the point of no return the driver commands the
+        return home (RTL). Turning it on asks first; off is at once."""
+        if not on:
+            self.flight.auto_return = False
+            self.notify("auto-return off: the point of no return only warns", title="Auto-return")
+            return
+
+        def answered(yes: bool | None) -> None:
+            self.flight.auto_return = bool(yes)
+            if yes:
+                self.notify("auto-return on: the vehicle returns home (RTL) at the point of no "
+                            "return", title="Auto-return", severity="warning")
+
+        self.push_screen(ConfirmScreen(
+            "Return home automatically at the point of no return? The vehicle is commanded "
+            "to return to launch (RTL, straight home) when the rest of the mission can no "
+            "longer be flown with the reserve.", yes_label="Auto-return on"), answered)
 
     @work(exclusive=True, group="vehicle")
     async def vehicle_command(self, name: str) -> None:

@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcs.decision.go import DEFAULT_RESERVE_PCT
+from gcs.decision.needed import CALM, Wind
+
 
 @dataclass
 class Session:
@@ -22,6 +25,11 @@ class Session:
     last_recording: Path | None = None
     analyse_paths: list[Path] = field(default_factory=list)
     auto_plan: bool = False  # plan as soon as the plan screen opens (eepp demo)
+    # go / no-go (gcs.decision): the reserve policy and the wind the Plan screen judges the
+    # routes with, and the Fly screen's flight (the driver's decision) keeps
+    reserve_pct: float = DEFAULT_RESERVE_PCT
+    wind: Wind = CALM
+    go_decisions: dict[str, Any] = field(default_factory=dict)  # route -> GoDecision of the plan
 
     @property
     def mission(self) -> Any:

@@ -34,10 +34,10 @@ async def test_plan_the_demo_map_with_keys() -> None:
         await _preview_loaded(pilot, app)
         assert _value(app, "takeoff").startswith(f"{DEMO.takeoff[0]:.6f}")
         await pilot.press("p")
-        await wait_for(pilot, lambda: app.session.plan is not None, what="the plan")
+        await wait_for(pilot, lambda: app.session.go_decisions, what="the plan and its go / no-go")
         plan = app.session.plan
         table = app.screen.query_one(ComparisonTable)
-        assert table.row_count == 5
+        assert table.row_count == 8  # five figures, needed, usable, go / no-go
         energy_row = [str(c) for c in table.get_row_at(2)]
         assert energy_row[1].strip() == f"{plan.figures['spp'].energy_wh:.2f}"
         assert energy_row[2].strip() == f"{plan.figures['eepp'].energy_wh:.2f}"

@@ -31,7 +31,7 @@ def test_plan_screen(snap_compare, size: tuple[int, int]) -> None:
     app = EeppApp(Session(map_path="demo", auto_plan=True), live=False)
 
     async def planned(pilot) -> None:
-        await wait_for(pilot, lambda: app.session.plan is not None, what="the plan")
+        await wait_for(pilot, lambda: app.session.go_decisions, what="the plan and its go / no-go")
         # the roadmap off: its links at takeoff depend on set order (PYTHONHASHSEED) in the
         # planner, the routes and figures do not
         await pilot.press("g")

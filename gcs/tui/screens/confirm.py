@@ -1,4 +1,4 @@
-"""A yes/no question before an action that moves the vehicle."""
+"""A yes/no question before an action that moves the vehicle (or overrides a NO-GO)."""
 
 from __future__ import annotations
 
@@ -16,15 +16,24 @@ class ConfirmScreen(ModalScreen[bool]):
         Binding("n,escape", "answer(False)", "No"),
     ]
 
-    def __init__(self, question: str) -> None:
+    def __init__(self, question: str, *, yes_label: str = "Yes", detail: str = "",
+                 danger: bool = False) -> None:
+        """`detail`: the facts behind the question (a NO-GO's reason), under it; `danger`:
+        a yes that goes against the ground station's advice (an override), in red."""
         super().__init__()
         self._question = question
+        self._yes_label = yes_label
+        self._detail = detail
+        self._danger = danger
 
     def compose(self) -> ComposeResult:
-        with Vertical(id="dialog", classes="confirm"):
+        with Vertical(id="dialog", classes="confirm wide" if self._detail else "confirm"):
             yield Label(self._question, classes="dialog-title")
+            if self._detail:
+                yield Label(self._detail, classes="dialog-detail")
             with Horizontal(classes="dialog-buttons"):
-                yield Button("Yes (y)", variant="warning", id="yes")
+                yield Button(f"{self._yes_label} (y)", variant="error" if self._danger else "warning",
+                             id="yes")
                 yield Button("No (n)", id="no")
 
     def on_mount(self) -> None:

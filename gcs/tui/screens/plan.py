@@ -6,7 +6,9 @@ plain `plan_job` module and the widgets.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from textual import on, work
 from textual.app import ComposeResult
@@ -19,21 +21,29 @@ from gcs.tui import plan_job
 from gcs.tui.figures import route_figures
 from gcs.tui.screens.base import EeppScreen
 from gcs.tui.screens.file_open import FileOpenScreen
-from gcs.tui.widgets.comparison_table import ComparisonTable
+from gcs.tui.widgets.comparison_table import ComparisonTable, Row
+from gcs.tui.widgets.decision_plan import GoPolicyPanel, go_rows
 from gcs.tui.widgets.map_canvas import MapCanvas
 from gcs.tui.widgets.plan_form import PlanForm
+
+if TYPE_CHECKING:
+    from gcs.decision.go import GoDecision
+    from gcs.decision.needed import Wind
 
 MAP_SUFFIXES = (".geojson", ".json", ".kml", ".png", ".jpg", ".jpeg")
 LEGEND = ("[red3]obstacle[/] [dark_orange3]buffer[/] [grey50]roadmap[/] "
           "[dodger_blue1]SPP[/] [green3]EEPP[/]")
 
 
-def plan_status(outcome: plan_job.PlanOutcome) -> str:
+def plan_status(outcome: plan_job.PlanOutcome, decision: GoDecision | None = None,
+                route: str = "eepp") -> str:
     """One line under the table, the most telling first (a narrow terminal cuts its end):
-    for the default method how close EEPP is to the lower bound of any collision-free
-    mission, then EEPP's saving over SPP, the method and the model."""
+    a NO-GO of the chosen route, then for the default method how close EEPP is to the lower
+    bound of any collision-free mission, then EEPP's saving over SPP, the method and the model."""
     spp, eepp = outcome.figures["spp"], outcome.figures["eepp"]
     parts = []
+    if decision is not None and not decision.go:
+        parts.append(f"{route.upper()} {decision.reason}")
     if outcome.lower_bound_wh is not None and outcome.gap_pct is not None:
         parts.append(f"EEPP within {outcome.gap_pct:.1f} % of the best possible "
                      f"(mission {outcome.eepp_mission_wh:.2f} Wh, bound {outcome.lower_bound_wh:.2f} Wh)")
@@ -59,7 +69,9 @@ class PlanScreen(EeppScreen):
     def compose(self) -> ComposeResult:
         yield Header()
         with Horizontal():
-            yield PlanForm(id="plan-side")
+            with Vertical(id="plan-left"):
+                yield PlanForm(id="plan-side")
+                yield GoPolicyPanel(id="plan-go")
             with Vertical(id="plan-main"):
                 canvas = MapCanvas(id="plan-map")
                 canvas.border_title = "Map"
@@ -78,6 +90,10 @@ class PlanScreen(EeppScreen):
     def canvas(self) -> MapCanvas:
         return self.query_one("#plan-map", MapCanvas)
 
+    @property
+    def go_panel(self) -> GoPolicyPanel:
+        return self.query_one(GoPolicyPanel)
+
     def on_mount(self) -> None:
         session = self.app.session
         profile = plan_job.default_profile_figures(session.profile_path)
@@ -85,10 +101,13 @@ class PlanScreen(EeppScreen):
             map_path=str(session.map_path) if session.map_path else None,
             takeoff=session.takeoff, landing=session.landing, **profile,
         )
+        self.go_panel.fill(session.reserve_pct, session.wind)
         self.canvas.focus()
         self._plan_when_shown = session.auto_plan
         if session.plan is not None:
             self._plan_done(session.plan)
+            if not session.go_decisions:  # planned elsewhere (a test, a restored session)
+                self._judge_in_thread(session.plan, session.reserve_pct, session.wind)
         elif session.map_path is not None:
             self._preview()
 
@@ -160,15 +179,16 @@ class PlanScreen(EeppScreen):
     def action_plan(self) -> None:
         try:
             request = self.form.request()
+            reserve_pct, wind = self.go_panel.policy()
         except UserError as exc:
             self.notify(str(exc), severity="error")
             return
         self.query_one("#progress", ProgressBar).update(progress=0)
         self._status("planning…")
-        self._run_plan(request)
+        self._run_plan(request, reserve_pct, wind)
 
     @work(thread=True, exclusive=True, group="plan")
-    def _run_plan(self, request: plan_job.PlanRequest) -> None:
+    def _run_plan(self, request: plan_job.PlanRequest, reserve_pct: float, wind: Wind) -> None:
         def progress(step: int, what: str) -> None:
             self.app.call_from_thread(self._progress, step, what)
 
@@ -178,6 +198,62 @@ class PlanScreen(EeppScreen):
             self.app.call_from_thread(self._plan_failed, str(exc))
             return
         self.app.call_from_thread(self._plan_done, outcome)
+        self._judge_routes(outcome, reserve_pct, wind)
+
+    # -- go / no-go ----------------------------------------------------------------------
+
+    @on(Input.Submitted, "#reserve, #wind")
+    def _policy_changed(self) -> None:
+        """A new reserve or wind re-judges the planned routes (the plan itself stands)."""
+        try:
+            reserve_pct, wind = self.go_panel.policy()
+        except UserError as exc:
+            self.notify(str(exc), severity="error")
+            return
+        outcome = self.app.session.plan
+        if outcome is None:
+            self.app.session.reserve_pct, self.app.session.wind = reserve_pct, wind
+            return
+        self._judge_in_thread(outcome, reserve_pct, wind)
+
+    @work(thread=True, exclusive=True, group="judge")
+    def _judge_in_thread(self, outcome: plan_job.PlanOutcome, reserve_pct: float, wind: Wind) -> None:
+        self._judge_routes(outcome, reserve_pct, wind)
+
+    def _judge_routes(self, outcome: plan_job.PlanOutcome, reserve_pct: float, wind: Wind) -> None:
+        """In a worker thread: both routes' go / no-go, exactly as `eepp plan` judges them
+        (gcs.decision.plan_decisions: a charged pack of the profile, the physics model)."""
+        from gcs.decision import plan_decisions
+
+        try:
+            decisions = plan_decisions(outcome.result, outcome.profile, wind, reserve_pct)
+        except UserError as exc:
+            self.app.call_from_thread(self.notify, f"go / no-go: {exc}", title="Go / no-go",
+                                      severity="error")
+            return
+        self.app.call_from_thread(self._judged, outcome, decisions, reserve_pct, wind)
+
+    def _judged(self, outcome: plan_job.PlanOutcome, decisions: Mapping[str, GoDecision],
+                reserve_pct: float, wind: Wind) -> None:
+        session = self.app.session
+        if session.plan is not outcome:
+            return  # planned again meanwhile: that plan's verdicts follow
+        session.go_decisions = dict(decisions)
+        session.reserve_pct, session.wind = reserve_pct, wind
+        self._show_figures(outcome)
+        self.go_panel.show(decisions)
+        for name in ("spp", "eepp"):
+            d = decisions.get(name)
+            if d is not None and not d.go:
+                self.notify(f"{name.upper()} {d.reason}", title="Go / no-go", severity="warning",
+                            timeout=12)
+        self._status(plan_status(outcome, session.go_decisions.get(session.chosen_route),
+                                 session.chosen_route))
+
+    def _show_figures(self, outcome: plan_job.PlanOutcome) -> None:
+        spp, eepp = outcome.figures["spp"], outcome.figures["eepp"]
+        rows: list[Row] = [*route_figures(spp, eepp), *go_rows(self.app.session.go_decisions)]
+        self.query_one(ComparisonTable).show(rows)
 
     def _progress(self, step: int, what: str) -> None:
         self.query_one("#progress", ProgressBar).update(progress=step)
@@ -190,17 +266,20 @@ class PlanScreen(EeppScreen):
 
     def _plan_done(self, outcome: plan_job.PlanOutcome) -> None:
         session = self.app.session
+        if session.plan is not outcome:
+            session.go_decisions = {}  # judged again for this plan (its worker follows)
         session.plan = outcome
         session.takeoff, session.landing = outcome.request.takeoff, outcome.request.landing
         self._frame = outcome.frame
         self.form.fill(map_path=outcome.request.map_path, takeoff=outcome.request.takeoff,
                        landing=outcome.request.landing)
         self.query_one("#progress", ProgressBar).update(progress=3)
-        spp, eepp = outcome.figures["spp"], outcome.figures["eepp"]
-        self.query_one(ComparisonTable).show(route_figures(spp, eepp))
+        self._show_figures(outcome)
+        self.go_panel.show(session.go_decisions)
         self.canvas.set_pick(None)
         self._show_route_choice()
-        self._status(plan_status(outcome))
+        self._status(plan_status(outcome, session.go_decisions.get(session.chosen_route),
+                                 session.chosen_route))
 
     def _show_route_choice(self) -> None:
         outcome = self.app.session.plan
@@ -215,8 +294,12 @@ class PlanScreen(EeppScreen):
 
     @on(RadioSet.Changed, "#route")
     def _route_changed(self) -> None:
-        self.app.session.chosen_route = self.form.route
+        session = self.app.session
+        session.chosen_route = self.form.route
         self._show_route_choice()
+        if session.plan is not None:
+            self._status(plan_status(session.plan, session.go_decisions.get(session.chosen_route),
+                                     session.chosen_route))
 
     # -- results -------------------------------------------------------------------------
 

@@ -6,12 +6,19 @@ Below 100 columns the table narrows (shorter labels and headers) so all four col
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol
 
 from rich.text import Text
 from textual import events
 from textual.widgets import DataTable
 
-from gcs.tui.figures import Figure
+
+class Row(Protocol):
+    """A row: label, A, B and the difference, as text (`gcs.tui.figures.Figure`, or a
+    verdict row of `gcs.tui.widgets.decision_plan`)."""
+
+    def cells(self) -> tuple[str, str, str, str]: ...
+
 
 WIDE = (22, 12, 12)  # label, A, B column widths (cell padding is part of the width)
 NARROW = (16, 9, 9)
@@ -19,15 +26,16 @@ NARROW_BELOW = 100
 
 
 class ComparisonTable(DataTable):
-    # header and the rows of the Plan screen's comparison; the Analyse screen sizes its own
+    # header and the rows of the Plan screen's comparison (five figures and three of the go /
+    # no-go); the Analyse screen sizes its own
     DEFAULT_CSS = """
-    ComparisonTable { height: 7; }
+    ComparisonTable { height: 10; }
     """
 
     def __init__(self, a_name: str = "SPP", b_name: str = "EEPP", **kwargs: object) -> None:
         super().__init__(cursor_type="none", zebra_stripes=True, cell_padding=0, **kwargs)
         self._names = (a_name, b_name)
-        self._figures: tuple[Figure, ...] = ()
+        self._figures: tuple[Row, ...] = ()
         self._narrow = False
 
     def on_mount(self) -> None:
@@ -39,7 +47,7 @@ class ComparisonTable(DataTable):
             self._narrow = narrow
             self._rebuild()
 
-    def show(self, figures: Sequence[Figure], a_name: str | None = None,
+    def show(self, figures: Sequence[Row], a_name: str | None = None,
              b_name: str | None = None) -> None:
         self._names = (self._names[0] if a_name is None else a_name,
                        self._names[1] if b_name is None else b_name)
