@@ -87,8 +87,15 @@ def predicted_time_s(sidecar: dict[str, Any] | None) -> float | None:
     return t
 
 
+# `eepp plan` writes <map>-spp.plan / <map>-eepp.plan (and .waypoints); a mission read from
+# a file is named by the file's stem, so the kind ends the name of a mission flown from one
+_KIND_ENDING_NAME = re.compile(r"(?:^|[-_ .])(spp|eepp)$", re.IGNORECASE)
+
+
 def route_name(sidecar: dict[str, Any] | None) -> str | None:
-    """Which route was flown ("spp", "eepp", ...), as the sidecar names it."""
+    """Which route was flown ("spp", "eepp", ...), as the sidecar names it: a route key; else
+    the prediction's source (`eepp fly --map ... --route eepp`: "planned eepp route"); else
+    the mission's name (`eepp fly demo-eepp.plan`: the mission file's stem)."""
     if not sidecar:
         return None
     for holder in (sidecar, sidecar.get("prediction"), sidecar.get("mission")):
@@ -99,10 +106,13 @@ def route_name(sidecar: dict[str, Any] | None) -> str | None:
                     return value
     prediction = sidecar.get("prediction")
     if isinstance(prediction, dict) and isinstance(prediction.get("source"), str):
-        # `eepp fly` writes {"source": "planned eepp route", ...}
         found = re.search(r"\b(spp|eepp)\b", prediction["source"], re.IGNORECASE)
         if found:
             return found.group(1).lower()
+    mission = sidecar.get("mission")
+    name = mission.get("name") if isinstance(mission, dict) else None
+    if isinstance(name, str) and (found := _KIND_ENDING_NAME.search(name.strip())):
+        return found.group(1).lower()
     return None
 
 
