@@ -12,6 +12,7 @@ import numpy as np
 from battery.pack import PackSpec
 from gcs.analysis.energy import EnergyUse, energy_use, integrate, power_w
 from gcs.analysis.estimate import SocTrack, choose_spec, run_estimator
+from gcs.analysis.no_return import NO_MISSION, flight_pnr
 from gcs.analysis.phases import Phase, airborne_time_s, distance_m, flight_phases
 from gcs.logs.series import FlightSeries
 from gcs.logs.sidecar import predicted_energy_wh, predicted_time_s, route_name
@@ -45,6 +46,7 @@ class FlightAnalysis:
     predicted_energy_wh: float = NAN
     predicted_time_s: float = NAN
     route: str | None = None
+    pnr: dict[str, Any] | None = None  # where the point of no return was (gcs.analysis.no_return)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -137,6 +139,7 @@ class FlightAnalysis:
                 for p in self.phases
             ],
             "link_gaps_s": [list(g) for g in s.link_gaps_s],
+            "pnr": self.pnr,
             "notes": self.notes,
         }
 
@@ -171,6 +174,9 @@ def analyze_flight(series: FlightSeries, spec: PackSpec | None = None) -> Flight
             a.sop_start_w, a.sop_min_w, a.sop_peak_w = float(sop[0]), float(sop.min()), float(sop.max())
         _against_autopilot(a, track)
     a.notes = list(series.notes)
+    a.pnr, no_pnr = flight_pnr(series)
+    if no_pnr is not None and no_pnr != NO_MISSION:
+        a.notes.append(f"no point of no return: {no_pnr}")
     gap = _telemetry_gap(series)
     if gap:
         a.notes.append(gap)

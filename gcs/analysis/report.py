@@ -13,6 +13,7 @@ from typing import Any
 
 from gcs.analysis.compare import Comparison
 from gcs.analysis.flight import FlightAnalysis
+from gcs.analysis.no_return import pnr_summary
 from gcs.errors import UserError
 from planner.formats.atomic import atomic_write_bytes as atomic_write
 
@@ -65,7 +66,7 @@ def flight_rows(a: FlightAnalysis) -> list[tuple[str, str]]:
                                  + (", smoothed start" if f["smoothed"] else "")))  # fmt: skip
     rows.insert(2, ("energy source", f["energy_source"]))
     rows.insert(3, ("min cell from", f["min_cell_source"]))
-    return rows
+    return rows + pnr_summary(f["pnr"])
 
 
 PHASE_HEAD = ["phase", "start (s)", "end (s)", "duration (s)", "energy (Wh)", "mean power (W)"]

@@ -8,8 +8,9 @@ once a second). `return_mission(position)` is the way home along the re-planned 
 `--auto-return`.
 
 Wind: the vehicle's own estimate (WIND_COV, `FlightState.wind`) replaces the user's wind
-when it is recent (`gcs.decision.wind.wind_in_use`). `follow(state)` hands the decision the
-flight driver's `FlightState`, which it then reads by itself at every call; `tick` also takes
+when it is recent (`gcs.decision.wind.wind_in_use`). `follow(lambda: driver.state)` hands the decision the
+flight driver's `FlightState` (the driver makes a new one per connection), which it then
+reads by itself at every call; `tick` also takes
 the estimate directly (`wind_estimate=`). The tables are re-priced when the wind in use
 changes enough to matter; the verdict and every status line say which wind was used.
 """
@@ -17,6 +18,7 @@ changes enough to matter; the verdict and every status line say which wind was u
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -72,7 +74,7 @@ class FlightDecision:
         self.mission, self.profile, self.spec = mission, profile, spec
         self.user_wind = wind  # --wind (calm if none): used while the vehicle sends no estimate
         self.wind_used: WindInUse = wind_in_use(wind, None, None)
-        self.flight_state: Any = None  # gcs.live.state.FlightState, read for its `wind` (follow)
+        self._flight_state: Callable[[], Any] | None = None  # -> gcs.live.state.FlightState (follow)
         self.reprices = 0  # how often the tables were priced again for a new wind
         self.reserve_pct = reserve_pct
         self.map_known = obstacle_map is not None
@@ -94,14 +96,16 @@ class FlightDecision:
             self._planner = PnrPlanner(self.mission, self.profile, self.free, self.wind)
         return self._planner
 
-    def follow(self, state: Any) -> None:
-        """Read the vehicle's wind estimate from this `gcs.live.state.FlightState` from now on."""
-        self.flight_state = state
+    def follow(self, flight_state: Callable[[], Any]) -> None:
+        """Read the vehicle's wind estimate from the `gcs.live.state.FlightState` this returns
+        (`lambda: driver.state`) at every call from now on."""
+        self._flight_state = flight_state
 
     def _update_wind(self, estimate: WindEstimate | None, now_s: float | None) -> None:
-        if estimate is None and self.flight_state is not None:
-            estimate = self.flight_state.wind
-            now_s = now_s if now_s is not None else self.flight_state.vehicle_s
+        state = self._flight_state() if estimate is None and self._flight_state is not None else None
+        if state is not None:
+            estimate = state.wind
+            now_s = now_s if now_s is not None else state.vehicle_s
         used = wind_in_use(self.user_wind, estimate, now_s)
         if used.source != self.wind_used.source or differs(self.wind_used.wind, used.wind):
             self.wind_used = used

@@ -64,6 +64,7 @@ class PnrStatus:
     action: str  # the recommended action, one line
     should_return: bool  # --auto-return: command the return now
     wind: str = ""  # which wind it was priced with (gcs.decision.wind.WindInUse.short)
+    along_m: float = 0.0  # where the vehicle is, along the mission's path from home (m)
 
     @property
     def home_margin_j(self) -> float:
@@ -237,6 +238,12 @@ class PnrPlanner:
                 best = (dist, float(self.vertex_s[k] + u * math.sqrt(L2)), k + 1)
         return best[1], best[2]
 
+    def latlon_at(self, s: float) -> tuple[float, float]:
+        """The point at arc length `s` along the mission's path (lat, lon degrees)."""
+        xy = self._at(np.array([float(s)]), self.vertices)
+        lat, lon = self.frame.xy_to_latlon(xy)[0]
+        return float(lat), float(lon)
+
     def item_at(self, s: float) -> int:
         """The mission item flown towards at arc length s."""
         k = int(np.searchsorted(self.vertex_s, s, side="left"))
@@ -282,7 +289,7 @@ class PnrPlanner:
         action = _action(crossed, can_finish, time_to, pnr_item, budget - finish, budget - home_now, reachable)
         should_return = not can_finish and reachable and (crossed or (time_to is not None and time_to <= self.lead_s))
         return PnrStatus(crossed, time_to, pnr_item, None if pnr_s is None else pnr_s - s_now, home_now, finish,
-                         land_here, usable_lower_j, reserve_j, can_finish, action, should_return)
+                         land_here, usable_lower_j, reserve_j, can_finish, action, should_return, along_m=s_now)
 
 
 def _action(crossed: bool, can_finish: bool, time_to: float | None, item: int | None, finish_spare_j: float,

@@ -34,12 +34,34 @@ class PnrTrack:
     crossed: list[bool] = field(default_factory=list)
     home_wh: list[float] = field(default_factory=list)
     usable_lower_wh: list[float] = field(default_factory=list)
+    margin_wh: list[float] = field(default_factory=list)  # usable - reserve - way home, from here
     crossed_at: dict[str, float] | None = None  # first crossing: t_s, lat_deg, lon_deg, item
+    # at the first update after take-off, where the point of no return lay ahead (None: not before the end)
+    first_ahead: dict[str, float] | None = None  # t_s, time_to_pnr_s, item, distance_m, lat_deg, lon_deg
+    armed_t_s: float | None = None
+    reserve_wh: float | None = None
+    reserve_pct: float = 20.0
+    can_finish_at_start: bool | None = None
     map_known: bool = False
 
+    @property
+    def closest(self) -> tuple[float, float] | None:
+        """(t_s, margin Wh) where returning home would have kept the least above the reserve."""
+        if not self.margin_wh:
+            return None
+        k = int(np.argmin(self.margin_wh))
+        return self.t_s[k], self.margin_wh[k]
+
     def figures(self) -> dict[str, Any]:
+        closest = self.closest
         return {"pnr_updates": len(self.t_s), "pnr_crossed": self.crossed_at is not None,
-                "pnr_crossed_at": self.crossed_at, "pnr_map_known": self.map_known}
+                "pnr_crossed_at": self.crossed_at, "pnr_first_ahead": self.first_ahead,
+                "pnr_armed_t_s": self.armed_t_s, "pnr_reserve_wh": self.reserve_wh,
+                "pnr_reserve_pct": self.reserve_pct,
+                "pnr_can_finish_at_start": self.can_finish_at_start,
+                "pnr_min_margin_wh": None if closest is None else closest[1],
+                "pnr_min_margin_t_s": None if closest is None else closest[0],
+                "pnr_map_known": self.map_known}
 
 
 def mission_from_sidecar(sidecar: dict[str, Any] | None) -> Mission:
@@ -83,9 +105,9 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
     if len(b) == 0 or len(pos) == 0:
         raise UserError("the recording has no battery or no position samples: no point of no return")
     est = PackEstimator(spec)
-    track = PnrTrack(map_known=decision.map_known)
-    cells = b.cell_voltages_v
     armed_from = _first_armed(series)
+    track = PnrTrack(map_known=decision.map_known, armed_t_s=armed_from, reserve_pct=reserve_pct)
+    cells = b.cell_voltages_v
     for k in range(len(b)):
         t = float(b.t_s[k])
         current = float(b.current_a[k])
@@ -97,6 +119,7 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
             continue
         if decision.reserve_j is None:
             decision.pre_arm(est)  # the reserve as the flight would have fixed it
+            track.reserve_wh = None if decision.reserve_j is None else decision.reserve_j / 3600.0
         i = min(int(np.searchsorted(pos.t_s, t)), len(pos) - 1)
         item = None
         if len(ms):
@@ -111,6 +134,14 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
         track.crossed.append(st.crossed)
         track.home_wh.append(st.home_j / 3600.0)
         track.usable_lower_wh.append(st.usable_lower_j / 3600.0)
+        track.margin_wh.append(st.home_margin_j / 3600.0)
+        if track.can_finish_at_start is None:
+            track.can_finish_at_start = st.can_finish
+            if st.time_to_pnr_s is not None and st.pnr_distance_m is not None:
+                lat, lon = decision.planner.latlon_at(st.along_m + st.pnr_distance_m)
+                track.first_ahead = {"t_s": t, "time_to_pnr_s": st.time_to_pnr_s,
+                                     "item": -1 if st.pnr_item is None else st.pnr_item,
+                                     "distance_m": st.pnr_distance_m, "lat_deg": lat, "lon_deg": lon}
         if st.crossed and track.crossed_at is None:
             track.crossed_at = {"t_s": t, "lat_deg": where[0], "lon_deg": where[1],
                                 "item": -1 if item is None else item}

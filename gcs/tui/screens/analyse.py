@@ -14,6 +14,7 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, Footer, Header, Input, Label, Static
 
+from gcs.analysis.no_return import pnr_line
 from gcs.errors import UserError
 from gcs.logs.sidecar import map_note, map_rings
 from gcs.tui import analyse_job
@@ -144,7 +145,12 @@ class AnalyseScreen(EeppScreen):
         else:
             only = shown[0]
             table.show(analyse_job.summary(only), only.label, "")
-        self._note(" | ".join(f.describe() for f in shown))
+        lines = [" | ".join(f.describe() for f in shown)]
+        for f in shown:  # where turning back stopped being possible, for our recordings of a mission
+            pnr = pnr_line(f.analysis.pnr)
+            if pnr is not None:
+                lines.append(f"{f.label}: {pnr}")
+        self._note("\n".join(lines))
 
     def _add_obstacles(self, scene: MapScene, flight: analyse_job.AnalysedFlight) -> None:
         """The obstacles (and boundary) the flight was planned around, from its recording,
