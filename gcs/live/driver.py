@@ -628,19 +628,31 @@ class FlightDriver:
                 raise NoGo(d.reason, self.override_hint)
             self._say("NO-GO overridden: arming anyway")
 
-    async def _point_of_no_return(self) -> None:
-        """Once a second in flight: the PNR line when it changes, and --auto-return."""
+    def update_decision(self) -> Any:
+        """The point of no return from where the vehicle is now (`self.pnr`, a
+        `gcs.decision.pnr.PnrStatus`, and `pnr_usable_j` beside its lower bound): at most
+        once a vehicle second, in flight, with a decision and battery telemetry; None when
+        it did not update. The flight loop calls it; so can whoever feeds the events."""
         s = self.state
         pack = self._pack_estimator()
         if (self.decision is None or pack is None or not s.flew or s.lat_deg is None
                 or s.vehicle_s is None or self._returning_home):
-            return
+            return None
         st = self.decision.tick(s.vehicle_s, (s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0),
                                 s.mission_current, pack)
         if st is None:
-            return
+            return None
         self.pnr = st
         self.pnr_usable_j = self._usable_estimate_j(pack)
+        s.touch()  # the screens redraw on the state's revision
+        return st
+
+    async def _point_of_no_return(self) -> None:
+        """Once a second in flight: the PNR line when it changes, and --auto-return."""
+        st = self.update_decision()
+        if st is None:
+            return
+        s = self.state
         said = (st.crossed, -1 if st.time_to_pnr_s is None else int(st.time_to_pnr_s // 30))
         if said != self._pnr_said:  # on crossing, and every 30 s of time to it
             self._pnr_said = said

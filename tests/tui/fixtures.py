@@ -7,6 +7,10 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 
+import numpy as np
+
+from battery.estimator import PackEstimator
+from battery.measurement import Measurement
 from battery.pack import Pack, PackSpec
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
@@ -61,14 +65,30 @@ def flight_events(path_latlon: Sequence[tuple[float, float]], duration_s: float 
 
 
 def fixed_flight(path_latlon: Sequence[tuple[float, float]], mission: object = None,
-                 **options: object) -> FlightDriver:
+                 decision: object = None, **options: object) -> FlightDriver:
     """The app's `FlightDriver` after the events of `flight_events` (no link attached),
-    with `mission` as the uploaded one."""
+    with `mission` as the uploaded one; with `decision` (a `gcs.decision.live.FlightDecision`
+    of that mission) judged on the first battery sample, as before arming, and its point
+    of no return updated as the driver's flight loop does (`update_decision`)."""
     flight = FlightDriver(profile=load_profile(), record=False)
     flight.mission = mission
+    flight.decision = decision
     flight.state.url = "udpin://127.0.0.1:14540"
     if mission is not None:
         options.setdefault("items", len(mission.items))
+    if decision is not None:  # before arming: the pack at rest, as the filter first reads it
+        decision.pre_arm(rested_pack(flight.spec or PackSpec.from_profile_section(
+            flight.profile.pack), float(options.get("initial_soc", 0.9))))
     for event in flight_events(path_latlon, **options):
         flight.feed(event)
+        if decision is not None:
+            flight.update_decision()
     return flight
+
+
+def rested_pack(spec: PackSpec, soc: float) -> PackEstimator:
+    """The per-cell filter after one rested sample of a pack at `soc` (no current)."""
+    volts = [float(v) for v in spec.cell.ocv.voltage(np.full(spec.ns, soc))]
+    estimator = PackEstimator(spec)
+    estimator.update(Measurement(0.0, 0.0, volts, sum(volts)))
+    return estimator

@@ -7,11 +7,13 @@ bounds, SOP, mode and progress, the link and the warnings at a glance."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from textual import events, on
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
-from textual.widgets import Button, Footer, Header, Input
+from textual.widgets import Button, Checkbox, Footer, Header, Input
 
 from gcs.live.state import FlightState, History
 from gcs.tui.alerts import assess
@@ -22,6 +24,7 @@ from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.series import Series
 from gcs.tui.widgets.battery_panel import BatteryPanel
 from gcs.tui.widgets.connection_panel import ConnectionPanel
+from gcs.tui.widgets.decision_fly import DecisionPanel, decision_alerts
 from gcs.tui.widgets.map_canvas import MapCanvas
 from gcs.tui.widgets.plots import PlotGrid
 from gcs.tui.widgets.recording_indicator import RecordingIndicator
@@ -37,8 +40,9 @@ ACTIONS = [
 ]
 CONFIRM = {
     "arm": "Arm the motors?",
-    "start": "Start the mission? The vehicle arms (if it is not armed yet), takes off and "
-             "flies the uploaded route.",
+    "start": "Start the mission? The go / no-go judges the pack first (a NO-GO refuses to "
+             "arm); then the vehicle arms (if it is not armed yet), takes off and flies the "
+             "uploaded route.",
     "land": "Land here, now?",
     "disarm": "Disarm the motors?",
 }
@@ -49,10 +53,12 @@ PLOTS = {"voltage": "pack V", "current": "current A", "soc": "SOC % (grey ±3σ)
 class FlyScreen(EeppScreen):
     # ids and defaults in gcs.tui.keymap (the operator remaps them in keymap.toml); the help
     # panel shows each one's id and default key
-    BINDINGS = [
-        Binding(cmd.key, cmd.action, cmd.description, id=binding_id,
-                tooltip=f"{binding_id}, default {cmd.key}")
-        for binding_id, cmd in FLY_COMMANDS.items()
+    BINDINGS: ClassVar[list[Binding | tuple[str, str] | tuple[str, str, str]]] = [
+        *(Binding(cmd.key, cmd.action, cmd.description, id=binding_id,
+                  tooltip=f"{binding_id}, default {cmd.key}")
+          for binding_id, cmd in FLY_COMMANDS.items()),
+        # asks first (the app's set_auto_return); not a keymap id (yet): gcs.tui.keymap's
+        Binding("ctrl+g", "toggle_auto_return", "Auto-return", show=False),
     ]
 
     def compose(self) -> ComposeResult:
@@ -76,6 +82,7 @@ class FlyScreen(EeppScreen):
                 yield PlotGrid(PLOTS, id="fly-plots")
             with Vertical(id="fly-right"):
                 yield BatteryPanel()
+                yield DecisionPanel()
                 mini = MapCanvas(id="fly-minimap")
                 mini.border_title = "Map"
                 mini.show_roadmap = False
@@ -107,6 +114,9 @@ class FlyScreen(EeppScreen):
         self.set_class(narrow, "narrow")
         self.query_one("#fly-middle").display = not narrow
         self.query_one("#fly-minimap").display = narrow
+        decision = self.query_one(DecisionPanel)
+        decision.compact = narrow
+        decision.show(self.app.flight)
         self._draw_map()
 
     def _map(self) -> MapCanvas:
@@ -130,6 +140,7 @@ class FlyScreen(EeppScreen):
         self.query_one(ConnectionPanel).show(state)
         self.query_one(VehiclePanel).show(state)
         battery.show(state)
+        self.query_one(DecisionPanel).show(flight)
         self.query_one(RecordingIndicator).show(flight.recording_path)
         uploading = state.upload_fraction
         title = ("Actions" if state.phase in ("idle", "connected", "closed") else
@@ -139,7 +150,7 @@ class FlyScreen(EeppScreen):
         actions = self.query_one(".actions")
         if actions.border_title != title:
             actions.border_title = title
-        alerts = assess(state)
+        alerts = assess(state) + decision_alerts(flight.pnr)
         self.query_one(WarningsPanel).show(alerts)
         self._notify_new(alerts)
         self._notify_status_texts(state)
@@ -208,6 +219,18 @@ class FlyScreen(EeppScreen):
     @on(Button.Pressed, "#connect")
     def _connect_pressed(self) -> None:
         self.action_connect()
+
+    def action_toggle_auto_return(self) -> None:
+        self.app.set_auto_return(not self.app.flight.auto_return)
+
+    @on(Checkbox.Changed, "#auto-return")
+    def _auto_return_box(self, event: Checkbox.Changed) -> None:
+        if event.value == self.app.flight.auto_return:
+            return
+        if event.value:  # on only once the operator confirms: the box follows the driver
+            with event.checkbox.prevent(Checkbox.Changed):
+                event.checkbox.value = False
+        self.app.set_auto_return(event.value)
 
     @on(Button.Pressed, ".actions Button")
     def _action_pressed(self, event: Button.Pressed) -> None:

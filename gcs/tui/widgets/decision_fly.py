@@ -1,0 +1,143 @@
+"""The Fly screen's decision (gcs.decision through the flight driver): the pre-arm go / no-go,
+and in flight once a second the energy to finish the mission, to return home, to land here,
+the usable energy with its lower bound, the point of no return ("in 1:20 at item 7", or
+PAST it) and the recommended action; the auto-return toggle. The warnings it raises join
+the Warnings panel's."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import Checkbox, Static
+
+from gcs.tui.alerts import Alert
+from gcs.tui.text_rows import Rows
+
+if TYPE_CHECKING:
+    from gcs.decision.pnr import PnrStatus
+    from gcs.live.driver import FlightDriver
+
+WARN_AHEAD_S = 60.0  # the point of no return this close (and the mission short): a warning
+
+
+def _wh(joules: float | None) -> str:
+    return "-" if joules is None or not math.isfinite(joules) else f"{joules / 3600.0:.2f} Wh"
+
+
+def _mmss(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m}:{s:02d}"
+
+
+def pnr_text(st: PnrStatus) -> str:
+    """Where the point of no return is: ahead ('in 1:20 at item 7'), PAST, or none."""
+    if st.crossed:
+        return "PAST: returning home now leaves less than the reserve"
+    if st.time_to_pnr_s is None:
+        return "none before the end"
+    return f"in {_mmss(st.time_to_pnr_s)} at item {st.pnr_item}"
+
+
+def render_compact(flight: FlightDriver) -> Text:
+    """Two lines for a narrow terminal: the verdict and the point of no return, the action."""
+    decision, st = flight.decision, flight.pnr
+    text = Text(no_wrap=True, overflow="ellipsis")
+    if decision is None:
+        text.append("go/no-go: upload a planned route", style="dim")
+        return text
+    pre = decision.decision
+    if pre is None:
+        text.append(f"go/no-go before arming ({decision.reserve_pct:g} % reserve)", style="dim")
+    else:
+        text.append(pre.verdict, style="bold green" if pre.go else "bold red")
+        text.append(f" {pre.margin_j / 3600.0:+.2f} Wh")
+    if st is None:
+        return text
+    style = "bold red" if st.crossed else ("yellow" if not st.can_finish else "green")
+    text.append("; PNR ")
+    text.append(pnr_text(st).split(":")[0] if st.crossed else pnr_text(st), style=style)
+    text.append("\n")
+    text.append(st.action, style=style)
+    return text
+
+
+def render_decision(flight: FlightDriver) -> Text:
+    """The panel's rows for the driver's decision, its last point-of-no-return update."""
+    decision = flight.decision
+    rows = Rows(key_width=9)
+    if decision is None:
+        rows.add("go/no-go", ("upload a planned route (F1: p, u) to judge it", "dim"))
+        return rows.text
+    pre = decision.decision
+    if pre is None:
+        rows.add("go/no-go", (f"judged before arming, {decision.reserve_pct:g} % reserve", "dim"))
+    else:
+        style = "bold green" if pre.go else "bold red"
+        spare = pre.margin_j / 3600.0
+        after = f"{spare:.2f} Wh to spare" if pre.go else f"{-spare:.2f} Wh short"
+        overridden = " (overridden)" if not pre.go and (flight.state.armed or flight.state.flew) else ""
+        rows.add("go/no-go", (pre.verdict, style), f" {after}{overridden}")
+    st = flight.pnr
+    if st is None:
+        rows.add("PNR", ("in flight, once a second", "dim"))
+        return rows.text
+    finish_style = "green" if st.can_finish else "red"
+    rows.add("finish", (_wh(st.finish_j), finish_style),
+             (" with the reserve" if st.can_finish else " reserve not kept", finish_style))
+    here = "-" if not math.isfinite(st.land_here_j) else f"{st.land_here_j / 3600.0:.2f}"
+    rows.add("home", f"{_wh(st.home_j)} (land here {here})")
+    lower = "-" if not math.isfinite(st.usable_lower_j) else f"{st.usable_lower_j / 3600.0:.2f}"
+    rows.add("usable", f"{_wh(flight.pnr_usable_j)}, ≥{lower} (3σ)")
+    rows.add("reserve", _wh(st.reserve_j))
+    pnr_style = "bold red" if st.crossed else ("yellow" if not st.can_finish else "green")
+    rows.add("PNR", (pnr_text(st), pnr_style))
+    rows.add("action", (st.action, pnr_style))
+    return rows.text
+
+
+def decision_alerts(st: PnrStatus | None) -> list[Alert]:
+    """The point of no return as warnings: crossed (an error), or near with a mission that
+    cannot be finished with the reserve (a warning), each with the recommended action."""
+    if st is None:
+        return []
+    if st.crossed:
+        return [Alert("pnr-crossed", "error", f"PAST the point of no return: {st.action}")]
+    if not st.can_finish and st.time_to_pnr_s is not None and st.time_to_pnr_s <= WARN_AHEAD_S:
+        return [Alert("pnr-ahead", "warning",
+                      f"point of no return {pnr_text(st)}: {st.action}")]
+    return []
+
+
+class DecisionPanel(Vertical):
+    """Go / no-go and point of no return, and the auto-return toggle (the screen asks the
+    app to set it, which confirms first; the box then follows the driver)."""
+
+    DEFAULT_CSS = """
+    DecisionPanel #decision-rows { text-wrap: nowrap; text-overflow: ellipsis; }
+    """
+
+    def compose(self) -> ComposeResult:
+        yield Static(Text("no decision yet", style="dim"), id="decision-rows")
+        yield Checkbox("auto-return at PNR (ctrl+g)", id="auto-return", classes="compact")
+
+    def on_mount(self) -> None:
+        self.add_class("panel")
+        self.border_title = "Go / no-go, point of no return"
+        self._shown: Any = None
+        self.compact = False  # a narrow terminal: two lines (the fly screen sets it)
+
+    def show(self, flight: FlightDriver) -> None:
+        key = (id(flight.decision), getattr(flight.decision, "decision", None), flight.pnr,
+               flight.pnr_usable_j, flight.state.armed, flight.state.flew, self.compact)
+        if key != self._shown:  # redrawn when the decision moved, not 5 times a second
+            self._shown = key
+            render = render_compact if self.compact else render_decision
+            self.query_one("#decision-rows", Static).update(render(flight))
+        box = self.query_one("#auto-return", Checkbox)
+        if box.value != flight.auto_return:  # the driver's, once the operator confirmed
+            with box.prevent(Checkbox.Changed):
+                box.value = flight.auto_return
