@@ -12,6 +12,9 @@ from battery.errors import BatteryInputError
 from battery.pack import Pack, PackSpec
 from battery.validate import increasing, series
 
+# what a trace's times and powers may be given as: the planner's power traces are arrays
+Samples = Sequence[float] | np.ndarray
+
 
 @dataclass(frozen=True)
 class PackTrace:
@@ -45,7 +48,7 @@ class PackTrace:
         return bool(self.power_limited.any())
 
 
-def check_trace(t_s: Sequence[float], power_w: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def check_trace(t_s: Samples, power_w: Samples) -> tuple[np.ndarray, np.ndarray]:
     t = increasing("t_s", series("t_s", t_s, min_len=1))
     p = series("power_w", power_w, min_len=1)
     if p.size != t.size:
@@ -55,8 +58,8 @@ def check_trace(t_s: Sequence[float], power_w: Sequence[float]) -> tuple[np.ndar
 
 def simulate_power_trace(
     spec: PackSpec,
-    t_s: Sequence[float],
-    power_w: Sequence[float],
+    t_s: Samples,
+    power_w: Samples,
     *,
     seed: int | None = 0,
     initial_soc: float = 1.0,

@@ -30,9 +30,7 @@ SOC_STEP_S = 0.5
 def soc_left_pct_of_trace(spec: PackSpec, t_s: np.ndarray, power_w: np.ndarray) -> float:
     """Pack SOC (weakest cell, %) the pack model leaves after drawing this power trace
     from a full pack: the one computation of "SOC left" (plan, app, experiment)."""
-    # simulate_power_trace's hint says Sequence[float], but it reads any array (check_trace)
-    # and an ndarray is no Sequence to mypy: drop this ignore once battery's hint takes arrays.
-    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))  # type: ignore[arg-type]
+    trace = simulate_power_trace(spec, np.asarray(t_s, float), np.asarray(power_w, float))
     return 100.0 * trace.final_soc
 
 
