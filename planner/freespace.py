@@ -26,6 +26,8 @@ from planner.maps import ObstacleMap
 QUAD_SEGS = 3
 CIRCUMSCRIBE = 1.0 / math.cos(math.pi / (4 * QUAD_SEGS))
 TOUCH_M = 1e-3
+# Long segments are collision-tested in pieces, the first this long (FreeSpace.segments_ok).
+FIRST_PIECE_M = 25.0
 
 
 @dataclass
@@ -81,17 +83,45 @@ class FreeSpace:
             shapely.prepare(g)
 
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Vectorised: is each segment a[i] -> b[i] collision-free?"""
-        a = np.atleast_2d(a)
-        b = np.atleast_2d(b)
+        """Vectorised: is each segment a[i] -> b[i] collision-free?
+
+        Long segments are tested piece by piece from their start (25 m, then pieces twice
+        as long each round), and a blocked one is dropped at its first blocked piece: a
+        long sight line across a map of many obstacles is usually blocked near its start,
+        and GEOS's cost grows with the extent of the line it is given. The pieces cover
+        the segment, so the answer is the one the whole segment would give.
+        """
+        a = np.atleast_2d(np.asarray(a, dtype=float))
+        b = np.atleast_2d(np.asarray(b, dtype=float))
         a, b = np.broadcast_arrays(a, b)
         if len(a) == 0:
             return np.zeros(0, dtype=bool)
-        lines = shapely.linestrings(np.stack([a, b], axis=1))
-        ok = shapely.covers(self._outer, lines)
-        if not self._inner.is_empty:
-            ok &= ~shapely.intersects(self._inner, lines)
+        d = b - a
+        length = np.hypot(d[:, 0], d[:, 1])
+        ok = np.ones(len(a), dtype=bool)
+        alive = np.arange(len(a))
+        lo, step = 0.0, FIRST_PIECE_M
+        while len(alive):
+            hi = lo + step
+            last = hi >= length[alive]
+            if lo == 0.0 and last.all():
+                pa, pb = a, b  # all short: the segments themselves
+            else:
+                la = np.maximum(length[alive], 1e-300)[:, None]
+                pa = a[alive] + np.minimum(lo / la, 1.0) * d[alive]
+                pb = np.where(last[:, None], b[alive], a[alive] + (hi / la) * d[alive])
+            bad = self._pieces_blocked(pa, pb)
+            ok[alive[bad]] = False
+            alive = alive[~bad & ~last]
+            lo, step = hi, step * 2.0
         return ok
+
+    def _pieces_blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        bad = ~shapely.covers(self._outer, lines)
+        if not self._inner.is_empty:
+            bad[~bad] = shapely.intersects(self._inner, lines[~bad])
+        return bad
 
     def segment_ok(self, a: np.ndarray, b: np.ndarray) -> bool:
         """One segment a -> b, as `segments_ok` but without its array handling (the

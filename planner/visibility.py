@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from planner.freespace import FreeSpace
 # slack growing by this factor after each search that finds nothing, from FIRST_SLACK.
 FIRST_SLACK = 0.02
 SLACK_GROWTH = 4.0
+# Corner vertices per cell of the search's grid.
+CELL_NODES = 8
+GRID_MIN_NODES = 1000
 
 
 def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None = None,
@@ -54,61 +58,131 @@ def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | Non
 
 
 def _search(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None) -> np.ndarray:
-    """Lazy A* on the reduced visibility graph, inside the ellipse of `upper_bound_m`."""
-    rings = [fs.boundary.exterior, *fs.boundary.interiors]
-    for piece in fs.pieces:
-        rings.extend([piece.exterior, *piece.interiors])
-    loops = [np.asarray(r.coords)[:-1] for r in rings]
-    verts = np.concatenate(loops)
-    before = np.concatenate([np.roll(v, 1, axis=0) for v in loops])
-    after = np.concatenate([np.roll(v, -1, axis=0) for v in loops])
-    keep = _on_edge(fs, verts)
+    """A* on the reduced visibility graph, inside the ellipse of `upper_bound_m`.
+
+    Neighbours are found when a vertex is expanded: the vertices that would improve their
+    best distance, are tangent at both ends and keep the path taut, all tested for
+    collision in one vectorised call. The vertices are kept in cells of a grid, and only
+    cells that the path may continue into (inside the ellipse the bound leaves, on the
+    side the path wraps the vertex) are looked at.
+    """
+    corners = corner_vertices(fs)
     ends = np.asarray([start_xy, goal_xy], dtype=float)
-    nodes = np.concatenate([ends, verts[keep]])
+    nodes = np.concatenate([ends, corners.xy])
     # start and goal have no neighbours: their own position makes every line "tangent"
-    before = np.concatenate([ends, before[keep]])
-    after = np.concatenate([ends, after[keep]])
+    before = np.concatenate([ends, corners.before])
+    after = np.concatenate([ends, corners.after])
     to_goal = np.hypot(*(nodes - nodes[1]).T)
     bound = math.inf if upper_bound_m is None else upper_bound_m * (1 + 1e-9) + 1e-6
     if upper_bound_m is not None:
         inside = np.hypot(*(nodes - nodes[0]).T) + to_goal <= bound
         inside[:2] = True
         nodes, to_goal, before, after = nodes[inside], to_goal[inside], before[inside], after[inside]
-    # Lazy A*: an edge goes on the heap untested and is tested for collision only when it
-    # comes off the heap; the first collision-free entry of a vertex fixes its distance.
-    g: dict[int, float] = {}
-    prev: dict[int, int] = {}
+    grid = _Grid(nodes)
+    order = np.concatenate([[0, 1], 2 + grid.order])
+    nodes, to_goal, before, after = nodes[order], to_goal[order], before[order], after[order]
+    rel_before, rel_after = before - nodes, after - nodes
+    best = np.full(len(nodes), math.inf)
+    best[0] = 0.0
+    prev = np.full(len(nodes), -1)
     closed = np.zeros(len(nodes), dtype=bool)
-    heap: list[tuple[float, float, int, int]] = [(float(to_goal[0]), 0.0, 0, -1)]
+    heap: list[tuple[float, float, int]] = [(float(to_goal[0]), 0.0, 0)]
     while heap:
-        _, gj, j, i = heapq.heappop(heap)
-        if closed[j]:
-            continue
-        if i >= 0 and not fs.segment_ok(nodes[i], nodes[j]):
+        _, gj, j = heapq.heappop(heap)
+        if closed[j] or gj > best[j]:
             continue
         closed[j] = True
-        g[j] = gj
-        if i >= 0:
-            prev[j] = i
         if j == 1:
             break
-        cand = np.flatnonzero(~closed)
-        step = np.hypot(*(nodes[cand] - nodes[j]).T)
-        near = gj + step + to_goal[cand] <= bound
-        cand, step = cand[near], step[near]
-        d = nodes[cand] - nodes[j]
-        tangent = _tangent(d, before[j] - nodes[j], after[j] - nodes[j])
-        cand, step, d = cand[tangent], step[tangent], d[tangent]
-        tangent = _tangent(d, before[cand] - nodes[cand], after[cand] - nodes[cand])
-        for k, dk in zip(cand[tangent].tolist(), step[tangent].tolist(), strict=True):
-            gk = gj + dk
-            heapq.heappush(heap, (gk + float(to_goal[k]), gk, k, j))
-    if 1 not in g:
+        here = nodes[j]
+        if j >= 2:
+            wrap = 1.0 if float(np.sum(_cross(here - nodes[prev[j]], rel_before[j] + rel_after[j]))) >= 0 else -1.0
+            cand = grid.candidates(here, bound - gj, wrap * rel_before[j], wrap * rel_after[j])
+        else:
+            cand = grid.candidates(here, bound - gj, None, None)
+        cand = cand[~closed[cand]]
+        d = nodes[cand] - here
+        gk = gj + np.hypot(d[:, 0], d[:, 1])
+        keep = (gk + to_goal[cand] <= bound) & (gk < best[cand])
+        if j >= 2:
+            keep[keep] = _tangent(d[keep], rel_before[j], rel_after[j])
+            keep[keep] = _taut(here - nodes[prev[j]], d[keep], rel_before[j], rel_after[j])
+        keep[keep] = _tangent(d[keep], rel_before[cand[keep]], rel_after[cand[keep]])
+        cand, gk = cand[keep], gk[keep]
+        if len(cand) == 0:
+            continue
+        ok = fs.segments_ok(here, nodes[cand])
+        cand, gk = cand[ok], gk[ok]
+        best[cand] = gk
+        prev[cand] = j
+        for k, g in zip(cand.tolist(), gk.tolist(), strict=True):
+            heapq.heappush(heap, (g + float(to_goal[k]), g, k))
+    if not closed[1]:
         raise PlanError("no route: the goal cannot be reached in the free space")
     path = [1]
     while path[-1] != 0:
-        path.append(prev[path[-1]])
+        path.append(int(prev[path[-1]]))
     return nodes[path[::-1]]
+
+
+class _Grid:
+    """The corner vertices (nodes 2.. of a search; 0 and 1 are start and goal) in square
+    cells, about CELL_NODES to a cell, each cell's nodes stored contiguously."""
+
+    def __init__(self, nodes: np.ndarray) -> None:
+        pts = nodes[2:]
+        # a few hundred vertices are looked at faster all at once than cell by cell
+        self.everything = np.arange(1, len(nodes)) if len(pts) < GRID_MIN_NODES else None
+        lo = pts.min(axis=0) if len(pts) else np.zeros(2)
+        extent = np.maximum(pts.max(axis=0) - lo, 1e-6) if len(pts) else np.ones(2)
+        size = max(math.sqrt(extent[0] * extent[1] * CELL_NODES / max(len(pts), 1)), 1e-3)
+        shape = np.floor(extent / size).astype(int) + 1
+        ij = np.minimum(np.floor((pts - lo) / size).astype(int), shape - 1)
+        cell = ij[:, 0] * shape[1] + ij[:, 1]
+        self.order = np.argsort(cell, kind="stable")
+        # node index (in the reordered search arrays, which start with start and goal)
+        self.first = 2 + np.searchsorted(cell[self.order], np.arange(shape[0] * shape[1] + 1))
+        ci, cj = np.divmod(np.arange(shape[0] * shape[1]), shape[1])
+        self.centre = lo + (np.column_stack([ci, cj]) + 0.5) * size
+        self.radius = size * math.sqrt(0.5)
+        self.to_goal = np.maximum(np.hypot(*(self.centre - nodes[1]).T) - self.radius, 0.0)
+        occupied = self.first[1:] > self.first[:-1]
+        self.centre, self.to_goal = self.centre[occupied], self.to_goal[occupied]
+        self.start, self.stop = self.first[:-1][occupied], self.first[1:][occupied]
+
+    def candidates(self, here: np.ndarray, budget: float, a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray:
+        """Nodes (and the goal, 1) of every cell that may hold a point p with
+        |here p| + |p goal| <= budget and, given a and b, cross(p - here, a) >= 0 and
+        cross(p - here, b) >= 0 (the side a taut path leaves a vertex on)."""
+        if self.everything is not None:
+            return self.everything
+        rel = self.centre - here
+        near = np.maximum(np.hypot(rel[:, 0], rel[:, 1]) - self.radius, 0.0) + self.to_goal <= budget
+        if a is not None and b is not None:
+            for v in (a, b):
+                near &= _cross(rel, v) >= -self.radius * float(np.hypot(*v)) * (1 + 1e-9) - 1e-9
+        starts, stops = self.start[near], self.stop[near]
+        counts = stops - starts
+        total = int(counts.sum())
+        idx = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
+        return np.concatenate([[1], idx])
+
+
+def _taut(d_in: np.ndarray, d_out: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Does a path arriving along d_in and leaving along each d_out wrap round the vertex
+    (whose ring neighbours are at a and b, relative) on the side of its polygon?
+
+    A path that bends away from the obstacle at a vertex can be shortened next to it, so
+    it is never a shortest path: those successors are skipped.
+    """
+    side_in = _cross(d_in, a) + _cross(d_in, b)
+    side_out = _cross(d_out, a) + _cross(d_out, b)
+    scale = np.hypot(*d_in) * np.hypot(d_out[:, 0], d_out[:, 1]) * (np.hypot(*a) + np.hypot(*b)) ** 2
+    return side_in * side_out >= -1e-9 * scale
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
 
 def _tangent(d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -121,6 +195,49 @@ def _tangent(d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ca = d[..., 0] * a[..., 1] - d[..., 1] * a[..., 0]
     cb = d[..., 0] * b[..., 1] - d[..., 1] * b[..., 0]
     return ca * cb >= -1e-9 * (np.abs(ca) + np.abs(cb) + 1e-12)
+
+
+@dataclass(frozen=True)
+class Corners:
+    """The vertices a shortest path can bend at, with their ring neighbours."""
+
+    xy: np.ndarray  # (M, 2)
+    before: np.ndarray  # (M, 2) the previous vertex of each one's ring
+    after: np.ndarray  # (M, 2) the next one
+
+
+def corner_vertices(fs: FreeSpace) -> Corners:
+    """Vertices of the buffers and the boundary where the obstacle side is convex (a
+    shortest path only bends round an obstacle's convex corner: at any other vertex it can
+    be pulled straight) and which lie on the free space's edge. Computed once per FreeSpace.
+    """
+    cached = fs.__dict__.get("_corners")
+    if cached is not None:
+        return cached
+    # (ring, is the obstacle inside it?)
+    rings = [(fs.boundary.exterior, False), *((r, True) for r in fs.boundary.interiors)]
+    for piece in fs.pieces:
+        rings.extend([(piece.exterior, True), *((r, False) for r in piece.interiors)])
+    parts = [_convex_corners(np.asarray(ring.coords)[:-1], inside) for ring, inside in rings]
+    xy, before, after = (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, 2)) for k in range(3))
+    keep = _on_edge(fs, xy)
+    corners = Corners(xy[keep], before[keep], after[keep])
+    fs.__dict__["_corners"] = corners
+    return corners
+
+
+def _convex_corners(v: np.ndarray, obstacle_inside: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, previous, next) of one ring, only where the obstacle's angle is at most
+    180 degrees (straight vertices are kept: a path may run along them)."""
+    before, after = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+    e_in, e_out = v - before, after - v
+    orientation = np.sign(np.sum(_cross(v, after)))  # +1: counter-clockwise ring
+    turn = _cross(e_in, e_out) * orientation  # > 0: the ring's own polygon is convex here
+    if not obstacle_inside:
+        turn = -turn
+    scale = np.hypot(e_in[:, 0], e_in[:, 1]) * np.hypot(e_out[:, 0], e_out[:, 1])
+    keep = turn >= -1e-9 * scale
+    return v[keep], before[keep], after[keep]
 
 
 def _on_edge(fs: FreeSpace, xy: np.ndarray) -> np.ndarray:

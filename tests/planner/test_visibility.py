@@ -1,0 +1,101 @@
+"""The fast visibility search (corner pruning, taut paths, cells, pieces) against a plain
+construction: every vertex of every ring, every pair tested whole with shapely, Dijkstra."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Polygon
+
+from planner.freespace import CIRCUMSCRIBE, FreeSpace
+from planner.geo import LocalFrame
+from planner.visibility import corner_vertices, visibility_path
+from tests.planner.helpers import ORIGIN, local_map
+
+SIDE = 300.0
+
+
+def _random_map(seed: int) -> tuple[FreeSpace, np.ndarray, np.ndarray]:
+    """Rotated rectangles (overlapping ones merge into concave buffers), a courtyard
+    building (a buffer with a hole) and, on odd seeds, an L-shaped boundary."""
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for _ in range(14):
+        c = rng.uniform(30, SIDE - 30, 2)
+        w, h = rng.uniform(6, 30, 2)
+        a = rng.uniform(0, np.pi)
+        rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        corners = np.array([(-w, -h), (w, -h), (w, h), (-w, h)]) / 2 @ rot.T + c
+        obstacles.append(corners.tolist())
+    ring = Polygon([(0, 0), (50, 0), (50, 50), (0, 50)], [[(15, 15), (35, 15), (35, 35), (15, 35)]])
+    courtyard = shapely.affinity.translate(ring, *rng.uniform(60, SIDE - 110, 2))
+    if seed % 2:
+        boundary = [(0, 0), (SIDE, 0), (SIDE, SIDE * 0.45), (SIDE * 0.55, SIDE * 0.45), (SIDE * 0.55, SIDE), (0, SIDE)]
+        goal = np.array([SIDE - 8.0, 8.0])
+    else:
+        boundary = [(0, 0), (SIDE, 0), (SIDE, SIDE), (0, SIDE)]
+        goal = np.array([SIDE - 8.0, SIDE - 8.0])
+    m, frame = local_map(boundary, obstacles)
+    # the courtyard keeps its hole: add it to the map as a polygon with an interior ring
+    ll = shapely.transform(courtyard, lambda xy: frame.xy_to_latlon(xy)[:, ::-1])
+    m.obstacles.append(ll)
+    m.obstacle_names.append("courtyard")
+    start = np.array([8.0, SIDE - 8.0]) if seed % 2 else np.array([8.0, 8.0])
+    fs = FreeSpace.from_map(m, LocalFrame(*ORIGIN), 3.0)
+    return fs, start, goal
+
+
+def _plain_shortest_path(fs: FreeSpace, start: np.ndarray, goal: np.ndarray) -> tuple[float, np.ndarray]:
+    """Every ring vertex, every pair, each segment tested whole (no pieces, no pruning)."""
+    rings = [fs.boundary.exterior, *fs.boundary.interiors]
+    for piece in fs.pieces:
+        rings.extend([piece.exterior, *piece.interiors])
+    pts = np.concatenate([[start, goal], *[np.asarray(r.coords)[:-1] for r in rings]])
+    g = nx.Graph()
+    for i in range(len(pts) - 1):
+        others = np.arange(i + 1, len(pts))
+        lines = shapely.linestrings(np.stack([np.repeat(pts[i][None], len(others), 0), pts[others]], axis=1))
+        ok = shapely.covers(fs._outer, lines) & ~shapely.intersects(fs._inner, lines)
+        for j in others[ok]:
+            g.add_edge(i, int(j), weight=float(np.hypot(*(pts[j] - pts[i]))))
+    length, path = nx.single_source_dijkstra(g, 0, 1)
+    return length, pts[path]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_fast_search_gives_the_plain_visibility_graphs_route(seed):
+    fs, start, goal = _random_map(seed)
+    assert any(len(p.interiors) for p in fs.pieces)  # the courtyard's hole is in the map
+    for space in (fs, fs.grown(0.52)):
+        length, path = _plain_shortest_path(space, start, goal)
+        fast = visibility_path(space, start, goal)
+        assert np.hypot(*np.diff(fast, axis=0).T).sum() == pytest.approx(length, rel=1e-9)
+        assert fast.shape == path.shape and np.allclose(fast, path, atol=1e-9)
+        # with a bound (the ellipse) and with a first guess shorter than the answer
+        bounded = visibility_path(space, start, goal, upper_bound_m=length * 1.5, first_bound_m=length * 0.99)
+        assert np.allclose(bounded, path, atol=1e-9)
+
+
+def test_corner_pruning_drops_only_vertices_a_path_can_be_pulled_off():
+    # an L-shaped obstacle: its one reflex vertex (3 m buffer, round joins) is dropped
+    m, _ = local_map([(0, 0), (100, 0), (100, 100), (0, 100)],
+                     [[(20, 20), (60, 20), (60, 30), (30, 30), (30, 60), (20, 60)]])
+    fs = FreeSpace.from_map(m, LocalFrame(*ORIGIN), 3.0)
+    kept = {tuple(np.round(p, 6)) for p in corner_vertices(fs).xy}
+    ring = np.asarray(fs.pieces[0].exterior.coords)[:-1]
+    dropped = [p for p in ring if tuple(np.round(p, 6)) not in kept]
+    assert len(dropped) == 1 and np.allclose(dropped[0], 30.0 + 3.0 * CIRCUMSCRIBE)
+    # the square boundary's corners are convex from inside: no path bends there
+    assert not kept & {(0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0)}
+
+
+def test_long_segments_tested_in_pieces_agree_with_whole_segments():
+    fs, _, _ = _random_map(3)
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(-10, SIDE + 10, (2, 3000, 2))
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    whole = shapely.covers(fs._outer, lines) & ~shapely.intersects(fs._inner, lines)
+    assert 0 < whole.sum() < len(whole)
+    assert np.array_equal(fs.segments_ok(a, b), whole)
