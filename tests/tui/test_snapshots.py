@@ -1,5 +1,6 @@
 """SVG snapshots of each screen at 120x40 and 80x24, from deterministic inputs: the demo map
-planned, the fly screen fed a fixed simulated flight (no clock, no link), the analyse screen
+planned, the fly screen fed a fixed simulated flight with its go / no-go and point of no
+return (no clock, no link), the analyse screen
 on two real PX4 logs. Regenerate with `pytest tests/tui --snapshot-update` after a reviewed
 change of the layout (or of the planner's figures)."""
 
@@ -9,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from battery.pack import PackSpec
+from gcs.decision.live import FlightDecision
 from gcs.tui import plan_job
 from gcs.tui.app import EeppApp
 from gcs.tui.session import Session
@@ -43,7 +46,10 @@ def test_plan_screen(snap_compare, size: tuple[int, int]) -> None:
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
 def test_fly_screen(snap_compare, size: tuple[int, int], demo_plan) -> None:
     path = [tuple(p[:2]) for p in demo_plan.result.eepp.gps]
-    flight = fixed_flight(path, mission=demo_plan.missions["eepp"], duration_s=60.0)
+    mission = demo_plan.missions["eepp"]
+    decision = FlightDecision(mission, demo_plan.profile,
+                              PackSpec.from_profile_section(demo_plan.profile.pack), demo_plan.map)
+    flight = fixed_flight(path, mission=mission, decision=decision, duration_s=60.0)
     flight._recording_path = Path("flight-20260101-120000.tlog")  # as if it recorded
     app = EeppApp(Session(map_path="demo", plan=demo_plan), live=False, flight=flight)
 

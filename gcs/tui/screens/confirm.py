@@ -15,6 +15,9 @@ class ConfirmScreen(ModalScreen[bool]):
         Binding("y", "answer(True)", "Yes"),
         Binding("n,escape", "answer(False)", "No"),
     ]
+    # "No" has the focus (Enter declines); by Textual when the screen is shown, so an answer
+    # typed before it has finished mounting (s then y at once) finds nothing missing
+    AUTO_FOCUS = "#no"
 
     def __init__(self, question: str, *, yes_label: str = "Yes", detail: str = "",
                  danger: bool = False) -> None:
@@ -35,9 +38,6 @@ class ConfirmScreen(ModalScreen[bool]):
                 yield Button(f"{self._yes_label} (y)", variant="error" if self._danger else "warning",
                              id="yes")
                 yield Button("No (n)", id="no")
-
-    def on_mount(self) -> None:
-        self.query_one("#no", Button).focus()
 
     @on(Button.Pressed)
     def _pressed(self, event: Button.Pressed) -> None:

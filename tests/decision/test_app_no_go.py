@@ -1,0 +1,93 @@
+"""The go / no-go in the terminal app, against the built-in vehicle (a real `python -m sitl`
+over UDP through MAVSDK, as the app flies): a pack at 50 % SOC cannot fly the demo mission
+with the reserve, so Start is refused before arming, with the reason as a notification and
+the override offered in the next question; the override arms and flies, and the Fly
+screen then shows the point of no return, once a second, with its warning."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gcs.decision.live import FlightDecision
+from gcs.link import events as ev
+from gcs.live.driver import FlightDriver
+from gcs.tui.app import EeppApp
+from gcs.tui.screens.confirm import ConfirmScreen
+from gcs.tui.session import Session
+from gcs.tui.widgets.decision_fly import DecisionPanel
+from gcs.tui.widgets.warnings_panel import WarningsPanel
+from planner.maps import load_map
+from tests.tui.helpers import messages, wait_for
+from tests.vehicle import running_vehicle
+
+pytestmark = pytest.mark.slow
+
+SPEED = 5
+WEAK_SOC = 0.5  # armable (PX4's BAT_LOW_THR is 15 %), NO-GO for the demo mission (4.5 Wh short)
+
+
+def _describe(flight: FlightDriver) -> str:
+    s = flight.state
+    return (f"phase {s.phase}, {s.mode}, armed={s.armed}, {s.landed}, outcome {flight.outcome!r}, "
+            f"driver said {flight.messages[-3:]}")
+
+
+async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp_path: Path) -> None:
+    lat, lon = load_map("demo").takeoff
+    armed_seen: list[bool] = []
+
+    def on_event(event: ev.TelemetryEvent) -> None:
+        if isinstance(event, ev.Armed):
+            armed_seen.append(event.armed)
+
+    with running_vehicle(speed=SPEED, home=f"{lat},{lon},0", initial_soc=WEAK_SOC,
+                         param="COM_DISARM_PRFLT=60") as vehicle:
+        flight = FlightDriver(record_dir=tmp_path, on_event=on_event)
+        session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
+        app = EeppApp(session, flight=flight)
+        async with app.run_test(size=(120, 40)) as pilot:
+            await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
+                           what="the plan, its go / no-go and the connection")
+            await pilot.press("f2")
+            await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
+                           and flight.state.estimate is not None, what="a ready vehicle")
+            await pilot.press("u")
+            await wait_for(pilot, lambda: any("uploaded" in m for m in messages(app))
+                           or messages(app, "error"), what="the upload's outcome")
+            assert isinstance(flight.decision, FlightDecision), messages(app)
+            assert flight.decision.reserve_pct == session.reserve_pct == 20.0
+            assert flight.decision.map_known  # the way home is re-planned around the obstacles
+
+            await pilot.press("s")
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
+            await pilot.press("y")
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen)
+                           and "Override" in str(app.screen.query_one("#yes").label),
+                           timeout_s=60, what="the refusal and the override question",
+                           state=lambda: _describe(flight))
+            refusals = [m for m in messages(app, "error") if m.startswith("Start refused")]
+            assert len(refusals) == 1 and "NO-GO" in refusals[0] and "Wh short" in refusals[0], messages(app)
+            assert flight.decision.decision is not None and not flight.decision.decision.go
+            assert not any(armed_seen) and not flight.state.armed, "armed despite the NO-GO"
+            assert flight.outcome == "refused to arm: NO-GO"
+            panel = app.screen_stack[-2].query_one(DecisionPanel)  # the Fly screen under the question
+            panel.show(flight)
+            assert "NO-GO" in str(panel.query_one("#decision-rows").render())
+
+            await pilot.press("y")  # the explicit override: arm and fly anyway
+            await wait_for(pilot, lambda: flight.state.armed and flight.state.flew, timeout_s=60,
+                           what="the override to arm and take off", state=lambda: _describe(flight))
+            assert any("NO-GO overridden" in m for m in messages(app))
+            # in flight: the point of no return, once a second, shown with its warning (a pack
+            # this weak is past it soon after take-off)
+            await wait_for(pilot, lambda: flight.pnr is not None and flight.pnr.crossed, timeout_s=90,
+                           what="the point of no return crossed", state=lambda: _describe(flight))
+            await pilot.pause(0.5)  # the 5 Hz redraw
+            rows = str(app.screen.query_one(DecisionPanel).query_one("#decision-rows").render())
+            assert "PAST" in rows and "usable" in rows and "home" in rows and "finish" in rows
+            warnings = str(app.screen.query_one(WarningsPanel).render())
+            assert "PAST the point of no return" in warnings
+            assert any("PAST the point of no return" in m for m in messages(app, "error"))
+        await flight.close()
