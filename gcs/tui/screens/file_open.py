@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from textual import on
 from textual.app import ComposeResult
@@ -14,7 +15,7 @@ from textual.widgets import Button, DirectoryTree, Input, Label
 
 
 class _FilteredTree(DirectoryTree):
-    def __init__(self, path: Path, suffixes: tuple[str, ...], **kwargs: object) -> None:
+    def __init__(self, path: Path, suffixes: tuple[str, ...], **kwargs: Any) -> None:
         super().__init__(path, **kwargs)
         self._suffixes = suffixes
 

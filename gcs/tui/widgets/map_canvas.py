@@ -6,6 +6,8 @@ it to set takeoff or landing).
 
 from __future__ import annotations
 
+from typing import Any
+
 from rich.console import Group
 from textual import events
 from textual.message import Message
@@ -29,7 +31,7 @@ class MapCanvas(Widget):
             self.x_m = x_m
             self.y_m = y_m
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._scene = MapScene()
         self._viewport: Viewport | None = None

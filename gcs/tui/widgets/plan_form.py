@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.containers import Horizontal, VerticalScroll
+from textual.widget import Widget
 from textual.widgets import (
     Button,
     Checkbox,
@@ -18,7 +19,7 @@ from textual.widgets import (
 from gcs.tui.plan_job import PlanRequest, parse_latlon, parse_number
 
 
-def _row(label: str, *widgets: object) -> Horizontal:
+def _row(label: str, *widgets: Widget) -> Horizontal:
     return Horizontal(Label(label, classes="key"), *widgets, classes="row")
 
 

@@ -4,6 +4,7 @@ analyse screen's recorded ones. Data in, one redraw; no clocks of their own."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from textual.app import ComposeResult
 from textual.containers import Grid
@@ -22,7 +23,7 @@ class TimePlot(PlotextPlot):
     }
     """
 
-    def __init__(self, title: str, **kwargs: object) -> None:
+    def __init__(self, title: str, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.border_title = title
         self._series: tuple[Series, ...] = ()
@@ -59,7 +60,7 @@ class PlotGrid(Grid):
     PlotGrid { grid-size: 2; grid-gutter: 0 0; height: 1fr; }
     """
 
-    def __init__(self, titles: Mapping[str, str], **kwargs: object) -> None:
+    def __init__(self, titles: Mapping[str, str], **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._titles = dict(titles)
 

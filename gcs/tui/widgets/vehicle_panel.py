@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from rich.text import Text
 from textual.widgets import Static
 
@@ -44,7 +46,7 @@ def render_vehicle(state: FlightState) -> Text:
 
 
 class VehiclePanel(Static):
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("", **kwargs)
         self.add_class("panel")
         self.border_title = "Vehicle"

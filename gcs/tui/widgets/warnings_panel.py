@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from rich.text import Text
 from textual.widgets import Static
@@ -23,7 +24,7 @@ def render_alerts(alerts: Sequence[Alert]) -> Text:
 
 
 class WarningsPanel(Static):
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("no warnings", **kwargs)
         self.add_class("panel")
         self.border_title = "Warnings"
