@@ -62,11 +62,22 @@ def pnr_summary(pnr: dict[str, Any] | None) -> list[tuple[str, str]]:
                      f"{ahead['distance_m']:.0f} m along ({ahead['lat_deg']:.6f}, {ahead['lon_deg']:.6f})"))
     elif pnr.get("pnr_can_finish_at_start"):
         rows.append(("  seen at arming", "none: the mission could be finished with the reserve"))
+    wind = pnr.get("pnr_wind")
+    if wind:
+        rows.append(("  wind", _wind_text(wind, pnr.get("pnr_wind_reprices", 0))))
     if reserve is not None:
         pct = pnr.get("pnr_reserve_pct", 20.0)
         rows.append(("  reserve", f"{reserve:.2f} Wh ({pct:g} % of the usable energy at arming), "
                      + ("map known" if pnr.get("pnr_map_known") else "no map: straight way home")))
     return rows
+
+
+def _wind_text(wind: dict[str, Any], reprices: int) -> str:
+    if wind.get("source") == "vehicle":
+        where = "the worst direction" if wind.get("from_deg") is None else f"{wind['from_deg']:.0f} deg"
+        return (f"the vehicle's estimate (WIND_COV), priced again {reprices} time(s); at the end up to "
+                f"{wind['speed_mps']:.1f} m/s from {where}")
+    return "still air: the recording has no wind estimate from the vehicle (WIND_COV)"
 
 
 def pnr_line(pnr: dict[str, Any] | None) -> str | None:

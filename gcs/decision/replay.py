@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 from shapely.geometry import Polygon
 
 from battery.estimator import PackEstimator
@@ -21,6 +23,9 @@ from battery.pack import PackSpec
 from gcs.decision.live import FlightDecision
 from gcs.decision.needed import CALM, Wind
 from gcs.errors import UserError
+from gcs.link.decode import wind_estimate
+from gcs.link.events import WindEstimate
+from gcs.logs.frames import FrameWalk
 from gcs.logs.sidecar import map_rings, pack_section
 from planner.maps import ObstacleMap
 from planner.mission import Mission, MissionItem
@@ -43,6 +48,8 @@ class PnrTrack:
     reserve_pct: float = 20.0
     can_finish_at_start: bool | None = None
     map_known: bool = False
+    wind: dict[str, Any] | None = None  # the wind in use at the last update (gcs.decision.wind.WindInUse)
+    wind_reprices: int = 0
 
     @property
     def closest(self) -> tuple[float, float] | None:
@@ -61,7 +68,7 @@ class PnrTrack:
                 "pnr_can_finish_at_start": self.can_finish_at_start,
                 "pnr_min_margin_wh": None if closest is None else closest[1],
                 "pnr_min_margin_t_s": None if closest is None else closest[0],
-                "pnr_map_known": self.map_known}
+                "pnr_map_known": self.map_known, "pnr_wind": self.wind, "pnr_wind_reprices": self.wind_reprices}
 
 
 def mission_from_sidecar(sidecar: dict[str, Any] | None) -> Mission:
@@ -93,9 +100,33 @@ def map_from_sidecar(sidecar: dict[str, Any] | None) -> ObstacleMap | None:
                        obstacle_names=[f"obstacle {i}" for i in range(len(poly))])
 
 
+def recorded_winds(series: Any) -> list[WindEstimate]:
+    """The vehicle's own wind estimates (WIND_COV) in a .tlog on the vehicle's clock, oldest
+    first ([] for other logs, or a .tlog timed by arrival: their clocks would not match)."""
+    if series.format != "tlog" or series.time_source != "vehicle":
+        return []
+    try:
+        data = Path(series.source).read_bytes()
+    except OSError:
+        return []
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    out = []
+    for f in FrameWalk(data, wanted=frozenset({mavlink.MAVLINK_MSG_ID_WIND_COV})):
+        if series.system_id is not None and f.sysid != series.system_id:
+            continue
+        for msg in parser.parse_buffer(data[f.start:f.end]) or []:
+            if msg.get_type() == "WIND_COV":  # time_usec: the estimate's boot-clock stamp (PX4's)
+                w = wind_estimate(msg, f.time_us / 1e6, msg.time_usec / 1e6)
+                if w is not None:
+                    out.append(w)
+    return out
+
+
 def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = CALM,
               reserve_pct: float = 20.0) -> PnrTrack:
-    """The point of no return over a recorded flight (`gcs.logs.FlightSeries` with our sidecar)."""
+    """The point of no return over a recorded flight (`gcs.logs.FlightSeries` with our sidecar),
+    priced as in flight: with the vehicle's recorded wind estimate where it sent one, else `wind`."""
     profile = profile or load_profile()
     section = pack_section(series.sidecar) or profile.pack
     spec = PackSpec.from_profile_section(section)
@@ -108,6 +139,8 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
     armed_from = _first_armed(series)
     track = PnrTrack(map_known=decision.map_known, armed_t_s=armed_from, reserve_pct=reserve_pct)
     cells = b.cell_voltages_v
+    winds = recorded_winds(series)
+    wind_t = np.array([w.vehicle_s for w in winds], float)
     for k in range(len(b)):
         t = float(b.t_s[k])
         current = float(b.current_a[k])
@@ -126,7 +159,8 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
             j = int(np.searchsorted(ms.t_s, t, side="right")) - 1
             item = int(ms.seq[j]) if j >= 0 else None
         where = (float(pos.lat_deg[i]), float(pos.lon_deg[i]), float(pos.z_m[i]))
-        st = decision.tick(t, where, item, est)
+        w = int(np.searchsorted(wind_t, t, side="right")) - 1
+        st = decision.tick(t, where, item, est, winds[w] if w >= 0 else None)
         if st is None:
             continue
         track.t_s.append(t)
@@ -145,6 +179,8 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
         if st.crossed and track.crossed_at is None:
             track.crossed_at = {"t_s": t, "lat_deg": where[0], "lon_deg": where[1],
                                 "item": -1 if item is None else item}
+    track.wind = decision.wind_used.as_dict()
+    track.wind_reprices = decision.reprices
     return track
 
 

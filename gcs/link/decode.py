@@ -347,16 +347,8 @@ class TelemetryDecoder:
         return [_battery_event(fields, wall_s, vt, 0, "SYS_STATUS")]
 
     def _wind_cov(self, msg, wall_s, vt):
-        north, east, down = msg.wind_x, msg.wind_y, msg.wind_z
-        if not (math.isfinite(north) and math.isfinite(east)):
-            return []  # no estimate in this frame
-        var = msg.var_horiz
-        alt = msg.wind_alt
-        return [ev.WindEstimate(
-            wall_s=wall_s, vehicle_s=vt, air_east_mps=float(east), air_north_mps=float(north),
-            air_up_mps=-float(down) if math.isfinite(down) else 0.0,
-            variance_horiz_m2s2=float(var) if math.isfinite(var) and var >= 0.0 else None,
-            alt_amsl_m=float(alt) if math.isfinite(alt) else None)]
+        wind = wind_estimate(msg, wall_s, vt)
+        return [] if wind is None else [wind]
 
     # -- link health ------------------------------------------------------------------------
 
@@ -382,6 +374,19 @@ class TelemetryDecoder:
             return None
         worst = min(near, key=lambda s: (s.severity, -s.wall_s))
         return worst.text
+
+
+def wind_estimate(msg: mavlink.MAVLink_message, wall_s: float, vehicle_s: float | None) -> ev.WindEstimate | None:
+    """A WIND_COV frame as the event (None when it holds no estimate: NaN wind)."""
+    north, east, down = msg.wind_x, msg.wind_y, msg.wind_z
+    if not (math.isfinite(north) and math.isfinite(east)):
+        return None
+    var, alt = msg.var_horiz, msg.wind_alt
+    return ev.WindEstimate(
+        wall_s=wall_s, vehicle_s=vehicle_s, air_east_mps=float(east), air_north_mps=float(north),
+        air_up_mps=-float(down) if math.isfinite(down) else 0.0,
+        variance_horiz_m2s2=float(var) if math.isfinite(var) and var >= 0.0 else None,
+        alt_amsl_m=float(alt) if math.isfinite(alt) else None)
 
 
 def with_header(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:

@@ -28,7 +28,7 @@ async def _fly(folder: Path, initial_soc: float) -> Path:
     profile = load_profile()
     mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
     port = free_udp_port()
-    with vehicle(port, 10.0, initial_soc=initial_soc):
+    with vehicle(port, 10.0, initial_soc=initial_soc, wind="4,90"):
         driver = FlightDriver(profile=profile, record_dir=folder, record_name="weak")
         summary: dict = {}
         try:
@@ -42,7 +42,8 @@ async def _fly(folder: Path, initial_soc: float) -> Path:
 
 @pytest.fixture(scope="module")
 def weak_flight(tmp_path_factory) -> Path:
-    """A 500 m mission flown at --initial-soc 0.62: the point of no return is crossed on the way."""
+    """A 500 m mission flown at --initial-soc 0.62 in a 4 m/s wind from the east, which the
+    vehicle estimates and sends (WIND_COV): the point of no return is crossed on the way."""
     return asyncio.run(_fly(tmp_path_factory.mktemp("pnr-flight"), 0.62))
 
 
@@ -59,12 +60,16 @@ def test_analyze_json_says_where_the_point_of_no_return_was_crossed(weak_flight)
     assert ahead is not None and ahead["t_s"] < at["t_s"] and ahead["time_to_pnr_s"] > 0
     assert pnr["pnr_can_finish_at_start"] is False
     assert pnr["pnr_min_margin_wh"] < 0  # past it, home meant landing into the reserve
+    # priced as in flight: with the vehicle's own recorded wind estimate
+    assert pnr["pnr_wind"]["source"] == "vehicle" and pnr["pnr_wind_reprices"] >= 1
+    assert pnr["pnr_wind"]["estimate_speed_mps"] > 2.0
 
 
 def test_analyze_text_and_report_show_the_point_of_no_return(weak_flight, tmp_path):
     r = eepp("analyze", str(weak_flight), "--out", str(tmp_path), "--format", "md", timeout=300)
     assert r.returncode == 0, r.stderr
     assert "point of no return" in r.stdout and "CROSSED" in r.stdout and "after arming, at item" in r.stdout
+    assert "the vehicle's estimate (WIND_COV)" in r.stdout
     report = next(tmp_path.glob("*.md")).read_text(encoding="utf-8")
     assert "point of no return" in report and "CROSSED" in report
 
