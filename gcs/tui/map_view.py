@@ -10,11 +10,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
 
 from gcs.tui.braille import BrailleCanvas
+
+if TYPE_CHECKING:  # plan_job imports this module; pyproj (planner.geo) is loaded on first use
+    from gcs.tui.plan_job import PlanOutcome
+    from planner.geo import LocalFrame
+    from planner.mission import Mission
 
 STYLES = {
     "boundary": "grey50",
@@ -212,17 +218,17 @@ class FlyMap:
     the plan's frame (or one centred on the mission's home, or on the first fix)."""
 
     def __init__(self) -> None:
-        self._mission: tuple[object, object, np.ndarray | None] | None = None
-        self._home: tuple[object, object] | None = None  # (mission, frame on its home)
+        self._mission: tuple[Mission, LocalFrame, np.ndarray | None] | None = None
+        self._home: tuple[Mission, LocalFrame] | None = None  # (mission, frame on its home)
 
-    def scene(self, plan: object, chosen: str, mission: object,
+    def scene(self, plan: PlanOutcome | None, chosen: str, mission: Mission | None,
               trail: Sequence[tuple[float, float]]) -> MapScene:
-        """`plan` a `gcs.tui.plan_job.PlanOutcome` or None, `mission` a `Mission` or None,
-        `trail` (lat, lon) pairs."""
+        """`plan` and `mission` None when nothing was planned or uploaded, `trail` (lat,
+        lon) pairs."""
         from planner.geo import LocalFrame
 
         scene = MapScene()
-        frame = None
+        frame: LocalFrame | None = None
         if plan is not None:
             base = plan.scene
             frame = plan.frame
@@ -245,7 +251,7 @@ class FlyMap:
             scene.vehicle = (float(scene.trail[-1, 0]), float(scene.trail[-1, 1]))
         return scene
 
-    def _mission_xy(self, mission: object, frame: object) -> np.ndarray | None:
+    def _mission_xy(self, mission: Mission, frame: LocalFrame) -> np.ndarray | None:
         """The items with a position, in `frame`; the same array while nothing changed
         (the canvas keeps its static layer for it)."""
         cached = self._mission
