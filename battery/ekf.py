@@ -128,8 +128,8 @@ class CellLookup:
 
     An EKF step needs the ECM at the step's start SOC and the OCV with its slope at the
     predicted SOC. For a 4-cell pack numpy's per-call overhead, not arithmetic, is what that
-    costs, so here all of them come from one searchsorted, one gather and one small matmul,
-    written into buffers kept here. The grid is the union of the OCV's and the ECM's table
+    costs, so here all of them come from one searchsorted, one gather (skipped while every
+    point stays in its interval) and one small product, written into buffers kept here. The grid is the union of the OCV's and the ECM's table
     points; each interval holds the Taylor coefficients at its left end of the OCV curve and
     of the linearly interpolated ECM, and one row below and one above the grid hold the OCV's
     straight-line extension and the ECM held constant. The values equal `OcvCurve`'s and
@@ -173,18 +173,27 @@ class CellLookup:
         self._base = np.tile(np.arange(model.n) * rows, points)
         m = model.n * points
         self.coef = np.zeros((m, 9, 4))
-        self._values = np.zeros((m, 9, 1))
-        self.values = self._values[:, :, 0]
-        self._powers = np.ones((m, 4, 1))  # [dz^3, dz^2, dz, 1]
-        self._dz3, self._dz2, self._dz = (self._powers[:, k, 0] for k in range(3))
+        self.values = np.zeros((m, 9))
+        self._powers = np.ones((m, 1, 4))  # [dz^3, dz^2, dz, 1]
+        self._dz3, self._dz2, self._dz = (self._powers[:, 0, k] for k in range(3))
+        # the rows of the last call: a SOC stays in its table interval for many steps, so
+        # the gather of coefficients is skipped while no point changed interval
+        self._rows = b""
+        self._row_origin = np.zeros(m)
+        self._row_index = np.zeros(m, dtype=np.intp)
 
     def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         row = self._edges.searchsorted(z, side="right")
-        np.subtract(z, self._origin.take(row), out=self._dz)
+        rows = row.tobytes()
+        if rows != self._rows:
+            self._rows = rows
+            self._origin.take(row, out=self._row_origin)
+            np.add(row, self._base, out=self._row_index)
+            self._table.take(self._row_index, axis=0, out=self.coef)
+        np.subtract(z, self._row_origin, out=self._dz)
         np.multiply(self._dz, self._dz, out=self._dz2)
         np.multiply(self._dz2, self._dz, out=self._dz3)
-        self._table.take(row + self._base, axis=0, out=self.coef)
-        np.matmul(self.coef, self._powers, out=self._values)
+        np.vecdot(self.coef, self._powers, out=self.values)
         return self.values, self.coef
 
 
@@ -269,21 +278,15 @@ class CellEkf:
         self.x[:, 2] = soc0
         self.p = np.zeros((n, n_x, n_x)) + np.diag(p0)
         self.p[:, 2, 2] = np.asarray(soc_sigma0, float) ** 2
-        self._k = model.eta / (3600.0 * model.capacity_ah)
-        self._neg_k = -self._k
+        self._neg_k = -model.eta / (3600.0 * model.capacity_ah)
         self._var_v = nz.voltage_sigma_v**2
         self._sigma_i = nz.current_sigma_a
 
-        # the ECM at the step's start SOC (first n points), the OCV at the predicted one
-        lookup = self._lookup = CellLookup(model, points=2)
-        self._z2 = np.zeros(2 * n)
-        self._z_start, self._z_pred = self._z2[:n], self._z2[n:]
-        vals = lookup.values
-        self._r0, self._r_rc, self._tau = vals[:n, R0], vals[:n, R1:R2 + 1], vals[:n, TAU1:]
-        self._dr0_dz = lookup.coef[:n, R0, 2]
-        self._ocv, self._slope = vals[n:, OCV], vals[n:, SLOPE]
-
-        # The prediction is one chain of two products, (G @ M) @ R, in buffers kept here:
+        # A step is ~50 numpy calls on the buffers below, each writing where the next reads
+        # (for a pack's few cells a call's overhead, not its arithmetic, is the cost; every
+        # state's entries are views made here, not per step).
+        #
+        # The prediction is one chain of two products, (G @ M) @ R:
         #   G = [F | B | sqrt(q)], M = [blockdiag(P, sigma_i^2, dt I) | (x, i_prev, 0)],
         #   R = [[G^T, 0], [0, 1]], so (G M) R = [F P F^T + sigma_i^2 B B^T + diag(q dt) | F x + B i].
         # F x + B i is the predicted state in every row but the SOC's (there F holds the
@@ -300,6 +303,11 @@ class CellEkf:
         self._g, self._m, self._r = g, m, r_buf
         self._m_dt = _diagonal(m, n_x + 1, n_x + 1, n_x)
         self._m_p, self._m_x, self._m_i = m[:, :n_x, :n_x], m[:, :n_x, k], m[:, n_x, k]
+        # the prior's states the prediction reads, in M (where each step copies x)
+        self._prior_z = m[:, 2, k]
+        self._prior_offset = None if ib is None else m[:, ib, k]
+        self._prior_kappa = None if ik is None else m[:, ik, k]
+        self._prior_bias = None if io is None else m[:, io, k]
         self._g_rc = _diagonal(g, 0, 0, 2)  # e^(-dt/tau) of both branches
         self._g_b = g[:, :3, n_x]  # B: the response to the current
         self._g_b_rc, self._g_b_z = g[:, :2, n_x], g[:, 2, n_x]
@@ -310,22 +318,54 @@ class CellEkf:
         self._q_bias_t = ocv_rw**2
         self._q_bias_z = ocv_drift**2
         self._half_inv_sigma0 = 0.5 / max(ocv_sigma, 1e-6)
-        self._dt = math.nan  # the dt that _m_dt and _k_dt hold
-        self._k_dt = self._neg_k
+        self._dt = math.nan  # the dt that the dt-dependent entries below hold
+        self._neg_dt = math.nan
+        self._k_dt = np.zeros(n)  # B's SOC entry at nominal capacity: -eta dt / (3600 Q)
+        self._q_bias_dz = self._q_bias_dz_wrong = math.nan  # the drift's variance per |dz| / dt
+
+        # true currents (measured + the offset state): over the step (row 0) and now (row 1)
+        self._currents = np.zeros((2, n))
+        self._i_prev, self._i_now = self._currents
+        # the SOC at the step's start (row 0) and predicted (row 1): z + [0, dz] in one call
+        self._z2 = np.zeros((2, n))
+        self._dz2 = np.zeros((2, n))
+        self._dz, self._z_pred = self._dz2[1], self._z2[1]
+        self._z2_points = self._z2.reshape(-1)  # the lookup's points, cell after cell
+        # the ECM at the step's start SOC (first n points), the OCV at the predicted one
+        lookup = self._lookup = CellLookup(model, points=2)
+        vals = lookup.values
+        self._r0, self._r_rc, self._tau = vals[:n, R0], vals[:n, R1:R2 + 1], vals[:n, TAU1:]
+        self._dr0_dz = lookup.coef[:n, R0, 2]
+        self._ocv, self._slope = vals[n:, OCV], vals[n:, SLOPE]
+        self._rc_work = np.zeros((n, 2))
 
         # H, the measurement's row: dv_t/dv_c = -(1 + theta), the rest written per step
-        h = np.zeros((n, n_x))
+        h = self._h = np.zeros((n, n_x))
         h[:, :2] = -1.0
-        self._h_col, self._h_row = h[:, :, None], h[:, None, :]
-        self._h_vc1, self._h_vc2, self._h_z = h[:, 0], h[:, 1], h[:, 2]
+        self._h_vc, self._h_z = h[:, :2], h[:, 2]
         self._h_offset = None if ib is None else h[:, ib]
         self._h_resistance = None if it is None else h[:, it]
         if io is not None:
             h[:, io] = 1.0  # the OCV bias adds to the voltage
-        # the update [P | x] -= K [P H^T | predicted - measured voltage]^T
+        self._h_row = h[:, None, :]
+        self._scale = np.ones(n)  # 1 + theta, the estimated resistance factor
+        self._scale_col = self._scale[:, None]
+        self._scaled_r0 = self._r0 if it is None else np.zeros(n)
+        self._drop = np.zeros(n)  # the voltage drop at nominal resistance
+        self._work, self._work2 = np.zeros(n), np.zeros(n)
+        self._r_v = np.zeros(n)  # the measurement's variance
+        self._s = np.zeros(n)  # the innovation's variance
+        self._inv_s = np.zeros(n)
+        self._inv_s_col = self._inv_s[:, None]
+        # the update [P | x] -= K [P H^T | predicted - measured voltage]^T, K = P H^T / s
         w = np.zeros((n, 1, n_x + 1))
         self._w, self._w_pht, self._w_innovation = w, w[:, 0, :n_x], w[:, 0, n_x]
+        self._gain = np.zeros((n, n_x, 1))
+        self._gain_rows = self._gain[:, :, 0]
+        self._correction = np.zeros((n, n_x, n_x + 1))
         self._all_measured = np.ones(n, bool).tobytes()
+        self._below, self._above = np.zeros((n, n_x), bool), np.zeros((n, n_x), bool)
+        self._inside = self._below.tobytes()
 
     @property
     def soc(self) -> np.ndarray:
@@ -369,91 +409,141 @@ class CellEkf:
         Currents are one value for all filters or one per filter (shape (N,)). Where `mask`
         is False the voltage is not read (it may be NaN) and that filter only predicts.
         """
-        x, n, n_x = self.x, self._n, self.n_states
-        ib, ik, it = self._ib, self._ik, self._it
         mask = np.asarray(mask, dtype=bool)
-        i_prev, i_now = current_prev_a, current_a
-        self._m_i[...] = i_prev
-        if ib is not None:  # the true currents
-            offset = x[:, ib]
-            i_prev = i_prev + offset
-            i_now = i_now + offset
         if dt_s != self._dt:  # telemetry's time steps repeat
-            self._m_dt[...] = dt_s
-            self._k_dt = self._neg_k * dt_s
-            self._dt = dt_s
-        # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
-        k_dt = self._k_dt
-        b_z = k_dt if ik is None else k_dt * (1.0 + x[:, ik])
-        z = self._z_start
-        z[...] = x[:, 2]
-        np.add(z, b_z * i_prev, out=self._z_pred)
-        self._lookup.evaluate(self._z2)
-        r_rc = self._r_rc
-        a = np.exp(-dt_s / self._tau)
-        self._g_rc[...] = a
-        self._g_b_rc[...] = r_rc * (1.0 - a)
-        self._g_b_z[...] = b_z
-        if ib is not None:
-            self._g_offset[...] = self._g_b
-        if ik is not None:
-            np.multiply(k_dt, i_prev, out=self._g_capacity)
-        io = self._io
-        if io is not None:  # the OCV error may change as much as the SOC moves
-            # ... and more where the curve has shown itself wrong: a bias already beyond
-            # twice its prior says the table is not this cell's, so its shape is doubted
-            # as much (the drift's variance grows with (bias / 2 sigma0)^2)
-            wrong = np.maximum(1.0, (x[:, io] * self._half_inv_sigma0) ** 2)
-            np.sqrt(self._q_bias_t + self._q_bias_z * wrong * np.abs(b_z * i_prev) / dt_s,
-                    out=self._g_q_bias)
+            self._set_dt(dt_s)
         self._m_p[...] = self.p
-        self._m_x[...] = x
-        pred = self._g @ self._m @ self._r  # [P | x] predicted
-        pred[:, 2, n_x] = self._z_pred
-        p, x_new = pred[:, :, :n_x], pred[:, :, n_x]
+        self._m_x[...] = self.x
+        self._m_i[...] = current_prev_a
+        pred = self._predict(current_prev_a, current_a)
+        n_x = self.n_states
+        p, x = pred[:, :, :n_x], pred[:, :, n_x]
+        self._update(pred, p, x, voltage_v, mask)
+        self._project(x, p)
+        self.x, self.p = x, p
 
-        r0 = self._r0
-        drop = x_new[:, 0] + x_new[:, 1] + r0 * i_now  # the voltage drop at nominal resistance
+    def _set_dt(self, dt_s: float) -> None:
+        self._dt = dt_s
+        self._neg_dt = -dt_s
+        self._m_dt[...] = dt_s
+        np.multiply(self._neg_k, dt_s, out=self._k_dt)
+        if self._ik is None:
+            self._g_b_z[...] = self._k_dt
+        # the OCV bias's drift: its variance grows by q_z |dz| x max(1, (bias / 2 sigma0)^2)
+        self._q_bias_dz = self._q_bias_z / dt_s
+        self._q_bias_dz_wrong = self._q_bias_dz * self._half_inv_sigma0**2
+
+    def _predict(self, current_prev_a: float | np.ndarray,
+                 current_a: float | np.ndarray) -> np.ndarray:
+        """[P | x] predicted over the step (a new array), with the OCV and its slope at the
+        predicted SOC and the ECM at the step's start SOC in the lookup's buffers."""
+        currents = self._currents
+        currents[0] = current_prev_a
+        currents[1] = current_a
+        if self._prior_offset is not None:
+            currents += self._prior_offset
+        i_prev = self._i_prev
+        # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
+        b_z = self._g_b_z
+        if self._prior_kappa is not None:
+            np.add(self._prior_kappa, 1.0, out=b_z)
+            b_z *= self._k_dt
+        np.multiply(b_z, i_prev, out=self._dz)
+        np.add(self._prior_z, self._dz2, out=self._z2)
+        self._lookup.evaluate(self._z2_points)
+        rc = self._rc_work
+        np.divide(self._neg_dt, self._tau, out=rc)
+        np.exp(rc, out=self._g_rc)
+        np.subtract(1.0, self._g_rc, out=rc)
+        np.multiply(self._r_rc, rc, out=self._g_b_rc)
+        if self._g_offset is not None:
+            self._g_offset[...] = self._g_b
+        if self._g_capacity is not None:
+            np.multiply(self._k_dt, i_prev, out=self._g_capacity)
+        if self._g_q_bias is not None:
+            # the OCV error may change as much as the SOC moves, and more where the curve
+            # has shown itself wrong: a bias already beyond twice its prior says the table
+            # is not this cell's, so its shape is doubted as much
+            rate = self._work
+            np.multiply(self._prior_bias, self._prior_bias, out=rate)
+            rate *= self._q_bias_dz_wrong
+            np.maximum(rate, self._q_bias_dz, out=rate)
+            np.abs(self._dz, out=self._work2)
+            rate *= self._work2
+            rate += self._q_bias_t
+            np.sqrt(rate, out=self._g_q_bias)
+        pred = self._g @ self._m @ self._r
+        pred[:, 2, self.n_states] = self._z_pred
+        return pred
+
+    def _update(self, pred: np.ndarray, p: np.ndarray, x: np.ndarray, voltage_v: np.ndarray,
+                mask: np.ndarray) -> None:
+        """Fuse the voltages into `pred` ([P | x] predicted, in place)."""
+        r0, i_now, work = self._r0, self._i_now, self._work
+        drop = self._drop
+        np.add(x[:, 0], x[:, 1], out=drop)
+        np.multiply(r0, i_now, out=work)
+        drop += work
+        it, io = self._it, self._io
         if it is None:
-            scale, scaled_r0 = 1.0, r0
+            scaled_drop = drop
+            np.multiply(i_now, self._dr0_dz, out=work)
         else:
-            scale = 1.0 + x_new[:, it]
-            np.negative(scale, out=self._h_vc1)
-            self._h_vc2[...] = self._h_vc1
-            scaled_r0 = scale * r0
+            scale = self._scale
+            np.add(x[:, it], 1.0, out=scale)
+            np.negative(self._scale_col, out=self._h_vc)
+            np.multiply(scale, r0, out=self._scaled_r0)
             np.negative(drop, out=self._h_resistance)
-        np.subtract(self._slope, scale * i_now * self._dr0_dz, out=self._h_z)
-        if ib is not None:
-            np.negative(scaled_r0, out=self._h_offset)
-        r = self._var_v + (scaled_r0 * self._sigma_i) ** 2
-        predicted = self._ocv - scale * drop if io is None else self._ocv + x_new[:, io] - scale * drop
-        np.subtract(predicted, voltage_v, out=self._w_innovation)
-        pht = p @ self._h_col
-        self._w_pht[...] = pht[:, :, 0]
-        s = self._h_row @ pht + r.reshape(n, 1, 1)
+            np.multiply(scale, i_now, out=work)
+            work *= self._dr0_dz
+            scaled_drop = self._work2
+            np.multiply(scale, drop, out=scaled_drop)
+        np.subtract(self._slope, work, out=self._h_z)
+        if self._h_offset is not None:
+            np.negative(self._scaled_r0, out=self._h_offset)
+        r_v = self._r_v
+        np.multiply(self._scaled_r0, self._sigma_i, out=r_v)
+        np.square(r_v, out=r_v)
+        r_v += self._var_v
+        innovation = self._w_innovation  # predicted minus measured voltage
+        if io is None:
+            np.subtract(self._ocv, scaled_drop, out=innovation)
+        else:
+            np.add(self._ocv, x[:, io], out=innovation)
+            innovation -= scaled_drop
+        innovation -= voltage_v
+        pht = self._w_pht
+        np.vecdot(p, self._h_row, out=pht)
+        s = self._s
+        np.vecdot(self._h, pht, out=s)
+        s += r_v
         if mask.tobytes() == self._all_measured:  # the usual case, tested cheaply
-            gain = pht * (1.0 / s)
+            np.divide(1.0, s, out=self._inv_s)
         else:  # zero gain where nothing was measured, and the voltage (maybe NaN) unused
-            self._w_innovation[~mask] = 0.0
-            gain = pht * (mask.reshape(n, 1, 1) / s)
-        pred -= gain @ self._w
-        self._project(x_new, p)
-        self.x, self.p = x_new, p
+            innovation[~mask] = 0.0
+            np.divide(mask, s, out=self._inv_s)
+        np.multiply(pht, self._inv_s_col, out=self._gain_rows)
+        np.multiply(self._gain, self._w, out=self._correction)
+        pred -= self._correction
 
     def _project(self, x: np.ndarray, p: np.ndarray) -> None:
         """Move a state that left its physical range back onto the bound, and the states
         correlated with it along (estimate projection, Simon & Chia 2002: x -= P e_j
         (x_j - bound) / P_jj), so that e.g. a SOC held at 1 keeps what the measurement said
         in the OCV bias instead of losing it. The covariance is kept."""
-        out = np.less(x, self._lo)
-        out |= np.greater(x, self._hi)
-        if not out.any():  # the usual case: three cheap calls
-            return
-        for j in np.flatnonzero(out.any(axis=0)):
-            excess = x[:, j] - np.clip(x[:, j], self._lo[j], self._hi[j])
+        below = np.less(x, self._lo, out=self._below)
+        above = np.greater(x, self._hi, out=self._above)
+        if below.tobytes() == self._inside and above.tobytes() == self._inside:
+            return  # the usual case
+        lo, hi = self._lo, self._hi
+        for j in np.flatnonzero((below | above).any(axis=0)).tolist():
+            col = x[:, j]
+            excess = col - np.minimum(np.maximum(col, lo[j]), hi[j])
             pjj = p[:, j, j]
-            x -= p[:, :, j] * np.where(pjj > 0.0, excess / np.where(pjj > 0.0, pjj, 1.0), 0.0)[:, None]
-        np.clip(x, self._lo, self._hi, out=x)  # exactly on the bounds (and any other state)
+            ratio = np.divide(excess, pjj, out=np.zeros_like(excess), where=pjj > 0.0)
+            x -= p[:, :, j] * ratio[:, None]
+        np.maximum(x, lo, out=x)  # exactly on the bounds (and any other state)
+        np.minimum(x, hi, out=x)
 
 
 class VoltageOnlyEkf:

@@ -65,6 +65,15 @@ class PackEstimate:
     missing_current_samples: int = 0
     flags: tuple[str, ...] = field(default=())
 
+    @classmethod
+    def published(cls, **fields: object) -> PackEstimate:
+        """`PackEstimate(**fields)` for every field given, without the frozen dataclass's
+        object.__setattr__ per field: the estimator publishes one per sample, and those 15
+        calls were ~6 us of a 4-cell pack's ~100 us update."""
+        estimate = object.__new__(cls)
+        estimate.__dict__.update(fields)
+        return estimate
+
     def as_dict(self) -> dict:
         return {
             "t_s": self.t_s,
@@ -318,7 +327,7 @@ class PackEstimator:
             flags += ("skipped_samples",)
         if self.missing_current_samples:
             flags += ("current_held",)
-        self.estimate = PackEstimate(
+        self.estimate = PackEstimate.published(
             t_s=float(t_s),
             soc=cell_soc[weakest],
             soc_sigma=cell_sigma[weakest],

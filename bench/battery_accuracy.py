@@ -9,7 +9,7 @@ the worst single cell.
 
 Then issue 14's mismatch cases (battery.mismatch; the PyBaMM ones need the `test` extra).
 
-Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0]
+Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0] [--throughput-only]
 """
 
 from __future__ import annotations
@@ -17,9 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+# the repository root, for tests.battery (the reference step, the PyBaMM truth)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 
 from battery.ekf import CellEkf
 from battery.estimator import PackEstimator
@@ -35,7 +41,29 @@ TARGETS = {"rmse_pct": 1.0, "inside_3sigma_pct": 99.0, "converge_s": 60.0,
 REPEATS = 3  # throughput: the best of 3 runs (the build machine is shared)
 
 
-def throughput(spec, cells: int, steps: int = 3000) -> float:
+def _reference_step():
+    """The EKF step as it was before issue 14's fast step (tests/battery, a frozen copy),
+    or None where the tests are not installed."""
+    try:
+        from tests.battery.test_ekf_reference import ReferenceCellEkf
+    except ImportError as exc:
+        print(f"(reference step not available: {exc})")
+        return None
+    return ReferenceCellEkf
+
+
+def best_rates(run_once, filters: dict) -> dict:
+    """{name: best cell-steps per CPU-second} of run_once(filter_class) -> (cell-steps,
+    CPU s), the filters taking turns in every repeat so that both see the same load."""
+    best = dict.fromkeys(filters, 0.0)
+    for _ in range(REPEATS):
+        for name, cls in filters.items():
+            steps, seconds = run_once(cls)
+            best[name] = max(best[name], steps / max(seconds, 1e-9))
+    return best
+
+
+def throughput(spec, cells: int, filters: dict, steps: int = 3000) -> dict:
     """Cell-steps per CPU-second of the EKF step alone (`cells` filtered together).
 
     CPU time of this process, not wall time: the build machine is shared, and wall time
@@ -45,31 +73,80 @@ def throughput(spec, cells: int, steps: int = 3000) -> float:
     rng = np.random.default_rng(0)
     volts = 3.9 + 0.005 * rng.standard_normal((steps, cells))
     mask = np.ones(cells, bool)
-    best = 0.0
-    for _ in range(REPEATS):
-        ekf = CellEkf(model, np.full(cells, 0.8), np.full(cells, 0.3), estimate_resistance=True,
-                      estimate_offset=True, estimate_capacity=True)
+
+    def run_once(cls):
+        ekf = cls(model, np.full(cells, 0.8), np.full(cells, 0.3), estimate_resistance=True,
+                  estimate_offset=True, estimate_capacity=True)
         t0 = time.process_time()
         for k in range(steps):
             ekf.step(0.1, 15.0, 15.0, volts[k], mask)
-        best = max(best, steps * cells / max(time.process_time() - t0, 1e-9))
-    return best
+        return steps * cells, time.process_time() - t0
+
+    return best_rates(run_once, filters)
 
 
-def update_throughput(spec, sensor: SensorNoise, seed: int, minutes: float = 5.0) -> float:
+def update_throughput(spec, sensor: SensorNoise, seed: int, filters: dict,
+                      minutes: float = 5.0) -> dict:
     """Cell-steps per CPU-second of `PackEstimator.update` on one pack: a cruise's 10 Hz
     telemetry with samples lost (irregular steps), parsing, the filter, SOP (once per
     second) and the published estimate; the Measurements are made beforehand."""
+    import battery.estimator
+
     t, p = power_profile("cruise", minutes, seed=seed)
     _, samples = telemetry(simulate_power_trace(spec, t, p, seed=seed), sensor, seed)
-    best = 0.0
-    for _ in range(REPEATS):
-        est = PackEstimator(spec, initial_soc=0.7, initial_soc_sigma=0.3)
-        t0 = time.process_time()
-        for m in samples:
-            est.update(m)
-        best = max(best, len(samples) * spec.ns / max(time.process_time() - t0, 1e-9))
-    return best
+
+    def run_once(cls):
+        battery.estimator.CellEkf = cls  # the estimator's filter class, for this run
+        try:
+            est = PackEstimator(spec, initial_soc=0.7, initial_soc_sigma=0.3)
+            t0 = time.process_time()
+            for m in samples:
+                est.update(m)
+            return len(samples) * spec.ns, time.process_time() - t0
+        finally:
+            battery.estimator.CellEkf = CellEkf
+
+    return best_rates(run_once, filters)
+
+
+def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float | None) -> tuple:
+    """The throughput table, the reference step beside the fast one: (rates, checks)."""
+    filters = {"fast": CellEkf}
+    reference = _reference_step()
+    if reference is not None:
+        filters = {"reference": reference, "fast": CellEkf}
+    rows = [
+        (f"one {spec.ns}-cell pack: PackEstimator.update (incl. SOP)", "cell_steps_per_s",
+         update_throughput(spec, sensor, seed, filters), True),
+        (f"one {spec.ns}-cell pack: EKF step", "ekf_step_cell_steps_per_s",
+         throughput(spec, spec.ns, filters), True),
+        ("batched EKF step, 64 cells", "batched_64_cells_cell_steps_per_s",
+         throughput(spec, 64, filters), True),
+        ("batched EKF step, 256 cells", "batched_256_cells_cell_steps_per_s",
+         throughput(spec, 256, filters, steps=1000), False),
+    ]
+    if batch_rate is not None:
+        rows.append(("Monte-Carlo run, one batched EKF (fast step)",
+                     "batched_monte_carlo_cell_steps_per_s", {"fast": batch_rate}, False))
+    target = TARGETS["cell_steps_per_s"]
+    print(f"\nthroughput, cell-steps per CPU-second (best of {REPEATS}, the steps taking turns; "
+          f"target {target:,}); reference: the step before issue 14's fast one")
+    print(f"{'what':<54}{'reference':>11}{'fast':>11}{'speed-up':>10}{'target':>8}")
+    rates, checks = {}, {}
+    for label, key, rate, checked in rows:
+        fast, ref = rate["fast"], rate.get("reference", math.nan)
+        met = ("yes" if fast >= target else "NO") if checked else ""
+        ref_s = "-" if math.isnan(ref) else f"{ref:,.0f}"
+        gain = "-" if math.isnan(ref) else f"{fast / ref:.2f}x"
+        print(f"{label:<54}{ref_s:>11}{fast:>11,.0f}{gain:>10}{met:>8}")
+        rates[key] = fast
+        if "reference" in rate:
+            rates[f"reference_{key}"] = ref
+        if checked:
+            checks[{"cell_steps_per_s": "throughput_one_pack_update",
+                    "ekf_step_cell_steps_per_s": "throughput_one_pack_step",
+                    "batched_64_cells_cell_steps_per_s": "throughput_batched_64"}[key]] = fast >= target
+    return rates, checks
 
 
 def mismatch_section(spec, seed: int) -> dict:
@@ -149,10 +226,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--packs", type=int, default=8,
                         help="seeded packs per profile in the Monte-Carlo run (default 8)")
+    parser.add_argument("--throughput-only", action="store_true",
+                        help="only the throughput table (and its JSON line)")
     args = parser.parse_args()
     spec = load_pack_spec()
     sensor = SensorNoise(cell_voltage_sigma_v=0.005, current_sigma_a=0.1, current_bias_a=0.2,
                          drop_fraction=0.2)
+    if args.throughput_only:
+        rates, checks = throughput_section(spec, sensor, args.seed, None)
+        print(json.dumps({"seed": args.seed, **rates,
+                          **{f"target_{k}_met": v for k, v in checks.items()}}))
+        return
     rows, figures = [], {}
     for flight in FLIGHTS:
         run = run_flight(spec, flight, args.minutes, args.seed, initial_soc=1.0,
@@ -246,46 +330,23 @@ def main() -> None:
     figures_mismatch = mismatch_section(spec, args.seed)
 
     batch_rate = float(np.mean(batch_rates))
-    rate_update = update_throughput(spec, sensor, args.seed)
-    rate_step = throughput(spec, spec.ns)
-    rate64 = throughput(spec, 64)
-    rate256 = throughput(spec, 256, steps=1000)
-    target = TARGETS["cell_steps_per_s"]
-    print(f"\nthroughput, cell-steps per CPU-second (best of {REPEATS}; target {target:,})")
-    print(f"{'what':<58}{'cell-steps/s':>14}{'target':>8}")
-    for label, rate, checked in (
-        (f"one {spec.ns}-cell pack: PackEstimator.update (incl. SOP)", rate_update, True),
-        (f"one {spec.ns}-cell pack: EKF step", rate_step, True),
-        ("batched EKF step, 64 cells", rate64, True),
-        ("batched EKF step, 256 cells", rate256, False),
-        (f"Monte-Carlo run, {args.packs * spec.ns} cells in one EKF", batch_rate, False),
-    ):
-        met = ("yes" if rate >= target else "NO") if checked else ""
-        print(f"{label:<58}{rate:>14,.0f}{met:>8}")
+    rates, throughput_checks = throughput_section(spec, sensor, args.seed, batch_rate)
     checks = {
         "rmse": all(figures[f]["soc_rmse_pct"] <= TARGETS["rmse_pct"] for f in FLIGHTS),
         "inside_3sigma": all(figures[f]["inside_3sigma_pct"] >= TARGETS["inside_3sigma_pct"] for f in FLIGHTS),
         "converge": all(figures[f]["converge_time_s"] <= TARGETS["converge_s"] for f in FLIGHTS),
         "baseline_3x": all(figures[f]["baseline_ratio"] >= TARGETS["baseline_ratio"] for f in FLIGHTS),
         "cells_inside_3sigma": all(figures[f]["mc_cell_inside_3sigma_min_pct"] >= TARGETS["inside_3sigma_pct"] for f in FLIGHTS),
-        "throughput_one_pack_update": rate_update >= target,
-        "throughput_one_pack_step": rate_step >= target,
-        "throughput_batched_64": rate64 >= target,
+        **throughput_checks,
     }
     print("targets met: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in checks.items()))
     out = {"minutes": args.minutes, "seed": args.seed}
     for f in (*FLIGHTS, "midstart", "voltage_only", "pack_voltage_only"):
         for k, v in figures[f].items():
             out[f"{f}_{k}"] = v
-    out.update({
-        # one pack: the full update (the live and log-analysis path) and the filter step
-        "cell_steps_per_s": rate_update,
-        "ekf_step_cell_steps_per_s": rate_step,
-        # many cells filtered together
-        "batched_64_cells_cell_steps_per_s": rate64,
-        "batched_256_cells_cell_steps_per_s": rate256,
-        "batched_monte_carlo_cell_steps_per_s": batch_rate,
-    })
+    # one pack: the full update (the live and log-analysis path) and the filter step; many
+    # cells filtered together; reference_*: the same with the step before the fast one
+    out.update(rates)
     out.update(figures_mismatch)
     out.update({f"target_{k}_met": v for k, v in checks.items()})
     print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)

@@ -1,0 +1,447 @@
+"""The fast EKF step (issue 14's throughput) against the step it replaced, on seeded flights.
+
+`ReferenceCellEkf` is `battery.ekf.CellEkf` as it was at commit 2b93b7a, before the fast
+step, kept verbatim with its lookup evaluation (`ReferenceLookup`): the oracle of the tests
+here, and the "before" throughput that bench/battery_accuracy.py prints beside the fast
+step. Do not optimise it; `battery.ekf` is where speed goes. It takes its lookup table
+from `battery.ekf.CellLookup`, whose values tests/battery/test_ekf_fast_path.py checks
+against `OcvCurve` and `CellModel.ecm_at` directly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from battery.cell import CellModel
+from battery.ekf import OCV, R0, R1, R2, SLOPE, TAU1, CellLookup, EkfNoise, StateBounds, _diagonal
+
+
+class ReferenceLookup(CellLookup):
+    """`CellLookup` evaluated as before: the rows' origins and coefficients gathered on
+    every call, the polynomials by one matmul."""
+
+    def __init__(self, model: CellModel, points: int = 1) -> None:
+        super().__init__(model, points)
+        m = model.n * points
+        self.coef = np.zeros((m, 9, 4))
+        self._column = np.zeros((m, 9, 1))
+        self.values = self._column[:, :, 0]
+        self._powers_col = np.ones((m, 4, 1))  # [dz^3, dz^2, dz, 1]
+        self._p3, self._p2, self._p1 = (self._powers_col[:, k, 0] for k in range(3))
+
+    def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        row = self._edges.searchsorted(z, side="right")
+        np.subtract(z, self._origin.take(row), out=self._p1)
+        np.multiply(self._p1, self._p1, out=self._p2)
+        np.multiply(self._p2, self._p1, out=self._p3)
+        self._table.take(row + self._base, axis=0, out=self.coef)
+        np.matmul(self.coef, self._powers_col, out=self._column)
+        return self.values, self.coef
+
+
+class ReferenceCellEkf:
+    """N cell filters with the measured current as input.
+
+    The paper's state is [v_c1, v_c2, z] (all `estimate_*` False). Three optional states make
+    the filter honest about what a real pack and a real sensor do to it:
+
+    - `offset` (A): the true current is the measured one plus this (a sensor bias);
+    - `capacity` (kappa): the cell's charge rate is (1 + kappa) times the nominal one, i.e.
+      its capacity is Q / (1 + kappa) (cell-to-cell spread, ageing, a weak cell);
+    - `resistance` (theta): every resistance is (1 + theta) times the table's (same time
+      constants), so the RC voltages and the ohmic drop all scale by (1 + theta);
+    - `ocv_bias` (V): the cell's OCV is the table's plus this (the OCV curve is not known
+      exactly; see EkfNoise.ocv_*): a random walk in SOC (its variance grows with |dz|)
+      and, slowly, in time.
+    After every update the states are projected into `bounds` (StateBounds).
+    Without them a biased sensor or a cell that differs from the table makes the estimate
+    drift by a few % while the filter's sigma keeps shrinking. v_c1 and v_c2 are kept at
+    nominal resistance; the properties return the physical ones.
+
+    One 4-cell pack is as much the use as many cells at once, and for a few cells numpy's
+    per-call overhead is the cost: a step is ~45 numpy calls into buffers kept here (see
+    `__init__`). `x` and `p` are new arrays after every step (a reference kept from before
+    keeps its values); they may be changed in place between steps.
+    """
+
+    def __init__(self, model: CellModel, soc0: np.ndarray, soc_sigma0: np.ndarray,
+                 noise: EkfNoise | None = None, estimate_resistance: bool = False,
+                 estimate_offset: bool = False, estimate_capacity: bool = False,
+                 estimate_ocv_bias: bool = False, bounds: StateBounds | None = None) -> None:
+        self.model = model
+        self.noise = noise or EkfNoise()
+        self.bounds = bounds = bounds or StateBounds()
+        nz = self.noise
+        cell = model.params  # a cell file may state how well its OCV curve is known
+        ocv_sigma = nz.ocv_sigma_v if cell.ocv_sigma_v is None else cell.ocv_sigma_v
+        ocv_drift = (nz.ocv_bias_per_sqrt_soc_v if cell.ocv_drift_per_sqrt_soc_v is None
+                     else cell.ocv_drift_per_sqrt_soc_v)
+        ocv_rw = nz.ocv_bias_rw_v_per_sqrt_s if cell.ocv_rw_v_per_sqrt_s is None else cell.ocv_rw_v_per_sqrt_s
+        # a fitted cell knows its capacity (the fit's 1-sigma, at least 2 %)
+        cap_sigma = nz.initial_capacity_sigma
+        fit_q = (cell.fit or {}).get("capacity_sigma_ah")
+        if isinstance(fit_q, (int, float)) and fit_q > 0:
+            cap_sigma = max(float(fit_q) / cell.capacity_ah, 0.02)
+        names = ["v_c1", "v_c2", "z"]
+        p0 = [nz.initial_vc_sigma_v**2, nz.initial_vc_sigma_v**2, 0.0]
+        q = [nz.vc_rw_v_per_sqrt_s**2, nz.vc_rw_v_per_sqrt_s**2, nz.soc_rw_per_sqrt_s**2]
+        for on, name, sigma0, rw in (
+            (estimate_offset, "offset", nz.initial_offset_sigma_a, nz.offset_rw_a_per_sqrt_s),
+            (estimate_capacity, "capacity", cap_sigma, nz.capacity_rw_per_sqrt_s),
+            (estimate_resistance, "resistance", nz.initial_resistance_sigma,
+             nz.resistance_rw_per_sqrt_s),
+            (estimate_ocv_bias, "ocv_bias", ocv_sigma, ocv_rw),
+        ):
+            if on:
+                names.append(name)
+                p0.append(sigma0**2)
+                q.append(rw**2)
+        self.state_names = tuple(names)
+        self.n_states = n_x = len(names)
+        self._ib = ib = names.index("offset") if estimate_offset else None
+        self._ik = ik = names.index("capacity") if estimate_capacity else None
+        self._it = it = names.index("resistance") if estimate_resistance else None
+        self._io = io = names.index("ocv_bias") if estimate_ocv_bias else None
+        # the projection: lower and upper bound of every state, clipped in one call
+        lo, hi = np.full(n_x, -np.inf), np.full(n_x, np.inf)
+        lo[2], hi[2] = 0.0, 1.0
+        if ib is not None:
+            lo[ib], hi[ib] = -bounds.offset_max_c * model.capacity_ah.min(), \
+                bounds.offset_max_c * model.capacity_ah.min()
+        if ik is not None:  # capacity Q / (1 + kappa) within [min, max] x Q
+            lo[ik], hi[ik] = 1.0 / bounds.capacity_max - 1.0, 1.0 / bounds.capacity_min - 1.0
+        if it is not None:
+            lo[it], hi[it] = bounds.resistance_min - 1.0, bounds.resistance_max - 1.0
+        if io is not None:
+            lo[io], hi[io] = -bounds.ocv_bias_max_v, bounds.ocv_bias_max_v
+        self._lo, self._hi = lo, hi
+        self._n = n = model.n
+        self.x = np.zeros((n, n_x))
+        self.x[:, 2] = soc0
+        self.p = np.zeros((n, n_x, n_x)) + np.diag(p0)
+        self.p[:, 2, 2] = np.asarray(soc_sigma0, float) ** 2
+        self._k = model.eta / (3600.0 * model.capacity_ah)
+        self._neg_k = -self._k
+        self._var_v = nz.voltage_sigma_v**2
+        self._sigma_i = nz.current_sigma_a
+
+        # the ECM at the step's start SOC (first n points), the OCV at the predicted one
+        lookup = self._lookup = ReferenceLookup(model, points=2)
+        self._z2 = np.zeros(2 * n)
+        self._z_start, self._z_pred = self._z2[:n], self._z2[n:]
+        vals = lookup.values
+        self._r0, self._r_rc, self._tau = vals[:n, R0], vals[:n, R1:R2 + 1], vals[:n, TAU1:]
+        self._dr0_dz = lookup.coef[:n, R0, 2]
+        self._ocv, self._slope = vals[n:, OCV], vals[n:, SLOPE]
+
+        # The prediction is one chain of two products, (G @ M) @ R, in buffers kept here:
+        #   G = [F | B | sqrt(q)], M = [blockdiag(P, sigma_i^2, dt I) | (x, i_prev, 0)],
+        #   R = [[G^T, 0], [0, 1]], so (G M) R = [F P F^T + sigma_i^2 B B^T + diag(q dt) | F x + B i].
+        # F x + B i is the predicted state in every row but the SOC's (there F holds the
+        # Jacobian of the bilinear (1 + kappa) i term), which is written after. A step writes
+        # only the entries that change; G is a transposed view into R.
+        k = 2 * n_x + 1
+        r_buf = np.zeros((n, k + 1, n_x + 1))
+        r_buf[:, k, n_x] = 1.0
+        g = r_buf[:, :k, :n_x].transpose(0, 2, 1)
+        g[:, :, :n_x] = np.eye(n_x)
+        m = np.zeros((n, k, k + 1))
+        m[:, n_x, n_x] = nz.current_sigma_a**2
+        _diagonal(g, 0, n_x + 1, n_x)[...] = np.sqrt(q)
+        self._g, self._m, self._r = g, m, r_buf
+        self._m_dt = _diagonal(m, n_x + 1, n_x + 1, n_x)
+        self._m_p, self._m_x, self._m_i = m[:, :n_x, :n_x], m[:, :n_x, k], m[:, n_x, k]
+        self._g_rc = _diagonal(g, 0, 0, 2)  # e^(-dt/tau) of both branches
+        self._g_b = g[:, :3, n_x]  # B: the response to the current
+        self._g_b_rc, self._g_b_z = g[:, :2, n_x], g[:, 2, n_x]
+        self._g_offset = None if ib is None else g[:, :3, ib]  # an offset acts like current
+        self._g_capacity = None if ik is None else g[:, 2, ik]
+        # the OCV bias's process noise: sqrt of its variance rate, rewritten per step
+        self._g_q_bias = None if io is None else g[:, io, n_x + 1 + io]
+        self._q_bias_t = ocv_rw**2
+        self._q_bias_z = ocv_drift**2
+        self._half_inv_sigma0 = 0.5 / max(ocv_sigma, 1e-6)
+        self._dt = math.nan  # the dt that _m_dt and _k_dt hold
+        self._k_dt = self._neg_k
+
+        # H, the measurement's row: dv_t/dv_c = -(1 + theta), the rest written per step
+        h = np.zeros((n, n_x))
+        h[:, :2] = -1.0
+        self._h_col, self._h_row = h[:, :, None], h[:, None, :]
+        self._h_vc1, self._h_vc2, self._h_z = h[:, 0], h[:, 1], h[:, 2]
+        self._h_offset = None if ib is None else h[:, ib]
+        self._h_resistance = None if it is None else h[:, it]
+        if io is not None:
+            h[:, io] = 1.0  # the OCV bias adds to the voltage
+        # the update [P | x] -= K [P H^T | predicted - measured voltage]^T
+        w = np.zeros((n, 1, n_x + 1))
+        self._w, self._w_pht, self._w_innovation = w, w[:, 0, :n_x], w[:, 0, n_x]
+        self._all_measured = np.ones(n, bool).tobytes()
+
+    @property
+    def soc(self) -> np.ndarray:
+        return self.x[:, 2]
+
+    @property
+    def soc_sigma(self) -> np.ndarray:
+        return np.sqrt(np.maximum(self.p[:, 2, 2], 0.0))
+
+    def _state(self, index: int | None, default: float) -> np.ndarray:
+        return np.full(self.model.n, default) if index is None else self.x[:, index].copy()
+
+    @property
+    def resistance_factor(self) -> np.ndarray:
+        """Estimated resistance relative to the nominal model (1 + theta)."""
+        return 1.0 + self._state(self._it, 0.0)
+
+    @property
+    def capacity_ah(self) -> np.ndarray:
+        """Estimated capacity, Q / (1 + kappa)."""
+        return self.model.capacity_ah / (1.0 + self._state(self._ik, 0.0))
+
+    @property
+    def current_offset_a(self) -> np.ndarray:
+        """Estimated true-minus-measured current (0 if not estimated)."""
+        return self._state(self._ib, 0.0)
+
+    @property
+    def v_c1(self) -> np.ndarray:
+        """Physical RC branch voltage (scaled by the estimated resistance factor)."""
+        return self.x[:, 0] * self.resistance_factor
+
+    @property
+    def v_c2(self) -> np.ndarray:
+        return self.x[:, 1] * self.resistance_factor
+
+    def step(self, dt_s: float, current_prev_a: float | np.ndarray,
+             current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
+        """Predict over dt with the previous current held, then fuse the cell voltages.
+
+        Currents are one value for all filters or one per filter (shape (N,)). Where `mask`
+        is False the voltage is not read (it may be NaN) and that filter only predicts.
+        """
+        x, n, n_x = self.x, self._n, self.n_states
+        ib, ik, it = self._ib, self._ik, self._it
+        mask = np.asarray(mask, dtype=bool)
+        i_prev, i_now = current_prev_a, current_a
+        self._m_i[...] = i_prev
+        if ib is not None:  # the true currents
+            offset = x[:, ib]
+            i_prev = i_prev + offset
+            i_now = i_now + offset
+        if dt_s != self._dt:  # telemetry's time steps repeat
+            self._m_dt[...] = dt_s
+            self._k_dt = self._neg_k * dt_s
+            self._dt = dt_s
+        # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
+        k_dt = self._k_dt
+        b_z = k_dt if ik is None else k_dt * (1.0 + x[:, ik])
+        z = self._z_start
+        z[...] = x[:, 2]
+        np.add(z, b_z * i_prev, out=self._z_pred)
+        self._lookup.evaluate(self._z2)
+        r_rc = self._r_rc
+        a = np.exp(-dt_s / self._tau)
+        self._g_rc[...] = a
+        self._g_b_rc[...] = r_rc * (1.0 - a)
+        self._g_b_z[...] = b_z
+        if ib is not None:
+            self._g_offset[...] = self._g_b
+        if ik is not None:
+            np.multiply(k_dt, i_prev, out=self._g_capacity)
+        io = self._io
+        if io is not None:  # the OCV error may change as much as the SOC moves
+            # ... and more where the curve has shown itself wrong: a bias already beyond
+            # twice its prior says the table is not this cell's, so its shape is doubted
+            # as much (the drift's variance grows with (bias / 2 sigma0)^2)
+            wrong = np.maximum(1.0, (x[:, io] * self._half_inv_sigma0) ** 2)
+            np.sqrt(self._q_bias_t + self._q_bias_z * wrong * np.abs(b_z * i_prev) / dt_s,
+                    out=self._g_q_bias)
+        self._m_p[...] = self.p
+        self._m_x[...] = x
+        pred = self._g @ self._m @ self._r  # [P | x] predicted
+        pred[:, 2, n_x] = self._z_pred
+        p, x_new = pred[:, :, :n_x], pred[:, :, n_x]
+
+        r0 = self._r0
+        drop = x_new[:, 0] + x_new[:, 1] + r0 * i_now  # the voltage drop at nominal resistance
+        if it is None:
+            scale, scaled_r0 = 1.0, r0
+        else:
+            scale = 1.0 + x_new[:, it]
+            np.negative(scale, out=self._h_vc1)
+            self._h_vc2[...] = self._h_vc1
+            scaled_r0 = scale * r0
+            np.negative(drop, out=self._h_resistance)
+        np.subtract(self._slope, scale * i_now * self._dr0_dz, out=self._h_z)
+        if ib is not None:
+            np.negative(scaled_r0, out=self._h_offset)
+        r = self._var_v + (scaled_r0 * self._sigma_i) ** 2
+        predicted = self._ocv - scale * drop if io is None else self._ocv + x_new[:, io] - scale * drop
+        np.subtract(predicted, voltage_v, out=self._w_innovation)
+        pht = p @ self._h_col
+        self._w_pht[...] = pht[:, :, 0]
+        s = self._h_row @ pht + r.reshape(n, 1, 1)
+        if mask.tobytes() == self._all_measured:  # the usual case, tested cheaply
+            gain = pht * (1.0 / s)
+        else:  # zero gain where nothing was measured, and the voltage (maybe NaN) unused
+            self._w_innovation[~mask] = 0.0
+            gain = pht * (mask.reshape(n, 1, 1) / s)
+        pred -= gain @ self._w
+        self._project(x_new, p)
+        self.x, self.p = x_new, p
+
+    def _project(self, x: np.ndarray, p: np.ndarray) -> None:
+        """Move a state that left its physical range back onto the bound, and the states
+        correlated with it along (estimate projection, Simon & Chia 2002: x -= P e_j
+        (x_j - bound) / P_jj), so that e.g. a SOC held at 1 keeps what the measurement said
+        in the OCV bias instead of losing it. The covariance is kept."""
+        out = np.less(x, self._lo)
+        out |= np.greater(x, self._hi)
+        if not out.any():  # the usual case: three cheap calls
+            return
+        for j in np.flatnonzero(out.any(axis=0)):
+            excess = x[:, j] - np.clip(x[:, j], self._lo[j], self._hi[j])
+            pjj = p[:, j, j]
+            x -= p[:, :, j] * np.where(pjj > 0.0, excess / np.where(pjj > 0.0, pjj, 1.0), 0.0)[:, None]
+        np.clip(x, self._lo, self._hi, out=x)  # exactly on the bounds (and any other state)
+
+
+
+
+# -- the fast step against the reference ---------------------------------------------------
+
+import dataclasses  # noqa: E402  (the tests below; the reference above needs nothing else)
+
+import pytest  # noqa: E402
+
+from battery.ekf import CellEkf  # noqa: E402
+from battery.estimator import PackEstimate, PackEstimator  # noqa: E402
+from battery.evaluation import SensorNoise, telemetry  # noqa: E402
+from battery.flights import power_profile  # noqa: E402
+from battery.pack import Pack, load_pack_spec  # noqa: E402
+from battery.simulate import simulate_power_trace  # noqa: E402
+
+SENSOR = SensorNoise(cell_voltage_sigma_v=0.005, current_sigma_a=0.1, current_bias_a=0.2,
+                     drop_fraction=0.2)
+# (resistance, offset, capacity, ocv_bias): the paper's filter, each state alone,
+# run_batch's, PackEstimator's default
+CONFIGS = [(False, False, False, False), (True, False, False, False),
+           (False, True, False, False), (False, False, True, False),
+           (False, False, False, True), (True, True, True, False), (True, True, True, True)]
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_pack_spec()
+
+
+def _flight(spec, seed: int, minutes: float = 4.0, packs: int = 1) -> list[tuple]:
+    """Inputs of a seeded cruise with 20 % of the samples lost, `packs` packs side by side
+    (each its own current): (dt, previous current, current, cell voltages, mask) per step.
+    The first pack's cell 2 is weak (its capacity and resistance states have something to
+    find) and one cell in ten goes unmeasured (NaN) at random."""
+    rng = np.random.default_rng(seed)
+    volts, amps, rows = [], [], None
+    for j in range(packs):
+        t, power = power_profile("cruise", minutes, seed=seed + j)
+        pack = Pack(spec, seed=seed + j, initial_soc=0.95)
+        if j == 0:
+            pack.weaken_cell(2, capacity_factor=0.8, resistance_factor=1.3)
+        trace = simulate_power_trace(spec, t, power, pack=pack)
+        rows, samples = telemetry(trace, SENSOR, seed + j, rows=rows)
+        volts.append(np.array([m.cell_voltages_v for m in samples]))
+        amps.append(np.array([m.current_a for m in samples]))
+    t_s = trace.t_s[rows]
+    v = np.concatenate(volts, axis=1)
+    i = np.repeat(np.stack(amps, axis=1), spec.ns, axis=1) if packs > 1 else amps[0]
+    mask = rng.random(v.shape) > 0.1
+    v = np.where(mask, v, np.nan)
+    dt = np.diff(t_s)
+    return [(float(dt[k - 1]), i[k - 1], i[k], v[k], mask[k]) for k in range(1, len(t_s))]
+
+
+def _same(fast, ref, where: str) -> None:
+    np.testing.assert_allclose(fast.x, ref.x, rtol=1e-9, atol=1e-12, err_msg=where)
+    scale = np.sqrt(np.abs(np.einsum("nii->ni", ref.p)))  # each state's sigma
+    np.testing.assert_allclose(fast.p, ref.p, rtol=0.0,
+                               atol=1e-9 * (scale[:, :, None] * scale[:, None, :]).max(),
+                               err_msg=where)
+
+
+@pytest.mark.parametrize("states", CONFIGS)
+def test_the_fast_step_equals_the_reference_on_a_seeded_flight(spec, states):
+    model = spec.cell_model()
+    soc0, sigma0 = np.full(spec.ns, 0.65), np.full(spec.ns, 0.3)  # 30 % low
+    fast = CellEkf(model, soc0, sigma0, None, *states)
+    ref = ReferenceCellEkf(model, soc0, sigma0, None, *states)
+    for k, (dt, i_prev, i, v, mask) in enumerate(_flight(spec, seed=3)):
+        fast.step(dt, i_prev, i, v, mask)
+        ref.step(dt, i_prev, i, v, mask)
+        _same(fast, ref, f"step {k}")
+    assert fast.state_names == ref.state_names
+
+
+def test_many_packs_with_their_own_currents_filtered_together(spec):
+    flight = _flight(spec, seed=5, minutes=2.0, packs=3)
+    model = spec.cell_model().subset(np.zeros(3 * spec.ns, dtype=int))
+    soc0, sigma0 = np.full(model.n, 0.7), np.full(model.n, 0.3)
+    fast = CellEkf(model, soc0, sigma0, None, True, True, True, True)
+    ref = ReferenceCellEkf(model, soc0, sigma0, None, True, True, True, True)
+    for k, (dt, i_prev, i, v, mask) in enumerate(flight):
+        fast.step(dt, i_prev, i, v, mask)
+        ref.step(dt, i_prev, i, v, mask)
+        _same(fast, ref, f"step {k}")
+
+
+def test_states_held_on_their_bounds_are_projected_alike(spec):
+    """Voltages no cell with this current would show (bench/battery_accuracy.py's throughput
+    input): the capacity, offset and resistance states run into their bounds and the
+    projection acts on most steps."""
+    model = spec.cell_model()
+    rng = np.random.default_rng(0)
+    fast = CellEkf(model, np.full(4, 0.8), np.full(4, 0.3), None, True, True, True, True)
+    ref = ReferenceCellEkf(model, np.full(4, 0.8), np.full(4, 0.3), None, True, True, True, True)
+    on_bound = 0
+    for k in range(1500):
+        v = 3.9 + 0.005 * rng.standard_normal(4)
+        fast.step(0.1, 15.0, 15.0, v, np.ones(4, bool))
+        ref.step(0.1, 15.0, 15.0, v, np.ones(4, bool))
+        _same(fast, ref, f"step {k}")
+        on_bound += bool(np.any((fast.x == fast._lo) | (fast.x == fast._hi)))
+    assert on_bound > 500
+
+
+@pytest.mark.parametrize("start", ["given SOC, 30 % low", "first voltage, under load"])
+def test_the_pack_estimator_publishes_the_same_estimates(spec, start, monkeypatch):
+    """The whole update (parsing, filter, SOP, the published estimate) with the fast step
+    and with the reference one, on the same telemetry."""
+    t, power = power_profile("aggressive", 4.0, seed=7)
+    trace = simulate_power_trace(spec, t, power, seed=7, initial_soc=0.9)
+    _, samples = telemetry(trace, SENSOR, 7)
+    if start == "first voltage, under load":
+        samples = [m for m in samples if m.t_s >= 60.0]
+        kwargs = {}
+    else:
+        kwargs = {"initial_soc": 0.6, "initial_soc_sigma": 0.3}
+    fast = PackEstimator(spec, **kwargs)
+    fast_estimates = [fast.update(m) for m in samples]
+    import battery.estimator
+
+    monkeypatch.setattr(battery.estimator, "CellEkf", ReferenceCellEkf)
+    ref = PackEstimator(spec, **kwargs)
+    for k, (m, got) in enumerate(zip(samples, fast_estimates, strict=True)):
+        want = ref.update(m)
+        assert got.cell_soc == pytest.approx(want.cell_soc, rel=1e-9, abs=1e-12), k
+        assert got.cell_sigma == pytest.approx(want.cell_sigma, rel=1e-9, abs=1e-12), k
+        assert got.sop_power_w == pytest.approx(want.sop_power_w, rel=1e-9), k
+        assert (got.weakest_cell, got.sop_limit, got.flags) == (
+            want.weakest_cell, want.sop_limit, want.flags)
+    assert isinstance(ref.filter, ReferenceCellEkf) and type(fast.filter) is CellEkf
+    # the estimates were made without the dataclass's __init__: the same records it makes
+    last = fast_estimates[-1]
+    names = [f.name for f in dataclasses.fields(PackEstimate)]
+    assert sorted(vars(last)) == sorted(names)
+    assert last == PackEstimate(**{n: getattr(last, n) for n in names})
