@@ -198,7 +198,7 @@ def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int =
     return np.array(out)
 
 
-def _meet(p0, p1, q0, q1) -> np.ndarray | None:
+def _meet(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
     """Where the ray p0 -> p1 (beyond p1) meets the ray q1 -> q0 (beyond q0), if it does."""
     d1, d2 = p1 - p0, q0 - q1
     den = d1[0] * d2[1] - d1[1] * d2[0]

@@ -18,6 +18,8 @@ import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.context import SpawnProcess
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,7 @@ from gcs.experiment.flown import analyse_recording
 from gcs.experiment.planning import PlannedExperiment, plan_experiment
 from gcs.experiment.results import ROUTES, ExperimentResult, FlightResult
 from gcs.experiment.vehicle import VehicleOptions
+from planner.mission import Mission
 
 
 @dataclass
@@ -67,7 +70,7 @@ class FlightJob:
     seed: int
     wind_mps: float
     wind_dir_deg: float
-    mission: Any
+    mission: Mission
     vehicle: VehicleOptions
     workdir: Path
     profile: Path | None
@@ -93,6 +96,7 @@ def run_flight(job: FlightJob) -> FlightResult:
         profile = load_profile(job.profile)
         spec = PackSpec.from_profile_section(profile.pack)
         with job.vehicle.vehicle(job.workdir) as vehicle:
+            assert vehicle.process is not None  # `with` started it
             (job.workdir / "vehicle.pid").write_text(str(vehicle.process.pid))
             flight = fly_mission(vehicle.url, job.mission, job.workdir, spec=spec, profile=profile,
                                  notes=job.notes)
@@ -143,7 +147,7 @@ def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "
     return jobs
 
 
-def _worker(job: FlightJob, conn) -> None:
+def _worker(job: FlightJob, conn: Connection[FlightResult, object]) -> None:
     conn.send(run_flight(job))
     conn.close()
 
@@ -165,7 +169,7 @@ def run_jobs(jobs: list[FlightJob], n_workers: int, progress: Callable[[FlightRe
     ctx = multiprocessing.get_context("spawn")
     results: list[FlightResult | None] = [None] * len(jobs)
     pending = list(enumerate(jobs))
-    running: dict[int, tuple[Any, Any, float]] = {}
+    running: dict[int, tuple[SpawnProcess, Connection[object, FlightResult], float]] = {}
     while pending or running:
         while pending and len(running) < n_workers:
             k, job = pending.pop(0)
