@@ -5,18 +5,23 @@ flight in Analyse. The logbook is read in a thread worker (its own SQLite connec
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Input, Label, Static
 
 from gcs.errors import UserError
+from gcs.tui.screens.analyse import AnalyseScreen
+from gcs.tui.screens.base import EeppScreen
 from gcs.tui.widgets.plots import Series, TimePlot
+
+if TYPE_CHECKING:  # the logbook package is loaded by the worker, when the screen reads
+    from gcs.logbook.trend import PackSummary
 
 MAX_ROWS = 2000  # the table's cost grows with rows; the filters narrow a big logbook down
 FLIGHT_COLUMNS = (("id", "id"), ("started_utc", "started (UTC)"), ("vehicle", "vehicle"),
@@ -27,7 +32,7 @@ FLIGHT_COLUMNS = (("id", "id"), ("started_utc", "started (UTC)"), ("vehicle", "v
 PACK_COLUMNS = ("pack", "flights", "cycles", "capacity %", "fade %/flight", "R %", "warning")
 
 
-def _fmt(value: Any) -> str:
+def _fmt(value: object) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, float):
@@ -35,10 +40,22 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+@dataclass(frozen=True)
+class LogbookView:
+    """Everything the screen shows, read in one go."""
+
+    path: Path
+    flights: list[dict[str, Any]]  # `Logbook.flights` rows, at most MAX_ROWS
+    packs: list[PackSummary]
+    pack: str | None  # the pack whose trend is drawn
+    points: list[dict[str, Any]]  # `pack_points` of that pack
+    total: int  # flights in the logbook
+
+
 def read_logbook(path: Path | None, filters: dict[str, str | None],
-                 pack: str | None) -> dict[str, Any]:
-    """Everything the screen shows, read in one go (in the worker thread)."""
-    from gcs.logbook import Logbook
+                 pack: str | None) -> LogbookView:
+    """The logbook at `path` (None: the user's), in the worker thread."""
+    from gcs.logbook.store import Logbook
     from gcs.logbook.trend import pack_points, pack_summaries
 
     with Logbook.open(path) as book:
@@ -47,11 +64,10 @@ def read_logbook(path: Path | None, filters: dict[str, str | None],
         if pack is None and packs:
             pack = packs[0].name
         points = pack_points(book, pack) if pack else []
-        return {"path": book.path, "flights": flights, "packs": packs, "pack": pack,
-                "points": points, "total": book.count()}  # fmt: skip
+        return LogbookView(book.path, flights, packs, pack, points, book.count())
 
 
-class LogbookScreen(Screen):
+class LogbookScreen(EeppScreen):
     BINDINGS = [
         Binding("r", "refresh_logbook", "Refresh"),
         Binding("a", "open_in_analyse", "Open in Analyse"),
@@ -68,11 +84,12 @@ class LogbookScreen(Screen):
             yield Label("since", classes="key")
             yield Input(placeholder="2026-05-01", id="lb-since", classes="compact")
         with Horizontal(id="logbook-body"):
-            flights = DataTable(id="lb-flights", cursor_type="row", zebra_stripes=True)
+            flights: DataTable[str] = DataTable(id="lb-flights", cursor_type="row",
+                                                zebra_stripes=True)
             flights.border_title = "Flights"
             yield flights
             with Vertical(id="logbook-side"):
-                packs = DataTable(id="lb-packs", cursor_type="row")
+                packs: DataTable[str | int] = DataTable(id="lb-packs", cursor_type="row")
                 packs.border_title = "Packs"
                 yield packs
                 yield TimePlot("capacity (Ah) per flight", id="lb-capacity")
@@ -81,7 +98,7 @@ class LogbookScreen(Screen):
         yield Footer()
 
     def on_mount(self) -> None:
-        self._data: dict[str, Any] = {}
+        self._data: LogbookView | None = None
         self._pack: str | None = None
         flights = self.query_one("#lb-flights", DataTable)
         flights.add_columns(*(title for _, title in FLIGHT_COLUMNS))
@@ -91,6 +108,8 @@ class LogbookScreen(Screen):
         self.action_refresh_logbook()
 
     def _path(self) -> Path | None:
+        # Session has no logbook_path field yet (tests/logbook set one on the instance);
+        # None is the user's logbook. A plain attribute once session.py declares it.
         return getattr(self.app.session, "logbook_path", None)
 
     def _filters(self) -> dict[str, str | None]:
@@ -108,7 +127,7 @@ class LogbookScreen(Screen):
         self.action_refresh_logbook()
 
     @work(thread=True, exclusive=True, group="logbook")
-    def _read(self, path: Path | None, filters: dict, pack: str | None) -> None:
+    def _read(self, path: Path | None, filters: dict[str, str | None], pack: str | None) -> None:
         try:
             data = read_logbook(path, filters, pack)
         except UserError as exc:
@@ -120,32 +139,31 @@ class LogbookScreen(Screen):
         self.query_one("#lb-notes", Static).update(message)
         self.notify(message, title="Logbook", severity="error", timeout=10)
 
-    def _show(self, data: dict[str, Any]) -> None:
-        self._data, self._pack = data, data["pack"]
+    def _show(self, data: LogbookView) -> None:
+        self._data, self._pack = data, data.pack
         flights = self.query_one("#lb-flights", DataTable)
         flights.clear()
-        for f in data["flights"]:
+        for f in data.flights:
             flights.add_row(*(_fmt(f[k]) for k, _ in FLIGHT_COLUMNS), key=str(f["id"]))
         packs = self.query_one("#lb-packs", DataTable)
         packs.clear()
-        for s in data["packs"]:
+        for s in data.packs:
             d = s.as_dict()
             packs.add_row(s.name, s.flights, _fmt(s.cycles), _fmt(d["capacity_now_pct_of_baseline"]),
                           _fmt(d["capacity_slope_pct_per_flight"]),
                           _fmt(d["resistance_now_pct_of_baseline"]),
                           "; ".join(s.warnings) or "-", key=s.name)  # fmt: skip
-        self._draw_trend()
-        shown, total = len(data["flights"]), data["total"]
-        warnings = [f"{s.name}: {w}" for s in data["packs"] for w in s.warnings]
-        note = f"{shown} of {total} flights shown ({data['path']})"
+        self._draw_trend(data.points)
+        shown, total = len(data.flights), data.total
+        warnings = [f"{s.name}: {w}" for s in data.packs for w in s.warnings]
+        note = f"{shown} of {total} flights shown ({data.path})"
         if shown >= MAX_ROWS:
             note += f"; the first {MAX_ROWS} only: narrow the filters"
         self.query_one("#lb-notes", Static).update(" | ".join([note, *warnings]))
         for w in warnings:
             self.notify(w, title="Pack health", severity="warning", timeout=8)
 
-    def _draw_trend(self) -> None:
-        points = self._data.get("points", [])
+    def _draw_trend(self, points: list[dict[str, Any]]) -> None:
         for key, widget_id, colour in (("capacity_ah", "#lb-capacity", "cyan"),
                                        ("resistance_factor", "#lb-resistance", "orange")):  # fmt: skip
             pts = [p for p in points if p[key] is not None]
@@ -165,7 +183,8 @@ class LogbookScreen(Screen):
         if not table.row_count:
             return None
         key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
-        return next((f for f in self._data.get("flights", []) if str(f["id"]) == key), None)
+        flights = self._data.flights if self._data is not None else []
+        return next((f for f in flights if str(f["id"]) == key), None)
 
     def action_trend_of_flight(self) -> None:
         flight = self._selected_flight()
@@ -186,5 +205,5 @@ class LogbookScreen(Screen):
             return
         await self.app.switch_mode("analyse")
         screen = self.app.screen
-        if hasattr(screen, "_chosen"):  # gcs.tui.screens.analyse.AnalyseScreen
+        if isinstance(screen, AnalyseScreen):
             screen._chosen("a", path)
