@@ -110,13 +110,17 @@ WORST_CASE_DIRECTIONS = 36  # a wind of unknown direction: the worst of every 10
 
 
 def _leg_extra_w(model: PhysicsModel, unit: np.ndarray, air_en: np.ndarray) -> np.ndarray:
-    """Extra power on legs of direction `unit` (K, 2) in the air's velocity `air_en` (2,),
-    never below 0: a wind that would lower the power (translational lift) is not counted,
-    so the bound stays an upper bound."""
+    """Extra power on legs of direction `unit` (K, 2) in the air's velocity `air_en` (2,), or
+    in each of several (D, 2) at once (-> (D, K)); never below 0: a wind that would lower the
+    power (translational lift) is not counted, so the bound stays an upper bound."""
     v = model.flight.v_max_mps
-    airspeed = np.hypot(*(v * unit - air_en).T)
+    ground = v * unit  # (K, 2)
+    air = np.asarray(air_en, float)
+    rel = ground[None, :, :] - air.reshape(-1, 1, 2)  # (D, K, 2)
+    airspeed = np.hypot(rel[..., 0], rel[..., 1])
     p = model.power
-    return np.maximum(np.asarray(p.flight_power_w(airspeed)) - p.flight_power_w(v), 0.0)
+    extra = np.maximum(np.asarray(p.flight_power_w(airspeed)) - p.flight_power_w(v), 0.0)
+    return extra[0] if air.ndim == 1 else extra
 
 
 def _leg_vectors(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,9 +130,10 @@ def _leg_vectors(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d / np.maximum(length, 1e-9)[:, None], length
 
 
-def _worst_direction_air() -> list[np.ndarray]:
-    return [np.array([math.sin(a), math.cos(a)]) * -1.0
-            for a in (2.0 * math.pi * k / WORST_CASE_DIRECTIONS for k in range(WORST_CASE_DIRECTIONS))]
+def _worst_direction_air(speed_mps: float) -> np.ndarray:
+    """The air's velocity (D, 2) for a wind of `speed_mps` from each of the candidate directions."""
+    a = 2.0 * math.pi * np.arange(WORST_CASE_DIRECTIONS) / WORST_CASE_DIRECTIONS
+    return -speed_mps * np.column_stack([np.sin(a), np.cos(a)])
 
 
 def leg_wind_j(model: PhysicsModel, xy: np.ndarray, wind: Wind) -> np.ndarray:
@@ -142,41 +147,44 @@ def leg_wind_j(model: PhysicsModel, xy: np.ndarray, wind: Wind) -> np.ndarray:
     air = wind.velocity_en()
     if air is not None:
         return time * _leg_extra_w(model, unit, air)
-    best = np.zeros(len(unit))
-    for toward in _worst_direction_air():
-        e = time * _leg_extra_w(model, unit, wind.speed_mps * toward)
-        if e.sum() > best.sum():
-            best = e
-    return best
+    e = time * _leg_extra_w(model, unit, _worst_direction_air(wind.speed_mps))  # (D, legs)
+    return e[int(np.argmax(e.sum(axis=1)))]
 
 
-def paths_wind_j(model: PhysicsModel, paths: list[np.ndarray], wind: Wind) -> np.ndarray:
-    """`leg_wind_j` summed over each of many paths at once (J, (P,)): the ways home from every
-    sample of a mission, priced again when the wind estimate changes in flight."""
-    n = len(paths)
-    pieces = [(_leg_vectors(p), k) for k, p in enumerate(paths) if len(p) >= 2]
-    if not pieces or wind.speed_mps == 0.0:
-        return np.zeros(n)
-    unit = np.vstack([u for (u, _), _ in pieces])
-    time = np.concatenate([length for (_, length), _ in pieces]) / model.flight.v_max_mps
-    owner = np.concatenate([np.full(len(length), k) for (_, length), k in pieces])
-    air = wind.velocity_en()
-    if air is not None:
-        return np.bincount(owner, time * _leg_extra_w(model, unit, air), minlength=n)
-    best = np.zeros(n)
-    for toward in _worst_direction_air():
-        best = np.maximum(best, np.bincount(owner, time * _leg_extra_w(model, unit, wind.speed_mps * toward),
-                                            minlength=n))
-    return best
+class PathLegs:
+    """The legs of many paths (the ways home from every sample of a mission), kept so that a
+    new wind estimate in flight prices them all at once: `wind_j` is `leg_wind_j` summed per
+    path, without walking the paths again."""
+
+    def __init__(self, model: PhysicsModel, paths: list[np.ndarray]) -> None:
+        self.n = len(paths)
+        pieces = [(_leg_vectors(p), k) for k, p in enumerate(paths) if len(p) >= 2]
+        self.unit = np.vstack([u for (u, _), _ in pieces]) if pieces else np.zeros((0, 2))
+        lengths = [length for (_, length), _ in pieces]
+        self.time = np.concatenate(lengths) / model.flight.v_max_mps if pieces else np.zeros(0)
+        self.owner = np.concatenate([np.full(len(length), k) for (_, length), k in pieces]) if pieces \
+            else np.zeros(0, int)
+
+    def wind_j(self, model: PhysicsModel, wind: Wind) -> np.ndarray:
+        """Extra energy the wind costs on each path (J, (P,)); without a direction, each path's worst."""
+        if not len(self.time) or wind.speed_mps == 0.0:
+            return np.zeros(self.n)
+        air = wind.velocity_en()
+        if air is not None:
+            return np.bincount(self.owner, self.time * _leg_extra_w(model, self.unit, air), minlength=self.n)
+        e = self.time * _leg_extra_w(model, self.unit, _worst_direction_air(wind.speed_mps))  # (D, legs)
+        return np.max([np.bincount(self.owner, row, minlength=self.n) for row in e], axis=0)
 
 
 def vertical_wind_j(model: PhysicsModel, legs: list[tuple[float, float]], wind: Wind) -> float:
     """Extra energy of vertical legs (duration, climb rate) hovering in the wind (never < 0)."""
-    if wind.speed_mps == 0.0:
+    if wind.speed_mps == 0.0 or not legs:
         return 0.0
+    duration, climb = np.array(legs, float).T
     p = model.power
-    return float(sum(d * max(p.flight_power_w(wind.speed_mps, climb_mps=c) - p.flight_power_w(0.0, climb_mps=c), 0.0)
-                     for d, c in legs))
+    extra = p.flight_power_w(np.full(len(climb), wind.speed_mps), climb_mps=climb) \
+        - p.flight_power_w(np.zeros(len(climb)), climb_mps=climb)
+    return float(np.sum(duration * np.maximum(extra, 0.0)))
 
 
 @dataclass(frozen=True)

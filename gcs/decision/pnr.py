@@ -28,10 +28,10 @@ import numpy as np
 from gcs.decision.needed import (
     CALM,
     MODEL_MARGIN,
+    PathLegs,
     Wind,
     leg_wind_j,
     needed_for_path,
-    paths_wind_j,
     still_air_path,
     vertical_wind_j,
 )
@@ -177,6 +177,7 @@ class PnrPlanner:
         self.home_paths = [self.home_path(xy, k) for k, xy in enumerate(self.samples_xy)]
         self._home = [still_air_path(m, path, alt, alt, True) for path in self.home_paths]
         self._home_model_j = np.array([h.model_j for h in self._home])
+        self._home_legs = PathLegs(m, self.home_paths)
         self.vertex_t = np.concatenate([[0.0], np.cumsum(self._t_leg)])
         self.samples_t = np.interp(self.samples_s, self.vertex_s, self.vertex_t)
 
@@ -200,7 +201,7 @@ class PnrPlanner:
             if key not in by_legs:
                 by_legs[key] = vertical_wind_j(m, h.vertical_legs, wind)
         vertical = np.array([by_legs[tuple(h.vertical_legs)] for h in self._home])
-        self.home_j = (self._home_model_j + paths_wind_j(m, self.home_paths, wind) + vertical) * k
+        self.home_j = (self._home_model_j + self._home_legs.wind_j(m, wind) + vertical) * k
 
     def _at(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(s, self.vertex_s, values[:, j]) for j in range(values.shape[1])])
