@@ -1,8 +1,15 @@
 """Everything the operator touches: link, live estimation, recorder, analysis, app, CLI."""
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-try:
-    __version__ = version("eepp-gcs")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0+unknown"
+
+def __getattr__(name: str) -> str:
+    # importlib.metadata costs 30-110 ms, paid by every `eepp` start: read it when asked
+    if name != "__version__":
+        raise AttributeError(f"module 'gcs' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("eepp-gcs")
+    except PackageNotFoundError:  # running from a source tree that was never installed
+        return "0.0.0+unknown"

@@ -20,7 +20,6 @@ from collections.abc import Callable, Sequence
 from re import Match
 
 from battery.errors import BatteryInputError
-from gcs import __version__
 from gcs.errors import UserError
 from planner.errors import PlanError
 
@@ -103,6 +102,18 @@ def bounds_type(text: str) -> tuple[float, float, float, float]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+class _Version(argparse.Action):
+    """argparse's "version" action, reading the version only when asked (it costs tens of
+    milliseconds at every start otherwise)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from gcs import __version__
+
+        print(f"eepp {__version__}")
+        parser.exit()
+
+
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The `eepp` parser. Given the command line it is for, only the command that line runs is
     registered (its module imported); without one, every command."""
@@ -112,7 +123,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         "over MAVLink, estimate per-cell battery SOC/SOP live, analyse recorded flights. "
         "Without a subcommand, opens the terminal app.",
     )
-    parser.add_argument("--version", action="version", version=f"eepp {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="show the version and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in commands_needed(argv):
         module_name = COMMANDS[name]

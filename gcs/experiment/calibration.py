@@ -25,8 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
-from scipy.optimize import least_squares
 
 from gcs.errors import UserError
 from gcs.logs.series import FlightSeries
@@ -73,6 +71,9 @@ class FlightSamples:
 
 def _smooth(values: np.ndarray, t_s: np.ndarray, window_s: float) -> np.ndarray:
     """Moving average over about `window_s` (samples are close to evenly spaced)."""
+    # scipy is imported when fitting only: `eepp --help` imports every command
+    from scipy.ndimage import uniform_filter1d
+
     if len(t_s) < 3:
         return values
     dt = float(np.median(np.diff(t_s)))
@@ -226,6 +227,8 @@ def fit(
     names: Sequence[str] = DEFAULT_FIT,
 ) -> Calibration:
     """Fit `names` of `base` to `flights`; report before/after on them and on `holdout`."""
+    from scipy.optimize import least_squares
+
     unknown = [n for n in names if n not in FITTABLE]
     if unknown:
         raise UserError(f"cannot fit '{unknown[0]}': choose from {', '.join(FITTABLE)}")
