@@ -78,6 +78,7 @@ class FreeSpace:
     def _prepare(self) -> None:
         self._inner = self.obstacles.buffer(-TOUCH_M) if not self.obstacles.is_empty else self.obstacles
         self._outer = self.boundary.buffer(TOUCH_M)
+        self._has_inner = not self._inner.is_empty
         self.free = self.boundary.difference(self.obstacles)
         for g in (self._inner, self._outer, self.free):
             shapely.prepare(g)
@@ -91,11 +92,14 @@ class FreeSpace:
         and GEOS's cost grows with the extent of the line it is given. The pieces cover
         the segment, so the answer is the one the whole segment would give.
         """
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        b = np.atleast_2d(np.asarray(b, dtype=float))
-        a, b = np.broadcast_arrays(a, b)
-        if len(a) == 0:
+        a, b = _rows(a), _rows(b)
+        n = max(len(a), len(b)) if min(len(a), len(b)) else 0
+        if n == 0:
             return np.zeros(0, dtype=bool)
+        if len(a) != n:
+            a = np.broadcast_to(a, (n, 2))
+        if len(b) != n:
+            b = np.broadcast_to(b, (n, 2))
         d = b - a
         length = np.hypot(d[:, 0], d[:, 1])
         ok = np.ones(len(a), dtype=bool)
@@ -117,10 +121,13 @@ class FreeSpace:
         return ok
 
     def _pieces_blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        coords = np.empty((len(a), 2, 2))
+        coords[:, 0], coords[:, 1] = a, b
+        lines = shapely.linestrings(coords)
         bad = ~shapely.covers(self._outer, lines)
-        if not self._inner.is_empty:
-            bad[~bad] = shapely.intersects(self._inner, lines[~bad])
+        if self._has_inner:
+            free = ~bad
+            bad[free] = shapely.intersects(self._inner, lines[free])
         return bad
 
     def segment_ok(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -153,3 +160,9 @@ class FreeSpace:
                 f"{where} is inside the {self.safety_radius_m:g} m buffer zone of obstacle '{name}' "
                 f"({dist:.1f} m away)"
             )
+
+
+def _rows(xy) -> np.ndarray:
+    """Points as an (N, 2) float array (one point: one row)."""
+    xy = np.asarray(xy, dtype=float)
+    return xy[None, :] if xy.ndim == 1 else xy

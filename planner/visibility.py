@@ -96,17 +96,18 @@ def _search(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None) -> np
             break
         here = nodes[j]
         if j >= 2:
-            wrap = 1.0 if float(np.sum(_cross(here - nodes[prev[j]], rel_before[j] + rel_after[j]))) >= 0 else -1.0
-            cand = grid.candidates(here, bound - gj, wrap * rel_before[j], wrap * rel_after[j])
+            arrival, a, b = here - nodes[prev[j]], rel_before[j], rel_after[j]
+            wrap = 1.0 if float(_cross(arrival, a + b)) >= 0 else -1.0
+            cand = grid.candidates(here, bound - gj, wrap * a, wrap * b)
         else:
             cand = grid.candidates(here, bound - gj, None, None)
         cand = cand[~closed[cand]]
         d = nodes[cand] - here
+        if j >= 2:
+            turn = _tangent(d, a, b) & _taut(arrival, d, a, b)
+            cand, d = cand[turn], d[turn]
         gk = gj + np.hypot(d[:, 0], d[:, 1])
         keep = (gk + to_goal[cand] <= bound) & (gk < best[cand])
-        if j >= 2:
-            keep[keep] = _tangent(d[keep], rel_before[j], rel_after[j])
-            keep[keep] = _taut(here - nodes[prev[j]], d[keep], rel_before[j], rel_after[j])
         keep[keep] = _tangent(d[keep], rel_before[cand[keep]], rel_after[cand[keep]])
         cand, gk = cand[keep], gk[keep]
         if len(cand) == 0:
@@ -133,8 +134,11 @@ class _Grid:
         pts = nodes[2:]
         # a few hundred vertices are looked at faster all at once than cell by cell
         self.everything = np.arange(1, len(nodes)) if len(pts) < GRID_MIN_NODES else None
-        lo = pts.min(axis=0) if len(pts) else np.zeros(2)
-        extent = np.maximum(pts.max(axis=0) - lo, 1e-6) if len(pts) else np.ones(2)
+        if self.everything is not None:
+            self.order = np.arange(len(pts))
+            return
+        lo = pts.min(axis=0)
+        extent = np.maximum(pts.max(axis=0) - lo, 1e-6)
         size = max(math.sqrt(extent[0] * extent[1] * CELL_NODES / max(len(pts), 1)), 1e-3)
         shape = np.floor(extent / size).astype(int) + 1
         ij = np.minimum(np.floor((pts - lo) / size).astype(int), shape - 1)
