@@ -37,7 +37,7 @@ class MapCanvas(Widget):
         self._viewport: Viewport | None = None
         self._pick: tuple[float, float] | None = None
         # the static layer is drawn once per size and scene, the trail on a copy of it
-        self._static: tuple[tuple, BrailleCanvas, Viewport] | None = None
+        self._static: tuple[tuple[object, ...], BrailleCanvas, Viewport] | None = None
 
     @property
     def scene(self) -> MapScene:
