@@ -9,7 +9,7 @@ visibility path) on every map, within 3 % of the lower bound on the median map; 
 10,000-footprint city <= 10 s and <= 1 GB; exact search >= 100x faster than enumeration
 wherever enumeration finishes (each enumeration is cut at a time limit).
 
-Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city]
+Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only]
 Prints tables, then as its last line one JSON object of the figures.
 """
 
@@ -230,18 +230,92 @@ def city_run(footprints: int) -> dict:
             "timings_s": {k: v for k, v in r.timings_s.items() if k.startswith("cpu_")}, "notes": r.notes}
 
 
+def city_child(n: int, timeout_s: float) -> dict:
+    """Plan across an n-footprint city in a child process (its own peak memory); prints
+    one line of figures."""
+    print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process)")
+    try:
+        child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
+                               capture_output=True, text=True, timeout=timeout_s, check=False)
+    except subprocess.TimeoutExpired:
+        print(f"did not finish within {timeout_s:g} s")
+        return {"footprints": n, "finished": False, "timeout_s": timeout_s}
+    if child.returncode != 0:
+        print(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else f"exit {child.returncode}")
+        return {"footprints": n, "finished": False, "exit_code": child.returncode}
+    city = {**json.loads(child.stdout.strip().splitlines()[-1]), "finished": True}
+    print(f"{city['footprints']} footprints, {city['buffer_zones']} buffer zones: load {city['load_s']:.2f} s, "
+          f"plan {city['plan_s']:.2f} s wall ({city['cpu_plan_s']:.2f} s CPU), peak RSS {city['peak_rss_mb']:.0f} MB; "
+          f"SPP {city['spp_distance_m']:.0f} m, EEPP {city['eepp_distance_m']:.0f} m, gap {city['gap_pct']:.1f} %")
+    for note in city["notes"]:
+        print(f"  note: {note}")
+    return city
+
+
+def _visibility_cpu(t: dict) -> float:
+    """CPU time of the default method's two visibility searches (plain buffers, and the
+    corner space that gives SPP)."""
+    return t.get("cpu_visibility_s", 0.0) + t.get("cpu_spp_search_s", 0.0)
+
+
+def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int | None, city_timeout_s: float | None,
+                  city: dict | None = None) -> dict:
+    """The issue's three speed targets side by side (default method, planner CPU time):
+    the demo map (<= 50 ms), 1000 random obstacles (<= 2 s), the city (<= 10 s, <= 1 GB).
+    Figures already measured are passed in; missing ones are measured here."""
+    if demo is None:
+        d = load_map("demo")
+        _, t = timed_plan(d, d.takeoff, d.landing, profile, "physics", 7, method="optimal")
+        demo = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"], "cpu_phases_s": t}
+    if largest is None:
+        m, s, g = random_map(1000, seed=1000)
+        _, t = timed_plan(m, s, g, profile, "physics", repeats=2, method="optimal")
+        largest = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"],
+                   "cpu_visibility_searches_s": _visibility_cpu(t)}
+    if city is None and city_n:
+        city = city_child(city_n, city_timeout_s or 600.0)
+    rows = {"demo": (7, demo["cpu_eepp_time_s"], demo["eepp_time_s"], _visibility_cpu(demo["cpu_phases_s"]), 0.05),
+            "random_1000": (1000, largest["cpu_eepp_time_s"], largest["eepp_time_s"],
+                            largest["cpu_visibility_searches_s"], 2.0)}
+    if city and city.get("finished"):
+        rows[f"city_{city['footprints']}"] = (city["footprints"], city["cpu_total_s"], city["total_s"],
+                                              _visibility_cpu(city["timings_s"]), 10.0)
+    print("\nSpeed targets, default method (CPU time of the planner; wall time on a shared machine)")
+    print(f"{'map':12} {'obstacles':>9} {'CPU s':>8} {'wall s':>8} {'visib. s':>8} {'target s':>8} {'met':>5}")
+    out: dict = {}
+    for name, (n, cpu, wall, vis, target) in rows.items():
+        # the city's target is for 10,000 footprints: a smaller district only shows the trend
+        met = cpu <= target if not name.startswith("city") or n >= 10000 else None
+        print(f"{name:12} {n:9d} {cpu:8.3f} {wall:8.3f} {vis:8.3f} {target:8.2f} {'-' if met is None else str(met):>5}")
+        out[name] = {"obstacles": n, "cpu_time_s": cpu, "wall_time_s": wall, "cpu_visibility_searches_s": vis,
+                     "target_s": target, "met": met}
+    if city is not None and not city.get("finished"):
+        print(f"city_{city['footprints']:<7} {city['footprints']:9d}  did not finish")
+        out[f"city_{city['footprints']}"] = {"obstacles": city["footprints"], "finished": False}
+    elif city:
+        out[f"city_{city['footprints']}"]["peak_rss_mb"] = city["peak_rss_mb"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a shorter series")
     ap.add_argument("--skip-city", action="store_true", help="leave out the city district")
     ap.add_argument("--city", type=int, default=10000, metavar="N", help="footprints of the city district (10000)")
     ap.add_argument("--city-timeout", type=float, default=600.0, metavar="S", help="give the city up after S s (600)")
+    ap.add_argument("--speed-only", action="store_true",
+                    help="only the speed targets: the demo, 1000 obstacles and the city, side by side")
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     args = ap.parse_args()
     if args.city_only:
         print(json.dumps(city_run(args.city_only)))
         return
     profile = load_profile()
+    if args.speed_only:
+        figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout)}
+        figures["load_average_1min"] = os.getloadavg()[0]
+        print(json.dumps(figures, default=_plain))
+        return
     repeats = 3 if args.quick else 7
     demo = load_map("demo")
     figures: dict = {"methods": method_comparison(profile, args.quick)}
@@ -303,33 +377,15 @@ def main() -> None:
                   f"{t['cpu_eepp_s']:8.3f} {t['visibility_s']:7.3f} {mem:8.1f} {r.spp.distance_m:8.1f} {r.visibility.distance_m:8.1f}")
             series[method][str(n)] = {"spp_time_s": t["spp_s"], "eepp_time_s": t["eepp_s"], "roadmap_time_s": t["roadmap_s"],
                                       "median_eepp_time_s": t["median_eepp_s"], "cpu_spp_time_s": t["cpu_spp_s"],
-                                      "cpu_eepp_time_s": t["cpu_eepp_s"],
+                                      "cpu_eepp_time_s": t["cpu_eepp_s"], "cpu_visibility_searches_s": _visibility_cpu(t),
                                       "visibility_time_s": t["visibility_s"], "peak_memory_mb": mem,
                                       "nodes": r.roadmap.graph.number_of_nodes(),
                                       "spp_distance_m": r.spp.distance_m, "visibility_distance_m": r.visibility.distance_m}
     figures["series"] = series
 
-    city = None
-    if not args.skip_city:
-        n = args.city
-        print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process)")
-        try:
-            child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
-                                   capture_output=True, text=True, timeout=args.city_timeout, check=False)
-        except subprocess.TimeoutExpired:
-            child = None
-            print(f"did not finish within {args.city_timeout:g} s")
-            city = {"footprints": n, "finished": False, "timeout_s": args.city_timeout}
-        if child is not None and child.returncode != 0:
-            print(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else f"exit {child.returncode}")
-        elif child is not None:
-            city = {**json.loads(child.stdout.strip().splitlines()[-1]), "finished": True}
-            print(f"{city['footprints']} footprints, {city['buffer_zones']} buffer zones: load {city['load_s']:.2f} s, "
-                  f"plan {city['plan_s']:.2f} s wall ({city['cpu_plan_s']:.2f} s CPU), peak RSS {city['peak_rss_mb']:.0f} MB; "
-                  f"SPP {city['spp_distance_m']:.0f} m, EEPP {city['eepp_distance_m']:.0f} m, gap {city['gap_pct']:.1f} %")
-            for note in city["notes"]:
-                print(f"  note: {note}")
-        figures["city"] = city
+    city = None if args.skip_city else city_child(args.city, args.city_timeout)
+    figures["city"] = city
+    figures["speed"] = speed_targets(profile, figures["demo_optimal"], series["optimal"].get("1000"), None, None, city)
 
     largest = series["paper"][str(sizes[-1])]
     largest_opt = series["optimal"][str(sizes[-1])]
