@@ -10,7 +10,6 @@ import asyncio
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from textual import work
 from textual.app import App, SystemCommand
@@ -27,9 +26,6 @@ from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.logbook import LogbookScreen
 from gcs.tui.screens.plan import PlanScreen
 from gcs.tui.session import Session
-
-if TYPE_CHECKING:
-    from gcs.decision.live import FlightDecision
 
 
 class EeppApp(App[int]):
@@ -133,18 +129,30 @@ class EeppApp(App[int]):
         checked = "verified" if report.verified else "NOT verified"
         self.notify(f"{route.upper()} uploaded: {report.items} items, read-back {checked}",
                     title="Upload", severity="information" if report.verified else "warning")
-        self.flight.decision = self._flight_decision()
         self.flight.override_no_go = False  # an override is for one start of one mission
+        self.judge_uploaded_mission()
 
-    def _flight_decision(self) -> FlightDecision:
-        """The go / no-go before arming and the point of no return of the uploaded mission,
-        with the Plan screen's reserve and wind, as `eepp fly` sets them up."""
+    def judge_uploaded_mission(self) -> None:
+        """Give the flight driver the go / no-go before arming and the point of no return of
+        the uploaded mission, with the Plan screen's reserve and wind, as `eepp fly` sets
+        them up (again when they change, until the flight starts)."""
         from battery.pack import PackSpec
         from gcs.decision.live import FlightDecision
+        from planner.errors import PlanError
 
-        session, plan = self.session, self.session.plan
-        return FlightDecision(session.mission, plan.profile, PackSpec.from_profile_section(plan.profile.pack),
-                              plan.map, session.wind, session.reserve_pct)
+        plan, mission = self.session.plan, self.flight.mission
+        if plan is None or mission is None or self.flight.state.phase in FLYING_PHASES:
+            return
+        if not any(mission is m for m in plan.missions.values()):
+            return  # not a mission of this plan (planned again since): its upload judges it
+        try:
+            self.flight.decision = FlightDecision(
+                mission, plan.profile, PackSpec.from_profile_section(plan.profile.pack), plan.map,
+                self.session.wind, self.session.reserve_pct)
+        except (UserError, PlanError) as exc:
+            self.flight.decision = None
+            self.notify(f"no go / no-go for this mission ({exc}): start will not judge the pack",
+                        title="Go / no-go", severity="error", timeout=15)
 
     @work(exclusive=True, group="flight")
     async def fly_mission(self) -> None:

@@ -167,3 +167,21 @@ async def test_auto_return_is_turned_on_only_once_confirmed(demo_plan) -> None:
         await pilot.press("ctrl+g")  # off at once: the point of no return only warns
         await wait_for(pilot, lambda: not flight.auto_return, what="auto-return off")
         assert any("auto-return off" in m for m in messages(app))
+
+
+async def test_a_new_reserve_or_wind_is_the_uploaded_missions_until_it_flies(demo_plan) -> None:
+    from gcs.live.driver import FlightDriver
+
+    flight = FlightDriver(record=False)
+    flight.mission = demo_plan.missions["eepp"]  # as the upload leaves it (no vehicle here)
+    app = EeppApp(Session(map_path="demo", plan=demo_plan), live=False, flight=flight)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_for(pilot, lambda: app.session.go_decisions, what="the plan's go / no-go")
+        assert flight.decision is None  # nothing uploaded through the app yet: judged on upload
+        app.judge_uploaded_mission()
+        assert flight.decision.reserve_pct == 20.0 and flight.decision.mission is flight.mission
+        await _set_policy(pilot, app, "30", "4")
+        assert flight.decision.reserve_pct == 30.0 and flight.decision.wind == Wind(4.0, None)
+        flight.state.phase = "following"  # in flight the decision keeps the reserve it started with
+        await _set_policy(pilot, app, "25", "")
+        assert flight.decision.reserve_pct == 30.0

@@ -239,7 +239,10 @@ class PlanScreen(EeppScreen):
         if session.plan is not outcome:
             return  # planned again meanwhile: that plan's verdicts follow
         session.go_decisions = dict(decisions)
+        changed = (session.reserve_pct, session.wind) != (reserve_pct, wind)
         session.reserve_pct, session.wind = reserve_pct, wind
+        if changed:
+            self.app.judge_uploaded_mission()  # the uploaded mission is flown with them too
         self._show_figures(outcome)
         self.go_panel.show(decisions)
         for name in ("spp", "eepp"):
