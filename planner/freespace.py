@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
@@ -42,7 +44,7 @@ class FreeSpace:
 
     @classmethod
     def from_map(cls, m: ObstacleMap, frame: LocalFrame, safety_radius_m: float) -> FreeSpace:
-        def local(geoms):
+        def local(geoms: Any) -> Any:
             # one pyproj call for every vertex of every polygon
             return shapely.transform(geoms, lambda c: frame.latlon_to_xy(c[:, ::-1]))
 
@@ -162,7 +164,7 @@ class FreeSpace:
             )
 
 
-def _rows(xy) -> np.ndarray:
+def _rows(xy: ArrayLike) -> np.ndarray:
     """Points as an (N, 2) float array (one point: one row)."""
     xy = np.asarray(xy, dtype=float)
     return xy[None, :] if xy.ndim == 1 else xy

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from planner.errors import PlanError
 from planner.freespace import FreeSpace
@@ -27,7 +28,7 @@ CELL_NODES = 8
 GRID_MIN_NODES = 1000
 
 
-def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None = None,
+def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None = None,
                     first_bound_m: float | None = None) -> np.ndarray:
     """Euclidean shortest collision-free path start -> goal (vertices, (N, 2)).
 
@@ -57,7 +58,7 @@ def visibility_path(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | Non
     return _search(fs, start_xy, goal_xy, upper_bound_m)
 
 
-def _search(fs: FreeSpace, start_xy, goal_xy, upper_bound_m: float | None) -> np.ndarray:
+def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None) -> np.ndarray:
     """A* on the reduced visibility graph, inside the ellipse of `upper_bound_m`.
 
     Neighbours are found when a vertex is expanded: the vertices that would improve their
