@@ -3,8 +3,13 @@
 Any collision-free route is at least as long as the Euclidean shortest path through the
 free space, which runs straight between vertices of the buffered obstacles (and of a
 non-convex boundary), and only along lines tangent to the obstacles at both ends (the
-reduced visibility graph). The graph is searched lazily with A* (straight-line
-heuristic) and lazily: an edge is tested for collision only when it comes off the heap.
+reduced visibility graph). The graph is never built: A* (straight-line heuristic) finds
+a vertex's neighbours when it expands it, among the vertices where an obstacle is
+convex (`corner_vertices`), in the cells of a grid the path can still reach within the
+bound, on the side where the path wraps the vertex (taut), tangent at both ends and
+improving on their best distance; those few are tested for collision in one vectorised
+call (`FreeSpace.segments_ok`). Tested against a plain visibility graph of every vertex
+and every pair (tests/planner/test_visibility.py): the same routes.
 """
 
 from __future__ import annotations
