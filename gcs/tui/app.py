@@ -10,6 +10,7 @@ import asyncio
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from textual import work
 from textual.app import App, SystemCommand
@@ -26,6 +27,9 @@ from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.logbook import LogbookScreen
 from gcs.tui.screens.plan import PlanScreen
 from gcs.tui.session import Session
+
+if TYPE_CHECKING:
+    from gcs.decision.live import FlightDecision
 
 
 class EeppApp(App[int]):
@@ -146,13 +150,32 @@ class EeppApp(App[int]):
         if not any(mission is m for m in plan.missions.values()):
             return  # not a mission of this plan (planned again since): its upload judges it
         try:
-            self.flight.decision = FlightDecision(
+            decision = FlightDecision(
                 mission, plan.profile, PackSpec.from_profile_section(plan.profile.pack), plan.map,
                 self.session.wind, self.session.reserve_pct)
         except (UserError, PlanError) as exc:
             self.flight.decision = None
             self.notify(f"no go / no-go for this mission ({exc}): start will not judge the pack",
                         title="Go / no-go", severity="error", timeout=15)
+            return
+        self.flight.decision = decision
+        self._judge_now(decision)
+
+    @work(exclusive=True, group="verdict")
+    async def _judge_now(self, decision: FlightDecision) -> None:
+        """The verdict on the pack as it reads now, before Start is pressed (the driver judges
+        again before it arms): a NO-GO is said at once, not only when Start is refused."""
+        await asyncio.to_thread(lambda: decision.planner)  # the homes re-planned, off the loop
+        pack = None if self.flight.estimator is None else self.flight.estimator.pack_estimator
+        if pack is None or pack.filter is None or self.flight.decision is not decision:
+            return  # no battery telemetry yet: the driver waits for it before arming
+        try:
+            verdict = decision.pre_arm(pack)
+        except UserError:
+            return  # said by the driver when Start is pressed
+        if not verdict.go:
+            self.notify(f"{verdict.reason}. Start will refuse to arm unless you override it",
+                        title="Go / no-go", severity="warning", timeout=15)
 
     @work(exclusive=True, group="flight")
     async def fly_mission(self) -> None:

@@ -59,6 +59,9 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
             assert isinstance(flight.decision, FlightDecision), messages(app)
             assert flight.decision.reserve_pct == session.reserve_pct == 20.0
             assert flight.decision.map_known  # the way home is re-planned around the obstacles
+            # said once uploaded, on the pack as the vehicle reports it, before Start is pressed
+            await wait_for(pilot, lambda: any("Start will refuse to arm" in m for m in messages(app, "warning")),
+                           timeout_s=30, what="the NO-GO said after the upload")
 
             await pilot.press("s")
             await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
