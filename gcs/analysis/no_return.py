@@ -86,5 +86,8 @@ def pnr_line(pnr: dict[str, Any] | None) -> str | None:
     if not rows:
         return None
     head = f"{rows[0][0]}: {rows[0][1]}"
+    ahead = pnr.get("pnr_first_ahead") if pnr else None
+    if ahead:  # short: the screen has one line for it
+        return head + f"; at arming: in {_mmss(ahead['time_to_pnr_s'])}, at item {int(ahead['item'])}"
     seen = [text for label, text in rows[1:] if label.strip() == "seen at arming"]
     return head + (f"; at arming: {seen[0]}" if seen else "")
