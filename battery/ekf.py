@@ -313,19 +313,22 @@ class CellEkf:
         self._g_b_rc, self._g_b_z = g[:, :2, n_x], g[:, 2, n_x]
         self._g_offset = None if ib is None else g[:, :3, ib]  # an offset acts like current
         self._g_capacity = None if ik is None else g[:, 2, ik]
-        # the OCV bias's process noise: sqrt of its variance rate, rewritten per step
-        self._g_q_bias = None if io is None else g[:, io, n_x + 1 + io]
+        # the OCV bias's process noise, rewritten per step: its variance over the step in
+        # M's diagonal (where the other states have dt), with 1 in G
+        self._m_q_bias = None
+        if io is not None:
+            g[:, io, n_x + 1 + io] = 1.0
+            self._m_q_bias = m[:, n_x + 1 + io, n_x + 1 + io]
         self._q_bias_t = ocv_rw**2
-        self._q_bias_z = ocv_drift**2
-        self._half_inv_sigma0 = 0.5 / max(ocv_sigma, 1e-6)
+        self._q_bias_z = ocv_drift**2  # per |dz|, times max(1, (bias / 2 sigma0)^2)
+        self._q_bias_z_wrong = self._q_bias_z * (0.5 / max(ocv_sigma, 1e-6)) ** 2
         self._dt = math.nan  # the dt that the dt-dependent entries below hold
         self._neg_dt = math.nan
         self._k_dt = np.zeros(n)  # B's SOC entry at nominal capacity: -eta dt / (3600 Q)
-        self._q_bias_dz = self._q_bias_dz_wrong = math.nan  # the drift's variance per |dz| / dt
+        self._q_bias_dt = math.nan  # the OCV bias's time walk over dt
 
-        # true currents (measured + the offset state): over the step (row 0) and now (row 1)
-        self._currents = np.zeros((2, n))
-        self._i_prev, self._i_now = self._currents
+        # true currents (measured + the offset state): over the step and now
+        self._i_prev, self._i_now = np.zeros(n), np.zeros(n)
         # the SOC at the step's start (row 0) and predicted (row 1): z + [0, dz] in one call
         self._z2 = np.zeros((2, n))
         self._dz2 = np.zeros((2, n))
@@ -381,7 +384,7 @@ class CellEkf:
     @property
     def resistance_factor(self) -> np.ndarray:
         """Estimated resistance relative to the nominal model (1 + theta)."""
-        return 1.0 + self._state(self._it, 0.0)
+        return np.ones(self._n) if self._it is None else 1.0 + self.x[:, self._it]
 
     @property
     def capacity_ah(self) -> np.ndarray:
@@ -415,10 +418,10 @@ class CellEkf:
         self._m_p[...] = self.p
         self._m_x[...] = self.x
         self._m_i[...] = current_prev_a
-        pred = self._predict(current_prev_a, current_a)
+        pred, i_now = self._predict(current_prev_a, current_a)
         n_x = self.n_states
         p, x = pred[:, :, :n_x], pred[:, :, n_x]
-        self._update(pred, p, x, voltage_v, mask)
+        self._update(pred, p, x, i_now, voltage_v, mask)
         self._project(x, p)
         self.x, self.p = x, p
 
@@ -429,20 +432,17 @@ class CellEkf:
         np.multiply(self._neg_k, dt_s, out=self._k_dt)
         if self._ik is None:
             self._g_b_z[...] = self._k_dt
-        # the OCV bias's drift: its variance grows by q_z |dz| x max(1, (bias / 2 sigma0)^2)
-        self._q_bias_dz = self._q_bias_z / dt_s
-        self._q_bias_dz_wrong = self._q_bias_dz * self._half_inv_sigma0**2
+        self._q_bias_dt = self._q_bias_t * dt_s
 
-    def _predict(self, current_prev_a: float | np.ndarray,
-                 current_a: float | np.ndarray) -> np.ndarray:
-        """[P | x] predicted over the step (a new array), with the OCV and its slope at the
-        predicted SOC and the ECM at the step's start SOC in the lookup's buffers."""
-        currents = self._currents
-        currents[0] = current_prev_a
-        currents[1] = current_a
-        if self._prior_offset is not None:
-            currents += self._prior_offset
-        i_prev = self._i_prev
+    def _predict(self, current_prev_a: float | np.ndarray, current_a: float | np.ndarray
+                 ) -> tuple[np.ndarray, float | np.ndarray]:
+        """[P | x] predicted over the step (a new array) and the true current now; the OCV
+        and its slope at the predicted SOC and the ECM at the step's start SOC are left in
+        the lookup's buffers."""
+        i_prev, i_now = current_prev_a, current_a
+        if self._prior_offset is not None:  # the true currents
+            i_prev = np.add(self._prior_offset, current_prev_a, out=self._i_prev)
+            i_now = np.add(self._prior_offset, current_a, out=self._i_now)
         # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
         b_z = self._g_b_z
         if self._prior_kappa is not None:
@@ -460,26 +460,26 @@ class CellEkf:
             self._g_offset[...] = self._g_b
         if self._g_capacity is not None:
             np.multiply(self._k_dt, i_prev, out=self._g_capacity)
-        if self._g_q_bias is not None:
+        if self._m_q_bias is not None and self._prior_bias is not None:
             # the OCV error may change as much as the SOC moves, and more where the curve
             # has shown itself wrong: a bias already beyond twice its prior says the table
-            # is not this cell's, so its shape is doubted as much
-            rate = self._work
-            np.multiply(self._prior_bias, self._prior_bias, out=rate)
-            rate *= self._q_bias_dz_wrong
-            np.maximum(rate, self._q_bias_dz, out=rate)
+            # is not this cell's, so its shape is doubted as much (the drift's variance
+            # q_z |dz| grows with (bias / 2 sigma0)^2)
+            var = self._work
+            np.multiply(self._prior_bias, self._prior_bias, out=var)
+            var *= self._q_bias_z_wrong
+            np.maximum(var, self._q_bias_z, out=var)
             np.abs(self._dz, out=self._work2)
-            rate *= self._work2
-            rate += self._q_bias_t
-            np.sqrt(rate, out=self._g_q_bias)
+            var *= self._work2
+            np.add(var, self._q_bias_dt, out=self._m_q_bias)
         pred = self._g @ self._m @ self._r
         pred[:, 2, self.n_states] = self._z_pred
-        return pred
+        return pred, i_now
 
-    def _update(self, pred: np.ndarray, p: np.ndarray, x: np.ndarray, voltage_v: np.ndarray,
-                mask: np.ndarray) -> None:
+    def _update(self, pred: np.ndarray, p: np.ndarray, x: np.ndarray,
+                i_now: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
         """Fuse the voltages into `pred` ([P | x] predicted, in place)."""
-        r0, i_now, work = self._r0, self._i_now, self._work
+        r0, work = self._r0, self._work
         drop = self._drop
         np.add(x[:, 0], x[:, 1], out=drop)
         np.multiply(r0, i_now, out=work)

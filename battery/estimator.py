@@ -195,7 +195,6 @@ class PackEstimator:
         self._v_min = np.asarray(spec.v_min_v)
         self._v_max = np.asarray(spec.v_max_v)
         self.filter: CellEkf | VoltageOnlyEkf | None = None
-        self._cell_ekf = False
         self._no_cells = np.full(spec.ns, np.nan)
         self.mode = ""
         self.current_mode = ""
@@ -214,10 +213,11 @@ class PackEstimator:
         spec = self.spec
         self.mode = PER_CELL if cells is not None else PACK_VOLTAGE_ONLY
         self.current_mode = CURRENT_MEASURED if m.current_a is not None else VOLTAGE_ONLY
-        if self.mode == PER_CELL:
+        if cells is not None:
             model = spec.cell_model(self._capacity_factor)
             v = cells
         else:
+            assert pack_v is not None  # update() refuses a first sample without a voltage
             model = spec.cell_model(float(np.mean(self._capacity_factor))).subset(slice(0, 1))
             v = np.array([pack_v / spec.ns])
         current = 0.0 if m.current_a is None else m.current_a
@@ -254,7 +254,6 @@ class PackEstimator:
             self.filter.p[:, 1, 1] += vc_doubt[1] ** 2
         else:
             self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
-        self._cell_ekf = isinstance(self.filter, CellEkf)
         self._i_last = current
         # SOP is for the pack's Ns cells (without cell voltages: the average cell, Ns times)
         self._sop_model = model if self.mode == PER_CELL else spec.cell_model(
@@ -293,21 +292,23 @@ class PackEstimator:
                 v = np.array([np.nan])
         mask = np.isfinite(v)  # the filters do not read a voltage where mask is False
 
-        if self._cell_ekf:
+        f = self.filter
+        if isinstance(f, CellEkf):
             current = m.current_a
             if current is None:
                 self.missing_current_samples += 1
                 current = self._i_last
-            self.filter.step(dt, self._i_last, current, v, mask)
+            f.step(dt, self._i_last, current, v, mask)
             self._i_last = current
-        else:
-            self.filter.step(dt, v, mask, m.current_a)
-            self._i_last = float(np.mean(self.filter.current_a))
+        elif f is not None:
+            f.step(dt, v, mask, m.current_a)
+            self._i_last = float(np.mean(f.current_a))
         self._t_last = m.t_s
         return self._publish(m.t_s)
 
     def _publish(self, t_s: float) -> PackEstimate:
         f = self.filter
+        assert f is not None  # set by the first sample
         ns = self.spec.ns
         z, sigma = f.soc, f.soc_sigma
         if self.mode == PACK_VOLTAGE_ONLY:
@@ -322,7 +323,7 @@ class PackEstimator:
         sop = self._sop_last
         weakest = int(z.argmin())
         cell_soc, cell_sigma = z.tolist(), sigma.tolist()
-        flags = (self.mode, self.current_mode)
+        flags: tuple[str, ...] = (self.mode, self.current_mode)
         if self.skipped_samples:
             flags += ("skipped_samples",)
         if self.missing_current_samples:
@@ -348,6 +349,7 @@ class PackEstimator:
 
     def _sop_now(self) -> SopResult:
         f = self.filter
+        assert f is not None  # set by the first sample
         z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
         if self.mode == PACK_VOLTAGE_ONLY:  # the average cell, as Ns cells
             z, sigma, v1, v2, rf = (np.repeat(a, self.spec.ns) for a in (z, sigma, v1, v2, rf))

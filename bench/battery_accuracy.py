@@ -10,6 +10,7 @@ the worst single cell.
 Then issue 14's mismatch cases (battery.mismatch; the PyBaMM ones need the `test` extra).
 
 Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0] [--throughput-only]
+       [--reference-step]
 """
 
 from __future__ import annotations
@@ -228,7 +229,21 @@ def main() -> None:
                         help="seeded packs per profile in the Monte-Carlo run (default 8)")
     parser.add_argument("--throughput-only", action="store_true",
                         help="only the throughput table (and its JSON line)")
+    parser.add_argument("--reference-step", action="store_true",
+                        help="the accuracy figures with the EKF step before the fast one "
+                             "(to compare: they are the same to rounding)")
     args = parser.parse_args()
+    if args.reference_step:
+        import battery.estimator
+        import battery.evaluation
+        import battery.mismatch
+
+        reference = _reference_step()
+        if reference is None:
+            raise SystemExit("--reference-step: the reference step needs tests/battery")
+        for module in (battery.estimator, battery.evaluation, battery.mismatch):
+            module.CellEkf = reference  # every place that makes or checks a CellEkf
+        print(f"(accuracy figures with the reference step, {reference.__name__})")
     spec = load_pack_spec()
     sensor = SensorNoise(cell_voltage_sigma_v=0.005, current_sigma_a=0.1, current_bias_a=0.2,
                          drop_fraction=0.2)
