@@ -62,6 +62,10 @@ def pnr_summary(pnr: dict[str, Any] | None) -> list[tuple[str, str]]:
                      f"{ahead['distance_m']:.0f} m along ({ahead['lat_deg']:.6f}, {ahead['lon_deg']:.6f})"))
     elif pnr.get("pnr_can_finish_at_start"):
         rows.append(("  seen at arming", "none: the mission could be finished with the reserve"))
+    data = pnr.get("pnr_battery_data")
+    if data and data != "cells, current":  # PX4 SITL: pack voltage, no current
+        rows.append(("  battery data", f"{data}: these figures are voltage-only (the filter's reading of "
+                     "the pack from its voltage)"))
     wind = pnr.get("pnr_wind")
     if wind:
         rows.append(("  wind", _wind_text(wind, pnr.get("pnr_wind_reprices", 0))))

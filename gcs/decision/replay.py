@@ -50,6 +50,7 @@ class PnrTrack:
     map_known: bool = False
     wind: dict[str, Any] | None = None  # the wind in use at the last update (gcs.decision.wind.WindInUse)
     wind_reprices: int = 0
+    battery_data: str = "cells and current"  # what the pack was judged from
 
     @property
     def closest(self) -> tuple[float, float] | None:
@@ -68,7 +69,8 @@ class PnrTrack:
                 "pnr_can_finish_at_start": self.can_finish_at_start,
                 "pnr_min_margin_wh": None if closest is None else closest[1],
                 "pnr_min_margin_t_s": None if closest is None else closest[0],
-                "pnr_map_known": self.map_known, "pnr_wind": self.wind, "pnr_wind_reprices": self.wind_reprices}
+                "pnr_map_known": self.map_known, "pnr_wind": self.wind, "pnr_wind_reprices": self.wind_reprices,
+                "pnr_battery_data": self.battery_data}
 
 
 def mission_from_sidecar(sidecar: dict[str, Any] | None) -> Mission:
@@ -137,7 +139,8 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
         raise UserError("the recording has no battery or no position samples: no point of no return")
     est = PackEstimator(spec)
     armed_from = _first_armed(series)
-    track = PnrTrack(map_known=decision.map_known, armed_t_s=armed_from, reserve_pct=reserve_pct)
+    track = PnrTrack(map_known=decision.map_known, armed_t_s=armed_from, reserve_pct=reserve_pct,
+                     battery_data=_battery_data(series))
     cells = b.cell_voltages_v
     winds = recorded_winds(series)
     wind_t = np.array([w.vehicle_s for w in winds], float)
@@ -182,6 +185,13 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
     track.wind = decision.wind_used.as_dict()
     track.wind_reprices = decision.reprices
     return track
+
+
+def _battery_data(series: Any) -> str:
+    """What the recorded battery samples give the filter (PX4 SITL: pack voltage only)."""
+    cells = "pack voltage only" if series.pack_voltage_only or series.battery.cell_voltages_v is None else "cells"
+    current = "current" if series.current_measured else "no current"
+    return f"{cells}, {current}"
 
 
 def _first_armed(series: Any) -> float | None:

@@ -15,10 +15,12 @@ import asyncio
 import pytest
 
 from battery.pack import PackSpec
+from gcs.analysis.no_return import flight_pnr, pnr_summary
 from gcs.decision.live import FlightDecision
 from gcs.decision.needed import Wind
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
+from gcs.logs import read_flight
 from planner.profile import load_profile
 from tests.gcs.helpers import HOME, short_mission
 from tests.px4_sitl import HOW_TO_ENABLE, Px4Sitl, find_launcher, px4_required
@@ -37,12 +39,12 @@ def px4_with_drag_fusion():
         yield px4
 
 
-async def _fly(url: str):
+async def _fly(url: str, record_dir):
     profile = load_profile()
     mission = short_mission([(0, 60), (60, 60)], alt_m=15.0)
     decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack), wind=Wind(9.0, 0.0))
     winds: list[ev.WindEstimate] = []
-    driver = FlightDriver(profile=profile, record=False,
+    driver = FlightDriver(profile=profile, record_dir=record_dir, record_name="px4-wind",
                           on_event=lambda e: winds.append(e) if isinstance(e, ev.WindEstimate) else None)
     driver.decision, driver.override_no_go = decision, True  # PX4 SITL's timer battery reads as a weak pack
     decision.follow(lambda: driver.state)
@@ -55,8 +57,8 @@ async def _fly(url: str):
     return decision, driver, winds
 
 
-def test_px4_sends_its_wind_estimate_in_flight_and_the_decision_uses_it(px4_with_drag_fusion):
-    decision, driver, winds = asyncio.run(_fly(px4_with_drag_fusion.url))
+def test_px4_sends_its_wind_estimate_in_flight_and_the_decision_uses_it(px4_with_drag_fusion, tmp_path):
+    decision, driver, winds = asyncio.run(_fly(px4_with_drag_fusion.url, tmp_path))
     assert winds, "PX4 with EKF2_DRAG_CTRL=1 sent no WIND_COV in flight"
     first, last = winds[0], winds[-1]
     assert first.air_up_mps == 0.0  # PX4 sends no vertical wind
@@ -70,3 +72,11 @@ def test_px4_sends_its_wind_estimate_in_flight_and_the_decision_uses_it(px4_with
     assert decision.wind_used.source == "vehicle" and decision.reprices >= 1
     assert decision.planner.wind.speed_mps < 9.0
     assert decision.status is not None and "(vehicle, WIND_COV)" in decision.status.wind
+    # the recording's analysis replays it: priced with PX4's recorded estimate, and says that
+    # PX4 SITL's battery is voltage only
+    assert driver.recording_path is not None
+    pnr, why = flight_pnr(read_flight(driver.recording_path))
+    assert pnr is not None, why
+    assert pnr["pnr_updates"] > 10 and pnr["pnr_wind"]["source"] == "vehicle"
+    assert pnr["pnr_battery_data"] == "pack voltage only, no current"
+    assert any("voltage-only" in text for _, text in pnr_summary(pnr))
