@@ -7,14 +7,11 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 
-import numpy as np
-
-from battery.estimator import PackEstimator
-from battery.measurement import Measurement
 from battery.pack import Pack, PackSpec
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
 from planner.profile import load_profile
+from tests.decision.sim import start_flight
 
 T0_WALL_S = 1_750_000_000.0
 
@@ -77,18 +74,10 @@ def fixed_flight(path_latlon: Sequence[tuple[float, float]], mission: object = N
     if mission is not None:
         options.setdefault("items", len(mission.items))
     if decision is not None:  # before arming: the pack at rest, as the filter first reads it
-        decision.pre_arm(rested_pack(flight.spec or PackSpec.from_profile_section(
-            flight.profile.pack), float(options.get("initial_soc", 0.9))))
+        spec = PackSpec.from_profile_section(flight.profile.pack)
+        decision.pre_arm(start_flight(spec, float(options.get("initial_soc", 0.9)), 0, None)[1])
     for event in flight_events(path_latlon, **options):
         flight.feed(event)
         if decision is not None:
             flight.update_decision()
     return flight
-
-
-def rested_pack(spec: PackSpec, soc: float) -> PackEstimator:
-    """The per-cell filter after one rested sample of a pack at `soc` (no current)."""
-    volts = [float(v) for v in spec.cell.ocv.voltage(np.full(spec.ns, soc))]
-    estimator = PackEstimator(spec)
-    estimator.update(Measurement(0.0, 0.0, volts, sum(volts)))
-    return estimator
