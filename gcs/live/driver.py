@@ -614,7 +614,7 @@ class FlightDriver:
                 raise UserError("no pack estimator")
             d = self.decision.pre_arm(pack)
         except UserError as exc:
-            reason = f"go / no-go: {exc}"
+            reason = str(exc) if str(exc).startswith("go / no-go") else f"go / no-go: {exc}"
             if not self.override_no_go:
                 self.outcome = "refused to arm: no go / no-go"
                 raise NoGo(reason, self.override_hint) from None
