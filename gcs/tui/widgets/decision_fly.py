@@ -124,7 +124,8 @@ class DecisionPanel(Vertical):
         yield Static(Text("no decision yet", style="dim"), id="decision-rows")
         yield Checkbox("auto-return at PNR (ctrl+g)", id="auto-return", classes="compact")
 
-    def on_mount(self) -> None:
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
         self.add_class("panel")
         self.border_title = "Go / no-go, point of no return"
         self._shown: Any = None

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rich.text import Text
 from textual.app import ComposeResult
@@ -94,7 +94,8 @@ class GoPolicyPanel(Vertical):
                          classes="row")
         yield Static(render_verdicts({}), id="go-verdicts")
 
-    def on_mount(self) -> None:
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
         self.add_class("panel")
         self.border_title = "Go / no-go"
 
