@@ -329,11 +329,11 @@ class CellEkf:
 
         # true currents (measured + the offset state): over the step and now
         self._i_prev, self._i_now = np.zeros(n), np.zeros(n)
-        # the SOC at the step's start (row 0) and predicted (row 1): z + [0, dz] in one call
-        self._z2 = np.zeros((2, n))
-        self._dz2 = np.zeros((2, n))
-        self._dz, self._z_pred = self._dz2[1], self._z2[1]
-        self._z2_points = self._z2.reshape(-1)  # the lookup's points, cell after cell
+        # the SOC at the step's start (row 0) and predicted (row 1): the lookup's points
+        z2 = np.zeros((2, n))
+        self._z_start, self._z_pred = z2
+        self._z2_points = z2.reshape(-1)
+        self._dz = np.zeros(n)
         # the ECM at the step's start SOC (first n points), the OCV at the predicted one
         lookup = self._lookup = CellLookup(model, points=2)
         vals = lookup.values
@@ -369,6 +369,7 @@ class CellEkf:
         self._all_measured = np.ones(n, bool).tobytes()
         self._below, self._above = np.zeros((n, n_x), bool), np.zeros((n, n_x), bool)
         self._inside = self._below.tobytes()
+        self._ratio = np.zeros(n)
 
     @property
     def soc(self) -> np.ndarray:
@@ -449,7 +450,8 @@ class CellEkf:
             np.add(self._prior_kappa, 1.0, out=b_z)
             b_z *= self._k_dt
         np.multiply(b_z, i_prev, out=self._dz)
-        np.add(self._prior_z, self._dz2, out=self._z2)
+        self._z_start[...] = self._prior_z
+        np.add(self._prior_z, self._dz, out=self._z_pred)
         self._lookup.evaluate(self._z2_points)
         rc = self._rc_work
         np.divide(self._neg_dt, self._tau, out=rc)
@@ -536,11 +538,14 @@ class CellEkf:
         if below.tobytes() == self._inside and above.tobytes() == self._inside:
             return  # the usual case
         lo, hi = self._lo, self._hi
-        for j in np.flatnonzero((below | above).any(axis=0)).tolist():
+        np.logical_or(below, above, out=below)
+        ratio = self._ratio
+        for j in np.logical_or.reduce(below, axis=0).nonzero()[0].tolist():
             col = x[:, j]
             excess = col - np.minimum(np.maximum(col, lo[j]), hi[j])
             pjj = p[:, j, j]
-            ratio = np.divide(excess, pjj, out=np.zeros_like(excess), where=pjj > 0.0)
+            ratio.fill(0.0)
+            np.divide(excess, pjj, out=ratio, where=pjj > 0.0)
             x -= p[:, :, j] * ratio[:, None]
         np.maximum(x, lo, out=x)  # exactly on the bounds (and any other state)
         np.minimum(x, hi, out=x)
