@@ -13,12 +13,11 @@ import pytest
 from textual.widgets import Input, Static
 
 from gcs.analysis.no_return import pnr_line, pnr_summary
-from gcs.live.driver import FlightDriver
 from gcs.tui.app import EeppApp
 from gcs.tui.session import Session
 from planner.profile import load_profile
-from tests.conftest import free_udp_port
-from tests.gcs.helpers import HOME, eepp, short_mission, vehicle
+from tests.decision.flying import fly_builtin
+from tests.gcs.helpers import HOME, eepp, short_mission
 from tests.tui.helpers import wait_for
 
 pytestmark = pytest.mark.slow
@@ -27,15 +26,8 @@ pytestmark = pytest.mark.slow
 async def _fly(folder: Path, initial_soc: float) -> Path:
     profile = load_profile()
     mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
-    port = free_udp_port()
-    with vehicle(port, 10.0, initial_soc=initial_soc, wind="4,90"):
-        driver = FlightDriver(profile=profile, record_dir=folder, record_name="weak")
-        summary: dict = {}
-        try:
-            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
-            summary = await asyncio.wait_for(driver.run(mission), 150)
-        finally:
-            await driver.close(summary)
+    driver = await fly_builtin(mission, profile, record_dir=folder, record_name="weak", timeout_s=150,
+                               initial_soc=initial_soc, wind="4,90")
     assert driver.recording_path is not None
     return driver.recording_path
 

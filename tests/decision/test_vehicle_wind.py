@@ -14,10 +14,9 @@ from battery.pack import PackSpec
 from gcs.decision.live import FlightDecision
 from gcs.decision.needed import Wind
 from gcs.link import events as ev
-from gcs.live.driver import FlightDriver
 from planner.profile import load_profile
-from tests.conftest import free_udp_port
-from tests.gcs.helpers import short_mission, vehicle
+from tests.decision.flying import fly_builtin
+from tests.gcs.helpers import short_mission
 
 pytestmark = pytest.mark.slow
 
@@ -36,17 +35,8 @@ async def _fly(drag_ctrl: int):
         if isinstance(e, ev.WindEstimate):
             winds.append(e)
 
-    port = free_udp_port()
-    with vehicle(port, 10.0, wind=SIMULATED, param=[f"EKF2_DRAG_CTRL={drag_ctrl}"]):
-        driver = FlightDriver(profile=profile, record=False, on_event=on_event)
-        driver.decision = decision
-        decision.follow(lambda: driver.state)  # what `eepp fly` needs to do (one line)
-        summary: dict = {}
-        try:
-            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
-            summary = await asyncio.wait_for(driver.run(mission), 200)
-        finally:
-            await driver.close(summary)
+    driver = await fly_builtin(mission, profile, decision=decision, on_event=on_event, wind=SIMULATED,
+                               param=[f"EKF2_DRAG_CTRL={drag_ctrl}"])
     return decision, driver, winds
 
 
@@ -65,7 +55,7 @@ def test_the_vehicle_wind_estimate_replaces_the_users_in_flight():
     assert decision.planner.wind == decision.wind_used.wind
     assert decision.planner.wind.speed_mps >= late.speed_mps > USER_WIND.speed_mps
     assert decision.status is not None and "(vehicle, WIND_COV)" in decision.status.wind
-    assert any("(vehicle, WIND_COV)" in m for m in driver.messages), driver.messages
+    assert driver.pnr is not None and "(vehicle, WIND_COV)" in driver.pnr.line()  # what the driver shows
     assert decision.summary()["wind"]["source"] == "vehicle"
 
 
