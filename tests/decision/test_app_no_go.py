@@ -94,3 +94,41 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
             assert "PAST the point of no return" in warnings
             assert any("PAST the point of no return" in m for m in messages(app, "error"))
         await flight.close()
+
+
+async def test_auto_return_confirmed_in_the_app_flies_home_at_the_point_of_no_return(tmp_path: Path) -> None:
+    from planner.geo import LocalFrame
+
+    lat, lon = load_map("demo").takeoff
+    with running_vehicle(speed=SPEED, home=f"{lat},{lon},0", initial_soc=0.62,
+                         param="COM_DISARM_PRFLT=60") as vehicle:
+        flight = FlightDriver(record_dir=tmp_path)
+        session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
+        app = EeppApp(session, flight=flight)
+        async with app.run_test(size=(120, 40)) as pilot:
+            await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
+                           what="the plan and the connection")
+            await pilot.press("f2")
+            await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
+                           and flight.state.estimate is not None, what="a ready vehicle")
+            await pilot.press("u")
+            await wait_for(pilot, lambda: flight.decision is not None, what="the upload")
+            await pilot.press("ctrl+g")  # the toggle asks first
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="auto-return's question")
+            await pilot.press("y")
+            await wait_for(pilot, lambda: flight.auto_return, what="auto-return on")
+            await pilot.press("s")
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
+            await pilot.press("y")
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen)
+                           and "Override" in str(app.screen.query_one("#yes").label),
+                           timeout_s=60, what="the NO-GO's override question", state=lambda: _describe(flight))
+            await pilot.press("y")
+            await wait_for(pilot, lambda: flight.outcome.startswith("returned home at the point of no return"),
+                           timeout_s=150, what="the return at the point of no return and the landing",
+                           state=lambda: _describe(flight))
+            assert any("returning home (--auto-return)" in m for m in flight.messages)
+            s = flight.state
+            x, y = LocalFrame(lat, lon).to_local(s.lat_deg, s.lon_deg)
+            assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
+        await flight.close()
