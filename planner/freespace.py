@@ -104,18 +104,17 @@ class FreeSpace:
             b = np.broadcast_to(b, (n, 2))
         d = b - a
         length = np.hypot(d[:, 0], d[:, 1])
+        if length.max() <= FIRST_PIECE_M:
+            return ~self._pieces_blocked(a, b)
         ok = np.ones(len(a), dtype=bool)
         alive = np.arange(len(a))
         lo, step = 0.0, FIRST_PIECE_M
         while len(alive):
             hi = lo + step
             last = hi >= length[alive]
-            if lo == 0.0 and last.all():
-                pa, pb = a, b  # all short: the segments themselves
-            else:
-                la = np.maximum(length[alive], 1e-300)[:, None]
-                pa = a[alive] + np.minimum(lo / la, 1.0) * d[alive]
-                pb = np.where(last[:, None], b[alive], a[alive] + (hi / la) * d[alive])
+            la = np.maximum(length[alive], 1e-300)[:, None]
+            pa = a[alive] + np.minimum(lo / la, 1.0) * d[alive]
+            pb = np.where(last[:, None], b[alive], a[alive] + (hi / la) * d[alive])
             bad = self._pieces_blocked(pa, pb)
             ok[alive[bad]] = False
             alive = alive[~bad & ~last]
