@@ -325,6 +325,9 @@ class CellEkf:
         self._dt = math.nan  # the dt that the dt-dependent entries below hold
         self._neg_dt = math.nan
         self._k_dt = np.zeros(n)  # B's SOC entry at nominal capacity: -eta dt / (3600 Q)
+        # k_dt of the dts seen: with samples lost, dt changes on most steps between a few
+        # values (0.1, 0.2, 0.3 s at 10 Hz)
+        self._k_dt_of: dict[float, np.ndarray] = {}
         self._q_bias_dt = math.nan  # the OCV bias's time walk over dt
 
         # true currents (measured + the offset state): over the step and now
@@ -430,7 +433,12 @@ class CellEkf:
         self._dt = dt_s
         self._neg_dt = -dt_s
         self._m_dt[...] = dt_s
-        np.multiply(self._neg_k, dt_s, out=self._k_dt)
+        k_dt = self._k_dt_of.get(dt_s)
+        if k_dt is None:
+            if len(self._k_dt_of) >= 64:  # irregular timestamps: keep the cache small
+                self._k_dt_of.clear()
+            k_dt = self._k_dt_of[dt_s] = self._neg_k * dt_s
+        self._k_dt = k_dt
         if self._ik is None:
             self._g_b_z[...] = self._k_dt
         self._q_bias_dt = self._q_bias_t * dt_s

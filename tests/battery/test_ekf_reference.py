@@ -396,6 +396,21 @@ def test_many_packs_with_their_own_currents_filtered_together(spec):
         _same(fast, ref, f"step {k}")
 
 
+def test_irregular_timestamps_every_step_a_new_dt(spec):
+    """A log whose time steps never repeat (the filter keeps a few dts' constants)."""
+    model = spec.cell_model()
+    rng = np.random.default_rng(2)
+    flight = _flight(spec, seed=4, minutes=1.0)
+    fast = CellEkf(model, np.full(4, 0.9), np.full(4, 0.1), None, True, True, True, True)
+    ref = ReferenceCellEkf(model, np.full(4, 0.9), np.full(4, 0.1), None, True, True, True, True)
+    for k, (_, i_prev, i, v, mask) in enumerate(flight):
+        dt = float(rng.uniform(0.05, 0.3))
+        fast.step(dt, i_prev, i, v, mask)
+        ref.step(dt, i_prev, i, v, mask)
+        _same(fast, ref, f"step {k}")
+    assert len(flight) > 100
+
+
 def test_states_held_on_their_bounds_are_projected_alike(spec):
     """Voltages no cell with this current would show (bench/battery_accuracy.py's throughput
     input): the capacity, offset and resistance states run into their bounds and the
