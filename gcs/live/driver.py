@@ -602,6 +602,7 @@ class FlightDriver:
         """Before arming: the mission against the pack as the filter reads it (gcs.decision)."""
         if self.decision is None:
             return
+        self.decision.follow(lambda: self.state)  # the vehicle's wind (WIND_COV) when it sends one
         # the homes from every point of the mission are re-planned once (seconds on a long
         # mission): off the event loop, so an app on the same loop keeps drawing
         await asyncio.to_thread(lambda: self.decision.planner)
@@ -638,6 +639,7 @@ class FlightDriver:
         if (self.decision is None or pack is None or not s.flew or s.lat_deg is None
                 or s.vehicle_s is None or self._returning_home):
             return None
+        self.decision.follow(lambda: self.state)  # (a decision set after arming, too)
         st = self.decision.tick(s.vehicle_s, (s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0),
                                 s.mission_current, pack)
         if st is None:

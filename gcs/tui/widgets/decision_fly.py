@@ -81,6 +81,7 @@ def render_decision(flight: FlightDriver) -> Text:
         after = f"{spare:.2f} Wh to spare" if pre.go else f"{-spare:.2f} Wh short"
         overridden = " (overridden)" if not pre.go and (flight.state.armed or flight.state.flew) else ""
         rows.add("go/no-go", (pre.verdict, style), f" {after}{overridden}")
+    rows.add("wind", (decision.wind_used.short(), "dim"))
     st = flight.pnr
     if st is None:
         rows.add("PNR", ("in flight, once a second", "dim"))
