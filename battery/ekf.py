@@ -217,9 +217,12 @@ class CellEkf:
     nominal resistance; the properties return the physical ones.
 
     One 4-cell pack is as much the use as many cells at once, and for a few cells numpy's
-    per-call overhead is the cost: a step is ~45 numpy calls into buffers kept here (see
-    `__init__`). `x` and `p` are new arrays after every step (a reference kept from before
-    keeps its values); they may be changed in place between steps.
+    per-call overhead is the cost: a step with every state is ~60 numpy calls into buffers
+    kept here (see `__init__`), ~1 us each on the shared build machine whatever the number
+    of cells. The step before this one is kept in tests/battery/test_ekf_reference.py,
+    which checks that this one gives its numbers. `x` and `p` are new arrays after every
+    step (a reference kept from before keeps its values); they may be changed in place
+    between steps.
     """
 
     def __init__(self, model: CellModel, soc0: np.ndarray, soc_sigma0: np.ndarray,
@@ -282,7 +285,7 @@ class CellEkf:
         self._var_v = nz.voltage_sigma_v**2
         self._sigma_i = nz.current_sigma_a
 
-        # A step is ~50 numpy calls on the buffers below, each writing where the next reads
+        # A step is ~60 numpy calls on the buffers below, each writing where the next reads
         # (for a pack's few cells a call's overhead, not its arithmetic, is the cost; every
         # state's entries are views made here, not per step).
         #
