@@ -139,13 +139,14 @@ class _Grid:
     def __init__(self, nodes: np.ndarray) -> None:
         pts = nodes[2:]
         # a few hundred vertices are looked at faster all at once than cell by cell
-        self.everything = np.arange(1, len(nodes)) if len(pts) < GRID_MIN_NODES else None
+        self.everything = np.arange(1, len(nodes)) if len(pts) < max(GRID_MIN_NODES, 1) else None
         if self.everything is not None:
             self.order = np.arange(len(pts))
             return
         lo = pts.min(axis=0)
         extent = np.maximum(pts.max(axis=0) - lo, 1e-6)
-        size = max(math.sqrt(extent[0] * extent[1] * CELL_NODES / max(len(pts), 1)), 1e-3)
+        size = math.sqrt(extent[0] * extent[1] * CELL_NODES / len(pts))
+        size = max(size, float(extent.max()) / (4.0 * len(pts)), 1e-3)  # a thin strip: not a million cells
         shape = np.floor(extent / size).astype(int) + 1
         ij = np.minimum(np.floor((pts - lo) / size).astype(int), shape - 1)
         cell = ij[:, 0] * shape[1] + ij[:, 1]

@@ -9,6 +9,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
+from planner import visibility
 from planner.freespace import CIRCUMSCRIBE, FreeSpace
 from planner.geo import LocalFrame
 from planner.visibility import corner_vertices, visibility_path
@@ -65,7 +66,11 @@ def _plain_shortest_path(fs: FreeSpace, start: np.ndarray, goal: np.ndarray) -> 
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_fast_search_gives_the_plain_visibility_graphs_route(seed):
+@pytest.mark.parametrize("cells", [False, True])
+def test_fast_search_gives_the_plain_visibility_graphs_route(seed, cells, monkeypatch):
+    if cells:  # the cell grid large maps use, here on a small one (a few vertices per cell)
+        monkeypatch.setattr(visibility, "GRID_MIN_NODES", 0)
+        monkeypatch.setattr(visibility, "CELL_NODES", 3)
     fs, start, goal = _random_map(seed)
     assert any(len(p.interiors) for p in fs.pieces)  # the courtyard's hole is in the map
     for space in (fs, fs.grown(0.52)):
