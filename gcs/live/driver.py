@@ -552,7 +552,7 @@ class FlightDriver:
             if s.on_ground and not s.armed and (s.flew or self.interrupts):
                 self._phase("landed")
                 if self._returning_home and not self.interrupts:
-                    self.outcome = "returned home at the point of no return (--auto-return)"
+                    self.outcome = "returned home at the point of no return (auto-return)"
                 elif s.mission_finished and not self.interrupts:
                     self.outcome = "completed"
                 elif not self.interrupts:
@@ -661,7 +661,7 @@ class FlightDriver:
             self._say(st.line())
         if self.auto_return and st.should_return:
             self._returning_home = True
-            self._say("point of no return: returning home (--auto-return)")
+            self._say("point of no return: returning home (auto-return)")
             self._phase("returning")
             back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
             if len(back.items) > 2:

@@ -127,7 +127,7 @@ async def test_auto_return_confirmed_in_the_app_flies_home_at_the_point_of_no_re
             await wait_for(pilot, lambda: flight.outcome.startswith("returned home at the point of no return"),
                            timeout_s=150, what="the return at the point of no return and the landing",
                            state=lambda: _describe(flight))
-            assert any("returning home (--auto-return)" in m for m in flight.messages)
+            assert any("returning home (auto-return)" in m for m in flight.messages)
             s = flight.state
             x, y = LocalFrame(lat, lon).to_local(s.lat_deg, s.lon_deg)
             assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
