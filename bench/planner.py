@@ -9,13 +9,15 @@ visibility path) on every map, within 3 % of the lower bound on the median map; 
 10,000-footprint city <= 10 s and <= 1 GB; exact search >= 100x faster than enumeration
 wherever enumeration finishes (each enumeration is cut at a time limit).
 
-Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only]
-Prints tables, then as its last line one JSON object of the figures.
+Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only] [--json]
+Prints tables, then as its last line one JSON object of the figures (--json: only that).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import resource
@@ -305,17 +307,24 @@ def main() -> None:
     ap.add_argument("--city-timeout", type=float, default=600.0, metavar="S", help="give the city up after S s (600)")
     ap.add_argument("--speed-only", action="store_true",
                     help="only the speed targets: the demo, 1000 obstacles and the city, side by side")
+    ap.add_argument("--json", action="store_true", help="print only the one JSON object, no tables")
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     args = ap.parse_args()
     if args.city_only:
         print(json.dumps(city_run(args.city_only)))
         return
+    with contextlib.redirect_stdout(io.StringIO()) if args.json else contextlib.nullcontext():
+        figures = run(args)
+    print(json.dumps(figures, default=_plain))
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Every table (printed) and the figures behind them."""
     profile = load_profile()
     if args.speed_only:
         figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout)}
         figures["load_average_1min"] = os.getloadavg()[0]
-        print(json.dumps(figures, default=_plain))
-        return
+        return figures
     repeats = 3 if args.quick else 7
     demo = load_map("demo")
     figures: dict = {"methods": method_comparison(profile, args.quick)}
@@ -415,7 +424,7 @@ def main() -> None:
     figures["load_average_1min"] = load
     print("\nTargets: " + ", ".join(f"{k} = {v}" for k, v in targets.items()))
     print(f"(1-minute load average at the end: {load:.1f} on {os.cpu_count()} cores; other processes slow every figure)")
-    print(json.dumps(figures, default=_plain))
+    return figures
 
 
 def _plain(value):
