@@ -113,14 +113,14 @@ class EeppApp(App[int]):
         from gcs.planning import mission_prediction
 
         session = self.session
-        if session.mission is None:
+        plan = session.plan
+        if plan is None or session.mission is None:
             self.notify("nothing to upload: plan a route first (F1, p)", severity="warning")
             return
         route = session.chosen_route
-        plan = session.plan
         # the power trace takes a moment on long routes: not on the event loop
         prediction = await asyncio.to_thread(
-            mission_prediction, getattr(plan.result, route),
+            mission_prediction, plan.result.routes()[route],
             f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
         self.flight.note("map", map_note(plan.map))  # the Analyse track draws it later

@@ -7,10 +7,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gcs.decision.go import DEFAULT_RESERVE_PCT
 from gcs.decision.needed import CALM, Wind
+
+if TYPE_CHECKING:  # plan_job loads the planner, which the session need not import
+    from gcs.decision.go import GoDecision
+    from gcs.tui.plan_job import PlanOutcome
+    from planner.mission import Mission
 
 
 @dataclass
@@ -19,7 +24,7 @@ class Session:
     takeoff: tuple[float, float] | None = None  # lat, lon degrees
     landing: tuple[float, float] | None = None
     profile_path: Path | None = None  # None: the default F450 profile
-    plan: Any = None  # gcs.tui.plan_job.PlanOutcome of the last successful plan
+    plan: PlanOutcome | None = None  # the last successful plan
     chosen_route: str = "eepp"
     connect_url: str | None = None  # connect to this vehicle when the app starts
     last_recording: Path | None = None
@@ -29,10 +34,11 @@ class Session:
     # routes with, and the Fly screen's flight (the driver's decision) keeps
     reserve_pct: float = DEFAULT_RESERVE_PCT
     wind: Wind = CALM
-    go_decisions: dict[str, Any] = field(default_factory=dict)  # route -> GoDecision of the plan
+    go_decisions: dict[str, GoDecision] = field(default_factory=dict)  # route -> of the plan
+    logbook_path: Path | None = None  # the Logbook screen's database (None: the user's logbook)
 
     @property
-    def mission(self) -> Any:
+    def mission(self) -> Mission | None:
         """The `planner.mission.Mission` of the chosen route, if planned."""
         if self.plan is None:
             return None

@@ -14,5 +14,4 @@ def test_every_mode_screen_has_the_typed_app_handle() -> None:
     hints = typing.get_type_hints(EeppScreen.app.fget, localns={"EeppApp": EeppApp})
     assert hints["return"] is EeppApp
     for mode, screen in EeppApp.MODES.items():
-        if mode != "logbook":  # gcs/tui/screens/logbook.py: its owner moves it over
-            assert issubclass(screen, EeppScreen), mode
+        assert issubclass(screen, EeppScreen), mode

@@ -108,9 +108,7 @@ class LogbookScreen(EeppScreen):
         self.action_refresh_logbook()
 
     def _path(self) -> Path | None:
-        # Session has no logbook_path field yet (tests/logbook set one on the instance);
-        # None is the user's logbook. A plain attribute once session.py declares it.
-        return getattr(self.app.session, "logbook_path", None)
+        return self.app.session.logbook_path
 
     def _filters(self) -> dict[str, str | None]:
         value = {k: self.query_one(f"#lb-{k}", Input).value.strip() or None

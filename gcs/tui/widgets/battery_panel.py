@@ -112,9 +112,11 @@ def _pack_rows(state: FlightState, battery: Any, live: Any, est: Any) -> Rows:
         reserve = remaining.reserve_pct
         style = "red" if remaining.will_make_it is False else (
             "yellow" if reserve is not None and reserve < 10 else "green")
-        rows.add("energy", (f"{_num(None if available is None else available / 3600, '.1f')}"
+        # SOC x capacity at rest, not what the pack can deliver under load before its weakest
+        # cell's voltage floor: that is the decision panel's "usable", so it is named apart
+        rows.add("stored", (f"{_num(None if available is None else available / 3600, '.1f')}"
                             f" Wh, mission {remaining.energy_needed_j / 3600:.1f} Wh", style))
-        rows.add("reserve", (_num(reserve, ".0f", " % at landing"), style))
+        rows.add("at end", (_num(reserve, ".0f", " % of stored"), style))
     else:
         rows.add("time left", f"{_duration(time_left)} (no mission)")
     ours = None if est is None else 100 * float(est.soc)
