@@ -84,6 +84,35 @@ class EnergyModel(ABC):
         ct, ce = self.end(lengths[-1])
         return t + ct, e + ce
 
+    def route_costs(self, xys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`route_cost` of m polylines of n >= 2 vertices each (shape (m, n, 2)) at once:
+        (times, energies), each of shape (m,), equal bit for bit to `route_cost` of each (the
+        same terms, added up in the same order: a cumulative sum is sequential)."""
+        xys = np.asarray(xys, dtype=float)
+        d = np.diff(xys, axis=1)
+        lengths = np.hypot(d[..., 0], d[..., 1])
+        # heading_change's arithmetic on whole arrays; math.atan2 as it uses (np.arctan2 may
+        # differ from it in the last bit)
+        cross = d[:, :-1, 0] * d[:, 1:, 1] - d[:, :-1, 1] * d[:, 1:, 0]
+        dot = d[:, :-1, 0] * d[:, 1:, 0] + d[:, :-1, 1] * d[:, 1:, 1]
+        turns = np.array([abs(math.atan2(c, q)) for c, q in zip(cross.ravel().tolist(), dot.ravel().tolist(),
+                                                                  strict=True)]).reshape(cross.shape)
+        t, e = self.term_arrays(lengths, turns)
+        return np.cumsum(t, axis=1)[:, -1], np.cumsum(e, axis=1)[:, -1]
+
+    def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(time, energy) of every term of m routes, shape (m, n): start, corners, end, given
+        their leg lengths (m, n - 1) and turns (m, n - 2). This one calls the scalar terms;
+        a model may price them with numpy instead (the same arithmetic, so the same bits)."""
+        m, legs = lengths.shape
+        t, e = np.zeros((m, legs + 1)), np.zeros((m, legs + 1))
+        for r in range(m):
+            t[r, 0], e[r, 0] = self.start(lengths[r, 0])
+            for k in range(1, legs):
+                t[r, k], e[r, k] = self.corner(lengths[r, k - 1], turns[r, k - 1], lengths[r, k])
+            t[r, legs], e[r, legs] = self.end(lengths[r, -1])
+        return t, e
+
 
 def make_model(name: str, profile: VehicleProfile, **options: str) -> EnergyModel:
     if name == "physics":
@@ -109,6 +138,7 @@ class PhysicsModel(EnergyModel):
         self._p_cruise = self.power.flight_power_w(u)
         self._f_acc = _cumtrapz(p_acc, self._du) / self._a
         self._f_dec = _cumtrapz(p_dec, self._du) / self._a
+        self._ramp_tables = np.stack([self._f_acc, self._f_dec])
         self._hover_w = self.power.hover_power_w()
         self._yaw_rate = math.radians(f.yaw_rate_dps)
 
@@ -154,6 +184,78 @@ class PhysicsModel(EnergyModel):
         t2, e2 = self._half(len_out, v, self._f_acc)
         t_stop = stop_turn_s(v, turn_rad, self._yaw_rate)
         return t1 + t2 + t_stop, e1 + e2 + t_stop * self._hover_w
+
+    def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The terms of `start`, `corner` and `end` (not px4) computed on whole arrays with the
+        scalar code's operations in its order, so each term is the same float."""
+        if is_px4(self.flight):
+            return super().term_arrays(lengths, turns)
+        m, legs = lengths.shape
+        zero = np.zeros(m)
+        # every half segment in one go: the start's, the end's, then the corners' braking and
+        # accelerating halves (table 0 accelerates, 1 brakes)
+        parts_len, parts_v, parts_tab = [lengths[:, 0], lengths[:, -1]], [zero, zero], [zero, zero + 1]
+        if legs > 1:
+            len_in, len_out = lengths[:, :-1], lengths[:, 1:]
+            v = np.minimum(np.minimum(self._corner_speeds(turns), self._plateaus(len_in)), self._plateaus(len_out))
+            parts_len += [len_in.ravel(), len_out.ravel()]
+            parts_v += [v.ravel(), v.ravel()]
+            parts_tab += [np.ones(v.size), np.zeros(v.size)]
+        ht, he = self._halves(np.concatenate(parts_len), np.concatenate(parts_v),
+                              np.concatenate(parts_tab).astype(np.int64))
+        t, e = np.empty((m, legs + 1)), np.empty((m, legs + 1))
+        t[:, 0], e[:, 0] = ht[:m], he[:m]
+        t[:, -1], e[:, -1] = ht[m:2 * m], he[m:2 * m]
+        if legs > 1:
+            c = v.size
+            t1, e1 = ht[2 * m:2 * m + c].reshape(v.shape), he[2 * m:2 * m + c].reshape(v.shape)
+            t2, e2 = ht[2 * m + c:].reshape(v.shape), he[2 * m + c:].reshape(v.shape)
+            t_stop = np.where(v <= 1e-9, turns / self._yaw_rate, 0.0)  # stop_turn_s
+            t[:, 1:-1] = t1 + t2 + t_stop
+            e[:, 1:-1] = e1 + e2 + t_stop * self._hover_w
+        return t, e
+
+    def _plateaus(self, length: np.ndarray) -> np.ndarray:
+        """plateau_speed (not px4) of an array of lengths."""
+        f = self.flight
+        return np.minimum(f.v_max_mps, np.sqrt(f.a_max_mps2 * np.maximum(length, 0.0)))
+
+    def _corner_speeds(self, turn: np.ndarray) -> np.ndarray:
+        """corner_speed of an array of turns (math.tan as it uses: np.tan may differ in the last bit)."""
+        f = self.flight
+        if f.corner_speed_rule == "stop":
+            return np.full(turn.shape, f.v_min_mps)
+        clipped = np.minimum(np.maximum(turn, 0.0), math.pi) / 2.0
+        half = np.array([math.tan(x) for x in clipped.ravel().tolist()]).reshape(turn.shape)
+        turning = half > 1e-12
+        v = np.sqrt(f.corner_accel * f.acceptance_radius_m / np.where(turning, half, 1.0))
+        return np.where(turning, np.minimum(np.maximum(v, f.v_min_mps), f.v_max_mps), f.v_max_mps)
+
+    def _where(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_lookup`'s row and weight for an array of speeds."""
+        x = v / self._du
+        i = np.minimum(x.astype(np.int64), self.TABLE_POINTS - 2)
+        return i, x - i
+
+    def _halves(self, length: np.ndarray, v: np.ndarray, tab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_half` of arrays of lengths and vertex speeds, with table `tab` (0: accelerating,
+        1: braking) for each."""
+        p = self._plateaus(length)
+        moving = p > 0.0
+        ps = np.where(moving, p, 1.0)  # no 0/0 where the segment has no length (its terms are 0)
+        a = self._a
+        t_ramp = (ps - v) / a
+        ip, wp = self._where(ps)
+        iv, wv = self._where(v)
+        ramps = self._ramp_tables
+        e_ramp = (ramps[tab, ip] * (1.0 - wp) + ramps[tab, ip + 1] * wp) - (ramps[tab, iv] * (1.0 - wv)
+                                                                             + ramps[tab, iv + 1] * wv)
+        rest = np.maximum(0.5 * length - (ps * ps - v * v) / (2 * a), 0.0)
+        t_cruise = rest / ps
+        cruise = self._p_cruise[ip] * (1.0 - wp) + self._p_cruise[ip + 1] * wp
+        t = np.where(moving, t_ramp + t_cruise, 0.0)
+        e = np.where(moving, e_ramp + cruise * t_cruise, 0.0)
+        return t, e
 
     def power_trace(self, xy: np.ndarray, dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
         s = speed_profile(xy, self.flight).sample(dt_s)

@@ -159,12 +159,11 @@ class _Checker:
         return len(xy) < 3 or bool(np.all(self.chords_ok(xy[:-2], xy[1:-1], xy[2:])))
 
 
-def _window_cost(model: EnergyModel, xy: np.ndarray, k: int) -> float:
-    """Energy of the terms a move of vertex k changes (the per-vertex terms of the vertices
-    next to it): route_cost of the two vertices either side. Differences of this window are
-    the differences of the whole route's cost."""
-    lo, hi = max(0, k - 2), min(len(xy), k + 3)
-    return model.route_cost(xy[lo:hi])[1]
+def _window(xy: np.ndarray, k: int) -> tuple[int, int]:
+    """The vertices whose terms a move of vertex k changes, and one more each side (the legs
+    of the outer ones): route_cost of xy[lo:hi] differs from the whole route's cost by terms
+    the move leaves alone, so differences of it are differences of the whole cost."""
+    return max(0, k - 2), min(len(xy), k + 3)
 
 
 def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int = 12) -> np.ndarray:
@@ -219,17 +218,28 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
     xy = np.array(xy, dtype=float)
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
     h = first_step_m if first_step_m is not None else max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
+    # A removal or a move of vertex k looks only at the vertices up to 3 away from it (legs,
+    # chords, cost window), so one that failed fails again while those have not changed:
+    # the last sweep of every step, which finds nothing, is mostly answered from here.
+    failed: set[tuple[bytes, int, float]] = set()
     while h >= LAST_STEP_M:
         for _ in range(MAX_SWEEPS_PER_STEP):
             moved = False
             k = 1
             while k < len(xy) - 1:
-                if _try_remove(xy, k, check, model):
-                    xy = np.delete(xy, k, axis=0)
-                    moved = True
-                    continue
-                if _try_move(xy, k, h, check, model) >= 0:
-                    moved = True
+                lo = max(0, k - 3)
+                near = xy[lo:k + 4].tobytes()
+                if (near, k - lo, -1.0) not in failed:
+                    if _try_remove(xy, k, check, model):
+                        xy = np.delete(xy, k, axis=0)
+                        moved = True
+                        continue
+                    failed.add((near, k - lo, -1.0))
+                if (near, k - lo, h) not in failed:
+                    if _try_move(xy, k, h, check, model) >= 0:
+                        moved = True
+                    else:
+                        failed.add((near, k - lo, h))
                 k += 1
             if not moved:
                 break
@@ -253,16 +263,22 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyMo
     """Move vertex k (in place) to the cheapest of its 8 neighbours at distance h that is
     safe and cheaper than where it is; returns that direction, or -1 when none is."""
     cand = xy[k] + h * DIRECTIONS
-    ok = check.legs_ok(np.repeat(xy[k - 1][None], len(cand), 0), cand)
-    ok &= check.legs_ok(cand, np.repeat(xy[k + 1][None], len(cand), 0))
+    n = len(cand)
+    legs = check.legs_ok(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand]),
+                         np.concatenate([cand, np.repeat(xy[k + 1][None], n, 0)]))
+    ok = legs[:n] & legs[n:]
     if not ok.any():
         return -1
-    base = _window_cost(model, xy, k)
-    trial = xy.copy()
+    lo, hi = _window(xy, k)
+    live = np.flatnonzero(ok)
+    # the window as it is (row 0) and with k at each safe candidate, priced in one call
+    windows = np.repeat(xy[None, lo:hi], len(live) + 1, axis=0)
+    windows[1:, k - lo] = cand[live]
+    energies = model.route_costs(windows)[1]
+    base = energies[0]
     costs = np.full(len(cand), math.inf)
-    for i in np.flatnonzero(ok):
-        trial[k] = cand[i]
-        costs[i] = _window_cost(model, trial, k)
+    costs[live] = energies[1:]
+    trial = xy.copy()
     for i in np.argsort(costs):
         if not costs[i] < base - 1e-9:
             return -1

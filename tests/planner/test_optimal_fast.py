@@ -1,0 +1,131 @@
+"""The fast waypoint optimiser (batched pricing of a vertex's 8 moves, memory of moves that
+failed) finds exactly the routes of the plain one it replaced, which priced every candidate
+with its own `route_cost` call; and `route_costs` is `route_cost`, bit for bit."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from gcs.experiment.maps import random_map, to_obstacle_map
+from planner import optimal
+from planner.energy import EnergyModel, make_model
+from planner.maps import load_map
+from planner.plan import plan_routes
+from planner.profile import load_profile
+
+PROFILE = load_profile()
+
+
+def _variant(**flight: object):
+    return dataclasses.replace(PROFILE, flight=dataclasses.replace(PROFILE.flight, **flight))
+
+
+# The optimiser as it was before the batched pricing: one route_cost per candidate.
+def _reference_optimise(xy, check, model, first_step_m=None):
+    xy = np.array(xy, dtype=float)
+    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+    h = first_step_m if first_step_m is not None else max(optimal.FIRST_STEP_FRACTION * length,
+                                                          4 * optimal.LAST_STEP_M)
+    while h >= optimal.LAST_STEP_M:
+        for _ in range(optimal.MAX_SWEEPS_PER_STEP):
+            moved = False
+            k = 1
+            while k < len(xy) - 1:
+                if _reference_remove(xy, k, check, model):
+                    xy = np.delete(xy, k, axis=0)
+                    moved = True
+                    continue
+                if _reference_move(xy, k, h, check, model) >= 0:
+                    moved = True
+                k += 1
+            if not moved:
+                break
+        h /= 2.0
+    return xy
+
+
+def _reference_remove(xy, k, check, model):
+    if not check.legs_ok(xy[k - 1], xy[k + 1])[0]:
+        return False
+    trial = np.delete(xy, k, axis=0)
+    lo, hi = max(0, k - 2), min(len(trial), k + 2)
+    if len(trial) > 2 and not check.route_ok(trial[max(0, k - 2):min(len(trial), k + 2)]):
+        return False
+    new = model.route_cost(trial[max(0, lo - 1):hi + 1])[1]
+    old = model.route_cost(xy[max(0, lo - 1):min(len(xy), hi + 2)])[1]
+    return new < old - 1e-9
+
+
+def _reference_window_cost(model, xy, k):
+    return model.route_cost(xy[max(0, k - 2):min(len(xy), k + 3)])[1]
+
+
+def _reference_move(xy, k, h, check, model):
+    cand = xy[k] + h * optimal.DIRECTIONS
+    ok = check.legs_ok(np.repeat(xy[k - 1][None], len(cand), 0), cand)
+    ok &= check.legs_ok(cand, np.repeat(xy[k + 1][None], len(cand), 0))
+    if not ok.any():
+        return -1
+    base = _reference_window_cost(model, xy, k)
+    trial = xy.copy()
+    costs = np.full(len(cand), math.inf)
+    for i in np.flatnonzero(ok):
+        trial[k] = cand[i]
+        costs[i] = _reference_window_cost(model, trial, k)
+    for i in np.argsort(costs):
+        if not costs[i] < base - 1e-9:
+            return -1
+        trial[k] = cand[i]
+        if optimal._chords_near_ok(trial, k, check):
+            xy[k] = cand[i]
+            return int(i)
+    return -1
+
+
+def _maps():
+    demo = load_map("demo")
+    yield "demo", demo
+    for seed in (0, 4, 7, 13, 21, 29):
+        yield f"seed {seed}", to_obstacle_map(random_map(seed))
+
+
+@pytest.mark.parametrize("label,om", list(_maps()), ids=lambda v: v if isinstance(v, str) else "")
+def test_fast_optimiser_finds_the_same_routes_as_the_plain_one(label, om, monkeypatch):
+    fast = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    monkeypatch.setattr(optimal, "optimise", _reference_optimise)
+    plain = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    assert fast.eepp_from == plain.eepp_from, label
+    np.testing.assert_array_equal(fast.eepp.xy, plain.eepp.xy)
+    assert fast.eepp.energy_j == plain.eepp.energy_j
+    assert fast.candidates_j == plain.candidates_j  # every route priced, to the bit
+    assert any(k.endswith("+optimised") for k in fast.candidates_j)
+
+
+def _random_routes(rng, m, n):
+    xy = np.cumsum(rng.normal(0.0, 15.0, (m, n, 2)), axis=1)
+    xy[0, 1] = xy[0, 0]  # a leg of no length
+    if n > 2:
+        xy[1, 2] = 2 * xy[1, 1] - xy[1, 0]  # straight on: no turn
+        xy[2, 2] = xy[2, 0]  # straight back: a U-turn
+    xy[3] *= 0.05  # legs too short to reach full speed
+    return xy
+
+
+@pytest.mark.parametrize("model", [
+    make_model("physics", PROFILE),
+    make_model("physics", _variant(corner_speed_rule="stop")),
+    make_model("physics", _variant(trajectory="px4", jerk_mps3=4.0)),
+    make_model("paper", PROFILE),
+], ids=["physics", "stop-at-corners", "px4", "paper"])
+@pytest.mark.parametrize("n", [2, 3, 5, 9])
+def test_route_costs_is_route_cost_bit_for_bit(model: EnergyModel, n):
+    rng = np.random.default_rng(n)
+    xys = _random_routes(rng, 12, n)
+    times, energies = model.route_costs(xys)
+    for xy, t, e in zip(xys, times, energies, strict=True):
+        assert (t, e) == model.route_cost(xy)
+    assert np.all(energies[1:] > 0)  # route 0 of 2 vertices has no length
