@@ -38,7 +38,6 @@ from planner.speed import (
     is_px4,
     node_speed,
     phase_energy_j,
-    plateau_speed,
     speed_profile,
     stop_turn_s,
     vertex_phases,
@@ -76,10 +75,12 @@ class EnergyModel(ABC):
         if len(xy) < 2:
             return 0.0, 0.0
         d = np.diff(xy, axis=0)
-        lengths = np.hypot(d[:, 0], d[:, 1])
+        # Python floats from here: the same IEEE arithmetic as numpy's scalars, many times faster
+        lengths = np.hypot(d[:, 0], d[:, 1]).tolist()
+        dirs = d.tolist()
         t, e = self.start(lengths[0])
         for k in range(1, len(xy) - 1):
-            ct, ce = self.corner(lengths[k - 1], heading_change(d[k - 1], d[k]), lengths[k])
+            ct, ce = self.corner(lengths[k - 1], heading_change(dirs[k - 1], dirs[k]), lengths[k])
             t, e = t + ct, e + ce
         ct, ce = self.end(lengths[-1])
         return t + ct, e + ce
@@ -138,27 +139,34 @@ class PhysicsModel(EnergyModel):
         self._p_cruise = self.power.flight_power_w(u)
         self._f_acc = _cumtrapz(p_acc, self._du) / self._a
         self._f_dec = _cumtrapz(p_dec, self._du) / self._a
-        self._ramp_tables = np.stack([self._f_acc, self._f_dec])
+        # the scalar terms look up Python floats (indexing a numpy array gives slow scalars)
+        self._acc_list, self._dec_list = self._f_acc.tolist(), self._f_dec.tolist()
+        self._cruise_list = self._p_cruise.tolist()
         self._hover_w = self.power.hover_power_w()
         self._yaw_rate = math.radians(f.yaw_rate_dps)
 
-    def _lookup(self, table: np.ndarray, v: float) -> float:
-        x = v / self._du
-        i = min(int(x), len(table) - 2)
-        w = x - i
-        return float(table[i] * (1.0 - w) + table[i + 1] * w)
-
-    def _half(self, length: float, v: float, table: np.ndarray) -> Cost:
-        """Half a segment between a vertex passed at `v` and the segment's midpoint."""
-        p = plateau_speed(length, self.flight)
+    def _half(self, length: float, v: float, table: list[float]) -> Cost:
+        """Half a segment between a vertex passed at `v` and the segment's midpoint (not px4).
+        plateau_speed and the table look-ups are written out: this runs for every term of
+        every route the optimiser tries (the tests hold it to planner.speed's functions)."""
+        a = self._a
+        p = min(self.flight.v_max_mps, math.sqrt(a * max(length, 0.0)))
         if p <= 0.0:
             return 0.0, 0.0
-        a = self._a
+        du, last, cruise = self._du, self.TABLE_POINTS - 2, self._cruise_list
+        x = p / du
+        i = min(int(x), last)
+        w = x - i
+        at_p = table[i] * (1.0 - w) + table[i + 1] * w
+        cruise_w = cruise[i] * (1.0 - w) + cruise[i + 1] * w
+        x = v / du
+        i = min(int(x), last)
+        w = x - i
+        at_v = table[i] * (1.0 - w) + table[i + 1] * w
         t_ramp = (p - v) / a
-        e_ramp = self._lookup(table, p) - self._lookup(table, v)
         rest = max(0.5 * length - (p * p - v * v) / (2 * a), 0.0)
         t_cruise = rest / p
-        return t_ramp + t_cruise, e_ramp + self._lookup(self._p_cruise, p) * t_cruise
+        return t_ramp + t_cruise, (at_p - at_v) + cruise_w * t_cruise
 
     def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
         """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases."""
@@ -169,56 +177,65 @@ class PhysicsModel(EnergyModel):
     def start(self, len_out: float) -> Cost:
         if is_px4(self.flight):
             return self._px4(None, 0.0, len_out)
-        return self._half(len_out, 0.0, self._f_acc)
+        return self._half(len_out, 0.0, self._acc_list)
 
     def end(self, len_in: float) -> Cost:
         if is_px4(self.flight):
             return self._px4(len_in, 0.0, None)
-        return self._half(len_in, 0.0, self._f_dec)
+        return self._half(len_in, 0.0, self._dec_list)
 
     def corner(self, len_in: float, turn_rad: float, len_out: float) -> Cost:
         if is_px4(self.flight):
             return self._px4(len_in, turn_rad, len_out)
         v = node_speed(len_in, turn_rad, len_out, self.flight)
-        t1, e1 = self._half(len_in, v, self._f_dec)
-        t2, e2 = self._half(len_out, v, self._f_acc)
+        t1, e1 = self._half(len_in, v, self._dec_list)
+        t2, e2 = self._half(len_out, v, self._acc_list)
         t_stop = stop_turn_s(v, turn_rad, self._yaw_rate)
         return t1 + t2 + t_stop, e1 + e2 + t_stop * self._hover_w
 
     def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The terms of `start`, `corner` and `end` (not px4) computed on whole arrays with the
-        scalar code's operations in its order, so each term is the same float."""
+        scalar code's operations in its order, so each term is the same float. Every leg has
+        an accelerating half (from the vertex before it) and a braking one (into the next):
+        the start owns the first leg's accelerating half, the end the last leg's braking one."""
         if is_px4(self.flight):
             return super().term_arrays(lengths, turns)
         m, legs = lengths.shape
-        zero = np.zeros(m)
-        # every half segment in one go: the start's, the end's, then the corners' braking and
-        # accelerating halves (table 0 accelerates, 1 brakes)
-        parts_len, parts_v, parts_tab = [lengths[:, 0], lengths[:, -1]], [zero, zero], [zero, zero + 1]
-        if legs > 1:
-            len_in, len_out = lengths[:, :-1], lengths[:, 1:]
-            v = np.minimum(np.minimum(self._corner_speeds(turns), self._plateaus(len_in)), self._plateaus(len_out))
-            parts_len += [len_in.ravel(), len_out.ravel()]
-            parts_v += [v.ravel(), v.ravel()]
-            parts_tab += [np.ones(v.size), np.zeros(v.size)]
-        ht, he = self._halves(np.concatenate(parts_len), np.concatenate(parts_v),
-                              np.concatenate(parts_tab).astype(np.int64))
-        t, e = np.empty((m, legs + 1)), np.empty((m, legs + 1))
-        t[:, 0], e[:, 0] = ht[:m], he[:m]
-        t[:, -1], e[:, -1] = ht[m:2 * m], he[m:2 * m]
-        if legs > 1:
-            c = v.size
-            t1, e1 = ht[2 * m:2 * m + c].reshape(v.shape), he[2 * m:2 * m + c].reshape(v.shape)
-            t2, e2 = ht[2 * m + c:].reshape(v.shape), he[2 * m + c:].reshape(v.shape)
-            t_stop = np.where(v <= 1e-9, turns / self._yaw_rate, 0.0)  # stop_turn_s
-            t[:, 1:-1] = t1 + t2 + t_stop
-            e[:, 1:-1] = e1 + e2 + t_stop * self._hover_w
-        return t, e
-
-    def _plateaus(self, length: np.ndarray) -> np.ndarray:
-        """plateau_speed (not px4) of an array of lengths."""
         f = self.flight
-        return np.minimum(f.v_max_mps, np.sqrt(f.a_max_mps2 * np.maximum(length, 0.0)))
+        plateau = np.minimum(f.v_max_mps, np.sqrt(self._a * np.maximum(lengths, 0.0)))  # plateau_speed
+        v = np.zeros((m, legs + 1))
+        if legs > 1:
+            v[:, 1:-1] = np.minimum(np.minimum(self._corner_speeds(turns), plateau[:, :-1]), plateau[:, 1:])
+        moving = plateau > 0.0
+        p = np.where(moving, plateau, 1.0)  # no 0/0 where a leg has no length (its terms are 0)
+        a = self._a
+        # _half's look-ups at the plateau speed (the same row for both tables) and at the vertex
+        x = p / self._du
+        i = np.minimum(x.astype(np.int64), self.TABLE_POINTS - 2)
+        w = x - i
+        cruise = self._p_cruise[i] * (1.0 - w) + self._p_cruise[i + 1] * w
+
+        def half(v_vertex: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            xv = v_vertex / self._du
+            iv = np.minimum(xv.astype(np.int64), self.TABLE_POINTS - 2)
+            wv = xv - iv
+            at_p = table[i] * (1.0 - w) + table[i + 1] * w
+            at_v = table[iv] * (1.0 - wv) + table[iv + 1] * wv
+            t_ramp = (p - v_vertex) / a
+            t_cruise = np.maximum(0.5 * lengths - (p * p - v_vertex * v_vertex) / (2 * a), 0.0) / p
+            return (np.where(moving, t_ramp + t_cruise, 0.0),
+                    np.where(moving, (at_p - at_v) + cruise * t_cruise, 0.0))
+
+        acc_t, acc_e = half(v[:, :-1], self._f_acc)
+        dec_t, dec_e = half(v[:, 1:], self._f_dec)
+        t, e = np.empty((m, legs + 1)), np.empty((m, legs + 1))
+        t[:, 0], e[:, 0] = acc_t[:, 0], acc_e[:, 0]
+        t[:, -1], e[:, -1] = dec_t[:, -1], dec_e[:, -1]
+        if legs > 1:
+            t_stop = np.where(v[:, 1:-1] <= 1e-9, turns / self._yaw_rate, 0.0)  # stop_turn_s
+            t[:, 1:-1] = dec_t[:, :-1] + acc_t[:, 1:] + t_stop
+            e[:, 1:-1] = dec_e[:, :-1] + acc_e[:, 1:] + t_stop * self._hover_w
+        return t, e
 
     def _corner_speeds(self, turn: np.ndarray) -> np.ndarray:
         """corner_speed of an array of turns (math.tan as it uses: np.tan may differ in the last bit)."""
@@ -230,32 +247,6 @@ class PhysicsModel(EnergyModel):
         turning = half > 1e-12
         v = np.sqrt(f.corner_accel * f.acceptance_radius_m / np.where(turning, half, 1.0))
         return np.where(turning, np.minimum(np.maximum(v, f.v_min_mps), f.v_max_mps), f.v_max_mps)
-
-    def _where(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`_lookup`'s row and weight for an array of speeds."""
-        x = v / self._du
-        i = np.minimum(x.astype(np.int64), self.TABLE_POINTS - 2)
-        return i, x - i
-
-    def _halves(self, length: np.ndarray, v: np.ndarray, tab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`_half` of arrays of lengths and vertex speeds, with table `tab` (0: accelerating,
-        1: braking) for each."""
-        p = self._plateaus(length)
-        moving = p > 0.0
-        ps = np.where(moving, p, 1.0)  # no 0/0 where the segment has no length (its terms are 0)
-        a = self._a
-        t_ramp = (ps - v) / a
-        ip, wp = self._where(ps)
-        iv, wv = self._where(v)
-        ramps = self._ramp_tables
-        e_ramp = (ramps[tab, ip] * (1.0 - wp) + ramps[tab, ip + 1] * wp) - (ramps[tab, iv] * (1.0 - wv)
-                                                                             + ramps[tab, iv + 1] * wv)
-        rest = np.maximum(0.5 * length - (ps * ps - v * v) / (2 * a), 0.0)
-        t_cruise = rest / ps
-        cruise = self._p_cruise[ip] * (1.0 - wp) + self._p_cruise[ip + 1] * wp
-        t = np.where(moving, t_ramp + t_cruise, 0.0)
-        e = np.where(moving, e_ramp + cruise * t_cruise, 0.0)
-        return t, e
 
     def power_trace(self, xy: np.ndarray, dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
         s = speed_profile(xy, self.flight).sample(dt_s)

@@ -127,8 +127,12 @@ class _Checker:
         self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
 
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
-        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        # the ends written into one array (broadcasting a single point): the optimiser asks
+        # this thousands of times, and broadcast_arrays + stack cost more than the query
+        ends = np.empty((max(a.size, b.size) // 2, 2, 2))
+        ends[:, 0], ends[:, 1] = a.reshape(-1, 2), b.reshape(-1, 2)
+        lines = shapely.linestrings(ends)
         ok = shapely.covers(self._area, lines)
         if self._tree is not None:
             if self._clear > 0:
@@ -142,9 +146,9 @@ class _Checker:
 
     def chords_ok(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> np.ndarray:
         """Vectorised over rows: the chord at v between legs prev -> v -> nxt."""
-        prev, v, nxt = np.broadcast_arrays(np.atleast_2d(prev), np.atleast_2d(v), np.atleast_2d(nxt))
+        prev, v, nxt = (np.asarray(p, dtype=float).reshape(-1, 2) for p in (prev, v, nxt))
         if self.r_acc <= 0:
-            return np.ones(len(v), dtype=bool)
+            return np.ones(max(len(prev), len(v), len(nxt)), dtype=bool)
         d_in, d_out = v - prev, nxt - v
         l_in = np.hypot(d_in[:, 0], d_in[:, 1])
         l_out = np.hypot(d_out[:, 0], d_out[:, 1])

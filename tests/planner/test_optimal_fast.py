@@ -16,6 +16,7 @@ from planner.energy import EnergyModel, make_model
 from planner.maps import load_map
 from planner.plan import plan_routes
 from planner.profile import load_profile
+from planner.speed import heading_change, node_speed, plateau_speed, stop_turn_s
 
 PROFILE = load_profile()
 
@@ -129,3 +130,44 @@ def test_route_costs_is_route_cost_bit_for_bit(model: EnergyModel, n):
     for xy, t, e in zip(xys, times, energies, strict=True):
         assert (t, e) == model.route_cost(xy)
     assert np.all(energies[1:] > 0)  # route 0 of 2 vertices has no length
+
+
+def _reference_half(model, length, v, table):
+    """PhysicsModel._half as it was: planner.speed's plateau_speed, numpy tables."""
+    def lookup(tab, x):
+        x = x / model._du
+        i = min(int(x), len(tab) - 2)
+        w = x - i
+        return float(tab[i] * (1.0 - w) + tab[i + 1] * w)
+
+    p = plateau_speed(length, model.flight)
+    if p <= 0.0:
+        return 0.0, 0.0
+    a = model._a
+    t_cruise = max(0.5 * length - (p * p - v * v) / (2 * a), 0.0) / p
+    return (p - v) / a + t_cruise, lookup(table, p) - lookup(table, v) + lookup(model._p_cruise, p) * t_cruise
+
+
+def _reference_route_cost(model, xy):
+    """route_cost as it was, on numpy scalars, with the terms of planner.speed."""
+    d = np.diff(xy, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    t, e = _reference_half(model, lengths[0], 0.0, model._f_acc)
+    for k in range(1, len(xy) - 1):
+        turn = heading_change(d[k - 1], d[k])
+        v = node_speed(lengths[k - 1], turn, lengths[k], model.flight)
+        t1, e1 = _reference_half(model, lengths[k - 1], v, model._f_dec)
+        t2, e2 = _reference_half(model, lengths[k], v, model._f_acc)
+        t_stop = stop_turn_s(v, turn, model._yaw_rate)
+        t, e = t + (t1 + t2 + t_stop), e + (e1 + e2 + t_stop * model._hover_w)
+    ct, ce = _reference_half(model, lengths[-1], 0.0, model._f_dec)
+    return t + ct, e + ce
+
+
+@pytest.mark.parametrize("rule", ["stop", None])
+@pytest.mark.parametrize("n", [2, 3, 6])
+def test_scalar_terms_are_those_of_planner_speed(rule, n):
+    model = make_model("physics", _variant(corner_speed_rule=rule) if rule else PROFILE)
+    rng = np.random.default_rng(10 + n)
+    for xy in _random_routes(rng, 12, n):
+        assert model.route_cost(xy) == _reference_route_cost(model, xy)
