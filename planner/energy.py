@@ -45,6 +45,9 @@ from planner.speed import (
 
 Cost = tuple[float, float]  # (time_s, energy_j)
 MODELS = ("physics", "paper")
+# From this many vertices on, a route is priced faster by numpy on whole arrays (when the
+# model can) than term by term: a numpy call costs about as much as a few scalar terms.
+VECTOR_FROM_VERTICES = 16
 
 
 class EnergyModel(ABC):
@@ -74,6 +77,9 @@ class EnergyModel(ABC):
         xy = np.asarray(xy, dtype=float)
         if len(xy) < 2:
             return 0.0, 0.0
+        if len(xy) > VECTOR_FROM_VERTICES and self.vectorised():
+            t_all, e_all = self.route_costs(xy[None])
+            return float(t_all[0]), float(e_all[0])
         d = np.diff(xy, axis=0)
         # Python floats from here: the same IEEE arithmetic as numpy's scalars, many times faster
         lengths = np.hypot(d[:, 0], d[:, 1]).tolist()
@@ -100,6 +106,10 @@ class EnergyModel(ABC):
                                                                   strict=True)]).reshape(cross.shape)
         t, e = self.term_arrays(lengths, turns)
         return np.cumsum(t, axis=1)[:, -1], np.cumsum(e, axis=1)[:, -1]
+
+    def vectorised(self) -> bool:
+        """Does `term_arrays` price the terms with numpy (rather than calling the scalar ones)?"""
+        return False
 
     def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(time, energy) of every term of m routes, shape (m, n): start, corners, end, given
@@ -193,12 +203,15 @@ class PhysicsModel(EnergyModel):
         t_stop = stop_turn_s(v, turn_rad, self._yaw_rate)
         return t1 + t2 + t_stop, e1 + e2 + t_stop * self._hover_w
 
+    def vectorised(self) -> bool:
+        return not is_px4(self.flight)
+
     def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The terms of `start`, `corner` and `end` (not px4) computed on whole arrays with the
         scalar code's operations in its order, so each term is the same float. Every leg has
         an accelerating half (from the vertex before it) and a braking one (into the next):
         the start owns the first leg's accelerating half, the end the last leg's braking one."""
-        if is_px4(self.flight):
+        if not self.vectorised():
             return super().term_arrays(lengths, turns)
         m, legs = lengths.shape
         f = self.flight

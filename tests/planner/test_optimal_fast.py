@@ -122,7 +122,7 @@ def _random_routes(rng, m, n):
     make_model("physics", _variant(trajectory="px4", jerk_mps3=4.0)),
     make_model("paper", PROFILE),
 ], ids=["physics", "stop-at-corners", "px4", "paper"])
-@pytest.mark.parametrize("n", [2, 3, 5, 9])
+@pytest.mark.parametrize("n", [2, 3, 5, 9, 40])
 def test_route_costs_is_route_cost_bit_for_bit(model: EnergyModel, n):
     rng = np.random.default_rng(n)
     xys = _random_routes(rng, 12, n)
@@ -165,7 +165,7 @@ def _reference_route_cost(model, xy):
 
 
 @pytest.mark.parametrize("rule", ["stop", None])
-@pytest.mark.parametrize("n", [2, 3, 6])
+@pytest.mark.parametrize("n", [2, 3, 6, 40])  # 40: route_cost prices with numpy
 def test_scalar_terms_are_those_of_planner_speed(rule, n):
     model = make_model("physics", _variant(corner_speed_rule=rule) if rule else PROFILE)
     rng = np.random.default_rng(10 + n)
