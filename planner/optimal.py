@@ -179,14 +179,19 @@ def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int =
     while i < len(xy) - 1:
         p0, p1 = out[-1], xy[i]
         best_j, best_x = None, None
-        for j in range(min(len(xy) - 2, i + max_run - 1), i, -1):
-            x = _meet(p0, p1, xy[j], xy[j + 1])
-            if x is None:
-                continue
-            trial = np.array([p0, x, xy[j + 1]])
-            if check.legs_ok(trial[:-1], trial[1:]).all():
-                best_j, best_x = j, x
-                break
+        # the longest run whose meeting point both legs reach safely: every run's legs
+        # checked in one call
+        meets = [(j, x) for j in range(min(len(xy) - 2, i + max_run - 1), i, -1)
+                 if (x := _meet(p0, p1, xy[j], xy[j + 1])) is not None]
+        if meets:
+            points = np.array([x for _, x in meets])
+            after = xy[[j + 1 for j, _ in meets]]
+            m = len(meets)
+            legs = check.legs_ok(np.concatenate([np.repeat(p0[None], m, 0), points]),
+                                 np.concatenate([points, after]))
+            both = np.flatnonzero(legs[:m] & legs[m:])
+            if len(both):
+                best_j, best_x = meets[both[0]]
         if best_j is not None:
             cand = np.array([*out, best_x, *xy[best_j + 1:]])
             old = np.array([*out, *xy[i:]])
@@ -267,25 +272,23 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyMo
     """Move vertex k (in place) to the cheapest of its 8 neighbours at distance h that is
     safe and cheaper than where it is; returns that direction, or -1 when none is."""
     cand = xy[k] + h * DIRECTIONS
-    n = len(cand)
-    legs = check.legs_ok(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand]),
-                         np.concatenate([cand, np.repeat(xy[k + 1][None], n, 0)]))
-    ok = legs[:n] & legs[n:]
-    if not ok.any():
-        return -1
     lo, hi = _window(xy, k)
-    live = np.flatnonzero(ok)
-    # the window as it is (row 0) and with k at each safe candidate, priced in one call
-    windows = np.repeat(xy[None, lo:hi], len(live) + 1, axis=0)
-    windows[1:, k - lo] = cand[live]
+    # The window as it is (row 0) and with k at each candidate, priced in one call. Pricing
+    # first lets the safety check (the costly part) look only at the moves that would help:
+    # near the optimum that is none of them.
+    windows = np.repeat(xy[None, lo:hi], len(cand) + 1, axis=0)
+    windows[1:, k - lo] = cand
     energies = model.route_costs(windows)[1]
-    base = energies[0]
-    costs = np.full(len(cand), math.inf)
-    costs[live] = energies[1:]
+    base, costs = energies[0], energies[1:]
+    better = np.flatnonzero(costs < base - 1e-9)
+    if len(better) == 0:
+        return -1
+    n = len(better)
+    legs = check.legs_ok(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
+                         np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))
+    safe = better[legs[:n] & legs[n:]]
     trial = xy.copy()
-    for i in np.argsort(costs):
-        if not costs[i] < base - 1e-9:
-            return -1
+    for i in safe[np.argsort(costs[safe], kind="stable")]:
         trial[k] = cand[i]
         if _chords_near_ok(trial, k, check):
             xy[k] = cand[i]

@@ -1,6 +1,8 @@
-"""The fast waypoint optimiser (batched pricing of a vertex's 8 moves, memory of moves that
-failed) finds exactly the routes of the plain one it replaced, which priced every candidate
-with its own `route_cost` call; and `route_costs` is `route_cost`, bit for bit."""
+"""The fast waypoint optimiser (batched pricing of a vertex's 8 moves, safety checked only
+for the moves that help, memory of moves that failed, batched leg checks in `simplify`)
+finds exactly the routes of the plain one it replaced, which priced and checked every
+candidate on its own; `route_costs` is `route_cost`, bit for bit; and the scalar terms are
+those of planner.speed's functions on numpy scalars, as they were."""
 
 from __future__ import annotations
 
@@ -87,6 +89,36 @@ def _reference_move(xy, k, h, check, model):
     return -1
 
 
+def _reference_simplify(xy, check, model, max_run=12):
+    """simplify as it was: one leg check per run."""
+    xy = np.asarray(xy, dtype=float)
+    out = [xy[0]]
+    i = 1
+    while i < len(xy) - 1:
+        p0, p1 = out[-1], xy[i]
+        best_j, best_x = None, None
+        for j in range(min(len(xy) - 2, i + max_run - 1), i, -1):
+            x = optimal._meet(p0, p1, xy[j], xy[j + 1])
+            if x is None:
+                continue
+            trial = np.array([p0, x, xy[j + 1]])
+            if check.legs_ok(trial[:-1], trial[1:]).all():
+                best_j, best_x = j, x
+                break
+        if best_j is not None:
+            cand = np.array([*out, best_x, *xy[best_j + 1:]])
+            old = np.array([*out, *xy[i:]])
+            if check.route_ok(cand[max(0, len(out) - 2):len(out) + 3]) and \
+                    model.route_cost(cand)[1] < model.route_cost(old)[1]:
+                out.append(best_x)
+                i = best_j + 1
+                continue
+        out.append(xy[i])
+        i += 1
+    out.append(xy[-1])
+    return np.array(out)
+
+
 def _maps():
     demo = load_map("demo")
     yield "demo", demo
@@ -98,6 +130,7 @@ def _maps():
 def test_fast_optimiser_finds_the_same_routes_as_the_plain_one(label, om, monkeypatch):
     fast = plan_routes(om, om.takeoff, om.landing, PROFILE)
     monkeypatch.setattr(optimal, "optimise", _reference_optimise)
+    monkeypatch.setattr(optimal, "simplify", _reference_simplify)
     plain = plan_routes(om, om.takeoff, om.landing, PROFILE)
     assert fast.eepp_from == plain.eepp_from, label
     np.testing.assert_array_equal(fast.eepp.xy, plain.eepp.xy)
