@@ -227,9 +227,10 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
     xy = np.array(xy, dtype=float)
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
     h = first_step_m if first_step_m is not None else max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
-    # A removal or a move of vertex k looks only at the vertices up to 3 away from it (legs,
-    # chords, cost window), so one that failed fails again while those have not changed:
-    # the last sweep of every step, which finds nothing, is mostly answered from here.
+    # A removal of vertex k looks only at the vertices up to 3 away from it, a move at those
+    # up to 2 away (legs, chords, cost window; where the slice is cut short, its length says
+    # how near the route's end is), so one that failed fails again while those have not
+    # changed: the last sweep of every step, which finds nothing, is mostly answered here.
     failed: set[tuple[bytes, int, float]] = set()
     while h >= LAST_STEP_M:
         for _ in range(MAX_SWEEPS_PER_STEP):
@@ -237,18 +238,20 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
             k = 1
             while k < len(xy) - 1:
                 lo = max(0, k - 3)
-                near = xy[lo:k + 4].tobytes()
-                if (near, k - lo, -1.0) not in failed:
+                remove_key = (xy[lo:k + 4].tobytes(), k - lo, -1.0)
+                if remove_key not in failed:
                     if _try_remove(xy, k, check, model):
                         xy = np.delete(xy, k, axis=0)
                         moved = True
                         continue
-                    failed.add((near, k - lo, -1.0))
-                if (near, k - lo, h) not in failed:
+                    failed.add(remove_key)
+                lo = max(0, k - 2)
+                move_key = (xy[lo:k + 3].tobytes(), k - lo, h)
+                if move_key not in failed:
                     if _try_move(xy, k, h, check, model) >= 0:
                         moved = True
                     else:
-                        failed.add((near, k - lo, h))
+                        failed.add(move_key)
                 k += 1
             if not moved:
                 break
