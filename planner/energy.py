@@ -47,7 +47,7 @@ Cost = tuple[float, float]  # (time_s, energy_j)
 MODELS = ("physics", "paper")
 # From this many vertices on, a route is priced faster by numpy on whole arrays (when the
 # model can) than term by term: a numpy call costs about as much as a few scalar terms.
-VECTOR_FROM_VERTICES = 16
+VECTOR_FROM_VERTICES = 28
 
 
 class EnergyModel(ABC):
@@ -220,27 +220,35 @@ class PhysicsModel(EnergyModel):
         if legs > 1:
             v[:, 1:-1] = np.minimum(np.minimum(self._corner_speeds(turns), plateau[:, :-1]), plateau[:, 1:])
         moving = plateau > 0.0
-        p = np.where(moving, plateau, 1.0)  # no 0/0 where a leg has no length (its terms are 0)
+        still = not moving.all()
+        p = np.where(moving, plateau, 1.0) if still else plateau  # no 0/0 on a leg of no length
         a = self._a
-        # _half's look-ups at the plateau speed (the same row for both tables) and at the vertex
+        # _half's look-ups at the plateau speed (the same row for both tables) and at the
+        # vertices; the products it forms once per half are shared by the leg's two halves
         x = p / self._du
         i = np.minimum(x.astype(np.int64), self.TABLE_POINTS - 2)
         w = x - i
-        cruise = self._p_cruise[i] * (1.0 - w) + self._p_cruise[i + 1] * w
+        w_ = 1.0 - w
+        cruise = self._p_cruise[i] * w_ + self._p_cruise[i + 1] * w
+        xv = v / self._du
+        iv = np.minimum(xv.astype(np.int64), self.TABLE_POINTS - 2)
+        wv = xv - iv
+        wv_ = 1.0 - wv
+        half_len, pp = 0.5 * lengths, p * p
 
-        def half(v_vertex: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            xv = v_vertex / self._du
-            iv = np.minimum(xv.astype(np.int64), self.TABLE_POINTS - 2)
-            wv = xv - iv
-            at_p = table[i] * (1.0 - w) + table[i + 1] * w
-            at_v = table[iv] * (1.0 - wv) + table[iv + 1] * wv
+        def half(side: slice, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            v_vertex, j, wj, wj_ = v[:, side], iv[:, side], wv[:, side], wv_[:, side]
+            at_p = table[i] * w_ + table[i + 1] * w
+            at_v = table[j] * wj_ + table[j + 1] * wj
             t_ramp = (p - v_vertex) / a
-            t_cruise = np.maximum(0.5 * lengths - (p * p - v_vertex * v_vertex) / (2 * a), 0.0) / p
-            return (np.where(moving, t_ramp + t_cruise, 0.0),
-                    np.where(moving, (at_p - at_v) + cruise * t_cruise, 0.0))
+            t_cruise = np.maximum(half_len - (pp - v_vertex * v_vertex) / (2 * a), 0.0) / p
+            t_half, e_half = t_ramp + t_cruise, (at_p - at_v) + cruise * t_cruise
+            if still:
+                return np.where(moving, t_half, 0.0), np.where(moving, e_half, 0.0)
+            return t_half, e_half
 
-        acc_t, acc_e = half(v[:, :-1], self._f_acc)
-        dec_t, dec_e = half(v[:, 1:], self._f_dec)
+        acc_t, acc_e = half(slice(None, -1), self._f_acc)
+        dec_t, dec_e = half(slice(1, None), self._f_dec)
         t, e = np.empty((m, legs + 1)), np.empty((m, legs + 1))
         t[:, 0], e[:, 0] = acc_t[:, 0], acc_e[:, 0]
         t[:, -1], e[:, -1] = dec_t[:, -1], dec_e[:, -1]
@@ -255,8 +263,7 @@ class PhysicsModel(EnergyModel):
         f = self.flight
         if f.corner_speed_rule == "stop":
             return np.full(turn.shape, f.v_min_mps)
-        clipped = np.minimum(np.maximum(turn, 0.0), math.pi) / 2.0
-        half = np.array([math.tan(x) for x in clipped.ravel().tolist()]).reshape(turn.shape)
+        half = np.array([math.tan(min(max(x, 0.0), math.pi) / 2.0) for x in turn.ravel().tolist()]).reshape(turn.shape)
         turning = half > 1e-12
         v = np.sqrt(f.corner_accel * f.acceptance_radius_m / np.where(turning, half, 1.0))
         return np.where(turning, np.minimum(np.maximum(v, f.v_min_mps), f.v_max_mps), f.v_max_mps)
