@@ -30,13 +30,16 @@ import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import UserError
 from gcs.link import CommandRefused, LinkError, VehicleLink
 from gcs.link import events as ev
 from gcs.live.state import ENERGY_NOT_MEASURED, FlightState, mode_is
 from planner.errors import PlanError
+
+if TYPE_CHECKING:
+    from planner.mission import Mission
 
 log = logging.getLogger(__name__)
 
@@ -164,7 +167,7 @@ class FlightDriver:
         self.pnr: Any = None  # the last gcs.decision.pnr.PnrStatus
         self.pnr_usable_j: float | None = None  # usable energy (the estimate) at that update
         self._pnr_said: tuple[bool, int] | None = None
-        self._returning_home = False
+        self._returning_home: str | None = None  # why it was sent home (the outcome says it)
         self.upload_report: Any = None
         self.outcome = "not started"
         self.messages: list[str] = []  # everything said to the operator
@@ -552,7 +555,7 @@ class FlightDriver:
             if s.on_ground and not s.armed and (s.flew or self.interrupts):
                 self._phase("landed")
                 if self._returning_home and not self.interrupts:
-                    self.outcome = "returned home at the point of no return (auto-return)"
+                    self.outcome = f"returned home {self._returning_home}"
                 elif s.mission_finished and not self.interrupts:
                     self.outcome = "completed"
                 elif not self.interrupts:
@@ -637,7 +640,7 @@ class FlightDriver:
         s = self.state
         pack = self._pack_estimator()
         if (self.decision is None or pack is None or not s.flew or s.lat_deg is None
-                or s.vehicle_s is None or self._returning_home):
+                or s.vehicle_s is None or self._returning_home is not None):
             return None
         self.decision.follow(lambda: self.state)  # (a decision set after arming, too)
         st = self.decision.tick(s.vehicle_s, (s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0),
@@ -654,21 +657,52 @@ class FlightDriver:
         st = self.update_decision()
         if st is None:
             return
-        s = self.state
         said = (st.crossed, -1 if st.time_to_pnr_s is None else int(st.time_to_pnr_s // 30))
         if said != self._pnr_said:  # on crossing, and every 30 s of time to it
             self._pnr_said = said
             self._say(st.line())
         if self.auto_return and st.should_return:
-            self._returning_home = True
             self._say("point of no return: returning home (auto-return)")
-            self._phase("returning")
+            await self.return_home("at the point of no return (auto-return)")
+
+    async def return_home(self, why: str = "on the operator's command") -> None:
+        """Home along the decision's re-planned collision-free route when it goes around
+        obstacles (uploaded in flight and started), else the vehicle's RTL, which flies
+        straight; `why` ends the flight's outcome ("returned home <why>")."""
+        s = self.state
+        self._returning_home = why
+        self._phase("returning")
+        if self.decision is not None and s.lat_deg is not None and s.lon_deg is not None:
             back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
-            if len(back.items) > 2:
-                # uploading the re-planned route in flight did not fly it on the built-in
-                # vehicle (it landed where it was): not used until that is understood
-                self._say("the way home goes around obstacles, but RTL flies straight: watch it")
-            await self._safely("rtl")
+            if len(back.items) > 2 and await self._fly_home_around_obstacles(back):
+                return
+        await self._safely("rtl")
+
+    async def _fly_home_around_obstacles(self, back: Mission) -> bool:
+        """Upload the re-planned way home in flight and start it: PX4 SITL and the built-in
+        vehicle both fly a mission uploaded in the air from its first item (tried on both:
+        to the waypoint, then to the landing at home). False, said, when the vehicle does not
+        take it (then RTL, which flies straight)."""
+        link = self._require_link()
+        turns = len(back.items) - 2  # the corners before home, then home, then the landing
+        try:
+            report = await link.upload(back)
+        except UserError as exc:
+            self._say(f"the way home could not be uploaded ({exc}): RTL instead, which flies straight")
+            return False
+        if not report.verified:
+            self._say("the way home was not read back as sent: RTL instead, which flies straight")
+            return False
+        self.mission = back
+        if self.estimator is not None:
+            self.estimator.set_mission(back)
+        self.note("auto_return_mission", [[it.lat, it.lon, it.alt] for it in back.items])
+        if not await self._safely("start"):
+            self._say("the vehicle did not start the way home: RTL instead, which flies straight")
+            return False
+        self._say(f"flying home around the obstacles ({turns} turn{'s' if turns != 1 else ''}, "
+                  "then the landing at home)")
+        return True
 
     def _usable_estimate_j(self, pack: Any) -> float:
         """The usable energy itself (the point of no return judges by its lower bound), at

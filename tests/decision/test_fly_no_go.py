@@ -91,3 +91,56 @@ def test_eepp_fly_bad_reserve_and_wind_are_one_line(tmp_path):
         r = eepp("fly", str(path), opt, value, "--record-dir", str(tmp_path), timeout=60)
         assert r.returncode == 2, r.stderr
         assert r.stderr.strip().splitlines()[-1].startswith(f"eepp: error: {opt} "), r.stderr
+
+
+async def _auto_return_around(tmp_path, obstacle_map, mission, initial_soc):
+    profile = load_profile()
+    port = free_udp_port()
+    with vehicle(port, 10.0, initial_soc=initial_soc):
+        driver = FlightDriver(profile=profile, record_dir=tmp_path, record_name="around")
+        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack),
+                                         obstacle_map=obstacle_map)
+        driver.auto_return = True
+        driver.override_no_go = True
+        summary = {}
+        try:
+            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
+            summary = await asyncio.wait_for(driver.run(mission), 240)
+        finally:
+            await driver.close(summary)
+    return driver, summary
+
+
+@pytest.mark.slow
+def test_auto_return_flies_the_replanned_way_home_around_an_obstacle(tmp_path):
+    """A block east of home stands between all but the first 25 m of the mission and home: the
+    straight line RTL would fly crosses it, so the driver uploads the re-planned way home in
+    flight and starts it; the vehicle lands at home and its track never enters the block.
+    (At 62 % the point of no return falls 27-44 m into the second leg; from 13 m on the
+    straight line home is blocked.)"""
+    from shapely.geometry import Point, Polygon
+
+    from gcs.logs import read_flight
+    from planner.geo import LocalFrame
+    from planner.maps import ObstacleMap
+    from tests.gcs.helpers import HOME
+
+    frame = LocalFrame(HOME[0], HOME[1])
+
+    def ring(points):
+        return Polygon([tuple(reversed([float(v) for v in frame.to_gps(e, n)])) for e, n in points])
+
+    block_xy = [(10, -60), (60, -60), (60, 15), (10, 15)]
+    area = ObstacleMap(boundary=ring([(-400, -400), (400, -400), (400, 500), (-400, 500)]),
+                       obstacles=[ring(block_xy)], source="test block")
+    mission = short_mission([(0, 25), (120, 25), (120, -80)], alt_m=20.0)
+    driver, summary = asyncio.run(_auto_return_around(tmp_path, area, mission, initial_soc=0.62))
+    assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
+    assert any(m.startswith("flying home around the obstacles") for m in driver.messages), driver.messages
+    s = driver.state
+    x, y = frame.to_local(s.lat_deg, s.lon_deg)
+    assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
+    track = read_flight(driver.recording_path).position
+    block = Polygon(block_xy)
+    inside = [(a, b) for a, b in zip(track.x_m, track.y_m, strict=True) if block.contains(Point(a, b))]
+    assert not inside, f"flew through the block at {inside[:3]}"
