@@ -14,7 +14,14 @@ from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
 from planner.profile import load_profile
 from tests.conftest import free_udp_port
-from tests.gcs.helpers import eepp, mission_file, short_mission, vehicle
+from tests.gcs.helpers import (
+    blocked_way_home,
+    eepp,
+    mission_file,
+    points_inside_block,
+    short_mission,
+    vehicle,
+)
 
 LEGS = [(0, 300), (300, 300), (300, 0)]
 
@@ -118,29 +125,14 @@ def test_auto_return_flies_the_replanned_way_home_around_an_obstacle(tmp_path):
     flight and starts it; the vehicle lands at home and its track never enters the block.
     (At 62 % the point of no return falls 27-44 m into the second leg; from 13 m on the
     straight line home is blocked.)"""
-    from shapely.geometry import Point, Polygon
-
-    from gcs.logs import read_flight
     from planner.geo import LocalFrame
-    from planner.maps import ObstacleMap
-    from tests.gcs.helpers import HOME
 
-    frame = LocalFrame(HOME[0], HOME[1])
-
-    def ring(points):
-        return Polygon([tuple(reversed([float(v) for v in frame.to_gps(e, n)])) for e, n in points])
-
-    block_xy = [(10, -60), (60, -60), (60, 15), (10, 15)]
-    area = ObstacleMap(boundary=ring([(-400, -400), (400, -400), (400, 500), (-400, 500)]),
-                       obstacles=[ring(block_xy)], source="test block")
-    mission = short_mission([(0, 25), (120, 25), (120, -80)], alt_m=20.0)
+    area, mission = blocked_way_home()
     driver, summary = asyncio.run(_auto_return_around(tmp_path, area, mission, initial_soc=0.62))
     assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
     assert any(m.startswith("flying home around the obstacles") for m in driver.messages), driver.messages
     s = driver.state
-    x, y = frame.to_local(s.lat_deg, s.lon_deg)
+    x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
     assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
-    track = read_flight(driver.recording_path).position
-    block = Polygon(block_xy)
-    inside = [(a, b) for a, b in zip(track.x_m, track.y_m, strict=True) if block.contains(Point(a, b))]
+    inside = points_inside_block(driver.recording_path)
     assert not inside, f"flew through the block at {inside[:3]}"

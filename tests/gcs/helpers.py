@@ -9,9 +9,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from shapely.geometry import Point, Polygon
 
 from planner.formats import write_wpl
 from planner.geo import LocalFrame
+from planner.maps import ObstacleMap
 from planner.mission import (
     DO_CHANGE_SPEED,
     FRAME_GLOBAL_RELATIVE_ALT,
@@ -31,18 +33,45 @@ REPO = Path(__file__).resolve().parents[2]
 NAN = float("nan")
 
 
-def short_mission(legs_m: list[tuple[float, float]], alt_m: float = 10.0, speed_mps: float = 8.0) -> Mission:
+def short_mission(legs_m: list[tuple[float, float]], alt_m: float = 10.0, speed_mps: float = 8.0,
+                  home: tuple[float, float, float] = HOME) -> Mission:
     """Take off at home, fly to each (east, north) point in metres, land at the last one."""
-    frame = LocalFrame(HOME[0], HOME[1])
+    frame = LocalFrame(home[0], home[1])
     items = [
-        MissionItem(NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), HOME[0], HOME[1], alt_m),
+        MissionItem(NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), home[0], home[1], alt_m),
         MissionItem(DO_CHANGE_SPEED, FRAME_MISSION, (1, speed_mps, -1, 0)),
     ]
     for east, north in legs_m:
         lat, lon = (float(v) for v in frame.to_gps(east, north))
         items.append(MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 2, 0, NAN), lat, lon, alt_m))
     items.append(MissionItem(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), lat, lon, 0.0))
-    return Mission(HOME[0], HOME[1], HOME[2], items, "test")
+    return Mission(home[0], home[1], home[2], items, "test")
+
+
+# A block east of home that stands between all but the first 25 m of BLOCKED_LEGS and home:
+# from 13 m into the second leg on, the straight line home (RTL) crosses it (buffer included).
+BLOCK_XY = [(10, -60), (60, -60), (60, 15), (10, 15)]
+BLOCKED_LEGS = [(0, 25), (120, 25), (120, -80)]
+
+
+def blocked_way_home(home: tuple[float, float, float] = HOME) -> tuple[ObstacleMap, Mission]:
+    """The map with BLOCK_XY around `home` and the mission of BLOCKED_LEGS at 20 m."""
+    frame = LocalFrame(home[0], home[1])
+
+    def ring(points: list[tuple[float, float]]) -> Polygon:  # shapely rings are (lon, lat)
+        return Polygon([tuple(reversed([float(v) for v in frame.to_gps(e, n)])) for e, n in points])
+
+    area = ObstacleMap(boundary=ring([(-400, -400), (400, -400), (400, 500), (-400, 500)]),
+                       obstacles=[ring(BLOCK_XY)], source="test block east of home")
+    return area, short_mission(BLOCKED_LEGS, alt_m=20.0, home=home)
+
+
+def points_inside_block(recording: Path) -> list[tuple[float, float]]:
+    """Recorded positions (local metres from home) inside BLOCK_XY itself."""
+    from gcs.logs import read_flight
+
+    track, block = read_flight(recording).position, Polygon(BLOCK_XY)
+    return [(a, b) for a, b in zip(track.x_m, track.y_m, strict=True) if block.contains(Point(a, b))]
 
 
 def mission_file(tmp_path: Path, legs_m: list[tuple[float, float]], **kw) -> Path:
