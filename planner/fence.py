@@ -1,0 +1,136 @@
+"""The plan's free space as a MAVLink geofence: the map's boundary as an inclusion polygon,
+the obstacles grown by the safety radius the planner keeps (merged) as exclusion polygons.
+
+One mission item per vertex (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION,
+param1 = the polygon's vertex count, frame GLOBAL, z 0), as QGroundControl uploads a
+.plan's geoFence and PX4 stores it. Polygons are (lat, lon) vertex lists, not closed: the
+form `planner.formats.plan.plan_dict` writes into a .plan's geoFence.
+
+Planned routes run along the safety radius (touching is allowed), and a vertex is sent
+rounded to 1e-7 degree (about 1 cm): an exclusion drawn exactly at the radius would put a
+route's corners inside it half the time. So exclusions are drawn EDGE_MARGIN_M inside the
+radius and the inclusion that much outside the boundary (mitred: no vertices added).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from planner.freespace import QUAD_SEGS
+from planner.geo import LocalFrame
+
+if TYPE_CHECKING:
+    from planner.plan import PlanResult
+
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+MAV_FRAME_GLOBAL = 0
+EDGE_MARGIN_M = 0.05
+
+LatLon = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FenceItem:
+    """One fence vertex as MISSION_ITEM_INT carries it (mission_type FENCE)."""
+
+    seq: int
+    command: int
+    vertex_count: int  # param1
+    x: int  # latitude, degrees * 1e7
+    y: int  # longitude, degrees * 1e7
+    frame: int = MAV_FRAME_GLOBAL
+
+    @property
+    def inclusion(self) -> bool:
+        return self.command == MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+
+
+@dataclass(frozen=True)
+class Fence:
+    """Polygons in (lat, lon), open rings."""
+
+    inclusion: list[LatLon] | None
+    exclusions: list[list[LatLon]]
+
+    def items(self) -> list[FenceItem]:
+        """The fence items in upload order, numbered from 0: the inclusion, then each exclusion."""
+        polygons: list[tuple[int, Sequence[LatLon]]] = []
+        if self.inclusion is not None:
+            polygons.append((MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, self.inclusion))
+        polygons += [(MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, p) for p in self.exclusions]
+        items: list[FenceItem] = []
+        for command, poly in polygons:
+            if len(poly) < 3:
+                raise ValueError(f"a fence polygon needs at least 3 vertices, this one has {len(poly)}")
+            for lat, lon in poly:
+                items.append(FenceItem(len(items), command, len(poly),
+                                       int(round(lat * 1e7)), int(round(lon * 1e7))))
+        return items
+
+
+def polygons_from_items(items: Sequence[FenceItem]) -> Fence:
+    """The inverse of `Fence.items` (what a vehicle hands back), checking that every
+    polygon has as many vertices as its items say; ValueError otherwise."""
+    inclusion: list[LatLon] | None = None
+    exclusions: list[list[LatLon]] = []
+    i = 0
+    while i < len(items):
+        first = items[i]
+        n = first.vertex_count
+        group = items[i:i + n]
+        if n < 3 or len(group) < n or any(it.command != first.command or it.vertex_count != n for it in group):
+            raise ValueError(f"fence item {first.seq}: a polygon of {n} vertices is not followed by "
+                             f"{n} items of command {first.command}")
+        poly = [(it.x * 1e-7, it.y * 1e-7) for it in group]
+        if first.inclusion:
+            if inclusion is not None:
+                raise ValueError(f"fence item {first.seq}: a second inclusion polygon (only one is made)")
+            inclusion = poly
+        else:
+            exclusions.append(poly)
+        i += n
+    return Fence(inclusion, exclusions)
+
+
+def _ring_latlon(poly: Polygon, frame: LocalFrame) -> list[LatLon]:
+    xy = np.asarray(poly.exterior.coords)[:-1]
+    return [(float(lat), float(lon)) for lat, lon in frame.xy_to_latlon(xy)]
+
+
+def _largest(geom: object) -> Polygon | None:
+    parts = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and not g.is_empty]
+    return max(parts, key=lambda g: g.area) if parts else None
+
+
+def fence_from_free_space(boundary: Polygon, obstacles: Sequence[Polygon], safety_radius_m: float,
+                          frame: LocalFrame, margin_m: float = EDGE_MARGIN_M) -> Fence:
+    """The fence of a map in local metres: its boundary, and its obstacles as drawn grown
+    by the safety radius and merged (`planner.freespace.FreeSpace`'s boundary, raw and
+    safety_radius_m).
+
+    Every route keeps at least the safety radius from every obstacle (the paper's routes
+    keep the larger circumscribed buffer): the exclusions are the round buffers drawn from
+    inside (vertices on the circle, chords within it), so no planned route enters them.
+    A buffer's holes (free space ringed by obstacles) are kept out with it: a polygon
+    fence has no holes."""
+    grown = _largest(boundary.buffer(margin_m, join_style="mitre")) if margin_m > 0 else boundary
+    radius = max(safety_radius_m - margin_m, 0.0)
+    buffers = [o.buffer(radius, quad_segs=QUAD_SEGS) if radius > 0 else o for o in obstacles]
+    merged = shapely.union_all(buffers) if buffers else Polygon()
+    exclusions = [_ring_latlon(Polygon(piece.exterior), frame)
+                  for piece in getattr(merged, "geoms", [merged])
+                  if isinstance(piece, Polygon) and not piece.is_empty]
+    return Fence(_ring_latlon(grown, frame) if grown is not None else None, exclusions)
+
+
+def plan_fence(result: PlanResult) -> Fence:
+    """The fence of a plan: its map's boundary and its obstacles with the safety radius."""
+    free = result.free
+    return fence_from_free_space(free.boundary, free.raw, free.safety_radius_m, free.frame)

@@ -1,0 +1,106 @@
+"""planner.fence: the plan's free space as MAVLink fence items (inclusion boundary,
+exclusion buffers), and back."""
+
+from __future__ import annotations
+
+import pytest
+from shapely.geometry import LineString, Point, Polygon
+
+from planner.fence import (
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    Fence,
+    FenceItem,
+    plan_fence,
+    polygons_from_items,
+)
+from planner.maps import load_map
+from planner.plan import plan_routes
+from planner.profile import load_profile
+from tests.planner.helpers import box, latlon, local_map
+
+PROFILE = load_profile()
+
+
+def _lonlat(poly: list[tuple[float, float]]) -> Polygon:
+    return Polygon([(lon, lat) for lat, lon in poly])
+
+
+@pytest.fixture(scope="module")
+def demo():
+    m = load_map("demo")
+    result = plan_routes(m, m.takeoff, m.landing, PROFILE)
+    return m, result, plan_fence(result)
+
+
+def test_items_one_per_vertex_with_the_polygon_size(demo) -> None:
+    _, result, fence = demo
+    items = fence.items()
+    assert fence.inclusion is not None and len(fence.exclusions) > 0
+    assert len(items) == len(fence.inclusion) + sum(len(p) for p in fence.exclusions)
+    assert [it.seq for it in items] == list(range(len(items)))
+    head = items[:len(fence.inclusion)]
+    assert {it.command for it in head} == {MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION}
+    assert {it.vertex_count for it in head} == {len(fence.inclusion)}
+    assert {it.command for it in items[len(head):]} == {MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
+    back = polygons_from_items(items)
+    assert back.inclusion is not None
+    for a, b in zip(back.inclusion, fence.inclusion, strict=True):
+        assert a == pytest.approx(b, abs=1e-7)
+    assert len(back.exclusions) == len(fence.exclusions)
+    for a, b in zip(back.exclusions, fence.exclusions, strict=True):
+        assert all(p == pytest.approx(q, abs=1e-7) for p, q in zip(a, b, strict=True))
+
+
+def test_exclusions_hold_every_obstacle_and_stay_within_the_safety_radius(demo) -> None:
+    m, result, fence = demo
+    zones = [_lonlat(p) for p in fence.exclusions]
+    for obstacle in m.obstacles:
+        assert any(z.contains(obstacle) for z in zones)
+    # in local metres: every fence vertex is within the (circumscribed) safety radius of an obstacle
+    frame, r = result.free.frame, result.free.safety_radius_m
+    for poly in fence.exclusions:
+        for lat, lon in poly:
+            x, y = frame.latlon_to_xy([[lat, lon]])[0]
+            gap = min(o.distance(Point(x, y)) for o in result.free.raw)
+            assert r - 0.1 <= gap <= r
+
+
+@pytest.mark.parametrize("method", ["optimal", "paper"])
+def test_planned_routes_stay_inside_the_fence(method) -> None:
+    m = load_map("demo")
+    result = plan_routes(m, m.takeoff, m.landing, PROFILE, method=method)
+    fence = plan_fence(result)
+    assert fence.inclusion is not None
+    inclusion = _lonlat(fence.inclusion)
+    zones = [_lonlat(p) for p in fence.exclusions]
+    for route in (result.spp, result.eepp):
+        ll = result.free.frame.xy_to_latlon(route.xy)
+        # rounded as they go up (1e-7 degree), as the vehicle sees them
+        line = LineString([(round(lon, 7), round(lat, 7)) for lat, lon in ll])
+        assert inclusion.contains(line)
+        assert not any(z.intersects(line) for z in zones), route.name
+
+
+def test_a_ring_of_obstacles_is_fenced_as_its_outline() -> None:
+    ring = [box(30, 30, 40, 5), box(30, 65, 40, 5), box(30, 30, 5, 40), box(65, 30, 5, 40)]
+    m, frame = local_map(box(0, 0, 100, 100), ring)
+    result = plan_routes(m, latlon(frame, 5, 5), latlon(frame, 95, 95), PROFILE, safety_radius_m=2.0)
+    fence = plan_fence(result)
+    assert len(fence.exclusions) == 1
+    assert _lonlat(fence.exclusions[0]).contains(Point(*latlon(frame, 50, 50)[::-1]))
+
+
+@pytest.mark.parametrize("items, why", [
+    ([FenceItem(0, 5002, 4, 1, 1), FenceItem(1, 5002, 4, 2, 2), FenceItem(2, 5002, 4, 3, 1)], "not followed"),
+    ([FenceItem(i, 5001, 3, i, i * i) for i in range(6)], "second inclusion"),
+    ([FenceItem(0, 5002, 2, 1, 1), FenceItem(1, 5002, 2, 2, 2)], "not followed"),
+])
+def test_malformed_fence_items_are_refused(items, why) -> None:
+    with pytest.raises(ValueError, match=why):
+        polygons_from_items(items)
+
+
+def test_a_polygon_of_two_vertices_cannot_be_made() -> None:
+    with pytest.raises(ValueError, match="at least 3"):
+        Fence(None, [[(1.0, 1.0), (2.0, 2.0)]]).items()
