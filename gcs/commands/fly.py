@@ -3,6 +3,9 @@
     eepp fly mission.plan --connect udpin://0.0.0.0:14540
     eepp fly --map planner/data/maps/demo.geojson --from LAT,LON --to LAT,LON --route eepp
     eepp fly mission.txt --speed 10 --json     # on the built-in vehicle, 10x real time
+
+With --map the map goes up first as the vehicle's geofence (read back and verified); a
+vehicle that refuses it is not flown unless --no-fence.
 """
 
 from __future__ import annotations
@@ -56,6 +59,9 @@ def register(subparsers: Any) -> None:
                    help="go / no-go and point of no return: wind in m/s, from FROM_DEG (default: calm)")
     p.add_argument("--override-no-go", action="store_true",
                    help="arm even when the go / no-go says the pack cannot fly the mission with the reserve")
+    p.add_argument("--no-fence", action="store_true",
+                   help="with --map: do not upload the map as a geofence (boundary inclusion, "
+                   "buffered obstacles exclusion) before the mission")
     p.add_argument("--auto-return", action="store_true",
                    help="at the point of no return, return home (RTL)")
     p.set_defaults(func=run)
@@ -70,6 +76,14 @@ def _latlon(value: tuple[float, float] | None, option: str) -> tuple[float, floa
 def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, Any], dict[str, Any] | None]:
     """The mission to fly, the planner's whole-mission prediction for it, and the map it
     was planned on (`gcs.logs.sidecar.map_note`; None for a mission file)."""
+    mission, prediction, planned_on, _ = load_flight(args, profile)
+    return mission, prediction, planned_on
+
+
+def load_flight(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, Any], dict[str, Any] | None, Any]:
+    """`load_mission`, and the geofence items to upload before it (`planner.fence`): the
+    map's boundary and buffered obstacles of a planned route, None for a mission file or
+    with --no-fence."""
     if (args.mission is None) == (args.map is None):
         raise UserError("give either a MISSION_FILE or --map MAP --from LAT,LON --to LAT,LON")
     if args.mission is not None:
@@ -81,7 +95,7 @@ def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str,
         mission = read_mission(path)
         if not mission.items:
             raise UserError(f"{path}: the mission has no items")
-        return mission, _predict(mission, profile), None
+        return mission, _predict(mission, profile), None, None
     from gcs.logs.sidecar import map_note
     from planner.maps import load_map
     from planner.mission import Mission
@@ -95,7 +109,12 @@ def load_mission(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str,
     route = result.eepp if args.route == "eepp" else result.spp
     mission = Mission.from_route(route, profile)
     prediction = mission_prediction(route, f"planned {args.route} route, whole mission")
-    return mission, prediction, map_note(obstacle_map)
+    fence = None
+    if not getattr(args, "no_fence", False):  # callers that build their own args may lack it
+        from planner.fence import plan_fence
+
+        fence = plan_fence(result).items()
+    return mission, prediction, map_note(obstacle_map), fence
 
 
 def _predict(mission: Any, profile: Any) -> dict[str, Any]:
@@ -172,7 +191,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
 
     _check_options(args)
     profile = load_profile(args.profile)
-    mission, prediction, planned_on = load_mission(args, profile)
+    mission, prediction, planned_on, fence = load_flight(args, profile)
     decision = _decision(args, mission, profile, planned_on)
     console = _Console()
     vehicle = None
@@ -192,6 +211,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
                               on_message=console.message, on_status=console.status,
                               vehicle_alive=vehicle.check_alive if vehicle else None)
         driver.decision = decision
+        driver.fence = fence
         driver.override_no_go, driver.auto_return = args.override_no_go, args.auto_return
         try:
             info = await driver.connect(url, timeout_s=args.timeout)

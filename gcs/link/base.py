@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from gcs.errors import UserError
 from gcs.link.events import TelemetryEvent
+from planner.fence import FenceItem
 from planner.mission import Mission
 
 
@@ -92,6 +93,12 @@ class VehicleLink(ABC):
     @abstractmethod
     async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
         """Upload the mission item for item, then read it back and compare."""
+
+    @abstractmethod
+    async def upload_fence(self, items: Sequence[FenceItem]) -> UploadReport:
+        """Replace the vehicle's geofence with `items` (`planner.fence.Fence.items`; empty:
+        no fence), then read it back and compare. A vehicle that refuses it raises
+        `CommandRefused` with its reason."""
 
     @abstractmethod
     async def clear(self) -> None: ...

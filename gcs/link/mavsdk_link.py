@@ -35,6 +35,7 @@ from gcs.link.decode import TelemetryDecoder, with_header
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mission_items import RawItem, compare_items, raw_items
 from gcs.link.udp_proxy import UdpProxy
+from planner.fence import FenceItem
 from planner.mission import Mission
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,7 @@ PARAM_ATTEMPTS = 2
 TRANSFER_QUIET_S = 2.0  # no item request for this long: the vehicle dropped the transfer
 TRANSFER_END_WAIT_S = 15.0
 STATUS_WAIT_S = 1.5
+MAV_MISSION_TYPE_FENCE = 1
 _SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
 _MISSION_REQUESTS = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST"})
 FrameListener = Callable[[int, bytes], object]  # what it returns is ignored
@@ -106,6 +108,7 @@ class MavsdkLink(VehicleLink):
         self._action: Any = None
         self._mission: Any = None
         self._param: Any = None
+        self._geofence: Any = None
         self._tap_transport: asyncio.DatagramTransport | None = None
         self._health_task: asyncio.Task[None] | None = None
         self._hub = EventHub()
@@ -380,6 +383,49 @@ class MavsdkLink(VehicleLink):
         except Exception as exc:  # noqa: BLE001
             log.debug("cancel download: %s", exc)
 
+    async def upload_fence(self, items: Sequence[FenceItem]) -> UploadReport:
+        """MissionRaw's geofence transfer (mission_type FENCE), then its download compared
+        item for item as a mission's is. An empty list clears the vehicle's fence."""
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawError
+
+        self._require_vehicle()
+        rows = _fence_rows(items)
+        t0 = time.monotonic()
+        since = time.time()
+        timeout_s = 20.0 + 2.0 * len(rows)
+        from mavsdk.asyncio.plugins.geofence import GeofenceAsync, GeofenceError
+
+        try:
+            if rows:
+                await asyncio.wait_for(self._mission.upload_geofence(
+                    [_to_mavsdk_item(r, MAV_MISSION_TYPE_FENCE) for r in rows]), timeout_s)
+            else:  # MAVSDK uploads no empty list (NO_MISSION_AVAILABLE): clear it instead
+                if self._geofence is None:
+                    self._geofence = GeofenceAsync(self._system)
+                await asyncio.wait_for(self._geofence.clear_geofence(), timeout_s)
+            got = await self._download_fence(timeout_s)
+        except (MissionRawError, GeofenceError) as exc:
+            await self._status_after(since)  # PX4 says why (STATUSTEXT) after its MISSION_ACK
+            raise self._refusal("geofence upload", exc.result.name, since) from None
+        except TimeoutError:
+            await asyncio.shield(self._cancel_upload())
+            raise LinkError(f"geofence upload of {len(rows)} items did not finish within "
+                            f"{timeout_s:g} s") from None
+        mismatches = compare_items(rows, got)
+        if mismatches:
+            raise LinkError(f"geofence read-back differs from the upload: {'; '.join(mismatches[:3])}")
+        return UploadReport(len(rows), True, [], time.monotonic() - t0)
+
+    async def _download_fence(self, timeout_s: float) -> list[Any]:
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawError, MissionRawResult
+
+        try:
+            return list(await asyncio.wait_for(self._mission.download_geofence(), timeout_s))
+        except MissionRawError as exc:
+            if exc.result == MissionRawResult.NO_MISSION_AVAILABLE:
+                return []  # MAVSDK's word for a vehicle holding no fence
+            raise
+
     async def clear(self) -> None:
         await self._run("clear mission", self._mission.clear_mission)
 
@@ -491,7 +537,7 @@ class MavsdkLink(VehicleLink):
             await asyncio.gather(self._health_task, return_exceptions=True)
         if self._uploading and self._mission is not None:
             await self._cancel_upload()
-        for plugin in (self._action, self._mission, self._param):
+        for plugin in (self._action, self._mission, self._param, self._geofence):
             if plugin is not None:
                 plugin.destroy()
         if self._mavsdk is not None:
@@ -514,14 +560,21 @@ def _udp_endpoint(url: str) -> tuple[str, str, int] | None:
     return scheme, host, int(port)
 
 
-def _to_mavsdk_item(r: RawItem) -> Any:
+def _to_mavsdk_item(r: RawItem, mission_type: int = 0) -> Any:
     from mavsdk.asyncio.plugins.mission_raw import MissionItem
 
     return MissionItem(
         seq=r.seq, frame=r.frame, command=r.command, current=r.current,
         autocontinue=r.autocontinue, param1=r.param1, param2=r.param2, param3=r.param3,
-        param4=r.param4, x=r.x, y=r.y, z=r.z, mission_type=0,
+        param4=r.param4, x=r.x, y=r.y, z=r.z, mission_type=mission_type,
     )  # fmt: skip
+
+
+def _fence_rows(items: Sequence[FenceItem]) -> list[RawItem]:
+    # param2-4 and z are zero, as QGroundControl sends a fence vertex
+    return [RawItem(seq=i, frame=it.frame, command=it.command, current=0, autocontinue=0,
+                    param1=float(it.vertex_count), param2=0.0, param3=0.0, param4=0.0,
+                    x=it.x, y=it.y, z=0.0) for i, it in enumerate(items)]
 
 
 def _one_line(exc: BaseException) -> str:

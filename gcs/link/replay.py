@@ -26,6 +26,7 @@ from gcs.link.base import (
 from gcs.link.decode import TelemetryDecoder
 from gcs.link.hub import HEALTH_PERIOD_S, EventHub, LinkWatch
 from gcs.link.mavsdk_link import GROUND_SYSID, _autopilot_name, _vehicle_type_name
+from planner.fence import FenceItem
 from planner.mission import Mission
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -157,6 +158,9 @@ class ReplayLink(VehicleLink):
 
     async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
         raise self._refuse("upload")
+
+    async def upload_fence(self, items: Sequence[FenceItem]) -> UploadReport:
+        raise self._refuse("upload a geofence")
 
     async def clear(self) -> None:
         raise self._refuse("clear")

@@ -322,6 +322,20 @@ class FlightDriver:
 
     # -- upload and pre-flight -------------------------------------------------------------
 
+    # The geofence uploaded (and verified) before each mission: `planner.fence.Fence.items()`
+    # of the map it was planned on; None leaves the vehicle's fence as it is (`--no-fence`).
+    fence: Any = None
+
+    async def _upload_fence(self, link: VehicleLink) -> None:
+        try:
+            report = await link.upload_fence(self.fence)
+        except CommandRefused as exc:
+            raise UserError(f"the vehicle refused the geofence ({exc.result}"
+                            f"{': ' + exc.status_text if exc.status_text else ''}): not flying "
+                            "(--no-fence flies without it)") from None
+        self.note("fence", {"items": report.items, "verified": report.verified})
+        self._say(f"geofence uploaded and verified: {report.items} vertices")
+
     async def upload(self, mission: Any, prediction: dict[str, Any] | None = None,
                      profile: Any = None, progress: Callable[[float], Any] | None = None) -> Any:
         """Upload and verify `mission`; later estimates predict the rest of it with
@@ -347,6 +361,8 @@ class FlightDriver:
         self._phase("uploading")
         moved(0.0)
         try:
+            if self.fence is not None:  # first: the vehicle checks the mission against it
+                await self._upload_fence(link)
             report = await link.upload(mission, moved)
         finally:
             state.upload_fraction = None
