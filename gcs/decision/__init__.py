@@ -10,27 +10,32 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, charged_pack, decide
 from gcs.decision.needed import CALM, Wind, needed_for_path
 
+if TYPE_CHECKING:
+    from planner.plan import PlanResult
+    from planner.profile import VehicleProfile
+    from planner.route import Route
+
 COMPARED = ("spp", "eepp")
 
 
-def plan_decisions(result: Any, profile: Any, wind: Wind | None = None,
+def plan_decisions(result: PlanResult, profile: VehicleProfile, wind: Wind | None = None,
                    reserve_pct: float = DEFAULT_RESERVE_PCT) -> dict[str, GoDecision]:
     """Go / no-go of the planned SPP and EEPP missions (climb, route, landing), priced with
     the physics model whatever model planned them, for a charged pack of the profile's spec."""
     from battery.pack import PackSpec
-    from planner.energy import make_model
+    from planner.energy import PhysicsModel
 
     spec = PackSpec.from_profile_section(profile.pack)
-    model = make_model("physics", profile)
+    model = PhysicsModel(profile)
     cells = charged_pack(spec)
     out = {}
     for name in COMPARED:
-        route = getattr(result, name)
+        route: Route = getattr(result, name)
         needed = needed_for_path(model, route.xy, 0.0, route.alt_m, True, wind or CALM)
         out[name] = decide(needed, cells, spec, reserve_pct)
     return out

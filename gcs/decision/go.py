@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ class GoDecision:
                 f"{self.reserve_pct:g} % reserve ({u:.2f} Wh usable at {self.usable.power_w:.0f} W, lower bound): "
                 f"{-self.margin_j / 3600.0:.2f} Wh short")
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"go": self.go, "verdict": self.verdict, "reason": self.reason,
                 "needed_upper_wh": self.needed.upper_wh, "usable_lower_wh": self.usable.lower_wh,
                 "usable_wh": self.usable.energy_wh, "reserve_pct": self.reserve_pct,

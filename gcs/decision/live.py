@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from shapely.geometry import Polygon
@@ -45,6 +45,9 @@ from planner.mission import (
     MissionItem,
 )
 from planner.profile import VehicleProfile
+
+if TYPE_CHECKING:
+    from gcs.live.state import FlightState
 
 UPDATE_S = 1.0
 OPEN_AREA_M = 5000.0  # without a map: free space this far around the mission (no obstacles)
@@ -74,7 +77,7 @@ class FlightDecision:
         self.mission, self.profile, self.spec = mission, profile, spec
         self.user_wind = wind  # --wind (calm if none): used while the vehicle sends no estimate
         self.wind_used: WindInUse = wind_in_use(wind, None, None)
-        self._flight_state: Callable[[], Any] | None = None  # -> gcs.live.state.FlightState (follow)
+        self._flight_state: Callable[[], FlightState | None] | None = None  # see follow
         self.reprices = 0  # how often the tables were priced again for a new wind
         self.reserve_pct = reserve_pct
         self.map_known = obstacle_map is not None
@@ -96,7 +99,7 @@ class FlightDecision:
             self._planner = PnrPlanner(self.mission, self.profile, self.free, self.wind)
         return self._planner
 
-    def follow(self, flight_state: Callable[[], Any]) -> None:
+    def follow(self, flight_state: Callable[[], FlightState | None]) -> None:
         """Read the vehicle's wind estimate from the `gcs.live.state.FlightState` this returns
         (`lambda: driver.state`) at every call from now on."""
         self._flight_state = flight_state

@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from gcs.errors import UserError
-from planner.energy import PhysicsModel, make_model
+from planner.energy import PhysicsModel
 from planner.geo import LocalFrame
 from planner.mission import Mission
 from planner.predict import mission_profile, remaining_path
@@ -100,7 +101,7 @@ class NeededEnergy:
     def mean_power_w(self) -> float:
         return self.expected_j / self.time_s if self.time_s > 0 else 0.0
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"model_wh": self.model_j / 3600.0, "wind_wh": self.wind_j / 3600.0,
                 "needed_wh": self.expected_j / 3600.0, "needed_upper_wh": self.upper_wh,
                 "time_s": self.time_s, "model_margin_pct": 100.0 * self.margin}
@@ -143,12 +144,14 @@ def leg_wind_j(model: PhysicsModel, xy: np.ndarray, wind: Wind) -> np.ndarray:
     if len(xy) < 2 or wind.speed_mps == 0.0:
         return np.zeros(max(len(xy) - 1, 0))
     unit, length = _leg_vectors(xy)
-    time = length / model.flight.v_max_mps
+    time: np.ndarray = length / model.flight.v_max_mps
     air = wind.velocity_en()
     if air is not None:
-        return time * _leg_extra_w(model, unit, air)
-    e = time * _leg_extra_w(model, unit, _worst_direction_air(wind.speed_mps))  # (D, legs)
-    return e[int(np.argmax(e.sum(axis=1)))]
+        extra: np.ndarray = time * _leg_extra_w(model, unit, air)
+        return extra
+    e: np.ndarray = time * _leg_extra_w(model, unit, _worst_direction_air(wind.speed_mps))  # (D, legs)
+    worst: np.ndarray = e[int(np.argmax(e.sum(axis=1)))]
+    return worst
 
 
 class PathLegs:
@@ -173,7 +176,8 @@ class PathLegs:
         if air is not None:
             return np.bincount(self.owner, self.time * _leg_extra_w(model, self.unit, air), minlength=self.n)
         e = self.time * _leg_extra_w(model, self.unit, _worst_direction_air(wind.speed_mps))  # (D, legs)
-        return np.max([np.bincount(self.owner, row, minlength=self.n) for row in e], axis=0)
+        worst: np.ndarray = np.max([np.bincount(self.owner, row, minlength=self.n) for row in e], axis=0)
+        return worst
 
 
 def vertical_wind_j(model: PhysicsModel, legs: list[tuple[float, float]], wind: Wind) -> float:
@@ -232,7 +236,7 @@ def needed_for_route(route: Route, wind: Wind = CALM, margin: float = MODEL_MARG
 def needed_remaining(mission: Mission, from_index: int, position: tuple[float, float, float],
                      profile: VehicleProfile, wind: Wind = CALM, margin: float = MODEL_MARGIN) -> NeededEnergy:
     """The rest of `mission` from `position` (lat, lon, altitude above home)."""
-    model = make_model("physics", mission_profile(mission, profile))
+    model = PhysicsModel(mission_profile(mission, profile))
     frame = LocalFrame(mission.home_lat, mission.home_lon)
     xy, cruise, lands = remaining_path(mission, from_index, position, frame)
     return needed_for_path(model, xy, position[2], cruise, lands, wind, margin)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -83,7 +84,7 @@ class PnrStatus:
         return f"{head}; home {self.home_j / 3600:.2f} Wh, usable {self.usable_lower_j / 3600:.2f} Wh " \
                f"(reserve {self.reserve_j / 3600:.2f} Wh): {self.action}{wind}"
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"pnr_crossed": self.crossed, "time_to_pnr_s": self.time_to_pnr_s, "pnr_item": self.pnr_item,
                 "pnr_distance_m": self.pnr_distance_m, "home_wh": self.home_j / 3600.0,
                 "finish_wh": self.finish_j / 3600.0, "land_here_wh": self.land_here_j / 3600.0,
@@ -223,6 +224,7 @@ class PnrPlanner:
         v = self.vertices
         if len(v) < 2:
             return 0.0, 0
+        legs: list[int] | range
         if item is not None:
             end = max(1, self.item_vertex.get(item, len(v) - 1))
             legs = [end - 1]

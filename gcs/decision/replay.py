@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -26,6 +26,7 @@ from gcs.errors import UserError
 from gcs.link.decode import wind_estimate
 from gcs.link.events import WindEstimate
 from gcs.logs.frames import FrameWalk
+from gcs.logs.series import FlightSeries
 from gcs.logs.sidecar import map_rings, pack_section
 from planner.maps import ObstacleMap
 from planner.mission import Mission, MissionItem
@@ -80,7 +81,9 @@ def mission_from_sidecar(sidecar: dict[str, Any] | None) -> Mission:
         raise UserError("the recording's sidecar has no mission: the point of no return needs it")
     try:
         lat, lon, alt = (float(v) for v in note["home"])
-        items = [MissionItem(int(it["command"]), int(it["frame"]), tuple(_num(p) for p in it["params"]),
+        # four params: `gcs.logs.sidecar.mission_note` writes a MissionItem's params
+        items = [MissionItem(int(it["command"]), int(it["frame"]),
+                             cast(tuple[float, float, float, float], tuple(_num(p) for p in it["params"])),
                              _num(it["lat"]), _num(it["lon"]), _num(it["alt"]), bool(it.get("autocontinue", True)))
                  for it in note["items"]]
     except (KeyError, TypeError, ValueError) as exc:
@@ -102,7 +105,7 @@ def map_from_sidecar(sidecar: dict[str, Any] | None) -> ObstacleMap | None:
                        obstacle_names=[f"obstacle {i}" for i in range(len(poly))])
 
 
-def recorded_winds(series: Any) -> list[WindEstimate]:
+def recorded_winds(series: FlightSeries) -> list[WindEstimate]:
     """The vehicle's own wind estimates (WIND_COV) in a .tlog on the vehicle's clock, oldest
     first ([] for other logs, or a .tlog timed by arrival: their clocks would not match)."""
     if series.format != "tlog" or series.time_source != "vehicle":
@@ -125,7 +128,7 @@ def recorded_winds(series: Any) -> list[WindEstimate]:
     return out
 
 
-def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = CALM,
+def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind: Wind = CALM,
               reserve_pct: float = 20.0) -> PnrTrack:
     """The point of no return over a recorded flight (`gcs.logs.FlightSeries` with our sidecar),
     priced as in flight: with the vehicle's recorded wind estimate where it sent one, else `wind`."""
@@ -187,16 +190,16 @@ def pnr_track(series: Any, profile: VehicleProfile | None = None, wind: Wind = C
     return track
 
 
-def _battery_data(series: Any) -> str:
+def _battery_data(series: FlightSeries) -> str:
     """What the recorded battery samples give the filter (PX4 SITL: pack voltage only)."""
     cells = "pack voltage only" if series.pack_voltage_only or series.battery.cell_voltages_v is None else "cells"
     current = "current" if series.current_measured else "no current"
     return f"{cells}, {current}"
 
 
-def _first_armed(series: Any) -> float | None:
+def _first_armed(series: FlightSeries) -> float | None:
     modes = series.modes
-    armed = np.asarray(getattr(modes, "armed", []), bool)
+    armed = np.asarray(modes.armed, bool)
     if armed.size == 0:
         return float(series.battery.t_s[0])
     idx = np.flatnonzero(armed)

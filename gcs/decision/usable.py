@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from battery.cell import CellModel, CellState, current_for_power
+from battery.ekf import CellEkf
 from battery.errors import BatteryInputError
 from battery.estimator import PackEstimate, PackEstimator
 from battery.pack import PackSpec
@@ -56,15 +58,16 @@ class CellStates:
             raise BatteryInputError("no battery sample yet: usable energy is not available")
         ns = est.spec.ns
         e = est.estimate
+        assert e is not None  # published with the filter's first sample
         # CellEkf estimates each cell's capacity; VoltageOnlyEkf keeps its model's
-        cap = getattr(f, "capacity_ah", f.model.capacity_ah)
+        cap = f.capacity_ah if isinstance(f, CellEkf) else f.model.capacity_ah
 
-        def per_cell(a) -> np.ndarray:
+        def per_cell(a: float | np.ndarray) -> np.ndarray:
             a = np.atleast_1d(np.asarray(a, dtype=float))
             return np.repeat(a, ns) if a.size == 1 and ns > 1 else a.copy()
 
         cap_factor = per_cell(cap) / est.spec.group_capacity_ah
-        names = getattr(f, "state_names", ())
+        names = f.state_names if isinstance(f, CellEkf) else ()
         bias = per_cell(f.x[:, names.index("ocv_bias")]) if "ocv_bias" in names else None
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
@@ -114,7 +117,7 @@ class UsableEnergy:
     def lower_wh(self) -> float:
         return self.lower_j / 3600.0
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"power_w": self.power_w, "usable_wh": self.energy_wh, "usable_lower_wh": self.lower_wh,
                 "soc_capacity_wh": self.soc_capacity_j / 3600.0, "usable_time_s": self.time_s,
                 "usable_lower_time_s": self.lower_time_s, "ended_by": self.ended_by,

@@ -10,6 +10,7 @@ The vehicle's estimate enters as an upper bound: its speed plus 3 sigma of its o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from gcs.decision.needed import CALM, Wind
 from gcs.link.events import WindEstimate
@@ -49,8 +50,8 @@ class WindInUse:
             return f"{self.wind.describe()} (--wind)"
         return "no wind (none given or estimated)"
 
-    def as_dict(self) -> dict:
-        out: dict = {"source": self.source, "speed_mps": self.wind.speed_mps, "from_deg": self.wind.from_deg}
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"source": self.source, "speed_mps": self.wind.speed_mps, "from_deg": self.wind.from_deg}
         if self.estimate is not None:
             out.update({"estimate_speed_mps": self.estimate.speed_mps, "estimate_from_deg": self.estimate.from_deg,
                         "estimate_sigma_mps": self.estimate.sigma_mps, "estimate_age_s": self.age_s})
