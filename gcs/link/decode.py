@@ -12,6 +12,7 @@ import logging
 import math
 import os
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 1 otherwise
@@ -158,7 +159,7 @@ class TelemetryDecoder:
         if mtype in TIMESTAMPED_TYPES:
             boot_ms = msg.time_usec // 1000 if mtype in _USEC_CLOCK_TYPES else msg.time_boot_ms
             self.clock.observe(int(boot_ms), wall_s)
-        out = []
+        out: list[ev.TelemetryEvent] = []
         if self._status_chunks and mtype != "STATUSTEXT":  # a chunked text whose end never came
             out = self._flush_status_chunks(wall_s, self.clock.now(wall_s), max_age_s=STATUSTEXT_CHUNK_WAIT_S)
         handler = _HANDLERS.get(mtype)
@@ -168,7 +169,7 @@ class TelemetryDecoder:
 
     # -- handlers (one per message type) --------------------------------------------------
 
-    def _heartbeat(self, msg, wall_s, vt):
+    def _heartbeat(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != 1:
             return []  # a camera, gimbal or another GCS on the vehicle's system id
         self.last_heartbeat_wall_s = wall_s
@@ -188,7 +189,7 @@ class TelemetryDecoder:
             out.append(ev.Armed(wall_s=wall_s, vehicle_s=vt, armed=armed))
         return out
 
-    def _global_position(self, msg, wall_s, vt):
+    def _global_position(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         hdg = None if msg.hdg == 65535 else msg.hdg / 100.0
         return [
             ev.Position(
@@ -205,7 +206,7 @@ class TelemetryDecoder:
             )
         ]
 
-    def _home(self, msg, wall_s, vt):
+    def _home(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return [
             ev.Home(
                 wall_s=wall_s,
@@ -216,14 +217,14 @@ class TelemetryDecoder:
             )
         ]
 
-    def _attitude(self, msg, wall_s, vt):
+    def _attitude(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return [
             ev.Attitude(
                 wall_s=wall_s, vehicle_s=vt, roll_rad=msg.roll, pitch_rad=msg.pitch, yaw_rad=msg.yaw
             )
         ]
 
-    def _vfr_hud(self, msg, wall_s, vt):
+    def _vfr_hud(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return [
             ev.Speed(
                 wall_s=wall_s,
@@ -235,14 +236,14 @@ class TelemetryDecoder:
             )
         ]
 
-    def _extended_sys_state(self, msg, wall_s, vt):
+    def _extended_sys_state(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         if msg.landed_state == self._landed:
             return []
         self._landed = msg.landed_state
         state = LANDED_STATES.get(msg.landed_state, "undefined")
         return [ev.LandedState(wall_s=wall_s, vehicle_s=vt, state=state)]
 
-    def _mission_event(self, wall_s, vt):
+    def _mission_event(self, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return [
             ev.MissionProgress(
                 wall_s=wall_s,
@@ -253,7 +254,7 @@ class TelemetryDecoder:
             )
         ]
 
-    def _mission_current_msg(self, msg, wall_s, vt):
+    def _mission_current_msg(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         total = getattr(msg, "total", 0)
         total = self._mission_total if total in (0, 65535) else total
         if msg.seq == self._mission_current and total == self._mission_total:
@@ -261,17 +262,17 @@ class TelemetryDecoder:
         self._mission_current, self._mission_total = msg.seq, total
         return self._mission_event(wall_s, vt)
 
-    def _mission_item_reached(self, msg, wall_s, vt):
+    def _mission_item_reached(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         if msg.seq == self._mission_reached:
             return []
         self._mission_reached = msg.seq
         return self._mission_event(wall_s, vt)
 
-    def _mission_count(self, msg, wall_s, vt):
+    def _mission_count(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         self._mission_total = msg.count
         return []
 
-    def _gps(self, msg, wall_s, vt):
+    def _gps(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return [
             ev.Gps(
                 wall_s=wall_s,
@@ -282,7 +283,7 @@ class TelemetryDecoder:
             )
         ]
 
-    def _statustext(self, msg, wall_s, vt):
+    def _statustext(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         text = msg.text
         if isinstance(text, bytes):
             text = text.decode("utf-8", "replace")
@@ -302,28 +303,29 @@ class TelemetryDecoder:
             text = "".join(self._status_chunks.pop(chunk_id)[2])
         return out + [self._status_event(wall_s, vt, msg.severity, text)]
 
-    def _status_event(self, wall_s, vt, severity, text):
+    def _status_event(self, wall_s: float, vt: float | None, severity: int, text: str) -> ev.StatusText:
         event = ev.StatusText(wall_s=wall_s, vehicle_s=vt, severity=severity, text=text.rstrip())
         self.recent_status.append(event)
         return event
 
-    def _flush_status_chunks(self, wall_s, vt, keep=0, max_age_s=0.0):
+    def _flush_status_chunks(self, wall_s: float, vt: float | None, keep: int = 0,
+                             max_age_s: float = 0.0) -> list[ev.TelemetryEvent]:
         """Events for pending chunked texts other than `keep` (older than `max_age_s`)."""
-        out = []
+        out: list[ev.TelemetryEvent] = []
         for chunk_id, (first_s, severity, parts) in list(self._status_chunks.items()):
             if chunk_id != keep and wall_s - first_s >= max_age_s:
                 del self._status_chunks[chunk_id]
                 out.append(self._status_event(first_s, vt, severity, "".join(parts)))
         return out
 
-    def _battery_status(self, msg, wall_s, vt):
+    def _battery_status(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         self._last_battery_status_wall = wall_s
         return [_battery_event(battery_status_fields(msg), wall_s, vt, msg.id, "BATTERY_STATUS")]
 
-    def _sys_status(self, msg, wall_s, vt):
+    def _sys_status(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         return self._prearm(msg, wall_s, vt) + self._sys_status_battery(msg, wall_s, vt)
 
-    def _prearm(self, msg, wall_s, vt):
+    def _prearm(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
         reports = (msg.onboard_control_sensors_present & bit
                    or self.autopilot == mavlink.MAV_AUTOPILOT_PX4)
@@ -333,7 +335,7 @@ class TelemetryDecoder:
         self._prearm_ready = ready
         return [ev.Prearm(wall_s=wall_s, vehicle_s=vt, ready=ready)]
 
-    def _sys_status_battery(self, msg, wall_s, vt):
+    def _sys_status_battery(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         # Only for a vehicle that sends no BATTERY_STATUS (none for a while, or none since
         # its first frame): otherwise the filter would start on the pack voltage alone.
         last = self._last_battery_status_wall
@@ -346,7 +348,7 @@ class TelemetryDecoder:
             return []
         return [_battery_event(fields, wall_s, vt, 0, "SYS_STATUS")]
 
-    def _wind_cov(self, msg, wall_s, vt):
+    def _wind_cov(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         wind = wind_estimate(msg, wall_s, vt)
         return [] if wind is None else [wind]
 
@@ -412,7 +414,8 @@ def _type_name(msg: object) -> str:
         return type(msg).__name__
 
 
-_HANDLERS = {
+_Handler = Callable[[TelemetryDecoder, mavlink.MAVLink_message, float, float | None], list[ev.TelemetryEvent]]
+_HANDLERS: dict[str, _Handler] = {
     "HEARTBEAT": TelemetryDecoder._heartbeat,
     "GLOBAL_POSITION_INT": TelemetryDecoder._global_position,
     "HOME_POSITION": TelemetryDecoder._home,

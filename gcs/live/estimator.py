@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -21,6 +21,8 @@ from battery.measurement import Measurement
 from battery.pack import PackSpec
 from gcs.link import events as ev
 from gcs.live.remaining import RemainingMission, remaining_mission
+from planner.mission import Mission
+from planner.profile import VehicleProfile
 
 
 def measurement_from_battery(event: ev.Battery, spec: PackSpec) -> Measurement | None:
@@ -79,8 +81,8 @@ class LiveEstimator:
         self,
         spec: PackSpec,
         *,
-        profile: Any = None,
-        mission: Any = None,
+        profile: VehicleProfile | None = None,
+        mission: Mission | None = None,
         power_window_s: float = 30.0,
         **estimator_options: Any,
     ) -> None:
@@ -98,7 +100,7 @@ class LiveEstimator:
         self.fed: list[Measurement] = []  # every measurement given to the EKF, in order
         self.keep_fed = False
 
-    def set_mission(self, mission: Any) -> None:
+    def set_mission(self, mission: Mission | None) -> None:
         self.mission = mission
         self._remaining_key = None
 
@@ -134,7 +136,8 @@ class LiveEstimator:
             return None
         voltage = m.pack_voltage_v
         if voltage is None and m.cell_voltages_v is not None:
-            voltage = float(sum(m.cell_voltages_v))
+            # from measurement_from_battery: the event's cells, all numbers
+            voltage = float(sum(cast(tuple[float, ...], m.cell_voltages_v)))
         if voltage is None:
             return None
         self._power.append((m.t_s, voltage * m.current_a))
@@ -152,6 +155,7 @@ class LiveEstimator:
         if last is None or last[0] != index or t - last[1] >= REPREDICT_S or t < last[1]:
             self._remaining_key = (index, t)
             self._remaining = remaining_mission(self.mission, index, self._position, self.profile)
+        assert self._remaining is not None  # priced whenever _remaining_key was set
         return self._remaining.with_available(_usable_energy_j(self.spec, estimate))
 
 

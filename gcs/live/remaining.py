@@ -11,7 +11,9 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from gcs.link import events as ev
+from planner.mission import Mission
 from planner.predict import predict_remaining
+from planner.profile import VehicleProfile
 
 
 @dataclass(frozen=True)
@@ -30,9 +32,10 @@ class RemainingMission:
     @property
     def reserve_pct(self) -> float | None:
         """Reserve at the end of the mission as a share of the energy available now."""
-        if self.energy_available_j is None or self.energy_available_j <= 0:
+        available = self.energy_available_j
+        if available is None or available <= 0:
             return None
-        return 100.0 * self.reserve_j / self.energy_available_j
+        return 100.0 * (available - self.energy_needed_j) / available  # reserve_j
 
     @property
     def will_make_it(self) -> bool | None:
@@ -56,7 +59,7 @@ class RemainingMission:
 
 
 def remaining_mission(
-    mission: Any, from_index: int, position: ev.Position | None, profile: Any
+    mission: Mission, from_index: int, position: ev.Position | None, profile: VehicleProfile
 ) -> RemainingMission:
     """Energy and time for items `from_index..` of `mission`, from `position` (or from home,
     on the ground, before the vehicle has reported one)."""

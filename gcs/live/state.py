@@ -13,10 +13,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.link import events as ev
+
+if TYPE_CHECKING:
+    from gcs.live.estimator import LiveEstimate
 
 HISTORY_POINTS = 600  # per plotted series; older samples are dropped
 TRAIL_POINTS = 2000
@@ -74,7 +78,7 @@ class FlightState:
     mission_reached: int | None = None
     battery: ev.Battery | None = None
     wind: ev.WindEstimate | None = None  # the vehicle's own last estimate (WIND_COV), if it sends one
-    estimate: Any = None  # gcs.live.LiveEstimate
+    estimate: LiveEstimate | None = None
     vehicle_s: float | None = None
     armed_at_s: float | None = None
     disarmed_at_s: float | None = None
@@ -110,7 +114,7 @@ class FlightState:
         if handler is not None:
             handler(self, event)
 
-    def fold_estimate(self, live: Any) -> None:
+    def fold_estimate(self, live: LiveEstimate) -> None:
         """Take a `gcs.live.LiveEstimate` for the battery event just folded."""
         self.revision += 1
         self.estimate = live
@@ -118,7 +122,7 @@ class FlightState:
         est = live.estimate
         self.soc.add(t, 100.0 * float(est.soc))
         self.soc_band.add(t, 300.0 * float(est.soc_sigma))
-        self.sop_w.add(t, _finite(getattr(est, "sop_power_w", None)))
+        self.sop_w.add(t, _finite(est.sop_power_w))
 
     def touch(self) -> None:
         """Something outside the event stream changed (phase, upload progress)."""
@@ -172,7 +176,7 @@ class FlightState:
         return (end if end is not None else self.armed_at_s) - self.armed_at_s
 
 
-def _finite(value: Any) -> float | None:
+def _finite(value: float) -> float | None:
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -280,7 +284,8 @@ def _health(state: FlightState, e: ev.LinkHealth) -> None:
     state.link_state = "connected" if e.connected else "lost"
 
 
-_HANDLERS = {
+# each handler takes the event type it is filed under (no annotation can say so)
+_HANDLERS: dict[type[ev.TelemetryEvent], Callable[[FlightState, Any], None]] = {
     ev.Position: _position,
     ev.Speed: _speed,
     ev.FlightMode: _mode,
