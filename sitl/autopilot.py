@@ -15,7 +15,13 @@ PX4 1.14-1.15 where a ground station can see it:
 - landing is detected after LNDMC_TRIG_TIME on the ground with low thrust, and the vehicle
   disarms COM_DISARM_LAND seconds later;
 - battery failsafe on the fuel gauge: warning at BAT_LOW_THR, COM_LOW_BAT_ACT's action at
-  BAT_CRIT_THR (return) and BAT_EMERGEN_THR (land).
+  BAT_CRIT_THR (return) and BAT_EMERGEN_THR (land);
+- geofence (seen on PX4 SITL with its SIH quadrotor): a mission with an item outside the
+  fence is stored but flagged ("Geofence violation for waypoint N", N = seq + 1) and
+  Mission mode is refused ("Switching to Mission is currently not available",
+  TEMPORARILY_REJECTED); legs that cross an exclusion are not checked (PX4 flies them);
+  leaving the fence in flight says "Geofence: approaching or outside geofence" and takes
+  GF_ACTION (PX4's default 2, Hold: "Failsafe activated").
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from sitl import navigator as nav
 from sitl.control import Controller, Setpoint
 from sitl.dynamics import G, RigidBody
 from sitl.geo import Home
-from sitl.mission import RELATIVE_FRAMES, MissionItem, MissionProtocol
+from sitl.mission import RELATIVE_FRAMES, Geofence, MissionItem, MissionProtocol
 from sitl.params import Params
 
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = range(1, 8)
@@ -96,6 +102,10 @@ class Autopilot:
         self._armed_at = 0.0
         self._item_tasks_built = False
         self._setpoint = Setpoint(idle=True)
+        self.fence = Geofence([], self._local_xy)
+        self.fence_violations: list[int] = []  # mission items outside the fence (seq)
+        self.fence_breached = False
+        missions.on_fence_changed = self.fence_changed
 
     # -- state seen from outside ---------------------------------------------------------
     @property
@@ -172,6 +182,9 @@ class Autopilot:
             if not self.missions.items:
                 self.status(mavlink.MAV_SEVERITY_CRITICAL, "Mode change denied: no mission")
                 return mavlink.MAV_RESULT_DENIED
+            if self.fence_violations:  # PX4: the mission failed its feasibility check
+                self.status(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Mission is currently not available")
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             self.mode = MISSION
             if self.armed:
                 self._start_mission()
@@ -229,6 +242,44 @@ class Autopilot:
         self._item_tasks_built = False
         if self.mode == MISSION:
             self._enter(HOLD)
+        self._check_mission_against_fence()
+
+    def fence_changed(self) -> None:
+        """A new geofence (or none) was stored: the mission is checked against it again."""
+        self.fence = Geofence(self.missions.stores[mavlink.MAV_MISSION_TYPE_FENCE], self._local_xy)
+        self._check_mission_against_fence()
+
+    def _local_xy(self, lat: float, lon: float) -> tuple[float, float]:
+        x, y, _ = self.home.to_local(lat, lon, self.home.alt_m)
+        return x, y
+
+    def _check_mission_against_fence(self) -> None:
+        self.fence_violations = self.fence.violations(self.missions.items, self._local_xy)
+        if self.fence_violations:  # PX4 names the first one, counting from 1
+            self.status(mavlink.MAV_SEVERITY_CRITICAL,
+                        f"Geofence violation for waypoint {self.fence_violations[0] + 1}")
+
+    def _geofence_breach(self) -> None:
+        """PX4's GF_ACTION when the vehicle leaves the fence in the air: 0 none, 1 warning,
+        2 Hold, 3 Return, 4 flight termination (not simulated: it lands), 5 Land. Once per
+        breach: flying back inside re-arms it."""
+        if self.fence.empty or not self.armed or self.landed:
+            return
+        b = self.body
+        if self.fence.inside(b.x, b.y):
+            self.fence_breached = False
+            return
+        if self.fence_breached:
+            return
+        self.fence_breached = True
+        action = int(self.params["GF_ACTION"])
+        if action <= 0:
+            return
+        self.status(mavlink.MAV_SEVERITY_CRITICAL, "Geofence: approaching or outside geofence")
+        target = {2: HOLD, 3: RTL, 4: LAND, 5: LAND}.get(action)
+        if target is not None:
+            self.status(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated")
+            self._enter(target)
 
     def gcs_heartbeat(self) -> None:
         self._last_gcs_heartbeat = self.t
@@ -459,6 +510,7 @@ class Autopilot:
         self._detect_landing(dt)
         self._battery_failsafe()
         self._link_loss_failsafe()
+        self._geofence_breach()
         b = self.body
         if not self.armed:
             self._setpoint = Setpoint(idle=True)

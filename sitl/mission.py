@@ -8,6 +8,9 @@ other than global (relative) or mission -> UNSUPPORTED_FRAME; latitude / longitu
 altitude out of range -> INVALID_PARAM5_X / INVALID_PARAM6_Y / INVALID_PARAM7; an item
 out of order -> re-requested (an earlier duplicate is ignored, as PX4 does).
 
+Fence items (mission_type FENCE: polygon vertices 5001/5002, circles 5003/5004) are stored
+as they came and become a `Geofence` the autopilot checks missions and its position against.
+
 The retry timers run on wall-clock time: they face a ground station's real-time timeouts,
 not the simulated vehicle's clock.
 """
@@ -19,7 +22,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+import shapely
 from pymavlink.dialects.v20 import common as mavlink
+from shapely.geometry import Point, Polygon
 
 MAX_ITEMS = 1000
 RETRY_S = 0.1
@@ -175,6 +180,7 @@ class MissionProtocol:
         self.upload: _Upload | None = None
         self._finished: tuple[tuple[int, int], int, int] | None = None  # partner, type, count
         self._ack_repeats: list[tuple[float, tuple[int, int], int]] = []  # (when, partner, type)
+        self.on_fence_changed: Callable[[], None] | None = None  # the autopilot re-checks
 
     @property
     def items(self) -> list[MissionItem]:
@@ -206,6 +212,9 @@ class MissionProtocol:
                 self.upload = None
                 self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mtype)
                 self.on_mission_changed()
+                if self.on_fence_changed is not None and mtype in (mavlink.MAV_MISSION_TYPE_FENCE,
+                                                                   mavlink.MAV_MISSION_TYPE_ALL):
+                    self.on_fence_changed()
             else:
                 self._ack(partner, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
         elif kind == "MISSION_ACK":
@@ -231,8 +240,7 @@ class MissionProtocol:
             self.stores[mtype] = []
             self.upload = None
             self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mtype)
-            if mtype == 0:
-                self.on_mission_changed()
+            self._changed(mtype)
             return
         if up is not None and up.count == count and up.mission_type == mtype and not up.items:
             self._request(up)  # our first request was lost and the GCS sent the count again
@@ -272,8 +280,7 @@ class MissionProtocol:
             self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mtype)
             t = self.now()
             self._ack_repeats = [(t + dt, partner, mtype) for dt in ACK_REPEATS_S]
-            if mtype == 0:
-                self.on_mission_changed()
+            self._changed(mtype)
         else:
             self._request(up)
 
@@ -297,6 +304,12 @@ class MissionProtocol:
                 it.param1, it.param2, it.param3, it.param4, it.x * scale, it.y * scale, it.z,
                 it.mission_type)
         self.send(msg)
+
+    def _changed(self, mtype: int) -> None:
+        if mtype == mavlink.MAV_MISSION_TYPE_MISSION:
+            self.on_mission_changed()
+        elif mtype == mavlink.MAV_MISSION_TYPE_FENCE and self.on_fence_changed is not None:
+            self.on_fence_changed()
 
     # -- timers -----------------------------------------------------------------------
     def poll(self) -> None:
@@ -326,3 +339,65 @@ class MissionProtocol:
 def _result_name(result: int) -> str:
     entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
     return entry.name if entry else str(result)
+
+
+FENCE_INCLUSION = {mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION}
+_POLYGON_VERTEX = {mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                   mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
+_CIRCLE = {mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
+
+
+class Geofence:
+    """PX4's geofence from the stored fence items, in metres around home (`to_local`).
+
+    Inside means: inside at least one inclusion (when there is any) and inside no exclusion,
+    the test PX4's Geofence::checkPointAgainstAllGeofences makes. A polygon is the run of
+    items its first vertex's param1 counts; a run that is cut short is left out (PX4 keeps
+    only complete polygons)."""
+
+    def __init__(self, items: list[MissionItem], to_local: Callable[[float, float], tuple[float, float]]) -> None:
+        self.inclusions: list[Polygon] = []
+        self.exclusions: list[Polygon] = []
+        i = 0
+        while i < len(items):
+            first = items[i]
+            if first.command in _CIRCLE:
+                shape = Point(*to_local(first.lat_deg, first.lon_deg)).buffer(max(first.param1, 0.0), quad_segs=16)
+                i += 1
+            elif first.command in _POLYGON_VERTEX:
+                n = int(first.param1) if math.isfinite(first.param1) else 0
+                run = items[i:i + n]
+                if n < 3 or len(run) < n or any(it.command != first.command for it in run):
+                    i += 1
+                    continue
+                shape = Polygon([to_local(it.lat_deg, it.lon_deg) for it in run])
+                i += n
+            else:
+                i += 1
+                continue
+            (self.inclusions if first.command in FENCE_INCLUSION else self.exclusions).append(shape)
+        # one prepared geometry for the whole test: it runs every 10 ms step in flight
+        self._allowed = shapely.union_all(self.inclusions) if self.inclusions else None
+        self._kept_out = shapely.union_all(self.exclusions) if self.exclusions else None
+        for g in (self._allowed, self._kept_out):
+            if g is not None:
+                shapely.prepare(g)
+
+    @property
+    def empty(self) -> bool:
+        return not self.inclusions and not self.exclusions
+
+    def inside(self, x: float, y: float) -> bool:
+        if self._allowed is not None and not shapely.contains_xy(self._allowed, x, y):
+            return False
+        return self._kept_out is None or not shapely.contains_xy(self._kept_out, x, y)
+
+    def violations(self, mission: list[MissionItem],
+                   to_local: Callable[[float, float], tuple[float, float]]) -> list[int]:
+        """The mission items (seq) with a position outside the fence: what PX4's mission
+        feasibility check refuses ("Geofence violation for waypoint N", N = seq + 1). Only
+        the items are checked, not the legs between them, as PX4 does."""
+        if self.empty:
+            return []
+        return [it.seq for it in mission
+                if it.is_nav and it.has_position and not self.inside(*to_local(it.lat_deg, it.lon_deg))]

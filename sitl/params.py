@@ -131,6 +131,7 @@ def default_params(flight: FlightLimits, n_cells: int, capacity_mah: float) -> P
         "COM_ARM_WO_GPS": (0, i),
         "NAV_DLL_ACT": (0, i),
         "COM_DL_LOSS_T": (10, i),
+        "GF_ACTION": (2, i),  # Hold: PX4's default, as PX4 SITL (SIH) answered PARAM_REQUEST_READ
         "NAV_ACC_RAD": (fp["NAV_ACC_RAD"], f),
         "NAV_MC_ALT_RAD": (fp["NAV_MC_ALT_RAD"], f),
         "MIS_TAKEOFF_ALT": (2.5, f),
