@@ -1,0 +1,192 @@
+"""The geofence through MAVSDK to the built-in vehicle, as the app sends it: upload and
+read-back, a mission with a waypoint outside the fence refused before takeoff with the
+vehicle's reason (what PX4 SITL answers, tests/px4/test_fence.py), legs that cross an
+exclusion flown until the breach and then GF_ACTION (Hold), and a fence the vehicle refuses
+stopping the flight before the mission goes up."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from pathlib import Path
+
+import pytest
+from shapely.geometry import Point, box
+
+from gcs.errors import UserError
+from gcs.link import CommandRefused
+from gcs.link import events as ev
+from gcs.link.mavsdk_link import MavsdkLink
+from gcs.link.replay import ReplayLink
+from gcs.live.driver import FlightDriver
+from planner.fence import Fence, FenceItem, fence_from_free_space
+from planner.geo import LocalFrame
+from planner.profile import load_profile
+from tests.gcs.helpers import HOME, short_mission, vehicle
+
+pytestmark = pytest.mark.slow
+
+SPEED = 10.0
+FRAME = LocalFrame(HOME[0], HOME[1])
+BLOCK = box(30, -20, 60, 60)  # east, north of home (metres)
+SAFETY_M = 5.0
+# takeoff at home, (0, 20) -> (45, 20): the second waypoint inside the block
+WAYPOINT_INSIDE = [(0, 20), (45, 20), (100, 40)]
+# (0, 20) -> (100, 20): both ends outside, the leg through the block
+LEG_ACROSS = [(0, 20), (100, 20), (100, 40)]
+# around the block
+AROUND = [(0, 20), (0, 80), (100, 80)]
+
+
+def block_fence() -> Fence:
+    return fence_from_free_space(box(-400, -400, 400, 400), [BLOCK], SAFETY_M, FRAME)
+
+
+def crossing_and_around(fence: Fence) -> None:
+    """The geometry the tests rely on (checked, not assumed)."""
+    from shapely.geometry import LineString, Polygon
+
+    zone = Polygon([FRAME.latlon_to_xy([[lat, lon]])[0] for lat, lon in fence.exclusions[0]])
+    assert zone.contains(Point(45, 20)) and not zone.contains(Point(0, 20)) and not zone.contains(Point(100, 20))
+    assert LineString([(0, 20), (100, 20)]).crosses(zone)
+    assert not LineString([(0, 0), *AROUND]).intersects(zone)
+
+
+async def _connected(url: str) -> MavsdkLink:
+    link = MavsdkLink()
+    await link.connect(url, timeout_s=20)
+    return link
+
+
+def test_fence_uploads_reads_back_and_clears(udp_port):
+    fence = block_fence()
+    crossing_and_around(fence)
+
+    async def go(url: str) -> tuple:
+        link = await _connected(url)
+        try:
+            up = await link.upload_fence(fence.items())
+            mission = await link.upload(short_mission(AROUND))
+            cleared = await link.upload_fence([])
+            return up, mission, cleared
+        finally:
+            await link.close()
+
+    with vehicle(udp_port, SPEED) as v:
+        up, mission, cleared = asyncio.run(asyncio.wait_for(go(v.url), 90))
+    assert up.verified and up.items == len(fence.inclusion or []) + sum(map(len, fence.exclusions))
+    assert mission.verified and cleared.verified and cleared.items == 0
+
+
+def _driver(messages: list[str], fence: list[FenceItem]) -> FlightDriver:
+    driver = FlightDriver(profile=load_profile(), record_dir=None, on_message=messages.append)
+    driver.fence = fence
+    return driver
+
+
+async def _run(url: str, driver: FlightDriver, mission) -> tuple[Exception | None, dict]:
+    try:
+        await driver.connect(url, timeout_s=20)
+        try:
+            return None, await asyncio.wait_for(driver.run(mission), 90)
+        except UserError as exc:
+            return exc, driver.summary()
+    finally:
+        await driver.close()
+
+
+def test_a_waypoint_inside_an_exclusion_is_refused_before_takeoff(udp_port, tmp_path):
+    messages: list[str] = []
+    driver = _driver(messages, block_fence().items())
+    driver.record_dir = tmp_path
+    with vehicle(udp_port, SPEED) as v:
+        error, _ = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(WAYPOINT_INSIDE)), 120))
+    assert isinstance(error, CommandRefused), (error, messages)
+    assert error.command == "start mission"
+    assert error.status_text == "Switching to Mission is currently not available"
+    # the vehicle's reason, seq 3 counted from 1 as PX4 does
+    assert "vehicle: Geofence violation for waypoint 4" in messages
+    assert any(m.startswith("geofence uploaded and verified") for m in messages)
+    assert not driver.state.flew and driver.state.landed == "on_ground"
+
+
+def test_a_leg_across_an_exclusion_is_flown_until_the_breach_then_holds(udp_port):
+    fence = block_fence()
+    crossing_and_around(fence)
+
+    async def go(url: str) -> tuple[list[str], list[ev.FlightMode], list[tuple[float, float]]]:
+        link = await _connected(url)
+        said: list[str] = []
+        modes: list[ev.FlightMode] = []
+        track: list[tuple[float, float]] = []
+        stream = link.events()
+        try:
+            await link.upload_fence(fence.items())
+            await link.upload(short_mission(LEG_ACROSS, alt_m=15.0))
+            await link.arm()
+            await link.start()
+            loop = asyncio.get_running_loop()
+            deadline, held_since = loop.time() + 60.0, None
+            async for e in stream:
+                if isinstance(e, ev.StatusText):
+                    said.append(e.text)
+                elif isinstance(e, ev.FlightMode):
+                    modes.append(e)
+                elif isinstance(e, ev.Position):
+                    track.append(tuple(FRAME.latlon_to_xy([[e.lat_deg, e.lon_deg]])[0]))
+                breached = "Failsafe activated" in said
+                if breached and held_since is None:
+                    held_since = loop.time()
+                # a few seconds of hold (at SPEED: tens of vehicle seconds), or give up
+                if (held_since is not None and loop.time() - held_since > 3.0) or loop.time() > deadline:
+                    break
+        finally:
+            await stream.aclose()
+            await link.close()
+        return said, modes, track
+
+    with vehicle(udp_port, SPEED) as v:
+        said, modes, track = asyncio.run(asyncio.wait_for(go(v.url), 120))
+    assert "Geofence: approaching or outside geofence" in said, said
+    i = said.index("Geofence: approaching or outside geofence")
+    assert said[i + 1] == "Failsafe activated"
+    assert modes[-1].mode == "AUTO.LOITER", [m.mode for m in modes]
+    # it braked from 8 m/s past the fence edge (x 25 m on this leg), before the block's far
+    # side (65 m) and far short of the leg's end (100 m)
+    east = max(x for x, _ in track)
+    assert 25.0 < east < 65.0, east
+    last = track[-20:]
+    assert max(x for x, _ in last) - min(x for x, _ in last) < 1.0  # holding
+
+
+def test_a_fence_the_vehicle_refuses_stops_the_flight_before_the_mission(udp_port):
+    # 1001 vertices: more items than the vehicle stores (it answers MAV_MISSION_NO_SPACE)
+    ring = [Point(0, 0).buffer(300, quad_segs=250).exterior.coords[i] for i in range(1001)]
+    too_big = Fence([tuple(FRAME.xy_to_latlon([xy])[0]) for xy in ring], [])
+    messages: list[str] = []
+    driver = _driver(messages, too_big.items())
+    with vehicle(udp_port, SPEED) as v:
+        error, _ = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(AROUND)), 120))
+    assert isinstance(error, UserError) and not isinstance(error, CommandRefused)
+    text = str(error)
+    assert "refused the geofence (TOO_MANY_MISSION_ITEMS: Mission rejected: 1001 items" in text and "--no-fence" in text and "\n" not in text, text
+    assert driver.upload_report is None  # the mission never went up
+
+
+def test_a_recording_refuses_a_fence(tmp_path: Path):
+    link = ReplayLink(tmp_path / "none.tlog")
+    with pytest.raises(CommandRefused, match="upload a geofence.*recording"):
+        asyncio.run(link.upload_fence(block_fence().items()))
+
+
+def test_fly_with_a_map_sends_its_fence_and_no_fence_leaves_it_out():
+    from gcs.commands.fly import load_flight
+    from planner.maps import load_map
+
+    demo = load_map("demo")
+    args = argparse.Namespace(mission=None, map="demo", start=demo.takeoff, goal=demo.landing,
+                              route="eepp", no_fence=False)
+    mission, _, _, fence = load_flight(args, load_profile())
+    assert fence and {it.command for it in fence} == {5001, 5002}
+    args.no_fence = True
+    assert load_flight(args, load_profile())[3] is None
