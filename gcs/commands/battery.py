@@ -11,7 +11,7 @@ import argparse
 import csv
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from battery.errors import BatteryInputError
 from gcs.output import format_table, print_json
@@ -20,10 +20,10 @@ if TYPE_CHECKING:
     import numpy as np
 
     from battery.evaluation import FlightRun
-    from battery.pack import PackSpec
+    from battery.pack import Pack, PackSpec
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from battery.flights import FLIGHTS  # numpy, not the pack model
 
     parser = subparsers.add_parser(
@@ -132,7 +132,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         if not 0 <= args.weak_cell < spec.ns:
             raise BatteryInputError(f"--weak-cell must be in 0..{spec.ns - 1}, got {args.weak_cell}")
 
-        def weaken(pack, index=args.weak_cell):
+        def weaken(pack: Pack, index: int = args.weak_cell) -> None:
             pack.weaken_cell(index, capacity_factor=0.85, resistance_factor=1.3)
 
     args.drop = _fraction_pct("--drop-pct", args.drop_pct, 0.0, 95.0)
@@ -149,7 +149,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _report(spec: PackSpec, run: FlightRun, args: argparse.Namespace) -> dict:
+def _report(spec: PackSpec, run: FlightRun, args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     tr = run.trace
@@ -177,7 +177,7 @@ def _report(spec: PackSpec, run: FlightRun, args: argparse.Namespace) -> dict:
     }
 
 
-def _text(spec: PackSpec, run: FlightRun, r: dict, args: argparse.Namespace) -> str:
+def _text(spec: PackSpec, run: FlightRun, r: dict[str, Any], args: argparse.Namespace) -> str:
     lines = [
         f"{r['flight']} flight, {r['minutes']:g} min on {spec.name} ({spec.ns}S{spec.np}P "
         f"{spec.capacity_ah:g} Ah), seed {r['seed']}: {r['energy_wh']:.1f} Wh, "
@@ -193,7 +193,7 @@ def _text(spec: PackSpec, run: FlightRun, r: dict, args: argparse.Namespace) -> 
     headers = ["estimator", "RMSE %", "max err %", "converged s", "in 3σ %", "final %", "true %"]
     rows = []
 
-    def row(name: str, s: dict) -> list:
+    def row(name: str, s: dict[str, Any]) -> list[Any]:
         return [name, s["soc_rmse_pct"], s["soc_max_error_pct"], s["converge_time_s"],
                 s["inside_3sigma_pct"], s["final_soc_pct"], s["final_truth_pct"]]
 

@@ -8,10 +8,14 @@ import io
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import UserError
 from gcs.output import _jsonable, format_table, print_json
+
+if TYPE_CHECKING:
+    from gcs.logbook.store import Logbook
+    from gcs.logbook.trend import PackSummary
 
 # the columns `list` shows (all of them are in `show`, `--json` and `export`)
 LIST_COLUMNS = (
@@ -23,7 +27,7 @@ LIST_COLUMNS = (
 )  # fmt: skip
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--logbook", metavar="PATH",
                         help="the logbook file (default: logbook.sqlite in the per-user data folder)")  # fmt: skip
@@ -75,8 +79,8 @@ def _filters(p: argparse.ArgumentParser) -> None:
     p.add_argument("--limit", type=int, metavar="N", help="at most N flights")
 
 
-def _open(args: argparse.Namespace):
-    from gcs.logbook import Logbook
+def _open(args: argparse.Namespace) -> Logbook:
+    from gcs.logbook.store import Logbook
 
     return Logbook.open(args.logbook)
 
@@ -120,7 +124,7 @@ def run_import(args: argparse.Namespace) -> int:
     return 2 if report.failed else 0
 
 
-def _selected(args: argparse.Namespace, book) -> list[dict[str, Any]]:
+def _selected(args: argparse.Namespace, book: Logbook) -> list[dict[str, Any]]:
     if args.limit is not None and args.limit < 1:
         raise UserError(f"--limit {args.limit}: must be 1 or more")
     return book.flights(pack=args.pack, vehicle=args.vehicle, since=args.since,
@@ -205,7 +209,7 @@ def _pm(value: float | None, se: float | None) -> str:
     return f"{value:+.3f} ± {se:.3f}"
 
 
-def _plots(book, packs, out: Path) -> dict[str, str]:
+def _plots(book: Logbook, packs: list[PackSummary], out: Path) -> dict[str, str]:
     from gcs.logbook.plots import trend_png
     from gcs.logbook.trend import pack_points
     from planner.formats.atomic import atomic_write_bytes

@@ -12,16 +12,20 @@ import argparse
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from gcs.cli import bounds_type, latlon_type
 from gcs.errors import UserError
 from gcs.output import format_table, print_json
 
+if TYPE_CHECKING:
+    from planner.plan import PlanResult
+
 MODELS = ("physics", "paper")
 METHODS = ("optimal", "paper")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "plan",
         help="plan SPP and EEPP routes around obstacles and write the mission files",
@@ -53,8 +57,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _image_options(args: argparse.Namespace) -> dict:
-    opts = {}
+def _image_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
     if args.bounds:
         opts["bounds"] = args.bounds
     if args.color:
@@ -123,28 +127,30 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def bound_figures(result) -> dict:
+def bound_figures(result: PlanResult) -> dict[str, Any]:
     """The method, and how close EEPP is to the best any collision-free route could do."""
     bound = result.lower_bound_mission_j
-    out = {"method": result.method,
-           "lower_bound_energy_wh": bound / 3600.0 if bound is not None else None,
-           "lower_bound_route_energy_wh": result.lower_bound_route_j / 3600.0 if bound is not None else None,
-           "eepp_mission_energy_wh": result.mission_energy_j(result.eepp) / 3600.0,
-           "gap_pct": result.gap_pct}
+    route_bound = result.lower_bound_route_j  # None exactly when `bound` is
+    out: dict[str, Any] = {
+        "method": result.method,
+        "lower_bound_energy_wh": bound / 3600.0 if bound is not None else None,
+        "lower_bound_route_energy_wh": route_bound / 3600.0 if route_bound is not None else None,
+        "eepp_mission_energy_wh": result.mission_energy_j(result.eepp) / 3600.0,
+        "gap_pct": result.gap_pct}
     if result.method == "optimal":
         out["eepp_optimised_from"] = result.eepp_from
         out["notes"] = list(result.notes)
     return out
 
 
-def render(fig: dict, files: dict[str, str]) -> str:
+def render(fig: dict[str, Any], files: dict[str, str]) -> str:
     spp, eepp = fig["routes"]["spp"], fig["routes"]["eepp"]
 
     def pct(key: str) -> float:
         a, b = spp[key], eepp[key]
         return 100.0 * (a - b) / a if a else float("nan")
 
-    rows = [
+    rows: list[tuple[str, Any, Any, float | str]] = [
         ("Total trajectory distance (m)", spp["distance_m"], eepp["distance_m"], pct("distance_m")),
         ("Flight time, route (s)", spp["time_s"], eepp["time_s"], pct("time_s")),
         (f"Predicted energy, route (Wh, {fig['model']})", spp["energy_wh"], eepp["energy_wh"], pct("energy_wh")),
@@ -159,8 +165,9 @@ def render(fig: dict, files: dict[str, str]) -> str:
                  ("Usable, lower bound (Wh)", go["spp"]["usable_lower_wh"], go["eepp"]["usable_lower_wh"], ""),
                  (f"Go / no-go (reserve {go['eepp']['reserve_pct']:g} %)", go["spp"]["verdict"], go["eepp"]["verdict"], "")]
     lines = [format_table(["", "SPP", "EEPP", "(SPP-EEPP)/SPP %"], rows)]
-    for name in ("spp", "eepp") if go else ():
-        lines.append(f"{name.upper()} {go[name]['go_reason']}")
+    if go:
+        for name in ("spp", "eepp"):
+            lines.append(f"{name.upper()} {go[name]['go_reason']}")
     vis = fig["visibility_lower_bound_m"]
     lines.append(f"Visibility-graph lower bound of distance: {vis:.1f} m "
                  f"(SPP {100.0 * (spp['distance_m'] / vis - 1):.1f} % longer)")

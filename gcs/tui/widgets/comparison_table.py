@@ -25,15 +25,17 @@ NARROW = (16, 9, 9)
 NARROW_BELOW = 100
 
 
-class ComparisonTable(DataTable):
+class ComparisonTable(DataTable[str | Text]):
     # header and the rows of the Plan screen's comparison (five figures and three of the go /
     # no-go); the Analyse screen sizes its own
     DEFAULT_CSS = """
     ComparisonTable { height: 10; }
     """
 
-    def __init__(self, a_name: str = "SPP", b_name: str = "EEPP", **kwargs: object) -> None:
-        super().__init__(cursor_type="none", zebra_stripes=True, cell_padding=0, **kwargs)
+    def __init__(self, a_name: str = "SPP", b_name: str = "EEPP", *, name: str | None = None,
+                 id: str | None = None, classes: str | None = None, disabled: bool = False) -> None:
+        super().__init__(cursor_type="none", zebra_stripes=True, cell_padding=0, name=name, id=id,
+                         classes=classes, disabled=disabled)
         self._names = (a_name, b_name)
         self._figures: tuple[Row, ...] = ()
         self._narrow = False
