@@ -32,6 +32,9 @@ MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
 MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
 MAV_FRAME_GLOBAL = 0
 EDGE_MARGIN_M = 0.05
+# Fence items PX4 stores: 64 accepted, 65 refused (MAV_MISSION_NO_SPACE), seen on PX4 SITL
+# (SIH quadrotor, /work/shared/px4-sitl) with one polygon and with several.
+PX4_FENCE_ITEMS_MAX = 64
 
 LatLon = tuple[float, float]
 
@@ -110,27 +113,45 @@ def _largest(geom: object) -> Polygon | None:
 
 
 def fence_from_free_space(boundary: Polygon, obstacles: Sequence[Polygon], safety_radius_m: float,
-                          frame: LocalFrame, margin_m: float = EDGE_MARGIN_M) -> Fence:
+                          frame: LocalFrame, margin_m: float = EDGE_MARGIN_M,
+                          max_items: int = PX4_FENCE_ITEMS_MAX) -> Fence:
     """The fence of a map in local metres: its boundary, and its obstacles as drawn grown
     by the safety radius and merged (`planner.freespace.FreeSpace`'s boundary, raw and
-    safety_radius_m).
+    safety_radius_m), in at most `max_items` vertices.
 
     Every route keeps at least the safety radius from every obstacle (the paper's routes
     keep the larger circumscribed buffer): the exclusions are the round buffers drawn from
     inside (vertices on the circle, chords within it), so no planned route enters them.
+    To fit the vehicle's fence store the arcs get fewer chords (3, 2, then 1 per quarter
+    circle: still inside the circle, still around the obstacle), and as a last resort the
+    obstacles are fenced as drawn (no safety margin); more vertices than that -> ValueError.
     A buffer's holes (free space ringed by obstacles) are kept out with it: a polygon
     fence has no holes."""
     grown = _largest(boundary.buffer(margin_m, join_style="mitre")) if margin_m > 0 else boundary
+    inclusion = _ring_latlon(grown, frame) if grown is not None else None
     radius = max(safety_radius_m - margin_m, 0.0)
-    buffers = [o.buffer(radius, quad_segs=QUAD_SEGS) if radius > 0 else o for o in obstacles]
+    for quad_segs in (QUAD_SEGS, 2, 1, 0):
+        exclusions = _exclusions(obstacles, radius if quad_segs else 0.0, max(quad_segs, 1), frame)
+        fence = Fence(inclusion, exclusions)
+        count = len(inclusion or []) + sum(len(p) for p in exclusions)
+        if count <= max_items:
+            return fence
+    raise ValueError(f"the map's geofence needs {count} vertices even with its obstacles as drawn; "
+                     f"the vehicle stores at most {max_items} (fly with --no-fence, or a simpler map)")
+
+
+def _exclusions(obstacles: Sequence[Polygon], radius_m: float, quad_segs: int,
+                frame: LocalFrame) -> list[list[LatLon]]:
+    buffers = [o.buffer(radius_m, quad_segs=quad_segs) if radius_m > 0 else o for o in obstacles]
     merged = shapely.union_all(buffers) if buffers else Polygon()
-    exclusions = [_ring_latlon(Polygon(piece.exterior), frame)
-                  for piece in getattr(merged, "geoms", [merged])
-                  if isinstance(piece, Polygon) and not piece.is_empty]
-    return Fence(_ring_latlon(grown, frame) if grown is not None else None, exclusions)
+    # union_all leaves collinear vertices where buffers met: they cost fence items for nothing
+    return [_ring_latlon(Polygon(piece.exterior).simplify(0.0), frame)
+            for piece in getattr(merged, "geoms", [merged])
+            if isinstance(piece, Polygon) and not piece.is_empty]
 
 
-def plan_fence(result: PlanResult) -> Fence:
+def plan_fence(result: PlanResult, max_items: int = PX4_FENCE_ITEMS_MAX) -> Fence:
     """The fence of a plan: its map's boundary and its obstacles with the safety radius."""
     free = result.free
-    return fence_from_free_space(free.boundary, free.raw, free.safety_radius_m, free.frame)
+    return fence_from_free_space(free.boundary, free.raw, free.safety_radius_m, free.frame,
+                                 max_items=max_items)

@@ -27,6 +27,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from shapely.geometry import Point, Polygon
 
 MAX_ITEMS = 1000
+# PX4 SITL stores 64 fence items (65 -> NO_SPACE, with no STATUSTEXT; we say why).
+MAX_FENCE_ITEMS = 64
 RETRY_S = 0.1
 TIMEOUT_S = 5.0
 # The final MISSION_ACK is the one message nobody asks for again: MAVSDK waits for it and
@@ -227,8 +229,9 @@ class MissionProtocol:
         if mtype not in self.stores:
             self._ack(partner, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
             return
-        if count > MAX_ITEMS:
-            self.status(mavlink.MAV_SEVERITY_CRITICAL, f"Mission rejected: {count} items, at most {MAX_ITEMS}")
+        limit = MAX_FENCE_ITEMS if mtype == mavlink.MAV_MISSION_TYPE_FENCE else MAX_ITEMS
+        if count > limit:
+            self.status(mavlink.MAV_SEVERITY_CRITICAL, f"Mission rejected: {count} items, at most {limit}")
             self._ack(partner, mavlink.MAV_MISSION_NO_SPACE, mtype)
             self.upload = None
             return

@@ -113,7 +113,10 @@ def load_flight(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, 
     if not getattr(args, "no_fence", False):  # callers that build their own args may lack it
         from planner.fence import plan_fence
 
-        fence = plan_fence(result).items()
+        try:
+            fence = plan_fence(result).items()
+        except ValueError as exc:  # more vertices than the vehicle stores
+            raise UserError(f"{args.map}: {exc}") from None
     return mission, prediction, map_note(obstacle_map), fence
 
 

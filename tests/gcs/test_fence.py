@@ -38,15 +38,21 @@ LEG_ACROSS = [(0, 20), (100, 20), (100, 40)]
 AROUND = [(0, 20), (0, 80), (100, 80)]
 
 
+def block_fence_at(home: tuple[float, float, float] = HOME) -> Fence:
+    """The fence of BLOCK (east, north of `home`) with SAFETY_M, in a 800 m square."""
+    return fence_from_free_space(box(-400, -400, 400, 400), [BLOCK], SAFETY_M, LocalFrame(home[0], home[1]))
+
+
 def block_fence() -> Fence:
-    return fence_from_free_space(box(-400, -400, 400, 400), [BLOCK], SAFETY_M, FRAME)
+    return block_fence_at(HOME)
 
 
-def crossing_and_around(fence: Fence) -> None:
+def crossing_and_around(fence: Fence, home: tuple[float, float, float] = HOME) -> None:
     """The geometry the tests rely on (checked, not assumed)."""
     from shapely.geometry import LineString, Polygon
 
-    zone = Polygon([FRAME.latlon_to_xy([[lat, lon]])[0] for lat, lon in fence.exclusions[0]])
+    frame = LocalFrame(home[0], home[1])
+    zone = Polygon([frame.latlon_to_xy([[lat, lon]])[0] for lat, lon in fence.exclusions[0]])
     assert zone.contains(Point(45, 20)) and not zone.contains(Point(0, 20)) and not zone.contains(Point(100, 20))
     assert LineString([(0, 20), (100, 20)]).crosses(zone)
     assert not LineString([(0, 0), *AROUND]).intersects(zone)
@@ -160,8 +166,8 @@ def test_a_leg_across_an_exclusion_is_flown_until_the_breach_then_holds(udp_port
 
 
 def test_a_fence_the_vehicle_refuses_stops_the_flight_before_the_mission(udp_port):
-    # 1001 vertices: more items than the vehicle stores (it answers MAV_MISSION_NO_SPACE)
-    ring = [Point(0, 0).buffer(300, quad_segs=250).exterior.coords[i] for i in range(1001)]
+    # 65 vertices: one more fence item than the vehicle stores, as PX4 (MAV_MISSION_NO_SPACE)
+    ring = [Point(0, 0).buffer(300, quad_segs=250).exterior.coords[i] for i in range(65)]
     too_big = Fence([tuple(FRAME.xy_to_latlon([xy])[0]) for xy in ring], [])
     messages: list[str] = []
     driver = _driver(messages, too_big.items())
@@ -169,7 +175,7 @@ def test_a_fence_the_vehicle_refuses_stops_the_flight_before_the_mission(udp_por
         error, _ = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(AROUND)), 120))
     assert isinstance(error, UserError) and not isinstance(error, CommandRefused)
     text = str(error)
-    assert "refused the geofence (TOO_MANY_MISSION_ITEMS: Mission rejected: 1001 items" in text and "--no-fence" in text and "\n" not in text, text
+    assert "refused the geofence (TOO_MANY_MISSION_ITEMS: Mission rejected: 65 items, at most 64" in text and "--no-fence" in text and "\n" not in text, text
     assert driver.upload_report is None  # the mission never went up
 
 

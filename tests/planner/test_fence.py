@@ -104,3 +104,24 @@ def test_malformed_fence_items_are_refused(items, why) -> None:
 def test_a_polygon_of_two_vertices_cannot_be_made() -> None:
     with pytest.raises(ValueError, match="at least 3"):
         Fence(None, [[(1.0, 1.0), (2.0, 2.0)]]).items()
+
+
+def test_a_fence_is_fitted_to_the_vehicles_store_keeping_the_obstacles_out(demo) -> None:
+    m, result, _ = demo
+    full = plan_fence(result, max_items=10_000)
+    fitted = plan_fence(result)  # PX4's 64 items
+    assert len(full.items()) > 64 >= len(fitted.items())
+    zones = [_lonlat(p) for p in fitted.exclusions]
+    big = [_lonlat(p) for p in full.exclusions]
+    for obstacle in m.obstacles:
+        assert any(z.contains(obstacle) for z in zones)
+    for z in zones:  # fewer chords of the same circles: inside the finer fence
+        assert any(b.buffer(1e-9).contains(z) for b in big)
+    bare = plan_fence(result, max_items=len(fitted.inclusion or []) + sum(len(o.exterior.coords) - 1 for o in m.obstacles))
+    assert all(any(_lonlat(p).buffer(1e-9).contains(o) for p in bare.exclusions) for o in m.obstacles)
+
+
+def test_a_map_too_detailed_for_the_vehicle_says_so(demo) -> None:
+    _, result, _ = demo
+    with pytest.raises(ValueError, match=r"needs \d+ vertices .* at most 20 \(fly with --no-fence"):
+        plan_fence(result, max_items=20)
