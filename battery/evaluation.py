@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class Scores:
     final_soc: float
     final_truth: float
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, float]:
         return {
             "soc_rmse_pct": 100.0 * self.rmse,
             "soc_rmse_whole_flight_pct": 100.0 * self.rmse_all,
@@ -83,11 +84,12 @@ class FlightRun:
     ekf_cpu_seconds: float  # CPU time of this process for it (robust to a busy machine)
     final_sop_power_w: float
     weakest_cell: int | None
-    extras: dict = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)
 
     @property
     def truth_soc(self) -> np.ndarray:
-        return self.truth_cell_soc.min(axis=1)
+        soc: np.ndarray = self.truth_cell_soc.min(axis=1)
+        return soc
 
     @property
     def cell_steps_per_s(self) -> float:

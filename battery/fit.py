@@ -56,7 +56,7 @@ class CellFit:
     notes: tuple[str, ...] = field(default=())
 
     def ocv_curve(self) -> OcvCurve:
-        return OcvCurve(self.ocv_soc, self.ocv_v, self.interpolation)
+        return OcvCurve(self.ocv_soc.tolist(), self.ocv_v.tolist(), self.interpolation)
 
 
 def _check_record(t_s: np.ndarray, current_a: np.ndarray, voltage_v: np.ndarray
@@ -151,7 +151,7 @@ def fit_bench_discharge(t_s: np.ndarray, current_a: np.ndarray, voltage_v: np.nd
                      "continued")
     soc[-1] = 0.0
     ocv_soc, ocv_v = soc[::-1], v_rest[::-1]
-    ocv = OcvCurve(ocv_soc, ocv_v, interpolation)
+    ocv = OcvCurve(ocv_soc.tolist(), ocv_v.tolist(), interpolation)
     z = 1.0 - charge / capacity
     ecm, sigma, rms = _fit_ecm(t, i, v, ocv.voltage(z), capacity)
     # capacity doubt: where the cut-off fell (the OCV doubt over the slope near empty, as
@@ -195,10 +195,12 @@ def _fit_ecm(t: np.ndarray, i: np.ndarray, v: np.ndarray, ocv_v: np.ndarray,
 
     def model(x: np.ndarray) -> np.ndarray:
         r0, r1, tau1, r2, tau2 = np.exp(x)
-        return ocv_v - r0 * i - rc_response(t, i, r1, tau1) - rc_response(t, i, r2, tau2)
+        out: np.ndarray = ocv_v - r0 * i - rc_response(t, i, r1, tau1) - rc_response(t, i, r2, tau2)
+        return out
 
     def residual(x: np.ndarray) -> np.ndarray:
-        return model(x) - v
+        out: np.ndarray = model(x) - v
+        return out
 
     sol = least_squares(residual, x0, method="trf", x_scale=1.0)
     r0, r1, tau1, r2, tau2 = np.exp(sol.x)

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from battery.ekf import CellEkf, StateBounds
+from battery.ekf import CellEkf, StateBounds, VoltageOnlyEkf
 from battery.estimator import PackEstimator
 from battery.evaluation import SensorNoise, telemetry
 from battery.flights import power_profile
@@ -40,14 +41,14 @@ class CaseResult:
     samples: int
     final_error: float  # estimate - truth of the pack SOC at the end
     final_sigma: float
-    extras: dict = field(default_factory=dict, compare=False)
+    extras: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
     def met(self) -> bool:
         return (self.soc_rmse <= TARGET_RMSE and self.inside_3sigma >= TARGET_INSIDE_3SIGMA
                 and self.nonphysical_samples == 0)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"case": self.name, "soc_rmse_pct": 100 * self.soc_rmse,
                 "inside_3sigma_pct": 100 * self.inside_3sigma,
                 "nonphysical_samples": self.nonphysical_samples, "samples": self.samples,
@@ -67,7 +68,7 @@ def trace_from_arrays(t_s: np.ndarray, current_a: np.ndarray, cell_voltages_v: n
                      np.cumsum(power * dt), np.zeros(t_s.size, bool))
 
 
-def nonphysical(f, bounds: StateBounds) -> bool:
+def nonphysical(f: CellEkf | VoltageOnlyEkf, bounds: StateBounds) -> bool:
     """Is any state of the filter outside its physical range (or not a number)?"""
     if not (np.all(np.isfinite(f.x)) and np.all(np.isfinite(f.p))):
         return True
@@ -87,7 +88,7 @@ def nonphysical(f, bounds: StateBounds) -> bool:
 
 
 def run_case(name: str, spec: PackSpec, trace: PackTrace, *, sensor: SensorNoise = DEFAULT_SENSOR,
-             seed: int = 0, start_s: float = 0.0, **estimator_kwargs) -> CaseResult:
+             seed: int = 0, start_s: float = 0.0, **estimator_kwargs: Any) -> CaseResult:
     """Run PackEstimator(spec, **estimator_kwargs) from `start_s` on (a start from the
     first voltage unless an initial_soc is given) over the trace's telemetry."""
     rows, samples = telemetry(trace, sensor, seed)
@@ -104,6 +105,7 @@ def run_case(name: str, spec: PackSpec, trace: PackTrace, *, sensor: SensorNoise
     for j, m in enumerate(samples):
         e = est.update(m)
         z[j], s[j] = e.cell_soc, e.cell_sigma
+        assert est.filter is not None  # started by the first update
         bad += nonphysical(est.filter, bounds)
     err = z - truth
     pack = np.argmin(z, axis=1)
@@ -150,7 +152,7 @@ def _scale_all(capacity: float = 1.0, resistance: float = 1.0) -> Callable[[Pack
 
 
 def ecm_cases(spec: PackSpec, seed: int = 0, minutes: float = 6.0
-              ) -> list[tuple[str, PackTrace, dict]]:
+              ) -> list[tuple[str, PackTrace, dict[str, Any]]]:
     """The cases our ECM can be the truth of: (name, truth, run_case keywords).
 
     Every case starts from rest at a seeded SOC between 75 and 100 % (the filter reads its
@@ -158,7 +160,7 @@ def ecm_cases(spec: PackSpec, seed: int = 0, minutes: float = 6.0
     """
     rng = np.random.default_rng(seed)
     z0 = float(rng.uniform(0.75, 1.0))
-    cases: list[tuple[str, PackTrace, dict]] = [
+    cases: list[tuple[str, PackTrace, dict[str, Any]]] = [
         ("matched", _ecm_truth(spec, seed, minutes, z0), {}),
         ("resistance +30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=1.3)), {}),
         ("resistance -30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=0.7)), {}),

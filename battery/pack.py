@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy import ndarray  # `np` is also a PackSpec field (cells in parallel)
 
 from battery.cell import (
     CellModel,
@@ -79,7 +80,7 @@ class PackSpec:
         return self.ns * float(self.cell.ocv.voltage(0.5))
 
     def cell_model(
-        self, capacity_factor: np.ndarray | float = 1.0, resistance_factor: np.ndarray | float = 1.0
+        self, capacity_factor: ndarray | float = 1.0, resistance_factor: ndarray | float = 1.0
     ) -> CellModel:
         """The Ns series positions as cells (nominal unless factors are given).
 
