@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
+import numpy.typing as npt
 import shapely
 from scipy.spatial import Delaunay
 
@@ -27,6 +28,8 @@ START, GOAL = "start", "goal"
 MAX_SITES = 12000
 LINKS_PER_END = 6
 
+Node = int | str  # a Voronoi vertex's index, or START / GOAL
+
 
 @dataclass
 class Roadmap:
@@ -36,10 +39,10 @@ class Roadmap:
     sites: int
     raw_vertices: int
 
-    def edge_xy(self, u, v, key) -> np.ndarray:
+    def edge_xy(self, u: Node, v: Node, key: int) -> np.ndarray:
         """Polyline of edge (u, v, key) oriented from u to v."""
         data = self.graph.edges[u, v, key]
-        xy = data["xy"]
+        xy: np.ndarray = data["xy"]
         return xy if data["tail"] == u else xy[::-1]
 
 
@@ -81,24 +84,24 @@ def voronoi_edges(sites: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centres, np.column_stack([i[keep], j[keep]])
 
 
-def build_roadmap(fs: FreeSpace, start_xy, goal_xy, spacing_m: float) -> Roadmap:
-    start_xy = np.asarray(start_xy, dtype=float)
-    goal_xy = np.asarray(goal_xy, dtype=float)
+def build_roadmap(fs: FreeSpace, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike, spacing_m: float) -> Roadmap:
+    start = np.asarray(start_xy, dtype=float)
+    goal = np.asarray(goal_xy, dtype=float)
     sites = site_points(fs, spacing_m)
     vertices, ridges = voronoi_edges(sites) if len(sites) >= 4 else (np.zeros((0, 2)), np.zeros((0, 2), int))
     free_v = fs.points_free(vertices) if len(vertices) else np.zeros(0, bool)
     ridges = ridges[free_v[ridges[:, 0]] & free_v[ridges[:, 1]]]
     ok = fs.segments_ok(vertices[ridges[:, 0]], vertices[ridges[:, 1]]) if len(ridges) else np.zeros(0, bool)
-    adj: dict = {}
+    adj: dict[Node, set[Node]] = {}
     for i, j in ridges[ok].tolist():
         adj.setdefault(i, set()).add(j)
         adj.setdefault(j, set()).add(i)
-    pos = {n: vertices[n] for n in adj}
-    pos[START], pos[GOAL] = start_xy, goal_xy
+    pos: dict[Node, np.ndarray] = {n: vertices[n] for n in adj if isinstance(n, int)}  # all, so far
+    pos[START], pos[GOAL] = start, goal
     adj[START], adj[GOAL] = set(), set()
     _link(adj, pos, fs, START)
     _link(adj, pos, fs, GOAL)
-    if fs.segments_ok(start_xy, goal_xy)[0]:
+    if fs.segments_ok(start, goal)[0]:
         adj[START].add(GOAL)
         adj[GOAL].add(START)
     _prune_dead_ends(adj, keep={START, GOAL})
@@ -106,10 +109,10 @@ def build_roadmap(fs: FreeSpace, start_xy, goal_xy, spacing_m: float) -> Roadmap
     if GOAL not in component:
         raise PlanError("no route: start and goal are not connected in the free space (obstacles or buffers block every way)")
     adj = {n: adj[n] for n in component}
-    return Roadmap(_contract(adj, pos, fs, spacing_m), start_xy, goal_xy, len(sites), len(vertices))
+    return Roadmap(_contract(adj, pos, fs, spacing_m), start, goal, len(sites), len(vertices))
 
 
-def _link(adj: dict, pos: dict, fs: FreeSpace, end: str) -> None:
+def _link(adj: dict[Node, set[Node]], pos: dict[Node, np.ndarray], fs: FreeSpace, end: str) -> None:
     """Join `end` to the nearest roadmap vertices it can see."""
     nodes = [n for n in adj if n not in (START, GOAL)]
     if not nodes:
@@ -131,7 +134,7 @@ def _link(adj: dict, pos: dict, fs: FreeSpace, end: str) -> None:
             return
 
 
-def _prune_dead_ends(adj: dict, keep: set) -> None:
+def _prune_dead_ends(adj: dict[Node, set[Node]], keep: set[Node]) -> None:
     queue = deque(n for n, nb in adj.items() if len(nb) <= 1 and n not in keep)
     while queue:
         n = queue.popleft()
@@ -143,7 +146,7 @@ def _prune_dead_ends(adj: dict, keep: set) -> None:
                 queue.append(m)
 
 
-def _component(adj: dict, root) -> set:
+def _component(adj: dict[Node, set[Node]], root: Node) -> set[Node]:
     seen, stack = {root}, [root]
     while stack:
         for m in adj[stack.pop()]:
@@ -153,25 +156,26 @@ def _component(adj: dict, root) -> set:
     return seen
 
 
-def _node_order(n) -> tuple:
+def _node_order(n: Node) -> tuple[int, Node]:
     """Vertex indices, then START and GOAL: a set's order of str keys changes with
     PYTHONHASHSEED, and the graph's node ids (and its drawing) must not."""
     return (1, n) if isinstance(n, str) else (0, n)
 
 
-def _contract(adj: dict, pos: dict, fs: FreeSpace, spacing_m: float) -> nx.MultiGraph:
+def _contract(adj: dict[Node, set[Node]], pos: dict[Node, np.ndarray], fs: FreeSpace,
+              spacing_m: float) -> nx.MultiGraph:
     junction = {n for n, nb in adj.items() if len(nb) != 2 or n in (START, GOAL)}
     out = nx.MultiGraph()
-    ids: dict = {}
+    ids: dict[Node, Node] = {}
 
-    def nid(n):
+    def nid(n: Node) -> Node:
         if n not in ids:
             ids[n] = n if n in (START, GOAL) else len(ids)
             out.add_node(ids[n], xy=np.asarray(pos[n], dtype=float))
         return ids[n]
 
-    seen = set()
-    chains = []
+    seen: set[tuple[Node, Node]] = set()
+    chains: list[list[Node]] = []
     for j in sorted(junction, key=_node_order):
         nid(j)
         for first in sorted(adj[j], key=_node_order):

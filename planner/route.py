@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -80,6 +81,7 @@ class Route:
                 powers.append(piece[1][:-1])
                 t0 += float(piece[0][-1])
                 continue
+            assert legs is not None  # a vertical piece: its legs, no trace
             for duration, climb in legs:
                 n = max(2, int(np.ceil(duration / dt_s)))
                 times.append(t0 + np.linspace(0.0, duration, n, endpoint=False))
@@ -96,7 +98,7 @@ class Route:
         f = self.model.flight
         return vertical_cost(self.model, f.climb_legs(0.0, self.alt_m) + f.descent_legs(self.alt_m))[1]
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "model": self.model.name,
