@@ -1,5 +1,6 @@
 """The plan's free space as a MAVLink geofence: the map's boundary as an inclusion polygon,
-the obstacles grown by the safety radius the planner keeps (merged) as exclusion polygons.
+the obstacles grown (merged) as exclusion polygons: by the safety radius the planner keeps,
+less the acceptance radius the vehicle cuts corners by (`plan_fence`).
 
 One mission item per vertex (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION,
 param1 = the polygon's vertex count, frame GLOBAL, z 0), as QGroundControl uploads a
@@ -151,7 +152,14 @@ def _exclusions(obstacles: Sequence[Polygon], radius_m: float, quad_segs: int,
 
 
 def plan_fence(result: PlanResult, max_items: int = PX4_FENCE_ITEMS_MAX) -> Fence:
-    """The fence of a plan: its map's boundary and its obstacles with the safety radius."""
+    """The fence of a plan: its map's boundary, and its obstacles grown by the safety radius
+    less the acceptance radius.
+
+    The planner keeps the safety radius; the vehicle flies the corners inside its acceptance
+    radius (PX4 turns once it is within NAV_ACC_RAD of a waypoint), so a flown track comes up
+    to that much closer than the planned route (the demo EEPP, 5 m radius, was flown 4.33 m
+    from an obstacle on the built-in vehicle). A fence at the full radius held that flight;
+    the fence is the autopilot's hard limit, the rest of the radius the planner's margin."""
     free = result.free
-    return fence_from_free_space(free.boundary, free.raw, free.safety_radius_m, free.frame,
-                                 max_items=max_items)
+    radius = max(free.safety_radius_m - result.profile.flight.acceptance_radius_m, 0.0)
+    return fence_from_free_space(free.boundary, free.raw, radius, free.frame, max_items=max_items)

@@ -28,7 +28,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import AsyncGenerator, Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -282,8 +282,9 @@ class FlightDriver:
             async for event in stream:
                 self.feed(event)
         finally:
-            with contextlib.suppress(Exception):
-                await stream.aclose()
+            if isinstance(stream, AsyncGenerator):  # the hub's subscription: end it now
+                with contextlib.suppress(Exception):
+                    await stream.aclose()
             if self.link is link:
                 self.state.link_state = "closed"
 
@@ -591,9 +592,9 @@ class FlightDriver:
             if self.interrupts and s.on_ground and not s.flew and s.armed and not asked_to_disarm:
                 asked_to_disarm = True  # stopped before it took off: nothing to return from
                 await self._safely("disarm")
-            landed = s.on_ground and s.flew and s.landed_since_s is not None
-            if landed and s.armed and s.vehicle_s is not None and not asked_to_disarm:
-                if s.vehicle_s - s.landed_since_s > DISARM_AFTER_LANDING_S:
+            since = s.landed_since_s if s.on_ground and s.flew else None
+            if since is not None and s.armed and s.vehicle_s is not None and not asked_to_disarm:
+                if s.vehicle_s - since > DISARM_AFTER_LANDING_S:
                     asked_to_disarm = True
                     await self._safely("disarm")
             if self.vehicle_alive is not None:

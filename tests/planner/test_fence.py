@@ -52,13 +52,16 @@ def test_items_one_per_vertex_with_the_polygon_size(demo) -> None:
         assert all(p == pytest.approx(q, abs=1e-7) for p, q in zip(a, b, strict=True))
 
 
-def test_exclusions_hold_every_obstacle_and_stay_within_the_safety_radius(demo) -> None:
+def test_exclusions_hold_every_obstacle_at_the_safety_radius_less_the_acceptance_radius(demo) -> None:
     m, result, fence = demo
     zones = [_lonlat(p) for p in fence.exclusions]
     for obstacle in m.obstacles:
         assert any(z.contains(obstacle) for z in zones)
-    # in local metres: every fence vertex is within the (circumscribed) safety radius of an obstacle
-    frame, r = result.free.frame, result.free.safety_radius_m
+    # in local metres: every fence vertex lies on the fence radius round an obstacle: the
+    # planner's safety radius less the acceptance radius the vehicle cuts corners by
+    frame = result.free.frame
+    r = result.free.safety_radius_m - result.profile.flight.acceptance_radius_m
+    assert 0 < r < result.free.safety_radius_m
     for poly in fence.exclusions:
         for lat, lon in poly:
             x, y = frame.latlon_to_xy([[lat, lon]])[0]
