@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 LANDED_STATES = {0: "undefined", 1: "on_ground", 2: "in_air", 3: "takeoff", 4: "landing"}
 
+PREARM_REPEAT_S = 1.0
 _SYS_STATUS_FALLBACK_S = 5.0  # use SYS_STATUS only if no BATTERY_STATUS came this long
 # Clock messages stamped in microseconds since boot instead of `time_boot_ms`.
 _USEC_CLOCK_TYPES = frozenset({"HIGHRES_IMU"})
@@ -119,6 +120,7 @@ class TelemetryDecoder:
         self._mission_current: int | None = None
         self._last_battery_status_wall: float | None = None
         self._prearm_ready: bool | None = None
+        self._prearm_wall_s = -math.inf
         self.recent_status: deque[ev.StatusText] = deque(maxlen=20)
         self.decode_errors: Counter[str] = Counter()  # frames by type that could not be used
         self._status_chunks: dict[int, tuple[float, int, list[str]]] = {}  # id: first, severity, parts
@@ -330,9 +332,11 @@ class TelemetryDecoder:
         reports = (msg.onboard_control_sensors_present & bit
                    or self.autopilot == mavlink.MAV_AUTOPILOT_PX4)
         ready = bool(msg.onboard_control_sensors_health & bit)
-        if not reports or ready == self._prearm_ready:
+        # on a change, and once a second besides: a subscriber that joins later (the app's
+        # flight driver connects first, then listens) learns it too
+        if not reports or (ready == self._prearm_ready and wall_s - self._prearm_wall_s < PREARM_REPEAT_S):
             return []
-        self._prearm_ready = ready
+        self._prearm_ready, self._prearm_wall_s = ready, wall_s
         return [ev.Prearm(wall_s=wall_s, vehicle_s=vt, ready=ready)]
 
     def _sys_status_battery(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:

@@ -109,7 +109,8 @@ def _sys_status(present: int, health: int):
 
 def test_pre_arm_checks_from_px4_which_sets_the_bit_in_the_health_mask_only():
     """As PX4 SITL sends it (measured): present and enabled never carry the bit, health does
-    from the moment commander says "Ready for takeoff"; emitted on a change only."""
+    from the moment commander says "Ready for takeoff"; emitted on a change, and again once a
+    second for a subscriber that joins later."""
     bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
     d = decoder_with_vehicle()  # a PX4 heartbeat
     (booting,) = [e for e in d.decode(_sys_status(0, 0), 100.1) if isinstance(e, ev.Prearm)]
@@ -117,6 +118,9 @@ def test_pre_arm_checks_from_px4_which_sets_the_bit_in_the_health_mask_only():
     assert not [e for e in d.decode(_sys_status(0, 0), 100.3) if isinstance(e, ev.Prearm)]
     (ready,) = [e for e in d.decode(_sys_status(0, bit), 102.0) if isinstance(e, ev.Prearm)]
     assert ready.ready is True
+    assert not [e for e in d.decode(_sys_status(0, bit), 102.5) if isinstance(e, ev.Prearm)]
+    (again,) = [e for e in d.decode(_sys_status(0, bit), 103.1) if isinstance(e, ev.Prearm)]
+    assert again.ready is True
 
 
 def test_pre_arm_checks_not_claimed_for_a_vehicle_that_does_not_report_them():

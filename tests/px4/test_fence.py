@@ -151,10 +151,11 @@ def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_p
 
         listener = asyncio.create_task(listen())
         try:
+            await _until_ready(state)  # a fence and mission sent while PX4 boots were refused
+            assert state.armable is True, said
             await link.upload_fence(fence.items())
             await link.upload(short_mission(LEG_ACROSS, alt_m=15.0, home=DEMO_HOME))
-            await _until_ready(state)
-            assert state.armable is True, said
+            await asyncio.sleep(2.0)  # PX4 judges a new mission a moment after its ACK
             await link.arm()
             await link.start()
             for _ in range(900):  # 90 s of wall time at most for the breach
