@@ -66,7 +66,7 @@ def _battery_alerts(state: FlightState, live: Any, limits: Limits) -> list[Alert
         if remaining.reserve_pct < 100 * limits.min_reserve:
             alerts.append(Alert("reserve", "warning",
                                 f"mission reserve only {remaining.reserve_pct:.0f} %"))
-    sop = getattr(est, "sop_power_w", None)
+    sop = est.sop_power_w
     power = state.power_w.values[-1] if len(state.power_w) else None
     if sop is not None and power is not None and math.isfinite(sop) and sop > 0 and power > 0:
         if power > (1 - limits.sop_headroom) * sop:
@@ -77,8 +77,8 @@ def _battery_alerts(state: FlightState, live: Any, limits: Limits) -> list[Alert
         alerts.append(Alert("imbalance", "warning",
                             f"cell imbalance: {1000 * (max(cells) - min(cells)):.0f} mV"))
     else:
-        cell_soc = getattr(est, "cell_soc", None)
-        if cell_soc is not None and len(cell_soc) > 1:
+        cell_soc = est.cell_soc
+        if len(cell_soc) > 1:
             spread = float(max(cell_soc) - min(cell_soc))
             if spread > limits.cell_spread_soc:
                 alerts.append(Alert("imbalance", "warning",

@@ -209,7 +209,8 @@ class EeppApp(App[int]):
                             severity="warning")
                 self.fly_mission()
 
-        reserve = getattr(self.flight.decision, "reserve_pct", self.session.reserve_pct)
+        reserve = (self.flight.decision.reserve_pct if self.flight.decision is not None
+                   else self.session.reserve_pct)
         self.push_screen(ConfirmScreen(
             f"The go / no-go refused to arm for this mission ({reserve:g} % reserve). "
             "Override it, arm and start anyway?",

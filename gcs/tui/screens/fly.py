@@ -99,7 +99,7 @@ class FlyScreen(EeppScreen):
         flight = self.app.flight
         if self.app.session.connect_url:
             self.query_one(ConnectionPanel).set_url(self.app.session.connect_url)
-        self.query_one(BatteryPanel).spec = getattr(flight.estimator, "spec", None)
+        self.query_one(BatteryPanel).spec = (flight.estimator.spec if flight.estimator is not None else None)
         self.query_one("#fly-map", MapCanvas).focus()
         if self.app.live:
             self.set_interval(1.0 / REFRESH_HZ, self.refresh_view)

@@ -29,6 +29,7 @@ from gcs.tui.widgets.plan_form import PlanForm
 if TYPE_CHECKING:
     from gcs.decision.go import GoDecision
     from gcs.decision.needed import Wind
+    from planner.geo import LocalFrame
 
 MAP_SUFFIXES = (".geojson", ".json", ".kml", ".png", ".jpg", ".jpeg")
 LEGEND = ("[red3]obstacle[/] [dark_orange3]buffer[/] [grey50]roadmap[/] "
@@ -65,6 +66,7 @@ class PlanScreen(EeppScreen):
         Binding("x", "export", "Export"),
         Binding("u", "upload", "Upload"),
     ]
+    _frame: LocalFrame | None = None  # the open map's local frame (a click's metres -> lat, lon)
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -151,7 +153,7 @@ class PlanScreen(EeppScreen):
 
     @on(MapCanvas.Picked)
     def _picked(self, event: MapCanvas.Picked) -> None:
-        frame = getattr(self, "_frame", None)
+        frame = self._frame
         if frame is None:
             self.notify("open a map first, then click to place takeoff or landing",
                         severity="warning")

@@ -5,7 +5,7 @@ left against the rest of the mission, and the autopilot's own remaining % beside
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.text import Text
 from textual.widgets import Static
@@ -13,6 +13,12 @@ from textual.widgets import Static
 from gcs.live.state import FlightState
 from gcs.tui.bars import band_bar, bar, within
 from gcs.tui.text_rows import Rows
+
+if TYPE_CHECKING:
+    from battery.estimator import PackEstimate
+    from battery.pack import PackSpec
+    from gcs.link.events import Battery
+    from gcs.live.estimator import LiveEstimate
 
 BAR = 7
 MODE_NAMES = {"per_cell": "per cell", "pack_voltage_only": "pack V only",
@@ -48,15 +54,15 @@ def _voltage_style(fraction: float | None) -> str:
     return "red" if fraction < 0.1 or fraction > 1.0 else "yellow" if fraction < 0.3 else "green"
 
 
-def render_battery(state: FlightState, spec: Any = None) -> Text:
+def render_battery(state: FlightState, spec: PackSpec | None = None) -> Text:
     """The panel's content for `state`; `spec` (a PackSpec) gives the cell limits."""
     battery, live = state.battery, state.estimate
     if battery is None:
         return Text("no battery telemetry yet", style="dim")
     est = live.estimate if live is not None else None
     cells = battery.cell_voltages_v
-    cell_soc = list(getattr(est, "cell_soc", []) or []) if est is not None else []
-    cell_sigma = list(getattr(est, "cell_sigma", []) or []) if est is not None else []
+    cell_soc = list(est.cell_soc) if est is not None else []
+    cell_sigma = list(est.cell_sigma) if est is not None else []
     count = len(cells) if cells else len(cell_soc)
     rows = Rows(key_width=2)
     rows.add("#", ("cell V range   SOC ±3σ %", "bold"))
@@ -67,7 +73,7 @@ def render_battery(state: FlightState, spec: Any = None) -> Text:
         fraction = within(volts, low, high)
         soc = cell_soc[i] if i < len(cell_soc) else None
         sigma3 = 3 * cell_sigma[i] if i < len(cell_sigma) else None
-        weakest = est is not None and getattr(est, "weakest_cell", None) == i
+        weakest = est is not None and est.weakest_cell == i
         style = _voltage_style(fraction)
         rows.add(f"{i + 1}{'*' if weakest else ' '}",
                  (f"{_num(volts, '.3f'):>5} ", style), (bar(fraction, BAR) + " ", style),
@@ -80,7 +86,8 @@ def render_battery(state: FlightState, spec: Any = None) -> Text:
     return text
 
 
-def _pack_rows(state: FlightState, battery: Any, live: Any, est: Any) -> Rows:
+def _pack_rows(state: FlightState, battery: Battery, live: LiveEstimate | None,
+               est: PackEstimate | None) -> Rows:
     rows = Rows(key_width=9)
     voltage = battery.pack_voltage_v
     if voltage is None and battery.cell_voltages_v:
@@ -94,13 +101,13 @@ def _pack_rows(state: FlightState, battery: Any, live: Any, est: Any) -> Rows:
         soc, sigma3 = 100 * float(est.soc), 300 * float(est.soc_sigma)
         style = "red" if soc < 15 else "yellow" if soc < 25 else "green"
         rows.add("SOC", (f"{soc:.1f} % ±{sigma3:.1f} (3σ)", style))
-        sop = getattr(est, "sop_power_w", None)
+        sop = est.sop_power_w
         headroom = within(power, 0.0, sop) if sop and power is not None else None
         sop_style = "red" if headroom is not None and headroom > 0.8 else "green"
         rows.add("SOP, draw", (f"{_num(sop, '.0f', ' W')} {bar(headroom, 6)} "
                                f"{_num(power, '.0f', ' W')}", sop_style))
         modes = [MODE_NAMES.get(str(m), str(m)) for m in
-                 (getattr(est, "mode", ""), getattr(est, "current_mode", "")) if m]
+                 (est.mode, est.current_mode) if m]
         if modes:
             rows.add("filter", (", ".join(modes), "dim"))
     remaining = live.remaining if live is not None else None
@@ -137,7 +144,7 @@ class BatteryPanel(Static):
         super().__init__("no battery telemetry yet", **kwargs)
         self.add_class("panel")
         self.border_title = "Battery"
-        self.spec: Any = None
+        self.spec: PackSpec | None = None
         self.updates = 0  # redraws with new data (the fly tests watch it move)
         self.shown_soc: float | None = None
 

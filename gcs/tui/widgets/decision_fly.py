@@ -133,7 +133,7 @@ class DecisionPanel(Vertical):
         self.compact = False  # a narrow terminal: two lines (the fly screen sets it)
 
     def show(self, flight: FlightDriver) -> None:
-        key = (id(flight.decision), getattr(flight.decision, "decision", None), flight.pnr,
+        key = (id(flight.decision), (flight.decision.decision if flight.decision is not None else None), flight.pnr,
                flight.pnr_usable_j, flight.state.armed, flight.state.flew, self.compact)
         if key != self._shown:  # redrawn when the decision moved, not 5 times a second
             self._shown = key
