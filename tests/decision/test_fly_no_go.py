@@ -62,29 +62,31 @@ def test_eepp_fly_refuses_with_one_line(tmp_path):
     assert "Traceback" not in r.stderr
 
 
-async def _auto_return(tmp_path):
+async def _auto_return(tmp_path, mission, obstacle_map=None, initial_soc=0.62):
+    """Fly `mission` with --auto-return on a pack too weak for it (the NO-GO overridden)."""
     profile = load_profile()
-    mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
     port = free_udp_port()
-    with vehicle(port, 10.0, initial_soc=0.62):
+    with vehicle(port, 10.0, initial_soc=initial_soc):
         driver = FlightDriver(profile=profile, record_dir=tmp_path, record_name="auto")
-        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack))
+        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack),
+                                         obstacle_map=obstacle_map)
         driver.auto_return = True
         driver.override_no_go = True  # the pack is too weak for the mission: that is the case
         summary = {}
         try:
             await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
-            summary = await asyncio.wait_for(driver.run(mission), 180)
+            summary = await asyncio.wait_for(driver.run(mission), 240)
         finally:
             await driver.close(summary)
-    return driver, mission, summary
+    return driver, summary
 
 
 @pytest.mark.slow
 def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
     from planner.geo import LocalFrame
 
-    driver, mission, summary = asyncio.run(_auto_return(tmp_path))
+    mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
+    driver, summary = asyncio.run(_auto_return(tmp_path, mission))
     assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
     assert any("point of no return" in m for m in driver.messages)
     s = driver.state
@@ -100,24 +102,6 @@ def test_eepp_fly_bad_reserve_and_wind_are_one_line(tmp_path):
         assert r.stderr.strip().splitlines()[-1].startswith(f"eepp: error: {opt} "), r.stderr
 
 
-async def _auto_return_around(tmp_path, obstacle_map, mission, initial_soc):
-    profile = load_profile()
-    port = free_udp_port()
-    with vehicle(port, 10.0, initial_soc=initial_soc):
-        driver = FlightDriver(profile=profile, record_dir=tmp_path, record_name="around")
-        driver.decision = FlightDecision(mission, profile, PackSpec.from_profile_section(profile.pack),
-                                         obstacle_map=obstacle_map)
-        driver.auto_return = True
-        driver.override_no_go = True
-        summary = {}
-        try:
-            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
-            summary = await asyncio.wait_for(driver.run(mission), 240)
-        finally:
-            await driver.close(summary)
-    return driver, summary
-
-
 @pytest.mark.slow
 def test_auto_return_flies_the_replanned_way_home_around_an_obstacle(tmp_path):
     """A block east of home stands between all but the first 25 m of the mission and home: the
@@ -128,7 +112,7 @@ def test_auto_return_flies_the_replanned_way_home_around_an_obstacle(tmp_path):
     from planner.geo import LocalFrame
 
     area, mission = blocked_way_home()
-    driver, summary = asyncio.run(_auto_return_around(tmp_path, area, mission, initial_soc=0.62))
+    driver, summary = asyncio.run(_auto_return(tmp_path, mission, obstacle_map=area))
     assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
     assert any(m.startswith("flying home around the obstacles") for m in driver.messages), driver.messages
     s = driver.state
