@@ -28,6 +28,35 @@ from tests.px4_sitl import DEMO_HOME, Px4Sitl
 pytestmark = pytest.mark.px4
 
 
+class Heard:
+    """What the vehicle says while a test body runs: its texts, modes and folded state."""
+
+    def __init__(self, link: MavsdkLink) -> None:
+        self.said: list[str] = []
+        self.modes: list[str] = []
+        self.state = FlightState()
+        self._stream = link.events()
+        self._task: asyncio.Task[None] | None = None
+
+    async def _listen(self) -> None:
+        async for e in self._stream:
+            self.state.fold(e)
+            if isinstance(e, ev.StatusText):
+                self.said.append(e.text)
+            elif isinstance(e, ev.FlightMode):
+                self.modes.append(e.mode)
+
+    async def __aenter__(self) -> Heard:
+        self._task = asyncio.create_task(self._listen())
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            await asyncio.gather(self._task, return_exceptions=True)
+        await self._stream.aclose()
+
+
 async def _until_ready(state: FlightState) -> None:
     """A fresh PX4 is not ready at once (heading estimate): wait as the driver does, so a
     refusal is about the fence, not the estimator."""
@@ -75,25 +104,13 @@ def test_px4_refuses_to_start_a_mission_with_a_waypoint_inside_an_exclusion(px4)
     crossing_and_around(fence, DEMO_HOME)
 
     async def body(link: MavsdkLink):
-        said: list[str] = []
-        modes: list[str] = []
-        state = FlightState()
-        stream = link.events()
-
-        async def listen():
-            async for e in stream:
-                state.fold(e)
-                if isinstance(e, ev.StatusText):
-                    said.append(e.text)
-                elif isinstance(e, ev.FlightMode):
-                    modes.append(e.mode)
-
-        listener = asyncio.create_task(listen())
-        try:
+        heard = Heard(link)
+        state, said, modes = heard.state, heard.said, heard.modes
+        async with heard:
+            await _until_ready(state)  # a fence and mission sent while PX4 boots were refused
+            assert state.armable is True, said
             await link.upload_fence(fence.items())
             await link.upload(short_mission(WAYPOINT_INSIDE, home=DEMO_HOME))
-            await _until_ready(state)
-            assert state.armable is True, said
             # PX4's navigator checks a new mission a moment after the upload's ACK (armed
             # and started at once, it took off first and then loitered): wait for its verdict
             for _ in range(100):
@@ -118,10 +135,6 @@ def test_px4_refuses_to_start_a_mission_with_a_waypoint_inside_an_exclusion(px4)
                 pass  # already disarmed by PX4's pre-flight auto-disarm
             await link.upload_fence([])
             return said, modes, refused
-        finally:
-            listener.cancel()
-            await asyncio.gather(listener, return_exceptions=True)
-            await stream.aclose()
 
     said, modes, refused = asyncio.run(_with_link(px4, body))
     assert "Geofence violation for waypoint 4" in said, said
@@ -136,21 +149,9 @@ def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_p
     crossing_and_around(fence, DEMO_HOME)
 
     async def body(link: MavsdkLink):
-        said: list[str] = []
-        modes: list[str] = []
-        state = FlightState()
-        stream = link.events()
-
-        async def listen():
-            async for e in stream:
-                state.fold(e)
-                if isinstance(e, ev.StatusText):
-                    said.append(e.text)
-                elif isinstance(e, ev.FlightMode):
-                    modes.append(e.mode)
-
-        listener = asyncio.create_task(listen())
-        try:
+        heard = Heard(link)
+        state, said, modes = heard.state, heard.said, heard.modes
+        async with heard:
             await _until_ready(state)  # a fence and mission sent while PX4 boots were refused
             assert state.armable is True, said
             await link.upload_fence(fence.items())
@@ -164,10 +165,6 @@ def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_p
                 await asyncio.sleep(0.1)
             await asyncio.sleep(3.0)  # and the hold it takes
             return said, modes
-        finally:
-            listener.cancel()
-            await asyncio.gather(listener, return_exceptions=True)
-            await stream.aclose()
 
     said, modes = asyncio.run(_with_link(fresh_px4, body))
     assert "Geofence: approaching or outside geofence" in said, said
