@@ -35,6 +35,11 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
         panel = app.screen.query_one(BatteryPanel)
         await wait_for(pilot, lambda: panel.shown_soc is not None, timeout_s=60,
                        what="PX4's battery on the panel")
+        # as an operator waits for "ready" on the vehicle panel: a mission sent while PX4 is
+        # still settling after boot ("Preflight Fail: heading estimate not stable") was seen
+        # judged invalid by PX4, which then refuses Mission mode (tests/px4/test_fence.py)
+        await wait_for(pilot, lambda: app.flight.state.armable is True, timeout_s=60,
+                       what="PX4's pre-arm checks to pass")
         await pilot.press("u")
         await wait_for(pilot, lambda: _said(app, "uploaded") or messages(app, "error"),
                        timeout_s=120, what="the upload's outcome")
@@ -51,7 +56,7 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
 
         await wait_for(pilot, landed, timeout_s=FLIGHT_TIMEOUT_S, what="the flight to end")
         assert not messages(app, "error"), messages(app, "error")
-        assert _said(app, "flight completed"), messages(app)
+        assert _said(app, "flight completed"), messages(app)[-8:]
         assert panel.updates - updates > 10  # the live panel kept redrawing in flight
         assert len(socs) > 3 and socs[-1] < socs[1]  # and PX4's draining pack showed
         assert list(tmp_path.glob("*.tlog"))  # recorded
