@@ -16,7 +16,7 @@ from gcs.link import CommandRefused
 from gcs.link import events as ev
 from gcs.link.mavsdk_link import MavsdkLink
 from gcs.live.state import FlightState
-from planner.fence import plan_fence
+from planner.fence import Fence, plan_fence
 from planner.maps import load_map
 from planner.mission import Mission
 from planner.plan import plan_routes
@@ -66,6 +66,14 @@ async def _until_ready(state: FlightState) -> None:
         await asyncio.sleep(0.1)
 
 
+async def _send_when_ready(link: MavsdkLink, heard: Heard, fence: Fence, mission: Mission) -> None:
+    """The fence, then the mission, once PX4 can arm: sent while it boots, they were refused."""
+    await _until_ready(heard.state)
+    assert heard.state.armable is True, heard.said
+    await link.upload_fence(fence.items())
+    await link.upload(mission)
+
+
 async def _with_link(px4: Px4Sitl, body, timeout_s: float = 150.0):
     async def run():
         link = MavsdkLink()
@@ -105,12 +113,9 @@ def test_px4_refuses_to_start_a_mission_with_a_waypoint_inside_an_exclusion(px4)
 
     async def body(link: MavsdkLink):
         heard = Heard(link)
-        state, said, modes = heard.state, heard.said, heard.modes
+        said, modes = heard.said, heard.modes
         async with heard:
-            await _until_ready(state)  # a fence and mission sent while PX4 boots were refused
-            assert state.armable is True, said
-            await link.upload_fence(fence.items())
-            await link.upload(short_mission(WAYPOINT_INSIDE, home=DEMO_HOME))
+            await _send_when_ready(link, heard, fence, short_mission(WAYPOINT_INSIDE, home=DEMO_HOME))
             # PX4's navigator checks a new mission a moment after the upload's ACK (armed
             # and started at once, it took off first and then loitered): wait for its verdict
             for _ in range(100):
@@ -150,12 +155,9 @@ def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_p
 
     async def body(link: MavsdkLink):
         heard = Heard(link)
-        state, said, modes = heard.state, heard.said, heard.modes
+        said, modes = heard.said, heard.modes
         async with heard:
-            await _until_ready(state)  # a fence and mission sent while PX4 boots were refused
-            assert state.armable is True, said
-            await link.upload_fence(fence.items())
-            await link.upload(short_mission(LEG_ACROSS, alt_m=15.0, home=DEMO_HOME))
+            await _send_when_ready(link, heard, fence, short_mission(LEG_ACROSS, alt_m=15.0, home=DEMO_HOME))
             await asyncio.sleep(2.0)  # PX4 judges a new mission a moment after its ACK
             await link.arm()
             await link.start()
