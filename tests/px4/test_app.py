@@ -55,8 +55,8 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
             return _said(app, "flight ") or bool(messages(app, "error"))
 
         await wait_for(pilot, landed, timeout_s=FLIGHT_TIMEOUT_S, what="the flight to end")
-        assert not messages(app, "error"), messages(app, "error")
-        assert _said(app, "flight completed"), messages(app)[-8:]
+        if messages(app, "error") or not _said(app, "flight completed"):
+            pytest.fail("the flight did not complete; the app said:\n" + "\n".join(messages(app)))
         assert panel.updates - updates > 10  # the live panel kept redrawing in flight
         assert len(socs) > 3 and socs[-1] < socs[1]  # and PX4's draining pack showed
         assert list(tmp_path.glob("*.tlog"))  # recorded
