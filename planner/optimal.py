@@ -38,6 +38,8 @@ gently turning legs is cheaper still. This module finds such routes:
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
+from typing import Any
 
 import numpy as np
 import shapely
@@ -57,6 +59,8 @@ DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
 POLISH_TOP = 3
+# Fewer polylines of one length than this are priced one by one (`_answer`).
+VECTOR_FROM_ROWS = 4
 
 
 def corner_allowance_m(flight: FlightLimits) -> float:
@@ -144,35 +148,126 @@ class _Checker:
 
     legs_ok = segments_ok
 
-    def chords_ok(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> np.ndarray:
-        """Vectorised over rows: the chord at v between legs prev -> v -> nxt."""
+    def chord_ends(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised over rows: the ends of the chord at v between legs prev -> v -> nxt."""
         prev, v, nxt = (np.asarray(p, dtype=float).reshape(-1, 2) for p in (prev, v, nxt))
-        if self.r_acc <= 0:
-            return np.ones(max(len(prev), len(v), len(nxt)), dtype=bool)
         d_in, d_out = v - prev, nxt - v
         l_in = np.hypot(d_in[:, 0], d_in[:, 1])
         l_out = np.hypot(d_out[:, 0], d_out[:, 1])
         a = v - d_in / np.maximum(l_in, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_in)[:, None]
         b = v + d_out / np.maximum(l_out, 1e-12)[:, None] * np.minimum(self.r_acc, 0.5 * l_out)[:, None]
-        return self.segments_ok(a, b)
+        return a, b
+
+    def chords_ok(self, prev: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """Vectorised over rows: the chord at v between legs prev -> v -> nxt."""
+        if self.r_acc <= 0:
+            rows = (np.asarray(p, dtype=float).reshape(-1, 2) for p in (prev, v, nxt))
+            return np.ones(max(len(r) for r in rows), dtype=bool)
+        return self.segments_ok(*self.chord_ends(prev, v, nxt))
 
     def route_ok(self, xy: np.ndarray) -> bool:
+        return bool(np.all(self.segments_ok(*self.route_segments(xy))))
+
+    def route_segments(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b): every leg and every corner chord of the route, the segments `route_ok`
+        asks about in one query."""
         xy = np.asarray(xy, dtype=float)
-        if not np.all(self.segments_ok(xy[:-1], xy[1:])):
-            return False
-        return len(xy) < 3 or bool(np.all(self.chords_ok(xy[:-2], xy[1:-1], xy[2:])))
+        if len(xy) < 3 or self.r_acc <= 0:
+            return xy[:-1], xy[1:]
+        ca, cb = self.chord_ends(xy[:-2], xy[1:-1], xy[2:])
+        return np.concatenate([xy[:-1], ca]), np.concatenate([xy[1:], cb])
 
 
-def _window(xy: np.ndarray, k: int) -> tuple[int, int]:
-    """The vertices whose terms a move of vertex k changes, and one more each side (the legs
-    of the outer ones): route_cost of xy[lo:hi] differs from the whole route's cost by terms
-    the move leaves alone, so differences of it are differences of the whole cost."""
-    return max(0, k - 2), min(len(xy), k + 3)
+# The searches below (simplify, optimise) are written as generators: each yields what it
+# needs to know next, a list of requests ("segments", a, b) -> are these segments safe? and
+# ("energies", xys) -> route_cost energies of these polylines of equal length, and is sent
+# the answers. `_run_together` runs several at once and answers the requests of all of
+# them in one safety query and one pricing call per polyline length: a query costs far
+# more than a segment in it. Each search takes the same steps as it would alone (the
+# answers are the same: route_costs is route_cost row by row, bit for bit), so the routes
+# are those of the plain loops (tests/planner/test_optimal_fast.py keeps them).
+Request = tuple[str, np.ndarray, np.ndarray] | tuple[str, np.ndarray]
+Steps = Generator[list[Request], list[np.ndarray], Any]
+
+
+def _run_together(searches: list[Steps], check: _Checker, model: EnergyModel) -> list[Any]:
+    """Run the searches in lockstep; returns what each returns."""
+    results: list[Any] = [None] * len(searches)
+    known: dict[tuple[int, bytes], float] = {}  # energies of whole routes, asked for again and again
+    pending: dict[int, list[Request]] = {}
+
+    def advance(i: int, answer: list[np.ndarray] | None) -> None:
+        try:
+            pending[i] = searches[i].send(answer) if answer is not None else next(searches[i])
+        except StopIteration as stop:
+            pending.pop(i, None)
+            results[i] = stop.value
+
+    for i in range(len(searches)):
+        advance(i, None)
+    while pending:
+        asked = list(pending.items())
+        answers = _answer([r for _, reqs in asked for r in reqs], check, model, known)
+        at = 0
+        for i, reqs in asked:
+            advance(i, answers[at:at + len(reqs)])
+            at += len(reqs)
+    return results
+
+
+def _answer(requests: list[Request], check: _Checker, model: EnergyModel,
+            known: dict[tuple[int, bytes], float]) -> list[np.ndarray]:
+    """Every request answered: the segments of all in one query, the polylines priced in
+    one call per number of vertices (a single polyline priced before is not priced again)."""
+    out: list[np.ndarray | None] = [None] * len(requests)
+    seg = [(i, r) for i, r in enumerate(requests) if r[0] == "segments"]
+    if seg:
+        ok = check.segments_ok(np.concatenate([r[1] for _, r in seg]), np.concatenate([r[2] for _, r in seg]))
+        at = 0
+        for i, r in seg:
+            out[i] = ok[at:at + len(r[1])]
+            at += len(r[1])
+    by_length: dict[int, list[tuple[int, np.ndarray]]] = {}
+    for i, r in enumerate(requests):
+        if r[0] != "energies":
+            continue
+        xys = np.ascontiguousarray(r[1], dtype=float)
+        key = (xys.shape[1], xys.tobytes())
+        if len(xys) == 1 and key in known:
+            out[i] = np.array([known[key]])
+        else:
+            by_length.setdefault(xys.shape[1], []).append((i, xys))
+    for group in by_length.values():
+        rows = np.concatenate([x for _, x in group])
+        # a few polylines are priced faster one by one than by the vectorised call
+        energies = model.route_costs(rows)[1] if len(rows) >= VECTOR_FROM_ROWS else \
+            np.array([model.route_cost(xy)[1] for xy in rows])
+        at = 0
+        for i, xys in group:
+            out[i] = energies[at:at + len(xys)]
+            if len(xys) == 1:
+                known[(xys.shape[1], xys.tobytes())] = float(out[i][0])
+            at += len(xys)
+    return out  # type: ignore[return-value]  # every slot filled
+
+
+def _route_ok_steps(check: _Checker, xy: np.ndarray) -> Generator[list[Request], list[np.ndarray], bool]:
+    (ok,) = yield [("segments", *check.route_segments(xy))]
+    return bool(np.all(ok))
 
 
 def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int = 12) -> np.ndarray:
     """Replace runs of up to `max_run` vertices wrapping an obstacle by the point where the
     run's first and last legs meet, where that is safe and cheaper."""
+    return simplify_all([(xy, max_run)], check, model)[0]
+
+
+def simplify_all(routes: list[tuple[np.ndarray, int]], check: _Checker, model: EnergyModel) -> list[np.ndarray]:
+    """`simplify` of each (route, max_run), run together."""
+    return _run_together([_simplify_steps(xy, check, run) for xy, run in routes], check, model)
+
+
+def _simplify_steps(xy: np.ndarray, check: _Checker, max_run: int) -> Generator[list[Request], list[np.ndarray], np.ndarray]:
     xy = np.asarray(xy, dtype=float)
     out = [xy[0]]
     i = 1
@@ -180,26 +275,27 @@ def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int =
         p0, p1 = out[-1], xy[i]
         best_j, best_x = None, None
         # the longest run whose meeting point both legs reach safely: every run's legs
-        # checked in one call
+        # checked in one query
         meets = [(j, x) for j in range(min(len(xy) - 2, i + max_run - 1), i, -1)
                  if (x := _meet(p0, p1, xy[j], xy[j + 1])) is not None]
         if meets:
             points = np.array([x for _, x in meets])
             after = xy[[j + 1 for j, _ in meets]]
             m = len(meets)
-            legs = check.legs_ok(np.concatenate([np.repeat(p0[None], m, 0), points]),
-                                 np.concatenate([points, after]))
+            (legs,) = yield [("segments", np.concatenate([np.repeat(p0[None], m, 0), points]),
+                              np.concatenate([points, after]))]
             both = np.flatnonzero(legs[:m] & legs[m:])
             if len(both):
                 best_j, best_x = meets[both[0]]
         if best_j is not None:
             cand = np.array([*out, best_x, *xy[best_j + 1:]])
             old = np.array([*out, *xy[i:]])
-            if check.route_ok(cand[max(0, len(out) - 2):len(out) + 3]) and \
-                    model.route_cost(cand)[1] < model.route_cost(old)[1]:
-                out.append(best_x)
-                i = best_j + 1
-                continue
+            if (yield from _route_ok_steps(check, cand[max(0, len(out) - 2):len(out) + 3])):
+                e_new, e_old = yield [("energies", cand[None]), ("energies", old[None])]
+                if e_new[0] < e_old[0]:
+                    out.append(best_x)
+                    i = best_j + 1
+                    continue
         out.append(xy[i])
         i += 1
     out.append(xy[-1])
@@ -224,6 +320,15 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
     """Local optimisation of the waypoints: remove a vertex or move it by the current step
     in one of 8 directions when that is cheaper and every affected leg and chord stays
     safe; halve the step when no move helps."""
+    return _run_together([_optimise_steps(xy, check, first_step_m)], check, model)[0]
+
+
+def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel) -> list[np.ndarray]:
+    """`optimise` of each route, run together."""
+    return _run_together([_optimise_steps(xy, check, None) for xy in routes], check, model)
+
+
+def _optimise_steps(xy: np.ndarray, check: _Checker, first_step_m: float | None) -> Steps:
     xy = np.array(xy, dtype=float)
     length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
     h = first_step_m if first_step_m is not None else max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
@@ -240,7 +345,7 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
                 lo = max(0, k - 3)
                 remove_key = (xy[lo:k + 4].tobytes(), k - lo, -1.0)
                 if remove_key not in failed:
-                    if _try_remove(xy, k, check, model):
+                    if (yield from _try_remove(xy, k, check)):
                         xy = np.delete(xy, k, axis=0)
                         moved = True
                         continue
@@ -248,7 +353,7 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
                 lo = max(0, k - 2)
                 move_key = (xy[lo:k + 3].tobytes(), k - lo, h)
                 if move_key not in failed:
-                    if _try_move(xy, k, h, check, model) >= 0:
+                    if (yield from _try_move(xy, k, h, check)) >= 0:
                         moved = True
                     else:
                         failed.add(move_key)
@@ -259,19 +364,27 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
     return xy
 
 
-def _try_remove(xy: np.ndarray, k: int, check: _Checker, model: EnergyModel) -> bool:
-    if not check.legs_ok(xy[k - 1], xy[k + 1])[0]:
+def _window(xy: np.ndarray, k: int) -> tuple[int, int]:
+    """The vertices whose terms a move of vertex k changes, and one more each side (the legs
+    of the outer ones): route_cost of xy[lo:hi] differs from the whole route's cost by terms
+    the move leaves alone, so differences of it are differences of the whole cost."""
+    return max(0, k - 2), min(len(xy), k + 3)
+
+
+def _try_remove(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Request], list[np.ndarray], bool]:
+    (ok,) = yield [("segments", xy[k - 1][None], xy[k + 1][None])]
+    if not ok[0]:
         return False
     trial = np.delete(xy, k, axis=0)
     lo, hi = max(0, k - 2), min(len(trial), k + 2)
-    if len(trial) > 2 and not check.route_ok(trial[max(0, k - 2):min(len(trial), k + 2)]):
+    if len(trial) > 2 and not (yield from _route_ok_steps(check, trial[lo:hi])):
         return False
-    new = model.route_cost(trial[max(0, lo - 1):hi + 1])[1]
-    old = model.route_cost(xy[max(0, lo - 1):min(len(xy), hi + 2)])[1]
-    return new < old - 1e-9
+    new, old = yield [("energies", trial[max(0, lo - 1):hi + 1][None]),
+                      ("energies", xy[max(0, lo - 1):min(len(xy), hi + 2)][None])]
+    return bool(new[0] < old[0] - 1e-9)
 
 
-def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyModel) -> int:
+def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker) -> Generator[list[Request], list[np.ndarray], int]:
     """Move vertex k (in place) to the cheapest of its 8 neighbours at distance h that is
     safe and cheaper than where it is; returns that direction, or -1 when none is."""
     cand = xy[k] + h * DIRECTIONS
@@ -281,29 +394,41 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker, model: EnergyMo
     # near the optimum that is none of them.
     windows = np.repeat(xy[None, lo:hi], len(cand) + 1, axis=0)
     windows[1:, k - lo] = cand
-    energies = model.route_costs(windows)[1]
+    (energies,) = yield [("energies", windows)]
     base, costs = energies[0], energies[1:]
     better = np.flatnonzero(costs < base - 1e-9)
     if len(better) == 0:
         return -1
     n = len(better)
-    legs = check.legs_ok(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
-                         np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))
+    (legs,) = yield [("segments", np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
+                      np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))]
     safe = better[legs[:n] & legs[n:]]
     trial = xy.copy()
     for i in safe[np.argsort(costs[safe], kind="stable")]:
         trial[k] = cand[i]
-        if _chords_near_ok(trial, k, check):
+        if (yield from _chords_near_steps(trial, k, check)):
             xy[k] = cand[i]
             return int(i)
     return -1
 
 
+def _near(xy: np.ndarray, k: int) -> np.ndarray:
+    """The vertices whose corner chords a move of k changes: k-1, k, k+1 (interior ones)."""
+    return np.array([j for j in (k - 1, k, k + 1) if 1 <= j <= len(xy) - 2])
+
+
+def _chords_near_steps(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Request], list[np.ndarray], bool]:
+    if check.r_acc <= 0:
+        return True
+    idx = _near(xy, k)
+    (ok,) = yield [("segments", *check.chord_ends(xy[idx - 1], xy[idx], xy[idx + 1]))]
+    return bool(np.all(ok))
+
+
 def _chords_near_ok(xy: np.ndarray, k: int, check: _Checker) -> bool:
-    """Chords at the vertices k-1, k, k+1 (those whose legs a move of k changes)."""
-    idx = [j for j in (k - 1, k, k + 1) if 1 <= j <= len(xy) - 2]
-    idx_a = np.array(idx)
-    return bool(np.all(check.chords_ok(xy[idx_a - 1], xy[idx_a], xy[idx_a + 1])))
+    """The chords at the vertices a move of k changes, asked on their own."""
+    idx = _near(xy, k)
+    return bool(np.all(check.chords_ok(xy[idx - 1], xy[idx], xy[idx + 1])))
 
 
 def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: EnergyModel,
@@ -314,28 +439,46 @@ def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: Energy
 
     Returns (name of the winner, its polyline, energy in J of every route priced); a
     candidate that is not safe (legs or corner chords) is left out."""
+    routes = {name: np.asarray(xy, dtype=float) for name, xy in candidates.items()}
+    safe = _run_together([_route_ok_steps(check, xy) for xy in routes.values()], check, model)
+    routes = {name: xy for (name, xy), ok in zip(routes.items(), safe, strict=True) if ok}
+    if not routes:
+        raise ValueError("no safe candidate route")
+    # Merging long runs finds the few-corner routes; merging only pairs keeps two gentle
+    # turns where one sharp turn would cost more.
+    runs = [(name, label, xy, run) for name, xy in routes.items() for label, run in (("", 12), ("+pairs", 2))]
+    lines = simplify_all([(xy, run) for _, _, xy, run in runs], check, model)
     priced: dict[str, tuple[float, np.ndarray]] = {}
     simplified: list[tuple[float, str, np.ndarray]] = []
-    for name, xy in candidates.items():
-        xy = np.asarray(xy, dtype=float)
-        if not check.route_ok(xy):
-            continue
-        priced[name] = (model.route_cost(xy)[1], xy)
-        # Merging long runs finds the few-corner routes; merging only pairs keeps two
-        # gentle turns where one sharp turn would cost more.
-        for label, run in (("", 12), ("+pairs", 2)):
-            line = simplify(xy, check, model, max_run=run)
-            e = model.route_cost(line)[1]
-            priced[f"{name}{label}+simplified"] = (e, line)
-            if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
-                simplified.append((e, f"{name}{label}", line))
-    if not priced:
-        raise ValueError("no safe candidate route")
-    for _, name, line in sorted(simplified, key=lambda c: c[0])[:polish_top]:
-        line = optimise(line, check, model)
-        priced[f"{name}+optimised"] = (model.route_cost(line)[1], line)
+    energy = _Energies(model)
+    for (name, label, xy, _), line in zip(runs, lines, strict=True):
+        if not label:
+            priced[name] = (energy(xy), xy)
+        e = energy(line)
+        priced[f"{name}{label}+simplified"] = (e, line)
+        if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
+            simplified.append((e, f"{name}{label}", line))
+    top = sorted(simplified, key=lambda c: c[0])[:polish_top]
+    for (_, name, _), line in zip(top, optimise_all([line for _, _, line in top], check, model), strict=True):
+        priced[f"{name}+optimised"] = (energy(line), line)
     best = min(priced, key=lambda k: priced[k][0])
     return best, priced[best][1], {k: v[0] for k, v in priced.items()}
+
+
+class _Energies:
+    """route_cost energies, each polyline priced once (the candidates and their simplified
+    forms are often the same polyline)."""
+
+    def __init__(self, model: EnergyModel) -> None:
+        self.model = model
+        self._known: dict[tuple[int, bytes], float] = {}
+
+    def __call__(self, xy: np.ndarray) -> float:
+        xy = np.ascontiguousarray(xy, dtype=float)
+        key = (len(xy), xy.tobytes())
+        if key not in self._known:
+            self._known[key] = self.model.route_cost(xy)[1]
+        return self._known[key]
 
 
 def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = 2001) -> float | None:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -31,16 +32,23 @@ class Route:
     model: EnergyModel
     time_s: float = 0.0
     energy_j: float = 0.0
-    speed_profile: SpeedProfile = field(init=False)
-    peak_power_w: float = field(init=False)
 
     def __post_init__(self) -> None:
         self.xy = np.asarray(self.xy, dtype=float)
-        self.speed_profile = speed_profile(self.xy, self.model.flight)
         self.time_s, self.energy_j = self.model.route_cost(self.xy)
-        # Peak along the route itself (climb and descent are the same for every route).
+
+    # The profile and the peak are worked out when first asked for: a plan makes routes it
+    # only compares by energy (the paper's, for the default method), and sampling the power
+    # along each would be a good part of the planning time.
+    @cached_property
+    def speed_profile(self) -> SpeedProfile:
+        return speed_profile(self.xy, self.model.flight)
+
+    @cached_property
+    def peak_power_w(self) -> float:
+        """Peak along the route itself (climb and descent are the same for every route)."""
         _, p = self.power_trace(with_takeoff_landing=False)
-        self.peak_power_w = float(np.max(p)) if len(p) else 0.0
+        return float(np.max(p)) if len(p) else 0.0
 
     @property
     def distance_m(self) -> float:

@@ -1,6 +1,7 @@
 """The fast waypoint optimiser (batched pricing of a vertex's 8 moves, safety checked only
-for the moves that help, memory of moves that failed, batched leg checks in `simplify`)
-finds exactly the routes of the plain one it replaced, which priced and checked every
+for the moves that help, memory of moves that failed, batched leg checks in `simplify`,
+every candidate's search run together with one safety query and one pricing call per
+round) finds exactly the routes of the plain one it replaced, which priced and checked every
 candidate on its own; `route_costs` is `route_cost`, bit for bit; and the scalar terms are
 those of planner.speed's functions on numpy scalars, as they were."""
 
@@ -129,8 +130,11 @@ def _maps():
 @pytest.mark.parametrize("label,om", list(_maps()), ids=lambda v: v if isinstance(v, str) else "")
 def test_fast_optimiser_finds_the_same_routes_as_the_plain_one(label, om, monkeypatch):
     fast = plan_routes(om, om.takeoff, om.landing, PROFILE)
-    monkeypatch.setattr(optimal, "optimise", _reference_optimise)
-    monkeypatch.setattr(optimal, "simplify", _reference_simplify)
+    # the plain loops, one route at a time (the fast ones run every candidate together)
+    monkeypatch.setattr(optimal, "optimise_all",
+                        lambda routes, check, model: [_reference_optimise(xy, check, model) for xy in routes])
+    monkeypatch.setattr(optimal, "simplify_all",
+                        lambda routes, check, model: [_reference_simplify(xy, check, model, run) for xy, run in routes])
     plain = plan_routes(om, om.takeoff, om.landing, PROFILE)
     assert fast.eepp_from == plain.eepp_from, label
     np.testing.assert_array_equal(fast.eepp.xy, plain.eepp.xy)
