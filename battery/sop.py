@@ -5,12 +5,19 @@ Per cell, the discharge current is limited by
   - the SOC:     i = (z - 3 sigma - z_min) C_rate Q                         (equation 29, "paper")
                  or the current that reaches z_min + 3 sigma within dT       ("horizon")
   - the voltage over a horizon dT (equation 30 is garbled; the standard form):
-      i = (OCV(z) - v_min - v_c1 e1 - v_c2 e2) / (R0 + R1 (1 - e1) + R2 (1 - e2)),
-      e_k = exp(-dT / tau_k)
+      i = (OCV(z) + b - v_min - v_c1 e1 - v_c2 e2) / (R0 + R1 (1 - e1) + R2 (1 - e2)),
+      e_k = exp(-dT / tau_k), b the filter's OCV bias (0 for the paper's filter)
 and the pack current by its weakest cell. The pack power is
   min(Ns x min_k(v_max_k C_rate Q)  (equation 33),  sum_k i_pack v_t,k(i_pack)),
 with v_t,k the cell's terminal voltage predicted at the end of the horizon. A "cell" is a
 series position (Np cells in parallel), so the paper's factor Np is already in Q.
+
+The voltage limit must use the filter's own voltage model: OCV + bias with the resistance
+factor it estimated. The two come together: on a real cell (PyBaMM's SPMe) the filter
+explains the slow diffusion polarisation by a negative OCV bias (-0.04 to -0.13 V after
+5-15 min of flight) and the smaller step response to the flight's current changes by a
+resistance factor of 0.6-0.8. The factor without the bias put the SOP 60-110 % above what
+the cell delivers for 10 s (tests/battery/test_sop_pybamm.py, docs/battery.md).
 """
 
 from __future__ import annotations
@@ -51,15 +58,17 @@ def discharge_limits(
     horizon_s: float = 10.0,
     soc_limit: str = "paper",
     resistance_factor: np.ndarray | float = 1.0,
+    ocv_bias_v: np.ndarray | float = 0.0,
 ) -> SopResult:
     """SOP of cells in series given each cell's estimated state (arrays of shape (N,)).
 
     `resistance_factor` scales every resistance (time constants kept), e.g. the EKF's
-    estimate of each cell's resistance relative to the table."""
+    estimate of each cell's resistance relative to the table; `ocv_bias_v` is added to the
+    table's OCV (the EKF's `ocv_bias` state), as the filter's voltage model adds it."""
     _check_soc_limit(soc_limit)
     ecm = model.ecm_at(z)
     return discharge_limits_from_ecm(
-        model.capacity_ah, model.eta, z, z_sigma, v_c1, v_c2, model.ocv.voltage(z),
+        model.capacity_ah, model.eta, z, z_sigma, v_c1, v_c2, model.ocv.voltage(z) + ocv_bias_v,
         ecm.r0, ecm.r1, ecm.c1, ecm.r2, ecm.c2, c_rate=c_rate, v_min_v=v_min_v,
         v_max_v=v_max_v, z_min=z_min, horizon_s=horizon_s, soc_limit=soc_limit,
         resistance_factor=resistance_factor,
@@ -95,7 +104,8 @@ def discharge_limits_from_ecm(
 ) -> SopResult:
     """`discharge_limits` for a caller that has the cells' OCV and ECM parameters at z
     already (the pack estimator's lookup table): capacity (Ah) and coulombic efficiency
-    of the cells, then the state and the parameters, each of shape (N,)."""
+    of the cells, then the state and the parameters, each of shape (N,). `ocv_v` is the
+    OCV the filter believes: the table's plus its OCV bias (see the module's docstring)."""
     _check_soc_limit(soc_limit)
     q = capacity_ah
     e1 = np.exp(-horizon_s / (r1 * c1))
