@@ -173,6 +173,35 @@ class Px4Sitl:
             return []
         return sorted(self.log_dir.rglob("*.ulg"), key=lambda p: (p.stat().st_mtime, p.name))
 
+    def closed_ulg(self, since: float, timeout_s: float = 60.0) -> Path:
+        """The newest .ulg written since `since` (epoch s), once PX4's logger has closed it.
+        A size that stops growing is not enough: under load the logger's writer thread
+        stalls for seconds with the landing still in its buffer (a flight's log was read
+        7 s short that way), so this waits until no process of PX4's group has it open."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            written = [p for p in self.ulg_files() if p.stat().st_mtime >= since]
+            if written and written[-1].stat().st_size > 0 and not self._holds_open(written[-1]):
+                return written[-1]
+            time.sleep(0.5)
+        raise AssertionError(f"PX4 closed no .ulg under {self.log_dir} within {timeout_s:.0f} s")
+
+    def _holds_open(self, path: Path) -> bool:
+        """Whether a process of PX4's process group has `path` open (Linux /proc)."""
+        target = str(path.resolve())
+        group = os.getpgid(self.pid) if self.running() else None
+        for proc in Path("/proc").iterdir():
+            if not proc.name.isdigit():
+                continue
+            try:
+                if group is None or os.getpgid(int(proc.name)) != group:
+                    continue
+                if any(os.readlink(fd) == target for fd in (proc / "fd").iterdir()):
+                    return True
+            except (OSError, ValueError):
+                continue  # a process that ended meanwhile
+        return False
+
     @property
     def console(self) -> str:
         return "".join(self.output)
