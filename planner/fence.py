@@ -17,16 +17,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Polygon
 
 from planner.freespace import QUAD_SEGS
 from planner.geo import LocalFrame
 
 if TYPE_CHECKING:
+    from planner.mission import Mission
     from planner.plan import PlanResult
 
 MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
@@ -163,3 +165,69 @@ def plan_fence(result: PlanResult, max_items: int = PX4_FENCE_ITEMS_MAX) -> Fenc
     free = result.free
     radius = max(free.safety_radius_m - result.profile.flight.acceptance_radius_m, 0.0)
     return fence_from_free_space(free.boundary, free.raw, radius, free.frame, max_items=max_items)
+
+
+# A leg that only grazes a fence polygon is not refused: planned routes run along the safety
+# radius and a vertex is rounded to about 1 cm when sent (see EDGE_MARGIN_M).
+LEG_GRAZE_M = 0.01
+
+
+@dataclass(frozen=True)
+class LegCrossing:
+    """A straight leg of a mission that leaves the fence: items `start` -> `end` (mission
+    sequence numbers, from 0), through exclusion `exclusion` (its index in `Fence.exclusions`)
+    or out of the inclusion (`exclusion` None), `inside_m` metres of it outside the fence."""
+
+    start: int
+    end: int
+    exclusion: int | None
+    centre: LatLon  # of the exclusion crossed (or of the inclusion left)
+    inside_m: float
+
+    def line(self) -> str:
+        """One line for the operator, numbering items from 1 as PX4 and QGroundControl do."""
+        where = (f"geofence exclusion {self.exclusion + 1} (the obstacle at "
+                 f"{self.centre[0]:.6f}, {self.centre[1]:.6f})" if self.exclusion is not None
+                 else "the geofence inclusion (the map's boundary)")
+        verb = "crosses" if self.exclusion is not None else "leaves"
+        return f"mission leg from item {self.start + 1} to item {self.end + 1} {verb} {where} for {self.inside_m:.1f} m"
+
+
+def leg_crossings(mission: Mission, fence: Fence) -> list[LegCrossing]:
+    """Every straight leg between consecutive positioned items of `mission` that enters an
+    exclusion of `fence` or leaves its inclusion by more than LEG_GRAZE_M. Neither PX4 nor
+    the built-in vehicle checks legs before flight (only the items): such a leg is flown
+    until the breach, then GF_ACTION. A takeoff at 0, 0 is taken at the mission's home."""
+    frame = LocalFrame(mission.home_lat, mission.home_lon)
+    points: list[tuple[int, tuple[float, float]]] = []
+    for seq, it in mission.positions():
+        lat, lon = (mission.home_lat, mission.home_lon) if (it.lat, it.lon) == (0.0, 0.0) else (it.lat, it.lon)
+        x, y = frame.to_local(lat, lon)
+        points.append((seq, (float(x), float(y))))
+    if len(points) < 2:
+        return []
+
+    def local(poly: Sequence[LatLon]) -> Polygon:
+        return Polygon(frame.latlon_to_xy(np.asarray(poly, dtype=float)))
+
+    zones = [(i, local(p), p) for i, p in enumerate(fence.exclusions)]
+    inside = local(fence.inclusion) if fence.inclusion is not None else None
+    found: list[LegCrossing] = []
+    for (a, pa), (b, pb) in pairwise(points):
+        if pa == pb:
+            continue
+        leg = LineString([pa, pb])
+        if inside is not None:
+            out = leg.difference(inside).length
+            if out > LEG_GRAZE_M:
+                found.append(LegCrossing(a, b, None, _centre(fence.inclusion), out))
+        for i, zone, poly in zones:
+            cut = leg.intersection(zone).length
+            if cut > LEG_GRAZE_M:
+                found.append(LegCrossing(a, b, i, _centre(poly), cut))
+    return found
+
+
+def _centre(poly: Sequence[LatLon] | None) -> LatLon:
+    pts = np.asarray(poly or [(0.0, 0.0)], dtype=float)
+    return float(pts[:, 0].mean()), float(pts[:, 1].mean())

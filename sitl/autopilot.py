@@ -120,7 +120,7 @@ class Autopilot:
     @property
     def mission_state(self) -> int:
         items = self.missions.items
-        if not items:
+        if not items or self.fence_violations:  # PX4 reports a refused mission as none
             return mavlink.MISSION_STATE_NO_MISSION
         if self.mission_done:
             return mavlink.MISSION_STATE_COMPLETE

@@ -116,6 +116,7 @@ class TelemetryDecoder:
         self._armed: bool | None = None
         self._landed: int | None = None
         self._mission_total: int | None = None
+        self._mission_state: int | None = None
         self._mission_reached: int | None = None
         self._mission_current: int | None = None
         self._last_battery_status_wall: float | None = None
@@ -253,15 +254,17 @@ class TelemetryDecoder:
                 current=self._mission_current if self._mission_current is not None else 0,
                 total=self._mission_total,
                 reached=self._mission_reached,
+                state=self._mission_state,
             )
         ]
 
     def _mission_current_msg(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:
         total = getattr(msg, "total", 0)
         total = self._mission_total if total in (0, 65535) else total
-        if msg.seq == self._mission_current and total == self._mission_total:
+        state = getattr(msg, "mission_state", 0) or None  # 0: MISSION_STATE_UNKNOWN, or not sent
+        if msg.seq == self._mission_current and total == self._mission_total and state == self._mission_state:
             return []
-        self._mission_current, self._mission_total = msg.seq, total
+        self._mission_current, self._mission_total, self._mission_state = msg.seq, total, state
         return self._mission_event(wall_s, vt)
 
     def _mission_item_reached(self, msg: mavlink.MAVLink_message, wall_s: float, vt: float | None) -> list[ev.TelemetryEvent]:

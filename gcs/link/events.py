@@ -86,11 +86,14 @@ class LandedState(TelemetryEvent):
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MissionProgress(TelemetryEvent):
     """MISSION_CURRENT / MISSION_ITEM_REACHED: `current` is the item being flown to
-    (0-based, as on the vehicle; == total when finished), `reached` the last item reached."""
+    (0-based, as on the vehicle; == total when finished), `reached` the last item reached.
+    `state` is MISSION_CURRENT's MISSION_STATE (None: the vehicle does not say): PX4 reports
+    a stored mission that failed its feasibility check as NO_MISSION (1), with its total."""
 
     current: int
     total: int | None
     reached: int | None
+    state: int | None = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

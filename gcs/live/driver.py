@@ -48,6 +48,22 @@ DISARM_AFTER_LANDING_S = 3.0  # vehicle seconds on the ground, armed, before we 
 UNACKNOWLEDGED_WAIT_S = 3.0  # how long a command's effect may take to show
 COMMAND_ATTEMPTS = 3
 HOLD_SETTLE_S = 0.5
+# PX4 judges a new mission (its feasibility check: geofence, first waypoint, takeoff and
+# landing items) a moment after the upload's ACK: it says why it refuses (STATUSTEXT) and
+# reports MISSION_CURRENT's state NO_MISSION for a refused mission, NOT_STARTED for a good
+# one. Seen on PX4 SITL (SIH, 2x): a refusal's text came with the ACK, NOT_STARTED within
+# 1.5 s of wall time (3 vehicle s) after a transient NO_MISSION. Vehicle seconds:
+MISSION_VERDICT_SETTLE_S = 4.0  # a good state must hold this long after the ACK
+MISSION_VERDICT_TIMEOUT_S = 12.0  # no verdict by then: the vehicle did not take the mission
+# PX4 acknowledges a refused start ACCEPTED, then TEMPORARILY_REJECTED (MAVSDK reports the
+# first): Mission mode in the HEARTBEAT within this many vehicle seconds is the real answer
+START_CONFIRM_S = 4.0
+WALL_PER_VEHICLE_S = 3.0  # a bound in vehicle seconds waits at most this times it of wall time
+MISSION_STATE_NO_MISSION = 1  # MAVLink MISSION_STATE
+# How PX4's mission feasibility check (navigator's FeasibilityChecker, Geofence) begins the
+# texts it refuses a mission with
+MISSION_REFUSALS = ("Mission rejected", "Geofence violation", "First waypoint too far",
+                    "Distance between waypoint")
 
 # What each command visibly does, to tell a lost acknowledgement from a refusal.
 COMMAND_EFFECTS: dict[str, Callable[[FlightState], bool]] = {
@@ -93,6 +109,19 @@ class NoGo(UserError):
     def __init__(self, reason: str, hint: str) -> None:
         super().__init__(f"refusing to arm: {reason} ({hint})")
         self.reason = reason
+
+
+class MissionRejected(UserError):
+    """The vehicle stored the mission but refused it (its feasibility check), or a leg of it
+    crosses the geofence sent with it (`override_fence` uploads it anyway)."""
+
+
+class StartRefused(CommandRefused):
+    """The vehicle did not enter Mission mode on "start" (`status_text`: its own reason)."""
+
+    def __init__(self, result: str, reason: str) -> None:
+        super().__init__("start mission", result, reason)
+        self.args = (f"refused to start the mission: {reason}",)
 
 
 def _default_link() -> VehicleLink:
@@ -163,6 +192,11 @@ class FlightDriver:
         self.decision: Any = None
         self.override_no_go = False
         self.override_hint = "--override-no-go to fly anyway"  # how the caller overrides
+        # a mission leg across the geofence (planner.fence.leg_crossings) refuses the upload
+        # unless overridden (the vehicle would fly it until the breach, then GF_ACTION)
+        self.override_fence = False
+        self.override_fence_hint = "--override-fence to upload it anyway"
+        self._resend_when_ready = False  # the vehicle judged the mission before it was ready
         self.auto_return = False
         self.pnr: Any = None  # the last gcs.decision.pnr.PnrStatus
         self.pnr_usable_j: float | None = None  # usable energy (the estimate) at that update
@@ -175,6 +209,7 @@ class FlightDriver:
         self.interrupted = asyncio.Event()
         self._pump: asyncio.Task[None] | None = None
         self._changed = asyncio.Event()
+        self._clock0: tuple[float | None, float] = (None, 0.0)  # (vehicle s, wall s) of `_within`
 
     # -- state ---------------------------------------------------------------------------
 
@@ -359,17 +394,32 @@ class FlightDriver:
         if prediction is not None:
             self.prediction = prediction
             self.note("prediction", prediction)
+        self._check_legs(mission)  # on the ground, before anything goes up
+        resend, self._resend_when_ready = self._resend_when_ready, False
         self._phase("uploading")
         moved(0.0)
         try:
             if self.fence is not None:  # first: the vehicle checks the mission against it
                 await self._upload_fence(link)
+            texts_before = state.status_total
             report = await link.upload(mission, moved)
+            state.upload_fraction = None
+            refusal = await self._mission_verdict(texts_before)
         finally:
             state.upload_fraction = None
             self._phase("connected")
-        self.upload_report = report
+        self.upload_report = None
         self.mission = mission
+        if refusal is not None:
+            if resend or self._vehicle_ready():
+                self.outcome = "the vehicle rejected the mission"
+                self.note("mission_rejected", refusal)
+                raise MissionRejected(f"the vehicle rejected the mission: {refusal}")
+            # judged before it had a home or passing checks: sent again once it is ready
+            self._resend_when_ready = True
+            self._say(f"the vehicle judged the mission before it was ready ({refusal}): "
+                      "it is sent again once the vehicle is ready")
+        self.upload_report = report
         state.mission_total = report.items
         state.mission_current = state.mission_reached = None
         if profile is not None:
@@ -380,6 +430,77 @@ class FlightDriver:
             self.estimator.set_mission(mission)
         self._say(f"mission uploaded and verified: {report.items} items")
         return report
+
+    def _check_legs(self, mission: Any) -> None:
+        """Refuse (MissionRejected) a mission with a leg across the geofence to be sent with
+        it, unless `override_fence`: neither PX4 nor the built-in vehicle checks legs before
+        take-off; they fly such a leg until the breach, then take GF_ACTION."""
+        if not self.fence:
+            return
+        from planner.fence import leg_crossings, polygons_from_items
+
+        crossings = leg_crossings(mission, polygons_from_items(self.fence))
+        if not crossings:
+            return
+        line = crossings[0].line() + (f" (and {len(crossings) - 1} more)" if len(crossings) > 1 else "")
+        self.note("fence_crossings", [c.line() for c in crossings])
+        if not self.override_fence:
+            self.outcome = "refused to upload: a mission leg crosses the geofence"
+            raise MissionRejected(f"refusing to upload: {line} ({self.override_fence_hint})")
+        self._say(f"{line}; overridden: uploading it anyway")
+
+    def _texts_since(self, count_before: int) -> list[tuple[int, str]]:
+        """The vehicle's status texts that arrived since `status_total` was `count_before`
+        (as many as the state keeps)."""
+        s = self.state
+        fresh = min(s.status_total - count_before, len(s.status_texts))
+        return list(s.status_texts)[len(s.status_texts) - fresh:] if fresh > 0 else []
+
+    async def _within(self, done: Callable[[], bool], vehicle_s: float) -> bool:
+        """Whether `done()` comes true within `vehicle_s` seconds of the vehicle's clock
+        (PX4 SITL runs its checks on it, at any speed), and at most WALL_PER_VEHICLE_S times
+        that of wall time (a vehicle whose clock stalls, or that sends no time)."""
+        loop = asyncio.get_running_loop()
+        wall_end = loop.time() + vehicle_s * WALL_PER_VEHICLE_S
+        while not done():
+            if self._elapsed_s() >= vehicle_s or loop.time() > wall_end:
+                return done()
+            await self._wait_change(0.1)
+        return True
+
+    def _clock_start(self) -> None:
+        self._clock0 = (self.state.vehicle_s, time.monotonic())
+
+    def _elapsed_s(self) -> float:
+        """Vehicle seconds since `_clock_start` (wall seconds from a vehicle that sends no time)."""
+        v0, w0 = self._clock0
+        now = self.state.vehicle_s
+        if v0 is None and now is not None:
+            self._clock0 = (now, w0)  # its first time came after the start: count from it
+            return 0.0
+        return now - v0 if now is not None and v0 is not None else time.monotonic() - w0
+
+    async def _mission_verdict(self, texts_before: int) -> str | None:
+        """Wait for the vehicle's verdict on the mission just uploaded: None when it took it,
+        else its reason (its own text, or that it reports no valid mission)."""
+        s = self.state
+
+        def refusal() -> str | None:
+            return next((text for sev, text in self._texts_since(texts_before)
+                         if sev <= 3 and text.startswith(MISSION_REFUSALS)), None)
+
+        def judged() -> bool:
+            return refusal() is not None or (self._elapsed_s() >= MISSION_VERDICT_SETTLE_S
+                                             and s.mission_state != MISSION_STATE_NO_MISSION)
+
+        self._clock_start()
+        await self._within(judged, MISSION_VERDICT_TIMEOUT_S)
+        why = refusal()
+        if why is None and s.mission_state == MISSION_STATE_NO_MISSION:
+            said = [text for sev, text in self._texts_since(texts_before) if sev <= 4]
+            why = (f"it reports no valid mission {MISSION_VERDICT_TIMEOUT_S:g} s after the upload"
+                   + (f" (its last message: {said[-1]})" if said else ""))
+        return why
 
     async def preflight(self) -> dict[str, Any] | None:
         """Read the vehicle's flight parameters and re-predict the mission with them; the
@@ -499,10 +620,13 @@ class FlightDriver:
                 if not await self._wait_ready():
                     self.outcome = "interrupted before takeoff"
                     return self.summary()
+                if self._resend_when_ready:
+                    self._say("the vehicle is ready: sending the mission again")
+                    await self.upload(self.mission)
                 await self._go_no_go()
                 await self._acknowledged("arm")
             self._phase("starting")
-            await self._acknowledged("start")
+            await self._start_mission()
             self.outcome = "flying"
             self._say("mission started")
             self._phase("following")
@@ -511,6 +635,31 @@ class FlightDriver:
             if self.state.phase not in ("done", "closed"):
                 self._phase("done")
         return self.summary()
+
+    async def _start_mission(self) -> None:
+        """Start the mission and see it start: Mission mode in the HEARTBEAT within
+        START_CONFIRM_S, else StartRefused with the vehicle's last word (disarmed first,
+        if it is armed on the ground)."""
+        s = self.state
+        texts_before = s.status_total
+        result, reason = "ACCEPTED", None
+        try:
+            await self._acknowledged("start")
+        except CommandRefused as exc:
+            result, reason = exc.result, exc.status_text
+        self._clock_start()
+        if result == "ACCEPTED" and await self._within(lambda: mode_is(s.mode, "MISSION"), START_CONFIRM_S):
+            return
+        said = self._texts_since(texts_before)
+        serious = [text for sev, text in said if sev <= 4]
+        reason = reason or (serious or [t for _, t in said] or [None])[-1] or f"it stayed in {s.mode}"
+        if result == "ACCEPTED":
+            result = f"ACCEPTED, yet not in Mission mode after {START_CONFIRM_S:g} s"
+        self.outcome = f"refused to start the mission: {reason}"
+        self.note("start_refused", {"result": result, "reason": reason})
+        if s.armed and s.on_ground and not s.flew:
+            await self._safely("disarm")
+        raise StartRefused(result, reason)
 
     async def _acknowledged(self, name: str) -> None:
         try:
@@ -529,16 +678,17 @@ class FlightDriver:
         await asyncio.gather(task, return_exceptions=True)
         return None
 
+    def _vehicle_ready(self) -> bool:
+        """A 3D fix, a home position, and pre-arm checks that pass (or are not reported)."""
+        s = self.state
+        return s.gps_fix is not None and s.gps_fix >= 3 and s.home is not None and s.armable is not False
+
     async def _wait_ready(self) -> bool:
         """Wait for a 3D fix, a home position and (from a vehicle that reports them) passing
         pre-arm checks; past the deadline arm anyway, so the vehicle says itself why it will
         not arm. False if interrupted."""
         s = self.state
-
-        def ready() -> bool:
-            return (s.gps_fix is not None and s.gps_fix >= 3 and s.home is not None
-                    and s.armable is not False)
-
+        ready = self._vehicle_ready
         deadline = time.monotonic() + READY_TIMEOUT_S
         said = False
         while not ready():
@@ -853,4 +1003,5 @@ class FlightDriver:
             self.state.phase = "closed"
 
 
-__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "NoGo", "Unacknowledged"]
+__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "MissionRejected", "NoGo", "StartRefused",
+           "Unacknowledged"]

@@ -76,6 +76,7 @@ class FlightState:
     mission_current: int | None = None
     mission_total: int | None = None
     mission_reached: int | None = None
+    mission_state: int | None = None  # MISSION_CURRENT's MISSION_STATE (None: not reported)
     battery: ev.Battery | None = None
     wind: ev.WindEstimate | None = None  # the vehicle's own last estimate (WIND_COV), if it sends one
     estimate: LiveEstimate | None = None
@@ -222,6 +223,8 @@ def _landed(state: FlightState, e: ev.LandedState) -> None:
 
 def _progress(state: FlightState, e: ev.MissionProgress) -> None:
     state.mission_current, state.mission_reached = e.current, e.reached
+    if e.state is not None:
+        state.mission_state = e.state
     if e.total is not None:
         state.mission_total = e.total
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 from pathlib import Path
 
 import pytest
@@ -18,7 +19,7 @@ from gcs.link import CommandRefused
 from gcs.link import events as ev
 from gcs.link.mavsdk_link import MavsdkLink
 from gcs.link.replay import ReplayLink
-from gcs.live.driver import FlightDriver
+from gcs.live.driver import FlightDriver, MissionRejected, StartRefused
 from planner.fence import Fence, FenceItem, fence_from_free_space
 from planner.geo import LocalFrame
 from planner.profile import load_profile
@@ -101,19 +102,62 @@ async def _run(url: str, driver: FlightDriver, mission) -> tuple[Exception | Non
         await driver.close()
 
 
-def test_a_waypoint_inside_an_exclusion_is_refused_before_takeoff(udp_port, tmp_path):
+def test_a_waypoint_inside_an_exclusion_is_refused_by_the_vehicle_at_upload(udp_port, tmp_path):
+    # past the ground check (overridden), the vehicle's own verdict: "Geofence violation for
+    # waypoint 4" (seq 3 counted from 1, as PX4 does) fails the upload, before any arming
     messages: list[str] = []
     driver = _driver(messages, block_fence().items())
-    driver.record_dir = tmp_path
+    driver.record_dir, driver.override_fence = tmp_path, True
     with vehicle(udp_port, SPEED) as v:
-        error, _ = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(WAYPOINT_INSIDE)), 120))
-    assert isinstance(error, CommandRefused), (error, messages)
-    assert error.command == "start mission"
-    assert error.status_text == "Switching to Mission is currently not available"
-    # the vehicle's reason, seq 3 counted from 1 as PX4 does
+        error, summary = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(WAYPOINT_INSIDE)), 120))
+    assert isinstance(error, MissionRejected), (error, messages)
+    assert str(error) == "the vehicle rejected the mission: Geofence violation for waypoint 4"
     assert "vehicle: Geofence violation for waypoint 4" in messages
     assert any(m.startswith("geofence uploaded and verified") for m in messages)
-    assert not driver.state.flew and driver.state.landed == "on_ground"
+    assert driver.upload_report is None and summary["outcome"] == "the vehicle rejected the mission"
+    assert driver.state.mission_state == 1  # NO_MISSION, as PX4 reports a refused mission
+    assert not driver.state.armed and not driver.state.flew
+
+
+def test_the_ground_check_refuses_a_leg_across_an_exclusion_before_upload(udp_port):
+    messages: list[str] = []
+    driver = _driver(messages, block_fence().items())
+    with vehicle(udp_port, SPEED) as v:
+        error, summary = asyncio.run(asyncio.wait_for(_run(v.url, driver, short_mission(LEG_ACROSS)), 120))
+    assert isinstance(error, MissionRejected), (error, messages)
+    text = str(error)
+    assert text.startswith("refusing to upload: mission leg from item 3 to item 4 crosses geofence exclusion 1 "
+                           "(the obstacle at "), text
+    assert "--override-fence" in text and "\n" not in text
+    assert not any(m.startswith("geofence uploaded") for m in messages)  # nothing went up
+    assert summary["outcome"] == "refused to upload: a mission leg crosses the geofence"
+
+
+def test_a_start_the_vehicle_refuses_ends_in_one_line_and_a_disarm(udp_port):
+    # the mission goes up while the vehicle has no fence; the fence that makes it infeasible
+    # comes after (the vehicle re-checks its mission against a new fence, as PX4 does): the
+    # start is refused, the driver says why in one line and disarms
+    messages: list[str] = []
+    driver = _driver(messages, [])
+
+    async def go(url: str) -> tuple[Exception | None, dict]:
+        await driver.connect(url, timeout_s=20)
+        try:
+            await driver.upload(short_mission(WAYPOINT_INSIDE))
+            await driver._require_link().upload_fence(block_fence().items())
+            try:
+                return None, await asyncio.wait_for(driver.fly(), 90)
+            except UserError as exc:
+                return exc, driver.summary()
+        finally:
+            await driver.close()
+
+    with vehicle(udp_port, SPEED) as v:
+        error, summary = asyncio.run(asyncio.wait_for(go(v.url), 120))
+    assert isinstance(error, StartRefused), (error, messages)
+    assert str(error) == "refused to start the mission: Switching to Mission is currently not available"
+    assert summary["outcome"] == str(error)
+    assert not driver.state.armed and not driver.state.flew
 
 
 def test_a_leg_across_an_exclusion_is_flown_until_the_breach_then_holds(udp_port):
@@ -167,7 +211,7 @@ def test_a_leg_across_an_exclusion_is_flown_until_the_breach_then_holds(udp_port
 
 def test_a_fence_the_vehicle_refuses_stops_the_flight_before_the_mission(udp_port):
     # 65 vertices: one more fence item than the vehicle stores, as PX4 (MAV_MISSION_NO_SPACE)
-    ring = [Point(0, 0).buffer(300, quad_segs=250).exterior.coords[i] for i in range(65)]
+    ring = [(300 * math.cos(2 * math.pi * k / 65), 300 * math.sin(2 * math.pi * k / 65)) for k in range(65)]
     too_big = Fence([tuple(FRAME.xy_to_latlon([xy])[0]) for xy in ring], [])
     messages: list[str] = []
     driver = _driver(messages, too_big.items())
