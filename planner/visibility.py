@@ -31,6 +31,12 @@ SLACK_GROWTH = 4.0
 # Corner vertices per cell of the search's grid.
 CELL_NODES = 8
 GRID_MIN_NODES = 1000
+# From this many corner vertices, when the narrowest ellipse holds no path, an unguided
+# search finds one with A*'s heuristic weighted by QUICK_WEIGHT inside an ellipse QUICK_SLACK
+# longer than the straight line, and bounds the exact search by its length (`_quick_length`).
+QUICK_FROM_NODES = 5000
+QUICK_WEIGHT = 1.5
+QUICK_SLACK = 0.5
 
 
 def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None = None,
@@ -42,8 +48,11 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
     search runs in narrower ellipses (2 %, 8 %, 32 %, ... longer than the straight line):
     the shortest path found inside one is the shortest of all whenever it is no longer
     than that ellipse's bound (every vertex of a shorter path lies inside), and on a map of
-    thousands of obstacles the narrow search tests a small fraction of them. `first_bound_m`,
-    a good guess of the length (e.g. of a similar map's shortest path), is tried first.
+    thousands of obstacles the narrow search tests a small fraction of them. On such a map,
+    when the narrowest holds no path, the next one is bounded by the length of a path a
+    weighted search finds quickly (`_quick_length`) rather than by the next wider guess.
+    `first_bound_m`, a good guess of the length (e.g. of a similar map's shortest path), is
+    tried first.
     """
     direct = float(np.hypot(*(np.asarray(goal_xy, float) - np.asarray(start_xy, float))))
     ceiling = math.inf if upper_bound_m is None else upper_bound_m
@@ -53,6 +62,7 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
             return _search(fs, start_xy, goal_xy, first_bound_m)
         except PlanError:
             slack = max(slack, first_bound_m / direct - 1.0) * SLACK_GROWTH if direct > 0 else slack
+    quick_tried = first_bound_m is not None or len(corner_vertices(fs).xy) < QUICK_FROM_NODES
     while direct * (1.0 + slack) < ceiling:
         try:
             return _search(fs, start_xy, goal_xy, direct * (1.0 + slack))
@@ -60,10 +70,34 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
             slack *= SLACK_GROWTH
             if slack > 4.0:
                 break
+        if not quick_tried:  # the narrowest ellipse holds no path: bound the next search by a real one
+            quick_tried = True
+            quick = _quick_length(fs, start_xy, goal_xy, min(ceiling, direct * (1.0 + QUICK_SLACK)))
+            if quick is not None:
+                return _search(fs, start_xy, goal_xy, min(ceiling, quick))
     return _search(fs, start_xy, goal_xy, upper_bound_m)
 
 
-def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None) -> np.ndarray:
+def _quick_length(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, bound_m: float) -> float | None:
+    """Length of a collision-free path found quickly (None: none inside the bound's ellipse).
+
+    On a map of many obstacles the narrow ellipses of `visibility_path` cost a search each
+    that finds nothing, and the ellipse that does hold the path is often far wider than it.
+    A* with its heuristic weighted (it heads for the goal and stops at the first path it
+    completes, a little longer than the shortest) finds a path in a fraction of that time,
+    and its length is a bound that the exact search then barely exceeds: one exact search,
+    in an ellipse just wide enough.
+    """
+    try:
+        xy = _search(fs, start_xy, goal_xy, bound_m, weight=QUICK_WEIGHT)
+    except PlanError:
+        return None
+    # a hair longer: the exact search must still hold this path, whatever the rounding
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) * (1.0 + 1e-9) + 1e-6
+
+
+def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None,
+            weight: float = 1.0) -> np.ndarray:
     """A* on the reduced visibility graph, inside the ellipse of `upper_bound_m`.
 
     Neighbours are found when a vertex is expanded: the vertices that would improve their
@@ -123,7 +157,7 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
         best[cand] = gk
         prev[cand] = j
         for k, g in zip(cand.tolist(), gk.tolist(), strict=True):
-            heapq.heappush(heap, (g + float(to_goal[k]), g, k))
+            heapq.heappush(heap, (g + weight * float(to_goal[k]), g, k))
     if not closed[1]:
         raise PlanError("no route: the goal cannot be reached in the free space")
     path = [1]

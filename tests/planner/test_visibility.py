@@ -66,11 +66,13 @@ def _plain_shortest_path(fs: FreeSpace, start: np.ndarray, goal: np.ndarray) -> 
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("cells", [False, True])
-def test_fast_search_gives_the_plain_visibility_graphs_route(seed, cells, monkeypatch):
-    if cells:  # the cell grid large maps use, here on a small one (a few vertices per cell)
+@pytest.mark.parametrize("large", ["", "cells", "cells+quick"])
+def test_fast_search_gives_the_plain_visibility_graphs_route(seed, large, monkeypatch):
+    if large:  # the cell grid large maps use, here on a small one (a few vertices per cell)
         monkeypatch.setattr(visibility, "GRID_MIN_NODES", 0)
         monkeypatch.setattr(visibility, "CELL_NODES", 3)
+    if large == "cells+quick":  # and the exact search bounded by a weighted search's path
+        monkeypatch.setattr(visibility, "QUICK_FROM_NODES", 0)
     fs, start, goal = _random_map(seed)
     assert any(len(p.interiors) for p in fs.pieces)  # the courtyard's hole is in the map
     for space in (fs, fs.grown(0.52)):
@@ -104,3 +106,12 @@ def test_long_segments_tested_in_pieces_agree_with_whole_segments():
     whole = shapely.covers(fs._outer, lines) & ~shapely.intersects(fs._inner, lines)
     assert 0 < whole.sum() < len(whole)
     assert np.array_equal(fs.segments_ok(a, b), whole)
+
+
+def test_the_quick_bound_is_a_real_path_no_shorter_than_the_shortest():
+    fs, start, goal = _random_map(4)
+    length, _ = _plain_shortest_path(fs, start, goal)
+    quick = visibility._quick_length(fs, start, goal, 2.0 * length)
+    assert quick is not None and length * (1 - 1e-12) <= quick <= 1.5 * length
+    # a bound no path fits in: no quick path
+    assert visibility._quick_length(fs, start, goal, 0.9 * float(np.hypot(*(goal - start)))) is None
