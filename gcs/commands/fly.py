@@ -4,8 +4,11 @@
     eepp fly --map planner/data/maps/demo.geojson --from LAT,LON --to LAT,LON --route eepp
     eepp fly mission.txt --speed 10 --json     # on the built-in vehicle, 10x real time
 
-With --map the map goes up first as the vehicle's geofence (read back and verified); a
-vehicle that refuses it is not flown unless --no-fence.
+The geofence goes up first (read back and verified): with --map the map's (boundary
+inclusion, buffered obstacles exclusion), with a .plan the plan's own geoFence (a mission
+file and --map cannot be given together, so there is never a choice between them); a WPL
+file has none. A vehicle that refuses it is not flown unless --no-fence. A mission leg that
+crosses the fence is refused before anything goes up, unless --override-fence.
 """
 
 from __future__ import annotations
@@ -60,8 +63,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--override-no-go", action="store_true",
                    help="arm even when the go / no-go says the pack cannot fly the mission with the reserve")
     p.add_argument("--no-fence", action="store_true",
-                   help="with --map: do not upload the map as a geofence (boundary inclusion, "
-                   "buffered obstacles exclusion) before the mission")
+                   help="do not upload a geofence before the mission (the map's with --map: "
+                   "boundary inclusion, buffered obstacles exclusion; a .plan's geoFence)")
+    p.add_argument("--override-fence", action="store_true",
+                   help="upload a mission even when one of its legs crosses the geofence "
+                   "(the vehicle flies it until the breach, then takes its GF_ACTION)")
     p.add_argument("--auto-return", action="store_true",
                    help="at the point of no return, return home (RTL)")
     p.set_defaults(func=run)
@@ -95,7 +101,7 @@ def load_flight(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, 
         mission = read_mission(path)
         if not mission.items:
             raise UserError(f"{path}: the mission has no items")
-        return mission, _predict(mission, profile), None, None
+        return mission, _predict(mission, profile), None, _file_fence(path, args)
     from gcs.logs.sidecar import map_note
     from planner.maps import load_map
     from planner.mission import Mission
@@ -118,6 +124,17 @@ def load_flight(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, 
         except ValueError as exc:  # more vertices than the vehicle stores
             raise UserError(f"{args.map}: {exc}") from None
     return mission, prediction, map_note(obstacle_map), fence
+
+
+def _file_fence(path: Path, args: argparse.Namespace) -> Any:
+    """The fence items of a .plan's geoFence (None: a WPL file, a plan without one, or
+    --no-fence)."""
+    if path.suffix.lower() != ".plan" or getattr(args, "no_fence", False):
+        return None
+    from planner.formats import read_plan_fence
+
+    fence = read_plan_fence(path)
+    return None if fence is None else fence.items()
 
 
 def _predict(mission: Any, profile: Any) -> dict[str, Any]:
@@ -216,6 +233,7 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
         driver.decision = decision
         driver.fence = fence
         driver.override_no_go, driver.auto_return = args.override_no_go, args.auto_return
+        driver.override_fence = getattr(args, "override_fence", False)
         try:
             info = await driver.connect(url, timeout_s=args.timeout)
         except UserError:

@@ -13,7 +13,7 @@ from planner.formats.atomic import (
     atomic_write_text,
     atomic_write_with,
 )
-from planner.formats.plan import read_plan, write_plan
+from planner.formats.plan import read_plan, read_plan_fence, write_plan
 from planner.formats.wpl import read_wpl, write_wpl
 from planner.mission import Mission
 
@@ -23,4 +23,4 @@ def read_mission(path: str | Path) -> Mission:
     return read_plan(path) if Path(path).suffix.lower() == ".plan" else read_wpl(path)
 
 
-__all__ = ["atomic_set", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "read_mission", "read_plan", "read_wpl", "write_plan", "write_wpl"]
+__all__ = ["atomic_set", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "read_mission", "read_plan", "read_plan_fence", "read_wpl", "write_plan", "write_wpl"]

@@ -10,11 +10,14 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner.errors import PlanError
 from planner.formats.atomic import atomic_write_text
 from planner.mission import FRAME_GLOBAL_RELATIVE_ALT, Mission, MissionItem
+
+if TYPE_CHECKING:
+    from planner.fence import Fence
 
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_QUADROTOR = 2
@@ -29,8 +32,13 @@ def plan_dict(
     exclusion_polygons: Sequence[Sequence[tuple[float, float]]] = (),
     cruise_speed_mps: float = 5.0,
     inclusion_polygon: Sequence[tuple[float, float]] | None = None,
+    fence: Fence | None = None,
 ) -> dict[str, Any]:
-    """The .plan document; polygons are lists of (lat, lon) vertices, not closed."""
+    """The .plan document; polygons are lists of (lat, lon) vertices, not closed. `fence`
+    (`planner.fence.plan_fence`: what the vehicle is sent) replaces both polygon arguments,
+    so the file's geoFence is the fence that `eepp fly` uploads from it."""
+    if fence is not None:
+        exclusion_polygons, inclusion_polygon = fence.exclusions, fence.inclusion
     items = []
     for i, it in enumerate(mission.items, start=1):
         items.append({
@@ -73,20 +81,71 @@ def write_plan(
     exclusion_polygons: Sequence[Sequence[tuple[float, float]]] = (),
     cruise_speed_mps: float = 5.0,
     inclusion_polygon: Sequence[tuple[float, float]] | None = None,
+    fence: Fence | None = None,
 ) -> Path:
     """`plan_dict` written to `path` (atomically)."""
-    doc = plan_dict(mission, exclusion_polygons, cruise_speed_mps, inclusion_polygon)
+    doc = plan_dict(mission, exclusion_polygons, cruise_speed_mps, inclusion_polygon, fence)
     text = json.dumps(doc, indent=4, allow_nan=False)
     return atomic_write_text(path, text + "\n")
 
 
-def loads_plan(text: str, source: str = "mission") -> Mission:
+def _document(text: str, source: str) -> dict[str, Any]:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise PlanError(f"{source}: not valid JSON (line {exc.lineno}: {exc.msg})") from exc
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise PlanError(f"{source}: not a QGroundControl plan (fileType is not 'Plan')")
+    return doc
+
+
+def loads_plan_fence(text: str, source: str = "mission") -> Fence | None:
+    """The plan's geoFence as `planner.fence.Fence` (None: the plan has no fence polygons).
+    A fence this project cannot send as it is drawn is refused with one line: circles (the
+    polygon fence is all the built-in vehicle stores), or more than one inclusion polygon."""
+    from planner.fence import Fence
+
+    doc = _document(text, source)
+    fence = doc.get("geoFence")
+    if fence is None:
+        return None
+    if not isinstance(fence, dict):
+        raise PlanError(f"{source}: geoFence must be an object")
+    if fence.get("circles"):
+        raise PlanError(f"{source}: geoFence has {len(fence['circles'])} circle(s): only polygon fences "
+                        "are uploaded (draw them as polygons, or fly with --no-fence)")
+    polygons = fence.get("polygons") or []
+    if not isinstance(polygons, list):
+        raise PlanError(f"{source}: geoFence.polygons must be a list")
+    inclusion: list[tuple[float, float]] | None = None
+    exclusions: list[list[tuple[float, float]]] = []
+    for i, entry in enumerate(polygons):
+        where = f"{source}: geoFence polygon {i + 1}"
+        try:
+            ring = [(float(lat), float(lon)) for lat, lon in entry["polygon"]]
+        except (TypeError, ValueError, KeyError) as exc:
+            raise PlanError(f"{where}: 'polygon' must be a list of [lat, lon] ({exc})") from None
+        if len(ring) < 3:
+            raise PlanError(f"{where}: {len(ring)} vertices, a polygon needs at least 3")
+        if any(not (-90 <= lat <= 90 and -180 <= lon <= 180) for lat, lon in ring):
+            raise PlanError(f"{where}: a vertex is not a latitude, longitude")
+        if entry.get("inclusion", True):
+            if inclusion is not None:
+                raise PlanError(f"{where}: a second inclusion polygon (one is uploaded; merge them, "
+                                "or fly with --no-fence)")
+            inclusion = ring
+        else:
+            exclusions.append(ring)
+    return Fence(inclusion, exclusions) if inclusion is not None or exclusions else None
+
+
+def read_plan_fence(path: str | Path) -> Fence | None:
+    """`loads_plan_fence` of the .plan file at `path`."""
+    return loads_plan_fence(_read_text(path), str(path))
+
+
+def loads_plan(text: str, source: str = "mission") -> Mission:
+    doc = _document(text, source)
     mission = doc.get("mission")
     if not isinstance(mission, dict) or not isinstance(mission.get("items"), list):
         raise PlanError(f"{source}: no mission items")
@@ -120,11 +179,14 @@ def loads_plan(text: str, source: str = "mission") -> Mission:
     return result
 
 
-def read_plan(path: str | Path) -> Mission:
+def _read_text(path: str | Path) -> str:
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise PlanError(f"{path}: cannot read the plan ({exc.strerror})") from exc
     except UnicodeDecodeError as exc:
         raise PlanError(f"{path}: not a text file ({exc.reason})") from exc
-    return loads_plan(text, str(path))
+
+
+def read_plan(path: str | Path) -> Mission:
+    return loads_plan(_read_text(path), str(path))
