@@ -208,3 +208,17 @@ def test_scalar_terms_are_those_of_planner_speed(rule, n):
     rng = np.random.default_rng(10 + n)
     for xy in _random_routes(rng, 12, n):
         assert model.route_cost(xy) == _reference_route_cost(model, xy)
+
+
+def test_searches_run_together_take_the_steps_each_takes_alone():
+    om = to_obstacle_map(random_map(4))
+    result = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
+    routes = [result.spp.xy, result.paper["paper_eepp"].xy, result.paper["paper_spp"].xy]
+    together = optimal.optimise_all(routes, check, result.model)
+    for xy, line in zip(routes, together, strict=True):
+        np.testing.assert_array_equal(line, optimal.optimise(xy, check, result.model))
+        np.testing.assert_array_equal(line, _reference_optimise(xy, check, result.model))
+    runs = [(xy, run) for xy in routes for run in (12, 2)]
+    for (xy, run), line in zip(runs, optimal.simplify_all(runs, check, result.model), strict=True):
+        np.testing.assert_array_equal(line, _reference_simplify(xy, check, result.model, run))
