@@ -134,17 +134,18 @@ def test_the_ground_check_refuses_a_leg_across_an_exclusion_before_upload(udp_po
 
 
 def test_a_start_the_vehicle_refuses_ends_in_one_line_and_a_disarm(udp_port):
-    # the mission goes up while the vehicle has no fence; the fence that makes it infeasible
-    # comes after (the vehicle re-checks its mission against a new fence, as PX4 does): the
-    # start is refused, the driver says why in one line and disarms
+    # the infeasible mission sent past the driver's verdict (as it went before the driver
+    # waited for one): the start is refused; the driver sees no Mission mode, says the
+    # vehicle's last word in one line and disarms (PX4 SITL: tests/px4/test_fence.py)
     messages: list[str] = []
     driver = _driver(messages, [])
 
     async def go(url: str) -> tuple[Exception | None, dict]:
         await driver.connect(url, timeout_s=20)
         try:
-            await driver.upload(short_mission(WAYPOINT_INSIDE))
-            await driver._require_link().upload_fence(block_fence().items())
+            link, mission = driver._require_link(), short_mission(WAYPOINT_INSIDE)
+            await link.upload_fence(block_fence().items())
+            driver.upload_report, driver.mission = await link.upload(mission), mission
             try:
                 return None, await asyncio.wait_for(driver.fly(), 90)
             except UserError as exc:
@@ -155,7 +156,11 @@ def test_a_start_the_vehicle_refuses_ends_in_one_line_and_a_disarm(udp_port):
     with vehicle(udp_port, SPEED) as v:
         error, summary = asyncio.run(asyncio.wait_for(go(v.url), 120))
     assert isinstance(error, StartRefused), (error, messages)
-    assert str(error) == "refused to start the mission: Switching to Mission is currently not available"
+    # as PX4 SITL: the refusal, then its reason again, the last text (tests/px4/test_fence.py)
+    said = [m for m in messages if m.startswith("vehicle: ")]
+    i = said.index("vehicle: Switching to Mission is currently not available")
+    assert said[i + 1] == "vehicle: Geofence violation for waypoint 4", said
+    assert str(error) == "refused to start the mission: Geofence violation for waypoint 4"
     assert summary["outcome"] == str(error)
     assert not driver.state.armed and not driver.state.flew
 

@@ -1,20 +1,23 @@
-"""The geofence against a real PX4 SITL, as the app sends it (MavsdkLink): the demo plan's
-fence (boundary inclusion, buffered obstacles exclusion) uploaded and read back with the
-planned mission; PX4's own answer to a mission with a waypoint inside an exclusion (it is
-stored, PX4 says "Geofence violation for waypoint N" and will not switch to Mission); and a
-leg across an exclusion, which PX4 flies until it breaches the fence, then holds
-(GF_ACTION 2). The built-in vehicle is held to these same answers in tests/gcs/test_fence.py.
+"""The geofence against a real PX4 SITL, as the app sends it (MavsdkLink, FlightDriver): the
+demo plan's fence (boundary inclusion, buffered obstacles exclusion) uploaded and read back
+with the planned mission; PX4's verdict on a mission with a waypoint inside an exclusion (it
+is stored, then PX4 says "Geofence violation for waypoint N" and reports no valid mission:
+the driver's upload fails with that line); a start PX4 refuses (ACCEPTED, then
+TEMPORARILY_REJECTED, never Mission mode: the driver says so and disarms); and a leg across
+an exclusion, which PX4 flies until it breaches the fence, then holds (GF_ACTION 2). The
+built-in vehicle is held to these same answers in tests/gcs/test_fence.py.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 
 import pytest
 
-from gcs.link import CommandRefused
 from gcs.link import events as ev
 from gcs.link.mavsdk_link import MavsdkLink
+from gcs.live.driver import FlightDriver, MissionRejected, StartRefused
 from gcs.live.state import FlightState
 from planner.fence import Fence, plan_fence
 from planner.maps import load_map
@@ -28,35 +31,6 @@ from tests.px4_sitl import DEMO_HOME, Px4Sitl
 pytestmark = pytest.mark.px4
 
 
-class Heard:
-    """What the vehicle says while a test body runs: its texts, modes and folded state."""
-
-    def __init__(self, link: MavsdkLink) -> None:
-        self.said: list[str] = []
-        self.modes: list[str] = []
-        self.state = FlightState()
-        self._stream = link.events()
-        self._task: asyncio.Task[None] | None = None
-
-    async def _listen(self) -> None:
-        async for e in self._stream:
-            self.state.fold(e)
-            if isinstance(e, ev.StatusText):
-                self.said.append(e.text)
-            elif isinstance(e, ev.FlightMode):
-                self.modes.append(e.mode)
-
-    async def __aenter__(self) -> Heard:
-        self._task = asyncio.create_task(self._listen())
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            await asyncio.gather(self._task, return_exceptions=True)
-        await self._stream.aclose()
-
-
 async def _until_ready(state: FlightState) -> None:
     """A fresh PX4 is not ready at once (heading estimate): wait as the driver does, so a
     refusal is about the fence, not the estimator."""
@@ -64,14 +38,6 @@ async def _until_ready(state: FlightState) -> None:
         if state.gps_fix is not None and state.gps_fix >= 3 and state.home is not None and state.armable is True:
             return
         await asyncio.sleep(0.1)
-
-
-async def _send_when_ready(link: MavsdkLink, heard: Heard, fence: Fence, mission: Mission) -> None:
-    """The fence, then the mission, once PX4 can arm: sent while it boots, they were refused."""
-    await _until_ready(heard.state)
-    assert heard.state.armable is True, heard.said
-    await link.upload_fence(fence.items())
-    await link.upload(mission)
 
 
 async def _with_link(px4: Px4Sitl, body, timeout_s: float = 150.0):
@@ -107,68 +73,113 @@ def test_the_demo_plans_fence_and_mission_go_up_and_come_back_verified(px4):
     assert cleared.verified and cleared.items == 0
 
 
-def test_px4_refuses_to_start_a_mission_with_a_waypoint_inside_an_exclusion(px4):
+def _driver(messages: list[str], fence: Fence | None) -> FlightDriver:
+    driver = FlightDriver(profile=load_profile(), record=False, on_message=messages.append)
+    driver.fence = None if fence is None else fence.items()
+    driver.override_fence = True  # past our ground check: PX4's own answers are tested here
+    return driver
+
+
+async def _with_driver(px4: Px4Sitl, driver: FlightDriver, body, timeout_s: float = 150.0):
+    async def run():
+        try:
+            await driver.connect(px4.url, timeout_s=30)
+            await _until_ready(driver.state)  # as an operator waits for ready, then uploads
+            return await body()
+        finally:
+            with contextlib.suppress(Exception):
+                await driver._require_link().upload_fence([])  # leave PX4 as the next test expects it
+            await driver.close()
+
+    return await asyncio.wait_for(run(), timeout_s)
+
+
+def test_px4s_verdict_on_a_waypoint_inside_an_exclusion_fails_the_upload(px4):
+    # PX4 stores the mission (its ACK is ACCEPTED), then its feasibility check says
+    # "Geofence violation for waypoint 4" and reports no valid mission (MISSION_CURRENT
+    # state NO_MISSION): the driver waits for that verdict and fails the upload with it
     fence = block_fence_at(DEMO_HOME)
     crossing_and_around(fence, DEMO_HOME)
+    messages: list[str] = []
+    driver = _driver(messages, fence)
 
-    async def body(link: MavsdkLink):
-        heard = Heard(link)
-        said, modes = heard.said, heard.modes
-        async with heard:
-            await _send_when_ready(link, heard, fence, short_mission(WAYPOINT_INSIDE, home=DEMO_HOME))
-            # PX4's navigator checks a new mission a moment after the upload's ACK (armed
-            # and started at once, it took off first and then loitered): wait for its verdict
-            for _ in range(100):
-                if any(t.startswith("Geofence violation") for t in said):
-                    break
-                await asyncio.sleep(0.1)
-            assert "Geofence violation for waypoint 4" in said, said
-            await link.arm()
-            try:
-                await link.start()  # PX4 acknowledges ACCEPTED, then TEMPORARILY_REJECTED
-                refused = None
-            except CommandRefused as exc:
-                refused = exc
-            for _ in range(50):  # 5 s of wall time for its answer and the mode it stays in
-                if "Switching to Mission is currently not available" in said:
-                    break
-                await asyncio.sleep(0.1)
-            await asyncio.sleep(1.0)
-            try:
-                await link.disarm()
-            except CommandRefused:
-                pass  # already disarmed by PX4's pre-flight auto-disarm
-            await link.upload_fence([])
-            return said, modes, refused
+    async def body():
+        with pytest.raises(MissionRejected) as info:
+            await driver.upload(short_mission(WAYPOINT_INSIDE, home=DEMO_HOME))
+        for _ in range(50):  # its text comes with the ACK, its MISSION_CURRENT state after
+            if driver.state.mission_state == 1:
+                break
+            await asyncio.sleep(0.1)
+        return info.value, driver.state.mission_state
 
-    said, modes, refused = asyncio.run(_with_link(px4, body))
-    assert "Geofence violation for waypoint 4" in said, said
-    assert "Switching to Mission is currently not available" in said, said
-    assert "AUTO.MISSION" not in modes and "Takeoff detected" not in said, (modes, said)
-    if refused is not None:
-        assert refused.status_text == "Switching to Mission is currently not available"
+    error, mission_state = asyncio.run(_with_driver(px4, driver, body))
+    assert str(error) == "the vehicle rejected the mission: Geofence violation for waypoint 4", messages
+    assert mission_state == 1  # MISSION_STATE_NO_MISSION
+    assert driver.upload_report is None and not driver.state.flew
+
+
+def test_a_start_px4_refuses_is_one_line_with_its_reason_and_a_disarm(px4):
+    # the infeasible mission sent past the driver's verdict (as it went before the driver
+    # waited for one): PX4 acknowledges the start ACCEPTED, then TEMPORARILY_REJECTED, and
+    # stays out of Mission mode; the driver sees the mode, says PX4's reason, disarms
+    fence = block_fence_at(DEMO_HOME)
+    messages: list[str] = []
+    driver = _driver(messages, None)
+    driver.max_flight_s = 60.0  # should PX4 take off after all, the test ends (it fails)
+
+    async def body():
+        link = driver._require_link()
+        mission = short_mission(WAYPOINT_INSIDE, home=DEMO_HOME)
+        await link.upload_fence(fence.items())
+        driver.upload_report, driver.mission = await link.upload(mission), mission
+        with pytest.raises(StartRefused) as info:
+            await driver.fly()
+        for _ in range(100):  # the disarm's HEARTBEAT (10 s of wall time at most)
+            if not driver.state.armed:
+                break
+            await asyncio.sleep(0.1)
+        return info.value
+
+    error = asyncio.run(_with_driver(px4, driver, body))
+    # PX4 says why after the refusal too: its last text, the one the driver gives
+    said = [m for m in messages if m.startswith("vehicle: ")]
+    i = said.index("vehicle: Switching to Mission is currently not available")
+    assert said[i + 1] == "vehicle: Geofence violation for waypoint 4", said
+    assert str(error) == "refused to start the mission: Geofence violation for waypoint 4", messages
+    assert driver.outcome == str(error)
+    assert not driver.state.armed and not driver.state.flew
 
 
 def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_px4):
+    # the ground check refuses this mission; overridden, PX4 takes it (it checks only the
+    # items) and flies it until the breach, then takes GF_ACTION (2: Hold)
     fence = block_fence_at(DEMO_HOME)
     crossing_and_around(fence, DEMO_HOME)
+    messages: list[str] = []
+    driver = _driver(messages, fence)
+    modes: list[str] = []
+    driver.on_event = lambda e: modes.append(e.mode) if isinstance(e, ev.FlightMode) else None
 
-    async def body(link: MavsdkLink):
-        heard = Heard(link)
-        said, modes = heard.said, heard.modes
-        async with heard:
-            await _send_when_ready(link, heard, fence, short_mission(LEG_ACROSS, alt_m=15.0, home=DEMO_HOME))
-            await asyncio.sleep(2.0)  # PX4 judges a new mission a moment after its ACK
-            await link.arm()
-            await link.start()
-            for _ in range(900):  # 90 s of wall time at most for the breach
-                if "Failsafe activated" in said:
+    async def body():
+        await driver.upload(short_mission(LEG_ACROSS, alt_m=15.0, home=DEMO_HOME))
+        flight = asyncio.create_task(driver.fly())
+        try:
+            for _ in range(900):  # 90 s of wall time at most for the breach and its hold
+                if "vehicle: Failsafe activated" in messages and modes and modes[-1] == "AUTO.LOITER":
+                    break
+                if flight.done():
                     break
                 await asyncio.sleep(0.1)
-            await asyncio.sleep(3.0)  # and the hold it takes
-            return said, modes
+            held = list(modes)
+        finally:
+            driver.interrupt()
+            driver.interrupt()  # leave it returning: the fixture stops this PX4
+            await asyncio.gather(flight, return_exceptions=True)
+        return held
 
-    said, modes = asyncio.run(_with_link(fresh_px4, body))
-    assert "Geofence: approaching or outside geofence" in said, said
-    assert "Failsafe activated" in said
-    assert "AUTO.MISSION" in modes and modes[-1] == "AUTO.LOITER", modes
+    held = asyncio.run(_with_driver(fresh_px4, driver, body))
+    assert any(m.startswith("mission leg from item 3 to item 4 crosses geofence exclusion 1") and
+               m.endswith("overridden: uploading it anyway") for m in messages), messages
+    assert "vehicle: Geofence: approaching or outside geofence" in messages, messages
+    assert "vehicle: Failsafe activated" in messages
+    assert "AUTO.MISSION" in held and held[-1] == "AUTO.LOITER", held
