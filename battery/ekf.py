@@ -39,6 +39,15 @@ class EkfNoise:
     vc_rw_v_per_sqrt_s: float = 1.0e-4
     initial_vc_sigma_v: float = 0.002  # a start from rest: the RC branches are nearly empty
     initial_resistance_sigma: float = 0.10  # relative: the cells' resistance is known to ~10 %
+    # A cell whose voltage keeps departing from the filter's prediction unlike its siblings'
+    # (same current, same table: PackEstimator compares them) is one the prior is wrong
+    # about, e.g. a worn cell; it is filtered again with this resistance prior (relative): a
+    # cell is commonly called worn out at twice its new resistance, which lies at 3 sigma.
+    # Compared over unlike_siblings_window_s, it departs when its innovation (over its own
+    # sigma) stays on average unlike_siblings_threshold from the siblings' median.
+    worn_resistance_sigma: float = 1.0 / 3.0
+    unlike_siblings_window_s: float = 30.0
+    unlike_siblings_threshold: float = 0.25
     resistance_rw_per_sqrt_s: float = 1.0e-4
     initial_offset_sigma_a: float = 0.5  # current-sensor offset
     offset_rw_a_per_sqrt_s: float = 0.001
@@ -60,14 +69,14 @@ class EkfNoise:
 
     def __post_init__(self) -> None:
         for name in ("voltage_sigma_v", "current_sigma_a", "current_rw_a_per_sqrt_s",
-                     "initial_current_sigma_a"):
+                     "initial_current_sigma_a", "unlike_siblings_window_s", "unlike_siblings_threshold"):
             positive(f"noise.{name}", getattr(self, name))
         for name in ("soc_rw_per_sqrt_s", "vc_rw_v_per_sqrt_s", "initial_vc_sigma_v",
                      "initial_resistance_sigma", "resistance_rw_per_sqrt_s",
                      "initial_offset_sigma_a", "offset_rw_a_per_sqrt_s",
                      "initial_capacity_sigma", "capacity_rw_per_sqrt_s",
                      "voltage_only_soc_rw_per_sqrt_s", "ocv_sigma_v", "ocv_bias_per_sqrt_soc_v",
-                     "ocv_bias_rw_v_per_sqrt_s"):
+                     "ocv_bias_rw_v_per_sqrt_s", "worn_resistance_sigma"):
             non_negative(f"noise.{name}", getattr(self, name))
 
 
@@ -411,6 +420,12 @@ class CellEkf:
     @property
     def v_c2(self) -> np.ndarray:
         return self.x[:, 1] * self.resistance_factor
+
+    @property
+    def normalized_innovation(self) -> np.ndarray:
+        """The last step's innovation (predicted minus measured voltage) over its sigma, per
+        filter (0 where no voltage was read)."""
+        return self._w_innovation / np.sqrt(self._s)
 
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:

@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from battery.cell import CellModel
 from battery.ekf import (
     C1,
     C2,
@@ -93,6 +94,8 @@ class PackEstimate:
 
 
 CELL_VOLTAGE_MAX_V = 5.0
+# samples kept to filter a cell again that turns out unlike its siblings: an hour at 10 Hz
+MAX_HISTORY = 36_000
 # a first sample above this current (in C) is not a rested voltage: its SOC is doubted more
 UNDER_LOAD_C = 0.2  # no lithium cell sits above this; a larger "cell" is a pack voltage
 
@@ -202,6 +205,13 @@ class PackEstimator:
         self._i_last = 0.0
         self.skipped_samples = 0
         self.missing_current_samples = 0
+        # per cell: how far its innovation runs apart from its siblings' and whether it was
+        # found unlike them (see _compare_siblings); what its filter started from and the
+        # samples since (a per-cell pack with current and resistance states, >= 3 cells)
+        self._unlike = np.zeros(spec.ns)
+        self.unlike_siblings = np.zeros(spec.ns, dtype=bool)
+        self._first: tuple[CellModel, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._history: list[tuple[float, float, float, np.ndarray, np.ndarray]] | None = None
         self.estimate: PackEstimate | None = None
         # SOP looks sop_horizon_s ahead; refreshing it every sample would triple the cost
         self.sop_interval_s = non_negative("sop_interval_s", sop_interval_s)
@@ -247,11 +257,10 @@ class PackEstimator:
             z0 = z_v
             sig = np.full(model.n, self._sigma0) if self._sigma0 is not None else sig_v
         if self.current_mode == CURRENT_MEASURED:
-            self.filter = CellEkf(model, z0, sig, self.noise, self.estimate_resistance,
-                                  self.estimate_offset, self.estimate_capacity,
-                                  self.estimate_ocv_bias, self.bounds)
-            self.filter.p[:, 0, 0] += vc_doubt[0] ** 2
-            self.filter.p[:, 1, 1] += vc_doubt[1] ** 2
+            self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
+            if self.mode == PER_CELL and self.estimate_resistance and spec.ns >= 3:
+                self._first = (model, np.array(z0, float), np.array(sig, float), vc_doubt)
+                self._history = []
         else:
             self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
         self._i_last = current
@@ -259,6 +268,14 @@ class PackEstimator:
         self._sop_model = model if self.mode == PER_CELL else spec.cell_model(
             float(np.mean(self._capacity_factor)))
         self._sop_lookup = CellLookup(self._sop_model)
+
+    def _cell_filter(self, model: CellModel, z0: np.ndarray, sig: np.ndarray, vc_doubt: np.ndarray,
+                     noise: EkfNoise) -> CellEkf:
+        f = CellEkf(model, z0, sig, noise, self.estimate_resistance, self.estimate_offset,
+                    self.estimate_capacity, self.estimate_ocv_bias, self.bounds)
+        f.p[:, 0, 0] += vc_doubt[0] ** 2
+        f.p[:, 1, 1] += vc_doubt[1] ** 2
+        return f
 
     # -- one sample ------------------------------------------------------------------------
     def update(self, m: Measurement) -> PackEstimate:
@@ -299,12 +316,53 @@ class PackEstimator:
                 self.missing_current_samples += 1
                 current = self._i_last
             f.step(dt, self._i_last, current, v, mask)
+            if self._history is not None:
+                if len(self._history) < MAX_HISTORY:
+                    self._history.append((dt, self._i_last, current, v.copy(), mask.copy()))
+                else:  # a flight this long: the cells are compared no more, memory is kept
+                    self._history = None
             self._i_last = current
+            if self._history is not None:
+                self._compare_siblings(f, dt, mask)
         elif f is not None:
             f.step(dt, v, mask, m.current_a)
             self._i_last = float(np.mean(f.current_a))
         self._t_last = m.t_s
         return self._publish(m.t_s)
+
+    def _compare_siblings(self, f: CellEkf, dt: float, mask: np.ndarray) -> None:
+        """Cells in series carry one current and share one table, so what the model gets
+        wrong for all of them (another chemistry, a sensor offset) shows in all their
+        innovations alike. A cell whose innovation stays apart from its siblings' median is
+        one the filter's prior is wrong about: a worn cell, with more resistance and less
+        capacity than a 10 % resistance prior allows. On a steady flight its resistance
+        shows mainly at the current steps (take-off), which under that prior were read as a
+        lower SOC and an OCV error, so its voltage floor was predicted too late. Such a cell
+        is filtered again from its first sample with a worn cell's resistance prior
+        (EkfNoise.worn_resistance_sigma): what the flight so far says about it under the
+        prior that fits it (once per cell)."""
+        if int(mask.sum()) < 3:  # with two cells, which one is unlike the other?
+            return
+        nz = self.noise
+        r = f.normalized_innovation
+        apart = np.where(mask, r - np.median(r[mask]), 0.0)
+        self._unlike += min(1.0, dt / nz.unlike_siblings_window_s) * (apart - self._unlike)
+        hit = (np.abs(self._unlike) > nz.unlike_siblings_threshold) & ~self.unlike_siblings
+        for k in np.flatnonzero(hit).tolist():
+            self._refilter_cell(f, k)
+            self.unlike_siblings[k] = True
+
+    def _refilter_cell(self, f: CellEkf, k: int) -> None:
+        """Cell k's filter run again over the flight's samples with a worn cell's prior."""
+        assert self._first is not None and self._history is not None
+        model, z0, sig, vc_doubt = self._first
+        noise = replace(self.noise, initial_resistance_sigma=max(self.noise.initial_resistance_sigma,
+                                                                 self.noise.worn_resistance_sigma))
+        one = self._cell_filter(model.subset(slice(k, k + 1)), z0[k:k + 1], sig[k:k + 1],
+                                vc_doubt[:, k:k + 1], noise)
+        for dt, i_prev, i_now, v, mask in self._history:
+            one.step(dt, i_prev, i_now, v[k:k + 1], mask[k:k + 1])
+        f.x[k], f.p[k] = one.x[0], one.p[0]
 
     def _publish(self, t_s: float) -> PackEstimate:
         f = self.filter
@@ -328,6 +386,8 @@ class PackEstimator:
             flags += ("skipped_samples",)
         if self.missing_current_samples:
             flags += ("current_held",)
+        if self.unlike_siblings.any():
+            flags += ("cell_unlike_siblings",)
         self.estimate = PackEstimate.published(
             t_s=float(t_s),
             soc=cell_soc[weakest],

@@ -7,9 +7,12 @@
    the home re-plans cached per sample). Target: p99 < 50 ms. The one-off set-up (every
    home re-plan) is timed beside it. Wall time and this process's CPU time are both shown:
    on a loaded machine the wall time includes waiting for a core.
-2. Seeded study: weak pack, headwind home, sagging cells; for each, where the warning came,
-   where the real point was (the plant flown out and back from each sample), the energy the
-   return started by the warning landed with, and without acting on it.
+2. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
+   cells drawn at random that the fix was not tuned on (UNSEEN); for each, where the warning
+   came, where the real point was (the plant flown out and back from each sample), the energy
+   the return started by the warning landed with, and without acting on it. A case whose
+   mission could be finished with the reserve (not acting >= reserve) needed no warning: one
+   there comes from the bound's doubt, and its return is only early.
 
 Usage: python bench/decision.py [--quick]. Table first, one JSON object last.
 """
@@ -27,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gcs.decision.needed import Wind  # noqa: E402
 from gcs.decision.pnr import PnrPlanner  # noqa: E402
-from gcs.decision.usable import CellStates, discharge_energy  # noqa: E402
+from gcs.decision.usable import CellStates, usable_lower_j  # noqa: E402
 from gcs.output import format_table, print_json  # noqa: E402
 from tests.decision.sim import fly, long_mission, path_legs, run_case, start_flight  # noqa: E402
 
@@ -40,6 +43,18 @@ STUDY = [  # name, wind, initial SOC, seed, weak cell (index, capacity factor, r
     ("sagging cell + wind", Wind(6.0, 250.0), 0.80, 6, (1, 0.8, 1.3)),
     ("badly sagging cell", Wind(0.0), 0.90, 7, (2, 0.7, 2.0)),
 ]
+# Weak cells the fix was not looked at with: drawn once (numpy default_rng(2026)) over
+# cell index 0-3, capacity 0.6-0.9, resistance 1.2-2.5x, SOC 0.80-0.95, wind 0/5/8 m/s.
+UNSEEN = [
+    ("unseen weak cell", Wind(0.0), 0.86, 20, (3, 0.79, 1.81)),
+    ("unseen weak cell + wind", Wind(8.0, 107.0), 0.90, 21, (3, 0.87, 1.43)),
+    ("unseen weak cell + wind", Wind(8.0, 185.0), 0.91, 22, (0, 0.88, 2.03)),
+    ("unseen weak cell + wind", Wind(8.0, 81.0), 0.84, 23, (2, 0.73, 1.64)),
+    ("unseen weak cell + wind", Wind(5.0, 161.0), 0.80, 24, (3, 0.73, 2.06)),
+    ("unseen weak cell", Wind(0.0), 0.87, 25, (3, 0.66, 1.97)),
+    ("unseen weak cell", Wind(0.0), 0.89, 26, (3, 0.86, 2.24)),
+    ("unseen weak cell + wind", Wind(8.0, 115.0), 0.94, 27, (1, 0.77, 1.76)),
+]
 
 
 def per_second_cost(result, mission, profile, spec) -> dict:
@@ -47,13 +62,13 @@ def per_second_cost(result, mission, profile, spec) -> dict:
     pl = PnrPlanner(mission, profile, result.free, Wind(5.0, 270.0))
     setup_s = time.perf_counter() - t0
     pack, est = start_flight(spec, 0.9, 0, None)
-    reserve = 0.2 * discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+    reserve = 0.2 * usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
     costs: list[float] = []
     cpu: list[float] = []
 
     def each(t, xy, alt, item):
         a, b = time.perf_counter(), time.process_time()
-        u = discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+        u = usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
         pl.update((*pl.frame.to_gps(*xy), alt), item, u, reserve)
         costs.append(time.perf_counter() - a)
         cpu.append(time.process_time() - b)
@@ -82,25 +97,31 @@ def main() -> int:
         ("update p50, CPU time of this process (ms)", cost["update_cpu_p50_ms"]),
         ("update p99, CPU time of this process (ms)", cost["update_cpu_p99_ms"])]))
     rows, cases = [], []
-    for name, wind, soc0, seed, weak in ([] if args.quick else STUDY):
+    study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
+    for which, (name, wind, soc0, seed, weak) in study:
         pl = PnrPlanner(mission, profile, result.free, wind)
         o = run_case(spec, pl, wind, soc0, seed, weak)
         before = o.warned_at_s is not None and o.warned_at_s <= o.truth_pnr_s
         kept = o.landed_left_j >= o.reserve_j
-        cases.append({"case": name, "seed": seed, "initial_soc": soc0, "wind_mps": wind.speed_mps,
+        cases.append({"set": which, "case": name, "seed": seed, "initial_soc": soc0, "wind_mps": wind.speed_mps,
+                      "weak_cell": None if weak is None else {"index": weak[0], "capacity_factor": weak[1],
+                                                              "resistance_factor": weak[2]},
                       "warned_at_m": o.warned_at_s, "true_pnr_m": o.truth_pnr_s,
                       "reserve_wh": o.reserve_j / 3600, "landed_left_wh": o.landed_left_j / 3600,
                       "unacted_left_wh": o.unacted_left_j / 3600, "warning_before_point": before,
                       "reserve_kept": kept})
-        rows.append((name, seed, soc0, "-" if o.warned_at_s is None else round(o.warned_at_s), round(o.truth_pnr_s),
+        rows.append((which, name, seed, soc0, "-" if weak is None else f"{weak[0]}: {weak[1]:.2f} Q, {weak[2]:.2f} R",
+                     "-" if o.warned_at_s is None else round(o.warned_at_s), round(o.truth_pnr_s),
                      o.reserve_j / 3600, o.landed_left_j / 3600, o.unacted_left_j / 3600,
                      "yes" if before and kept else "NO"))
     if rows:
         print()
-        print(format_table(["case", "seed", "SOC0", "warned at (m)", "true point (m)", "reserve (Wh)",
-                            "landed with (Wh)", "not acting (Wh)", "ok"], rows))
-        ok = sum(1 for c in cases if c["warning_before_point"] and c["reserve_kept"])
-        print(f"\nwarning before the point and the reserve kept: {ok} of {len(cases)}")
+        print(format_table(["set", "case", "seed", "SOC0", "weak cell", "warned at (m)", "true point (m)",
+                            "reserve (Wh)", "landed with (Wh)", "not acting (Wh)", "ok"], rows))
+        for which in ("issue", "unseen"):
+            part = [c for c in cases if c["set"] == which]
+            ok = sum(1 for c in part if c["warning_before_point"] and c["reserve_kept"])
+            print(f"{which} cases, warning before the point and the reserve kept: {ok} of {len(part)}")
     print_json({**cost, "target_p99_ms": 50.0, "cases": cases,
                 "cases_ok": sum(1 for c in cases if c["warning_before_point"] and c["reserve_kept"]),
                 "cases_total": len(cases)})

@@ -30,7 +30,7 @@ from battery.pack import PackSpec
 from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, decide
 from gcs.decision.needed import CALM, Wind, needed_remaining
 from gcs.decision.pnr import PnrPlanner, PnrStatus
-from gcs.decision.usable import CellStates, discharge_energy
+from gcs.decision.usable import CellStates, usable_lower_j
 from gcs.decision.wind import WindInUse, differs, wind_in_use
 from gcs.errors import UserError
 from gcs.link.events import WindEstimate
@@ -141,7 +141,7 @@ class FlightDecision:
         self._last_t = t_s
         pl = self.planner
         self._update_wind(wind_estimate, t_s)
-        usable = discharge_energy(self.spec, CellStates.from_estimator(estimator), pl.power_w, -3.0).energy_j
+        usable = usable_lower_j(self.spec, CellStates.from_estimator(estimator), pl.power_w)
         if self.reserve_j is None:
             self.reserve_j = self.reserve_pct / 100.0 * usable
         self.status = replace(pl.update(position, mission_current, usable, self.reserve_j),

@@ -171,6 +171,12 @@ def discharge_energy(spec: PackSpec, cells: CellStates, power_w: float, soc_offs
     return Discharge(energy, t, "time bound")
 
 
+def usable_lower_j(spec: PackSpec, cells: CellStates, power_w: float) -> float:
+    """The usable energy's lower bound at `power_w` (J): what the point of no return and the
+    reserve fixed at take-off are priced with, once a second in flight."""
+    return discharge_energy(spec, cells, power_w, -SIGMAS).energy_j
+
+
 def usable_energy(spec: PackSpec, cells: CellStates, power_w: float, sigmas: float = SIGMAS,
                   step_s: float = STEP_S) -> UsableEnergy:
     """Usable energy at `power_w` now, and its lower bound at SOC - `sigmas` x sigma."""

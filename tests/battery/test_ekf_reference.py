@@ -215,6 +215,12 @@ class ReferenceCellEkf:
     def v_c2(self) -> np.ndarray:
         return self.x[:, 1] * self.resistance_factor
 
+    @property
+    def normalized_innovation(self) -> np.ndarray:
+        """Added with battery.ekf.CellEkf's (issue 15: PackEstimator compares the cells'
+        innovations); not part of the step as it was."""
+        return self._w_innovation / np.sqrt(self._s)
+
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
         """Predict over dt with the previous current held, then fuse the cell voltages.
@@ -284,6 +290,7 @@ class ReferenceCellEkf:
         pht = p @ self._h_col
         self._w_pht[...] = pht[:, :, 0]
         s = self._h_row @ pht + r.reshape(n, 1, 1)
+        self._s = s[:, 0, 0]  # kept (not in the verbatim step) for normalized_innovation
         if mask.tobytes() == self._all_measured:  # the usual case, tested cheaply
             gain = pht * (1.0 / s)
         else:  # zero gain where nothing was measured, and the voltage (maybe NaN) unused
@@ -365,6 +372,8 @@ def _flight(spec, seed: int, minutes: float = 4.0, packs: int = 1) -> list[tuple
 
 def _same(fast, ref, where: str) -> None:
     np.testing.assert_allclose(fast.x, ref.x, rtol=1e-9, atol=1e-12, err_msg=where)
+    np.testing.assert_allclose(fast.normalized_innovation, ref.normalized_innovation, rtol=1e-9,
+                               atol=1e-9, err_msg=where)
     scale = np.sqrt(np.abs(np.einsum("nii->ni", ref.p)))  # each state's sigma
     np.testing.assert_allclose(fast.p, ref.p, rtol=0.0,
                                atol=1e-9 * (scale[:, :, None] * scale[:, None, :]).max(),

@@ -22,7 +22,7 @@ from battery.measurement import Measurement
 from battery.pack import Pack, PackSpec
 from gcs.decision.needed import Wind
 from gcs.decision.pnr import PnrPlanner, PnrStatus
-from gcs.decision.usable import CellStates, discharge_energy
+from gcs.decision.usable import CellStates, discharge_energy, usable_lower_j
 
 DT_S = 1.0
 
@@ -145,14 +145,14 @@ def run_case(spec: PackSpec, planner: PnrPlanner, wind: Wind, soc0: float, seed:
     power = planner.power_w  # the decision's power: the mission's mean
     mission = path_legs(planner, planner.vertices, wind, planner.vertex_item, 0.0, True)
     pack, est = start_flight(spec, soc0, seed, weak_cell)
-    usable0 = discharge_energy(spec, CellStates.from_estimator(est), power, -3.0).energy_j
+    usable0 = usable_lower_j(spec, CellStates.from_estimator(est), power)
     reserve = reserve_pct / 100.0 * usable0  # fixed at take-off, as the go/no-go's
     frame = planner.frame
     first: list[PnrStatus] = []
     warned: list[float] = []
 
     def on_second(t, xy, alt, item):
-        u = discharge_energy(spec, CellStates.from_estimator(est), power, -3.0).energy_j
+        u = usable_lower_j(spec, CellStates.from_estimator(est), power)
         lat, lon = frame.to_gps(*xy)
         status = planner.update((lat, lon, alt), item, u, reserve)
         if not first:

@@ -1,6 +1,7 @@
 """Point of no return: monotone as the vehicle advances, and before the point where a
 simulated return (the battery plant drawing the planner's power model, tests/decision/sim.py)
-would land below the reserve, in seeded cases: weak pack, headwind home, a sagging cell."""
+would land below the reserve, in seeded cases: weak pack, headwind home, sagging cells
+(one weak cell the filter's prior does not know: capacity and resistance learnt in flight)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 
 from gcs.decision.needed import Wind
 from gcs.decision.pnr import PnrPlanner
-from gcs.decision.usable import CellStates, discharge_energy
+from gcs.decision.usable import CellStates, usable_lower_j
 from tests.decision.sim import fly, path_legs, run_case, start_flight
 
 
@@ -38,11 +39,11 @@ def test_time_to_pnr_decreases_as_the_vehicle_advances(calm_planner, long_plan):
     _, _, _, spec = long_plan
     pl = calm_planner
     pack, est = start_flight(spec, 0.75, 11, None)
-    reserve = 0.2 * discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+    reserve = 0.2 * usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
     seen: list[tuple[float, float | None, bool]] = []
 
     def each(t, xy, alt, item):
-        u = discharge_energy(spec, CellStates.from_estimator(est), pl.power_w, -3.0).energy_j
+        u = usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
         st = pl.update((*pl.frame.to_gps(*xy), alt), item, u, reserve)
         seen.append((t, st.time_to_pnr_s, st.crossed))
         return st.crossed
@@ -60,6 +61,13 @@ CASES = {  # name: (wind, initial SOC, seed, weak cell (index, capacity factor, 
     "headwind home 8 m/s": (Wind(8.0, 270.0), 0.68, 3, None),
     "headwind home 10 m/s": (Wind(10.0, 270.0), 0.70, 4, None),
     "sagging cell + wind": (Wind(6.0, 250.0), 0.80, 6, (1, 0.8, 1.3)),
+    # a cell at 70 % capacity and twice the resistance: beyond the filter's old 10 %
+    # resistance prior, it warned 22 m after the point (issue 15)
+    "badly sagging cell": (Wind(0.0), 0.90, 7, (2, 0.7, 2.0)),
+    # three of bench/decision.py's weak cells drawn at random (UNSEEN), not tuned on
+    "weak cell 0, 2x R, wind": (Wind(8.0, 185.0), 0.91, 22, (0, 0.88, 2.03)),
+    "weak cell 3, 2x R, wind": (Wind(5.0, 161.0), 0.80, 24, (3, 0.73, 2.06)),
+    "weak cell 3, 66 % Q": (Wind(0.0), 0.87, 25, (3, 0.66, 1.97)),
 }
 
 
