@@ -228,3 +228,47 @@ def test_start_from_a_loaded_voltage_mid_flight(spec):
     assert errors[0] > 0.05  # the loaded voltage does read low at first
     assert np.mean(errors <= 3 * sigmas) >= 0.99
     assert errors[-200:].max() < 0.02
+
+
+def _steady_flight(spec, est, seed, weak=None, noise_v=0.005):
+    """A rested sample, then a take-off and a long steady cruise at 1 Hz (the current nearly
+    constant: the resistance shows mainly at the two steps), cell voltages with sensor noise."""
+    rng = np.random.default_rng(seed)
+    pack = Pack(spec, seed=seed, initial_soc=0.9)
+    if weak is not None:
+        pack.weaken_cell(weak[0], capacity_factor=weak[1], resistance_factor=weak[2])
+    t = 0.0
+    for power, seconds in ((0.0, 1.0), (195.0, 13.0), (157.0, 150.0)):
+        for _ in range(int(seconds)):
+            s = pack.step_power(power, 1.0)
+            v = s.cell_voltages_v + noise_v * rng.standard_normal(spec.ns)
+            est.update(Measurement(t, s.current_a, [float(x) for x in v], float(np.sum(v))))
+            t += 1.0
+    return pack
+
+
+@pytest.mark.parametrize("seed, weak", [(7, (2, 0.7, 2.0)), (3, (0, 0.75, 2.3)), (11, (3, 0.85, 1.7))])
+def test_a_worn_cell_unlike_its_siblings_is_filtered_again_with_a_worn_cells_prior(spec, seed, weak):
+    """A cell worn beyond the 10 % resistance prior on a steady flight: under that prior alone
+    its resistance stays far below the truth (its sag read as a lower SOC); found unlike its
+    siblings, it is filtered again from its first sample and its resistance is learnt."""
+    k, _, r_true = weak
+    est = PackEstimator(spec)
+    pack = _steady_flight(spec, est, seed, weak)
+    assert list(np.flatnonzero(est.unlike_siblings)) == [k]
+    assert "cell_unlike_siblings" in est.estimate.flags
+    r = est.filter.resistance_factor / pack.resistance_factor
+    assert abs(r[k] - 1.0) < 0.2, r
+    never = PackEstimator(spec, noise=EkfNoise(unlike_siblings_threshold=1e9))
+    _steady_flight(spec, never, seed, weak)
+    assert not never.unlike_siblings.any()
+    assert never.filter.resistance_factor[k] / pack.resistance_factor[k] < r[k]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_matched_cells_are_not_found_unlike_their_siblings(spec, seed):
+    est = PackEstimator(spec)
+    _steady_flight(spec, est, seed)
+    assert not est.unlike_siblings.any()
+    run = run_flight(spec, "aggressive", 4.0, seed=seed, start_error=0.0)
+    assert not run.extras["estimator"].unlike_siblings.any()
