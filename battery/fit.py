@@ -12,6 +12,10 @@ rest, down to the cut-off):
   fitted OCV at the coulomb-counted SOC, the exact zero-order-hold RC response) against
   the measured one over the whole record; their 1-sigma from the Jacobian
   (cov = s^2 (J^T J)^-1, s^2 the residual variance) and the RMS residual.
+- the 10 s pulse resistance (HPPC: R = (v before the pulse - v after 10 s) / I) of every
+  discharge pulse that starts after >= 60 s at rest and holds its current for 10 s, grouped
+  by rate (pulses within 10 % of each other's current): the SOP's resistance at its own
+  current and horizon (battery.sop.PulseResistance). A rate needs pulses at >= 3 SOCs.
 From recorded flights (no long rests): the ECM only, on the OCV curve and capacity of a
 base cell, which the flights cannot identify (said in `notes`).
 
@@ -32,12 +36,18 @@ from scipy.signal import lfilter
 from battery.cell import CellParameters
 from battery.errors import BatteryInputError
 from battery.ocv import INTERPOLATIONS, OcvCurve
+from battery.sop import PulseResistance
 from battery.validate import increasing, positive, series
 
 REST_CURRENT_C = 0.01  # |i| below this (in C of a first capacity guess) is a rest
 MIN_REST_S = 300.0  # a rest shorter than this has not relaxed enough to read an OCV
 MIN_OCV_SIGMA_V = 0.002
 SLOW_S = 300.0  # the time over which the fit's residual may build up (slow diffusion)
+PULSE_HORIZON_S = 10.0  # the SOP's horizon (PackSpec.sop_horizon_s) and HPPC's pulse
+PULSE_REST_S = 60.0  # a pulse counts from rest after this long at |i| < REST_CURRENT_C
+PULSE_STEADY = 0.03  # its current stays within this fraction of its first sample
+RATE_GROUP = 1.10  # pulses up to this ratio of a group's lowest current share its rate
+MIN_PULSES_PER_RATE = 3
 
 
 @dataclass(frozen=True)
@@ -54,6 +64,7 @@ class CellFit:
     samples: int
     rests: int
     notes: tuple[str, ...] = field(default=())
+    pulse: PulseResistance | None = None
 
     def ocv_curve(self) -> OcvCurve:
         return OcvCurve(self.ocv_soc.tolist(), self.ocv_v.tolist(), self.interpolation)
@@ -153,13 +164,104 @@ def fit_bench_discharge(t_s: np.ndarray, current_a: np.ndarray, voltage_v: np.nd
     ocv_soc, ocv_v = soc[::-1], v_rest[::-1]
     ocv = OcvCurve(ocv_soc.tolist(), ocv_v.tolist(), interpolation)
     z = 1.0 - charge / capacity
-    ecm, sigma, rms = _fit_ecm(t, i, v, ocv.voltage(z), capacity)
+    # The ECM is linear: pulses at several rates (HPPC) show that the cell is not (on
+    # PyBaMM's cell the 10 s resistance falls from ~29 mOhm at 1C to ~21 at 4C), and fitted
+    # to them its R1/tau1 become a compromise that made the filter's SOC 4-9 % off on a
+    # flight. So it is fitted without the faster pulses; their rate dependence is the
+    # pulse table's, which the SOP uses.
+    rest_a = REST_CURRENT_C * charge[-1]
+    skip = _beyond_base_rate(t, i, v, z, capacity, rest_a)
+    if skip.any():
+        notes.append(f"{int(skip.sum())} samples of pulses above the slowest rate (and the "
+                     "rest after each) not used for the ECM: they are the pulse table's")
+    ecm, sigma, rms = _fit_ecm(t, i, v, ocv.voltage(z), capacity, ~skip)
     # capacity doubt: where the cut-off fell (the OCV doubt over the slope near empty, as
     # charge), at least the charge of one sample
     cap_sigma = max(ocv_sigma / slope * capacity,
                     float(np.max(np.abs(i)) * np.max(np.diff(t))) / 3600.0)
+    pulse = pulse_resistance(t, i, v, z, capacity, rest_a)
+    if pulse is None:
+        notes.append(f"no rate with {MIN_PULSES_PER_RATE} discharge pulses of "
+                     f">= {PULSE_HORIZON_S:g} s from rest: the SOP uses the ECM's resistance")
     return CellFit(capacity, cap_sigma, ocv_soc, ocv_v, ocv_sigma, interpolation, ecm, sigma,
-                   rms, int(t.size), len(rests), tuple(notes))
+                   rms, int(t.size), len(rests), tuple(notes), pulse)
+
+
+def _pulses(t: np.ndarray, i: np.ndarray, v: np.ndarray, z: np.ndarray, capacity_ah: float,
+            rest_a: float, horizon_s: float) -> list[tuple[float, float, float, int, int]]:
+    """Every discharge pulse from rest: (rate C, SOC, R, first sample, last loaded sample).
+    i[k] is held from t[k] to t[k + 1] and v[k] is read with it flowing; a tester that logs
+    once a second reads the last loaded voltage before the 10 s end, so v at t0 + horizon
+    is the last two loaded samples continued when the pulse's samples stop short of it."""
+    quiet = np.abs(i) < rest_a
+    found = []
+    rest_start = 0
+    for k in range(1, t.size):
+        if quiet[k]:
+            if not quiet[k - 1]:
+                rest_start = k
+            continue
+        if not quiet[k - 1] or i[k] <= 0.0 or t[k] - t[rest_start] < PULSE_REST_S:
+            continue
+        end = k
+        while end + 1 < t.size and abs(i[end + 1] - i[k]) <= PULSE_STEADY * i[k]:
+            end += 1
+        t_end = t[end + 1] if end + 1 < t.size else t[end]  # the current held until here
+        if t_end - t[k] < horizon_s - 1e-6 or end - k < 1:
+            continue
+        t_h = t[k] + horizon_s
+        if t[end] >= t_h:
+            v_h = float(np.interp(t_h, t[k:end + 1], v[k:end + 1]))
+        else:
+            a, b = end - 1, end
+            v_h = float(v[b] + (v[b] - v[a]) / (t[b] - t[a]) * (t_h - t[b]))
+        j = int(np.searchsorted(t, t_h, side="left"))
+        current = float(np.mean(i[k:max(j, k + 1)]))
+        found.append((current / capacity_ah, float(z[k]), (float(v[k - 1]) - v_h) / current,
+                      k, end))
+    return found
+
+
+def _rate_groups(found: list[tuple[float, float, float, int, int]]
+                 ) -> list[list[tuple[float, float, float, int, int]]]:
+    groups: list[list[tuple[float, float, float, int, int]]] = []
+    for p in sorted(found):
+        if groups and p[0] <= RATE_GROUP * groups[-1][0][0]:
+            groups[-1].append(p)
+        else:
+            groups.append([p])
+    return groups
+
+
+def pulse_resistance(t: np.ndarray, i: np.ndarray, v: np.ndarray, z: np.ndarray,
+                     capacity_ah: float, rest_a: float,
+                     horizon_s: float = PULSE_HORIZON_S) -> PulseResistance | None:
+    """The HPPC pulse resistance of every discharge pulse from rest (see the module's
+    docstring), grouped by rate; None without MIN_PULSES_PER_RATE pulses at any rate."""
+    rates, socs, rs = [], [], []
+    for g in _rate_groups(_pulses(t, i, v, z, capacity_ah, rest_a, horizon_s)):
+        by_soc = sorted({round(p[1], 6): p[2] for p in g}.items())
+        if len(by_soc) < MIN_PULSES_PER_RATE:
+            continue
+        rates.append(float(np.median([p[0] for p in g])))
+        socs.append(np.array([zk for zk, _ in by_soc]))
+        rs.append(np.array([r for _, r in by_soc]))
+    if not rates:
+        return None
+    return PulseResistance(horizon_s, np.array(rates), tuple(socs), tuple(rs), capacity_ah)
+
+
+def _beyond_base_rate(t: np.ndarray, i: np.ndarray, v: np.ndarray, z: np.ndarray,
+                      capacity_ah: float, rest_a: float) -> np.ndarray:
+    """The samples of pulses faster than the record's slowest rate and of the rest after
+    each (PULSE_REST_S): the linear ECM is not fitted to them (see fit_bench_discharge)."""
+    out = np.zeros(t.size, dtype=bool)
+    groups = _rate_groups(_pulses(t, i, v, z, capacity_ah, rest_a, PULSE_HORIZON_S))
+    for g in groups[1:]:
+        for _, _, _, k, end in g:
+            stop = int(np.searchsorted(t, t[end] + PULSE_REST_S, side="right"))
+            out[k:stop] = True
+    return out
 
 
 def fit_flights(records: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
@@ -186,9 +288,12 @@ def fit_flights(records: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
 
 
 def _fit_ecm(t: np.ndarray, i: np.ndarray, v: np.ndarray, ocv_v: np.ndarray,
-             capacity_ah: float) -> tuple[dict[str, float], dict[str, float], float]:
+             capacity_ah: float, use: np.ndarray | None = None
+             ) -> tuple[dict[str, float], dict[str, float], float]:
     """Least squares of v = OCV - R0 i - v1 - v2 in log parameters (always > 0), tau1 <
-    tau2 kept apart by their starting points (seconds and minutes)."""
+    tau2 kept apart by their starting points (seconds and minutes); the model runs over
+    the whole record, the residual counts where `use` (default: everywhere)."""
+    keep = slice(None) if use is None else use
     names = ("r0_ohm", "r1_ohm", "c1_f", "r2_ohm", "c2_f")
     r_guess = 0.02 * 5.0 / capacity_ah  # ~20 mOhm for a 5 Ah cell
     x0 = np.log([r_guess, 0.5 * r_guess, 20.0, 0.5 * r_guess, 300.0])  # R, tau (s)
@@ -199,7 +304,7 @@ def _fit_ecm(t: np.ndarray, i: np.ndarray, v: np.ndarray, ocv_v: np.ndarray,
         return out
 
     def residual(x: np.ndarray) -> np.ndarray:
-        out: np.ndarray = model(x) - v
+        out: np.ndarray = (model(x) - v)[keep]
         return out
 
     sol = least_squares(residual, x0, method="trf", x_scale=1.0)
@@ -266,6 +371,13 @@ def write_pack(fit: CellFit, path: Path, *, name: str, ns: int, v_min_v: float,
     if math.isfinite(fit.capacity_sigma_ah):
         lines.append(f"capacity_sigma_ah = {fit.capacity_sigma_ah:.4g}")
     lines += [f"{k.split('_')[0]}_sigma = {s[k]:.4g}" for k in s]
+    if fit.pulse is not None:
+        p = fit.pulse
+        lines += ["", "[fit.pulse_resistance]  # discharge pulses from rest (HPPC): R = dV / I "
+                  "after horizon_s; the SOP's resistance at its own current (battery.sop)",
+                  f"horizon_s = {p.horizon_s:g}", f"rate_c = {_toml_list(p.rate_c, 4)}",
+                  "soc = [" + ", ".join(_toml_list(z, 4) for z in p.soc) + "]",
+                  "r_ohm = [" + ", ".join(_toml_list(r, 5) for r in p.r_ohm) + "]"]
     cell_path.write_text("\n".join(lines) + "\n")
     pack = [
         f"# Fitted by `eepp battery fit` from: {', '.join(sources)}",

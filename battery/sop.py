@@ -22,15 +22,97 @@ the cell delivers for 10 s (tests/battery/test_sop_pybamm.py, docs/battery.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from battery.cell import CellModel
+from battery.cell import CellModel, CellParameters
 from battery.errors import BatteryInputError
+from battery.validate import fraction, increasing, positive, series
 
 SOC_LIMITS = ("paper", "horizon")
 LIMIT_NAMES = ("c_rate", "soc", "voltage")
+ECM = "ecm"
+PULSE = "pulse"
+
+
+@dataclass(frozen=True)
+class PulseResistance:
+    """The cell's measured discharge pulse resistance R = dV / I after `horizon_s` of a
+    pulse from rest (HPPC), at several rates (C, of the cell file's capacity), each over
+    SOC: the cell file's [fit.pulse_resistance] (written by `eepp battery fit`).
+
+    The voltage drop a pulse at rate c gives is D(c) = R(c) c Q, the same for Np cells in
+    parallel at the same C-rate; between the measured rates it is interpolated linearly
+    (through D(0) = 0), beyond the highest one continued with the last segment's slope.
+    The filter's resistance factor is not applied to it: on PyBaMM's cell that factor
+    reads 0.6-0.8 in flight from the cell's nonlinearity, not from ageing (re-fit an aged
+    pack)."""
+
+    horizon_s: float
+    rate_c: np.ndarray  # (k,), increasing
+    soc: tuple[np.ndarray, ...]  # per rate: the SOCs of its pulses, increasing
+    r_ohm: tuple[np.ndarray, ...]  # per rate: R at those SOCs
+    capacity_ah: float  # the cell's capacity the rates are of
+
+    @classmethod
+    def from_cell(cls, cell: CellParameters) -> PulseResistance | None:
+        """The cell's table, or None when its file has none (the SOP then uses the ECM)."""
+        doc = (cell.fit or {}).get("pulse_resistance")
+        if doc is None:
+            return None
+        where = f"{cell.source_path or cell.name}: [fit.pulse_resistance]"
+        return cls.from_doc(doc, where, cell.capacity_ah)
+
+    @classmethod
+    def from_doc(cls, doc: Any, where: str, capacity_ah: float) -> PulseResistance:
+        if not isinstance(doc, dict) or not {"horizon_s", "rate_c", "soc", "r_ohm"} <= set(doc):
+            raise BatteryInputError(f"{where} needs horizon_s, rate_c, soc and r_ohm")
+        rate = increasing(f"{where} rate_c", series(f"{where} rate_c", doc["rate_c"]))
+        socs, rs = doc["soc"], doc["r_ohm"]
+        if not (isinstance(socs, list) and isinstance(rs, list)
+                and len(socs) == len(rs) == rate.size):
+            raise BatteryInputError(f"{where}: soc and r_ohm need one list per rate "
+                                    f"({rate.size} rates)")
+        soc_rows, r_rows = [], []
+        for k, (zs, rk) in enumerate(zip(socs, rs, strict=True)):
+            z = increasing(f"{where} soc[{k}]", series(f"{where} soc[{k}]", zs))
+            r = series(f"{where} r_ohm[{k}]", rk)
+            if r.size != z.size:
+                raise BatteryInputError(f"{where}: r_ohm[{k}] has {r.size} values, "
+                                        f"soc[{k}] {z.size}")
+            for j in range(z.size):
+                fraction(f"{where} soc[{k}][{j}]", z[j])
+                positive(f"{where} r_ohm[{k}][{j}]", r[j])
+            soc_rows.append(z)
+            r_rows.append(r)
+        if rate[0] <= 0.0:
+            raise BatteryInputError(f"{where}: rate_c must be > 0, got {rate[0]!r}")
+        return cls(positive(f"{where} horizon_s", doc["horizon_s"]), rate, tuple(soc_rows),
+                   tuple(r_rows), positive("capacity_ah", capacity_ah))
+
+    def as_doc(self) -> dict[str, Any]:
+        return {"horizon_s": self.horizon_s, "rate_c": self.rate_c.tolist(),
+                "soc": [z.tolist() for z in self.soc], "r_ohm": [r.tolist() for r in self.r_ohm]}
+
+    def drops_v(self, z: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rates in C, the 10 s voltage drops there in V) at SOC z, from (0, 0) on; the
+        drops made non-decreasing (a noisy table must not let more current drop less)."""
+        d = [float(np.interp(z, zk, rk)) * c * self.capacity_ah
+             for c, zk, rk in zip(self.rate_c.tolist(), self.soc, self.r_ohm, strict=True)]
+        return (np.concatenate(([0.0], self.rate_c)),
+                np.maximum.accumulate(np.concatenate(([0.0], d))))
+
+
+def _piecewise(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
+    """ys(x), linear between the points and continued with the end segments' slopes."""
+    if x <= xs[-1] and x >= xs[0]:
+        return float(np.interp(x, xs, ys))
+    a, b = (0, 1) if x < xs[0] else (-2, -1)
+    slope = (ys[b] - ys[a]) / (xs[b] - xs[a])
+    return float(ys[b] + slope * (x - xs[b]))
 
 
 @dataclass(frozen=True)
@@ -42,6 +124,7 @@ class SopResult:
     cell_current_a: np.ndarray  # each cell's own current limit
     cell_limit: tuple[str, ...]
     horizon_s: float
+    resistance: str = ECM  # ecm | pulse: what the voltage limit's resistance came from
 
 
 def discharge_limits(
@@ -59,19 +142,23 @@ def discharge_limits(
     soc_limit: str = "paper",
     resistance_factor: np.ndarray | float = 1.0,
     ocv_bias_v: np.ndarray | float = 0.0,
+    pulse: PulseResistance | None = None,
+    current_a: np.ndarray | float = 0.0,
 ) -> SopResult:
     """SOP of cells in series given each cell's estimated state (arrays of shape (N,)).
 
     `resistance_factor` scales every resistance (time constants kept), e.g. the EKF's
     estimate of each cell's resistance relative to the table; `ocv_bias_v` is added to the
-    table's OCV (the EKF's `ocv_bias` state), as the filter's voltage model adds it."""
+    table's OCV (the EKF's `ocv_bias` state), as the filter's voltage model adds it.
+    With a `pulse` table for this horizon, the resistance of the step from the present
+    `current_a` (per cell, A) to the limit's is the measured one (see `_pulse_limit`)."""
     _check_soc_limit(soc_limit)
     ecm = model.ecm_at(z)
     return discharge_limits_from_ecm(
         model.capacity_ah, model.eta, z, z_sigma, v_c1, v_c2, model.ocv.voltage(z) + ocv_bias_v,
         ecm.r0, ecm.r1, ecm.c1, ecm.r2, ecm.c2, c_rate=c_rate, v_min_v=v_min_v,
         v_max_v=v_max_v, z_min=z_min, horizon_s=horizon_s, soc_limit=soc_limit,
-        resistance_factor=resistance_factor,
+        resistance_factor=resistance_factor, pulse=pulse, current_a=current_a,
     )
 
 
@@ -101,6 +188,8 @@ def discharge_limits_from_ecm(
     horizon_s: float = 10.0,
     soc_limit: str = "paper",
     resistance_factor: np.ndarray | float = 1.0,
+    pulse: PulseResistance | None = None,
+    current_a: np.ndarray | float = 0.0,
 ) -> SopResult:
     """`discharge_limits` for a caller that has the cells' OCV and ECM parameters at z
     already (the pack estimator's lookup table): capacity (Ah) and coulombic efficiency
@@ -122,13 +211,28 @@ def discharge_limits_from_ecm(
         np.multiply(margin * c_rate, q, out=limits[1])
     else:
         np.divide(margin * 3600.0 * q, eta * horizon_s, out=limits[1])
-    np.maximum((emf_h - v_min_v) / r_h, 0.0, out=limits[2])
+    use_pulse = pulse is not None and abs(pulse.horizon_s - horizon_s) < 1e-9
+    if use_pulse:
+        assert pulse is not None
+        i_now = np.broadcast_to(np.asarray(current_a, dtype=float), (n,))
+        v_now = emf_h - r_h * i_now  # the voltage at the horizon if i_now went on
+        tables = [pulse.drops_v(float(zk)) for zk in z]
+        for k, (c, d) in enumerate(tables):
+            limits[2, k] = max(_pulse_limit(c, d, float(q[k]), float(v_now[k]), float(i_now[k]),
+                                            float(np.broadcast_to(v_min_v, (n,))[k])), 0.0)
+    else:
+        np.maximum((emf_h - v_min_v) / r_h, 0.0, out=limits[2])
     which = limits.argmin(axis=0)
     cell_i = limits[which, np.arange(n)]
 
     weakest = int(cell_i.argmin())
     i_pack = float(cell_i[weakest])
-    v_t = emf_h - r_h * i_pack
+    if use_pulse:
+        v_t = np.array([vn - _piecewise(i_pack / qk, c, d) + _piecewise(i0 / qk, c, d)
+                        for vn, i0, qk, (c, d) in zip(v_now.tolist(), i_now.tolist(),
+                                                       q.tolist(), tables, strict=True)])
+    else:
+        v_t = emf_h - r_h * i_pack
     p_sum = float((i_pack * v_t).sum())
     p_rated = n * float((v_max_v * i_c).min())
     cell_limit = tuple(LIMIT_NAMES[k] for k in which.tolist())
@@ -140,4 +244,17 @@ def discharge_limits_from_ecm(
         cell_current_a=cell_i,
         cell_limit=cell_limit,
         horizon_s=horizon_s,
+        resistance=PULSE if use_pulse else ECM,
     )
+
+
+def _pulse_limit(rate_c: np.ndarray, drop_v: np.ndarray, q_ah: float, v_now: float,
+                 i_now: float, v_min: float) -> float:
+    """The current whose step from i_now ends the horizon at v_min: the filter's voltage
+    if i_now went on (v_now), less the measured drop of the step, D(i) - D(i_now). D is
+    piecewise linear and non-decreasing, so the inverse is read off it (no iteration)."""
+    target = v_now - v_min + _piecewise(i_now / q_ah, rate_c, drop_v)
+    if target <= 0.0:
+        return 0.0
+    return q_ah * _piecewise(target, drop_v, rate_c) if drop_v[-1] > drop_v[-2] or \
+        target <= drop_v[-1] else math.inf

@@ -69,7 +69,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="From a bench discharge CSV with rests (columns t_s,current_a,voltage_v; "
         "start at rest when full, pulses each followed by >= 5 min of rest, down to the "
         "cut-off): the OCV curve, the capacity and the 2-RC ECM with their 1-sigma and the "
-        "fit residual. From recorded flights (.tlog/.ulg/our CSV, started at rest): the ECM "
+        "fit residual; 10 s discharge pulses from >= 60 s of rest (HPPC; several rates, e.g. "
+        "1C, 2C and 4C at every 10 %% of SOC) give the pulse resistance per rate that the SOP "
+        "then uses at its own current. From recorded flights (.tlog/.ulg/our CSV, started at rest): the ECM "
         "only, on the base pack's OCV and capacity. Writes a pack TOML (and its cell file "
         "next to it) that plan, fly and analyze take with --pack / the profile's [pack].",
     )
@@ -348,6 +350,8 @@ def run_fit(args: argparse.Namespace) -> int:
         "interpolation": result.interpolation, "ecm": result.ecm, "ecm_sigma": result.ecm_sigma,
         "residual_rms_v": result.residual_rms_v, "samples": result.samples,
         "rests": result.rests, "notes": list(result.notes),
+        "sop_resistance": "pulse" if result.pulse is not None else "ecm",
+        "pulse_resistance": None if result.pulse is None else result.pulse.as_doc(),
     }
     if args.json:
         print_json({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -359,6 +363,16 @@ def run_fit(args: argparse.Namespace) -> int:
     for k in ("r0_ohm", "r1_ohm", "c1_f", "r2_ohm", "c2_f"):
         rows.append([k, f"{result.ecm[k]:.4g}", f"{result.ecm_sigma[k]:.2g}"])
     print(format_table(["parameter", "value", "1-sigma"], rows))
+    pulse = result.pulse
+    if pulse is not None:
+        print(f"SOP resistance: the {pulse.horizon_s:g} s pulse resistance measured at "
+              f"{len(pulse.rate_c)} rate(s) (HPPC)")
+        print(format_table(["rate C", "pulses", "SOC %", "R mΩ (min-max)"], [
+            [f"{c:.2f}", z.size, f"{100 * z[0]:.0f}-{100 * z[-1]:.0f}",
+             f"{1e3 * r.min():.1f}-{1e3 * r.max():.1f}"]
+            for c, z, r in zip(pulse.rate_c, pulse.soc, pulse.r_ohm, strict=True)]))
+    else:
+        print("SOP resistance: the ECM's (no 10 s discharge pulses from rest in the data)")
     for note in result.notes:
         print(f"note: {note}")
     return 0

@@ -17,6 +17,7 @@ Every run is cached for the session (lru_cache): the runs take about a second ea
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -105,17 +106,32 @@ def _run(solution: pybamm.Solution, soc0: float) -> CellRun:
 
 @lru_cache(maxsize=4)
 def bench_discharge(rate_c: float = 1.0, pulse_soc: float = 0.05, rest_min: float = 30.0,
-                    soc0: float = 1.0) -> CellRun:
+                    soc0: float = 1.0, hppc_rates_c: tuple[float, ...] = (),
+                    hppc_every: int = 2) -> CellRun:
     """A GITT-like bench discharge: rest, then pulses of `pulse_soc` at `rate_c` each
     followed by `rest_min` of rest, down to the 2.5 V cut-off (the last pulse ends there).
-    Sampled every second under load, every 5 s at rest (what a battery tester logs)."""
+    Sampled every second under load, every 5 s at rest (what a battery tester logs).
+
+    With `hppc_rates_c`, after every `hppc_every`-th rest a hybrid pulse power
+    characterisation: a 10 s discharge pulse at each rate, each followed by a rest, as in
+    the HPPC test of the FreedomCAR Battery Test Manual for Power-Assist Hybrid Electric
+    Vehicles (DOE/ID-11069, INEEL, October 2003, section 3.3: 10 s pulses at every 10 %
+    of depth of discharge after a rest at open circuit; its rest between the discharge and
+    the regen pulse is 40 s, here 2 min so that one pulse's relaxation is mostly over
+    before the next starts; several discharge rates as its multi-rate variants do)."""
     q = capacity_ah()
     pulse_min = 60.0 * pulse_soc / rate_c
     steps = ["Rest for 10 minutes (5 second period)"]
     pulse = (f"Discharge at {rate_c * q:.6f} A for {pulse_min:.6f} minutes or until "
              f"{CUTOFF_V[0]} V (1 second period)")
-    for _ in range(int(np.ceil(soc0 / pulse_soc))):
+    hppc = []
+    for c in hppc_rates_c:
+        hppc += [f"Discharge at {c * q:.6f} A for 10 seconds or until {CUTOFF_V[0]} V "
+                 "(1 second period)", "Rest for 2 minutes (1 second period)"]
+    for k in range(int(np.ceil(soc0 / pulse_soc))):
         steps += [pulse, f"Rest for {rest_min:g} minutes (5 second period)"]
+        if hppc and k % hppc_every == hppc_every - 1:
+            steps += hppc
     experiment = pybamm.Experiment(steps)
     sim = pybamm.Simulation(_model(), parameter_values=_sim_parameters(), experiment=experiment)
     return _run(sim.solve(initial_soc=soc0), soc0)
@@ -191,6 +207,32 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
         v = s["Voltage [V]"].entries
         return float(v.min()), float(v[-1])
 
+    return _largest_current(hold, v_min, i_hi)
+
+
+def max_current_from_rest(soc: float, horizon_s: float, v_min: float,
+                          i_hi: float) -> tuple[float, float]:
+    """`max_current_for` from rest at `soc` (a pack before take-off)."""
+    def hold(current: float) -> tuple[float, float]:
+        v = _from_rest(soc, current, horizon_s)
+        return float(v.min()), float(v[-1])
+
+    return _largest_current(hold, v_min, i_hi)
+
+
+def _from_rest(soc: float, current_a: float, horizon_s: float) -> np.ndarray:
+    """The voltage over `horizon_s` (201 samples) of `current_a` held from rest at `soc`."""
+    q = _sim_parameters().copy()
+    q["Current function [A]"] = current_a
+    q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
+    s = pybamm.Simulation(_model(), parameter_values=q).solve(
+        t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201), initial_soc=soc)
+    return np.asarray(s["Voltage [V]"].entries)
+
+
+def _largest_current(hold: Callable[[float], tuple[float, float]], v_min: float,
+                     i_hi: float) -> tuple[float, float]:
+    """Bisection: the largest current whose run (min voltage, end voltage) stays >= v_min."""
     lo, hi = 0.0, i_hi
     for _ in range(30):
         mid = 0.5 * (lo + hi)
@@ -201,3 +243,10 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
         if hi - lo < 1e-3 * max(lo, 1.0):
             break
     return lo, hold(lo)[1]
+
+
+def pulse_drop_v(soc: float, rate_c: float, horizon_s: float = 10.0) -> float:
+    """How far the cell's voltage falls after `horizon_s` of a discharge at `rate_c` from
+    rest at `soc` (from its open-circuit voltage there): an HPPC pulse on the cell."""
+    v = _from_rest(soc, rate_c * capacity_ah(), horizon_s)
+    return float(ocv(np.array([soc]))[0] - v[-1])

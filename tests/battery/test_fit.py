@@ -6,6 +6,7 @@ import pytest
 from battery.fit import fit_bench_discharge
 from battery.mismatch import run_case, trace_from_arrays
 from battery.pack import load_pack_spec
+from battery.sop import PulseResistance
 from gcs.cli import main
 from tests.battery import pybamm_truth
 
@@ -45,6 +46,41 @@ def test_fit_recovers_the_cell(bench_csv):
     assert fit.ecm["r1_ohm"] * fit.ecm["c1_f"] < fit.ecm["r2_ohm"] * fit.ecm["c2_f"]
 
 
+@pytest.fixture(scope="module")
+def hppc_fit():
+    """The bench with HPPC pulses (10 s at 1C, 2C and 4C at every 10 % of SOC)."""
+    run = pybamm_truth.bench_discharge(hppc_rates_c=(1.0, 2.0, 4.0))
+    i, v = run.noisy(12, voltage_sigma_v=0.001, current_sigma_a=0.005)
+    return fit_bench_discharge(run.t_s, i, v)
+
+
+def test_fit_measures_the_pulse_resistance_at_each_rate(hppc_fit):
+    p = hppc_fit.pulse
+    assert p is not None and p.horizon_s == 10.0
+    assert p.rate_c == pytest.approx([1.0, 2.0, 4.0], rel=0.03)
+    assert all(z.size >= 7 for z in p.soc)
+    # the 10 s drop the table gives against the cell's own, at SOCs and rates between the
+    # pulses it was measured at
+    for soc in (0.25, 0.45, 0.62, 0.85):
+        rates, drops = p.drops_v(soc)
+        for rate in (1.5, 3.0):
+            assert np.interp(rate, rates, drops) == pytest.approx(
+                pybamm_truth.pulse_drop_v(soc, rate), rel=0.05), (soc, rate)
+
+
+def test_the_ecm_is_not_fitted_to_the_faster_pulses(hppc_fit, bench_csv):
+    """The linear ECM from the HPPC bench is the one from the plain 1C bench: its 10 s
+    step resistance to 10 % (fitted to the 4C pulses too, R1 and tau1 were 60 % off)."""
+    _, run, i, v = bench_csv
+    plain = fit_bench_discharge(run.t_s, i, v)
+    assert plain.pulse is not None and plain.pulse.rate_c.size == 1  # its 1C pulses
+
+    def r_10s(e):
+        return e["r0_ohm"] + sum(e[r] * (1.0 - np.exp(-10.0 / (e[r] * e[c])))
+                                 for r, c in (("r1_ohm", "c1_f"), ("r2_ohm", "c2_f")))
+    assert r_10s(hppc_fit.ecm) == pytest.approx(r_10s(plain.ecm), rel=0.10)
+
+
 def test_fitted_pack_file_is_a_pack(fitted_pack):
     spec = fitted_pack
     assert spec.ns == 1 and spec.cell.ocv.interpolation == "linear"
@@ -52,6 +88,8 @@ def test_fitted_pack_file_is_a_pack(fitted_pack):
     # the tables as fitted: no capacity scaling of R
     assert spec.cell_model().ecm_at(np.array([0.5])).r0[0] == pytest.approx(
         spec.cell.ecm[0, 0])
+    pulse = PulseResistance.from_cell(spec.cell)  # the 1C pulses' table reads back
+    assert pulse is not None and pulse.rate_c.size == 1
 
 
 @pytest.mark.parametrize("seed, soc0, minutes", [

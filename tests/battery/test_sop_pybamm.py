@@ -1,32 +1,124 @@
-"""SOP checked against the cell: the power PyBaMM's cell really delivers for 10 s."""
+"""SOP checked against the cell: the power PyBaMM's cell really delivers for 10 s.
 
+The pack is fitted (`battery.fit`) on a PyBaMM bench discharge of 1C pulses with HPPC
+pulses (10 s at 1C, 2C, 4C at every 10 % of SOC); the filter then runs on a different
+PyBaMM flight, and its SOP after the flight is compared with the largest constant current
+the SPMe holds for 10 s from the flight's final state without falling below v_min
+(pybamm_truth.max_current_for), times the voltage it ends at. The flights' states and
+limits are not the bench's: SOC 0.2-0.9 after 3-15 min at 0.6-2.6C, v_min 3.0-3.4 V.
+"""
+
+import numpy as np
 import pytest
 
 from battery.fit import fit_bench_discharge, write_pack
 from battery.mismatch import run_case, trace_from_arrays
 from battery.pack import load_pack_spec
+from battery.sop import PULSE, PulseResistance, discharge_limits
 from tests.battery import pybamm_truth
 
 V_MIN = 3.4  # per cell: high enough that the voltage, not the C-rate, limits
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the fitted pack's SOP is 60-80 % above what "
-                   "the SPMe cell holds for 10 s at 2-4C (its 10 s resistance at that rate is "
-                   "~1.6x the one fitted from 1C pulses)")
-def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(tmp_path):
-    bench = pybamm_truth.bench_discharge()
+@pytest.fixture(scope="module")
+def fitted_pack(tmp_path_factory):
+    bench = pybamm_truth.bench_discharge(hppc_rates_c=(1.0, 2.0, 4.0))
     i, v = bench.noisy(11, voltage_sigma_v=0.001, current_sigma_a=0.005)
-    path, _ = write_pack(fit_bench_discharge(bench.t_s, i, v), tmp_path / "m50.toml",
-                         name="m50", ns=1, v_min_v=V_MIN, v_max_v=4.2, c_rate=10.0,
-                         sources=["PyBaMM bench"])
-    spec = load_pack_spec(path)
-    seed, minutes, soc0 = 22, 15.0, 0.9
+    path, _ = write_pack(fit_bench_discharge(bench.t_s, i, v),
+                         tmp_path_factory.mktemp("sop") / "m50.toml", name="m50", ns=1,
+                         v_min_v=V_MIN, v_max_v=4.2, c_rate=10.0, sources=["PyBaMM bench"])
+    return load_pack_spec(path)
+
+
+def _after_flight(spec, seed, minutes, soc0):
     run = pybamm_truth.flight(seed, minutes, soc0)
     trace = trace_from_arrays(run.t_s, run.current_a, run.voltage_v[:, None], run.soc[:, None])
-    est = run_case("sop", spec, trace, seed=seed, sop_interval_s=0.0).extras["estimator"]
-    sop = est.sop
-    assert sop.limit == "voltage"
+    return run_case("sop", spec, trace, seed=seed, sop_interval_s=0.0).extras["estimator"]
+
+
+def _true_power(spec, seed, minutes, soc0, v_min):
     i_true, v_end = pybamm_truth.max_current_for(seed, minutes, soc0, spec.sop_horizon_s,
-                                                 V_MIN, 80.0)
+                                                 v_min, 100.0)
+    return i_true * v_end
+
+
+def _limits(spec, z, sigma, v1, v2, **kw):
+    return discharge_limits(spec.cell_model(), z, sigma, v1, v2, c_rate=spec.c_rate,
+                            v_min_v=np.asarray(spec.v_min_v), v_max_v=np.asarray(spec.v_max_v),
+                            z_min=spec.z_min, horizon_s=spec.sop_horizon_s,
+                            pulse=PulseResistance.from_cell(spec.cell), **kw)
+
+
+def sop_of_the_filters_model(est):
+    """The SOP with the filter's whole voltage model (the table's OCV plus its OCV bias,
+    its resistance factor) and the pack's measured pulse resistance for the step from the
+    present current: what the estimator publishes once it passes these."""
+    f = est.filter
+    return _limits(est.spec, f.soc, f.soc_sigma, f.v_c1, f.v_c2,
+                   resistance_factor=f.resistance_factor,
+                   ocv_bias_v=f.x[:, f.state_names.index("ocv_bias")],
+                   current_a=est.estimate.current_a + f.current_offset_a)
+
+
+def _gap(figure, why):
+    return pytest.mark.xfail(strict=True, reason=f"known gap ({figure}): {why}")
+
+
+CLIFF = ("the true SOP current is 4-5C after a flight; within the 10 s the SPMe's voltage "
+         "falls off a cliff that a pulse resistance measured from rest does not show (the "
+         "ECM's resistance alone: +16 to +50 %)")
+CONSERVATIVE = "conservative, SOC 0.3-0.4 after 6-15 min at ~1.2C"
+
+
+# (seed, minutes, soc0, v_min); in the comments the measured error of this SOP and of the
+# one published before (the filter's resistance factor without its OCV bias, the ECM)
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, minutes, soc0, v_min", [
+    (22, 15.0, 0.9, 3.4),  # -1.3 % / +60 %
+    (28, 12.0, 0.6, 3.2),  # -0.6 % / +18 %
+    (31, 4.0, 0.3, 3.2),  # -0.9 % / +18 %
+    pytest.param(23, 15.0, 0.7, 3.4, marks=_gap("-6.7 % / +83 %", CONSERVATIVE)),
+    pytest.param(30, 6.0, 0.45, 3.3, marks=_gap("-6.8 % / +57 %", CONSERVATIVE)),
+    pytest.param(24, 8.0, 0.5, 3.4, marks=_gap("+9.9 % / +120 %", "a 0.6C SOP current "
+                 "(3.3 A): a few mV of the filter's voltage model are 10 % of it")),
+    pytest.param(29, 3.0, 0.95, 3.4, marks=_gap("+44 % / +14 %", CLIFF)),
+    pytest.param(26, 10.0, 1.0, 3.2, marks=_gap("+61 % / +39 %", CLIFF)),
+    pytest.param(27, 5.0, 0.8, 3.0, marks=_gap("+51 % / +54 %", CLIFF)),
+])
+def test_sop_of_the_filters_model_is_within_5_percent(fitted_pack, seed, minutes, soc0, v_min):
+    spec = fitted_pack.with_overrides({"v_min_v": v_min})
+    sop = sop_of_the_filters_model(_after_flight(spec, seed, minutes, soc0))
+    assert sop.limit == "voltage" and sop.resistance == PULSE
+    assert sop.power_w == pytest.approx(_true_power(spec, seed, minutes, soc0, v_min), rel=0.05)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("soc, v_min", [
+    (0.85, 3.4), (0.6, 3.5), (0.35, 3.3),  # -0.2 %, -0.7 %, +0.8 % (the ECM: -28, -17, -17 %)
+    pytest.param(0.23, 3.2, marks=pytest.mark.xfail(strict=True, reason=(
+        "known gap: -6.0 % (conservative); below SOC 0.3 the resistance rises steeply and "
+        "the 2C/4C pulses are 12 % of SOC apart"))),
+])
+def test_sop_at_rest_is_within_5_percent(fitted_pack, soc, v_min):
+    """A pack at rest (before take-off): the filter's SOC is the rested voltage's on the
+    fitted OCV curve, no polarisation. The ECM's 10 s resistance alone (no pulse table)
+    gave -17 to -28 % here: the cell's 10 s resistance falls from ~29 mOhm at 1C to ~20
+    at 4-7C, the SOP's current."""
+    spec = fitted_pack.with_overrides({"v_min_v": v_min, "c_rate": 20.0})
+    z = np.atleast_1d(spec.cell.ocv.soc(pybamm_truth.ocv(np.array([soc]))))
+    sop = _limits(spec, z, np.zeros(1), np.zeros(1), np.zeros(1))
+    assert sop.limit == "voltage" and sop.resistance == PULSE
+    i_true, v_end = pybamm_truth.max_current_from_rest(soc, spec.sop_horizon_s, v_min, 150.0)
     assert sop.power_w == pytest.approx(i_true * v_end, rel=0.05)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the estimator does not pass the filter's OCV bias to "
+                   "the SOP, nor the pulse table and the present current (battery/estimator.py "
+                   "_sop_now): published SOP +60 % here, with them -1.3 % (test above)")
+def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(fitted_pack):
+    seed, minutes, soc0 = 22, 15.0, 0.9
+    sop = _after_flight(fitted_pack, seed, minutes, soc0).sop
+    assert sop.limit == "voltage"
+    assert sop.power_w == pytest.approx(_true_power(fitted_pack, seed, minutes, soc0, V_MIN),
+                                        rel=0.05)
