@@ -208,8 +208,9 @@ class PackEstimator:
         # per cell: how far its innovation runs apart from its siblings' and whether it was
         # found unlike them (see _compare_siblings); what its filter started from and the
         # samples since (a per-cell pack with current and resistance states, >= 3 cells)
-        self._unlike = np.zeros(spec.ns)
-        self.unlike_siblings = np.zeros(spec.ns, dtype=bool)
+        # (Python lists: for a pack's few cells several times faster than numpy calls)
+        self._unlike = [0.0] * spec.ns
+        self._found_unlike = [False] * spec.ns
         self._first: tuple[CellModel, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._history: list[tuple[float, float, float, np.ndarray, np.ndarray]] | None = None
         self.estimate: PackEstimate | None = None
@@ -318,7 +319,8 @@ class PackEstimator:
             f.step(dt, self._i_last, current, v, mask)
             if self._history is not None:
                 if len(self._history) < MAX_HISTORY:
-                    self._history.append((dt, self._i_last, current, v.copy(), mask.copy()))
+                    # v and mask are this sample's own arrays (never written afterwards)
+                    self._history.append((dt, self._i_last, current, v, mask))
                 else:  # a flight this long: the cells are compared no more, memory is kept
                     self._history = None
             self._i_last = current
@@ -341,16 +343,26 @@ class PackEstimator:
         is filtered again from its first sample with a worn cell's resistance prior
         (EkfNoise.worn_resistance_sigma): what the flight so far says about it under the
         prior that fits it (once per cell)."""
-        if int(mask.sum()) < 3:  # with two cells, which one is unlike the other?
+        measured = mask.tolist()
+        r = f.normalized_innovation.tolist()
+        read = sorted(x for x, m in zip(r, measured, strict=True) if m)
+        n = len(read)
+        if n < 3:  # with two cells, which one is unlike the other?
             return
+        median = read[n // 2] if n % 2 else 0.5 * (read[n // 2 - 1] + read[n // 2])
         nz = self.noise
-        r = f.normalized_innovation
-        apart = np.where(mask, r - np.median(r[mask]), 0.0)
-        self._unlike += min(1.0, dt / nz.unlike_siblings_window_s) * (apart - self._unlike)
-        hit = (np.abs(self._unlike) > nz.unlike_siblings_threshold) & ~self.unlike_siblings
-        for k in np.flatnonzero(hit).tolist():
-            self._refilter_cell(f, k)
-            self.unlike_siblings[k] = True
+        a = min(1.0, dt / nz.unlike_siblings_window_s)
+        unlike, found = self._unlike, self._found_unlike
+        for k, (x, m) in enumerate(zip(r, measured, strict=True)):
+            unlike[k] += a * ((x - median if m else 0.0) - unlike[k])
+            if abs(unlike[k]) > nz.unlike_siblings_threshold and not found[k]:
+                self._refilter_cell(f, k)
+                found[k] = True
+
+    @property
+    def unlike_siblings(self) -> np.ndarray:
+        """Per cell: was it found unlike its siblings (and filtered again)? See _compare_siblings."""
+        return np.array(self._found_unlike, dtype=bool)
 
     def _refilter_cell(self, f: CellEkf, k: int) -> None:
         """Cell k's filter run again over the flight's samples with a worn cell's prior."""
@@ -386,7 +398,7 @@ class PackEstimator:
             flags += ("skipped_samples",)
         if self.missing_current_samples:
             flags += ("current_held",)
-        if self.unlike_siblings.any():
+        if any(self._found_unlike):
             flags += ("cell_unlike_siblings",)
         self.estimate = PackEstimate.published(
             t_s=float(t_s),
