@@ -11,6 +11,7 @@ limits are not the bench's: SOC 0.2-0.9 after 3-15 min at 0.6-2.6C, v_min 3.0-3.
 import numpy as np
 import pytest
 
+from battery.errors import BatteryInputError
 from battery.fit import fit_bench_discharge, write_pack
 from battery.mismatch import run_case, trace_from_arrays
 from battery.pack import load_pack_spec
@@ -122,3 +123,51 @@ def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(fitted_pack
     assert sop.limit == "voltage"
     assert sop.power_w == pytest.approx(_true_power(fitted_pack, seed, minutes, soc0, V_MIN),
                                         rel=0.05)
+
+
+def _linear_table(spec, soc, r_ohm):
+    """A table that says the cell is linear: the same 10 s resistance at every rate."""
+    k = np.argsort(soc)
+    return PulseResistance.from_doc({"horizon_s": 10.0, "rate_c": [1.0, 2.0, 4.0],
+                                     "soc": [soc[k].tolist()] * 3, "r_ohm": [r_ohm[k].tolist()] * 3},
+                                    "test", spec.cell.capacity_ah)
+
+
+def test_a_linear_pulse_table_gives_the_ecms_sop():
+    """The pulse path and the ECM path agree where they should: a linear cell, at rest and
+    under load, with the filter's bias and resistance factor."""
+    spec = load_pack_spec("f450_4s1p_3300")
+    model = spec.cell_model()
+    z = np.array([0.8, 0.6, 0.4, 0.5])
+    e = model.ecm_at(z)
+    r_h = e.r0 + sum(r * (1.0 - np.exp(-10.0 / (r * c))) for r, c in ((e.r1, e.c1), (e.r2, e.c2)))
+    # the table's R is of the cell file's cell: D = R c Q_cell = r_h i
+    table = _linear_table(spec, z, r_h * spec.group_capacity_ah / spec.cell.capacity_ah)
+    kw = dict(c_rate=spec.c_rate, v_min_v=np.full(4, 3.6), v_max_v=np.full(4, 4.2),
+              ocv_bias_v=np.array([0.0, -0.02, 0.01, -0.05]))
+    for v1, v2, i_now in ((np.zeros(4), np.zeros(4), 0.0),
+                          (np.full(4, 0.03), np.full(4, 0.02), 8.0)):
+        ecm = discharge_limits(model, z, np.full(4, 0.01), v1, v2, **kw)
+        pulse = discharge_limits(model, z, np.full(4, 0.01), v1, v2, pulse=table,
+                                 current_a=i_now, **kw)
+        assert (ecm.resistance, pulse.resistance) == ("ecm", PULSE)
+        np.testing.assert_allclose(pulse.cell_current_a, ecm.cell_current_a, rtol=1e-9)
+        assert pulse.power_w == pytest.approx(ecm.power_w, rel=1e-9)
+    other = discharge_limits(model, z, np.full(4, 0.01), v1, v2, pulse=table, current_a=8.0,
+                             horizon_s=5.0, **kw)
+    assert other.resistance == "ecm"  # the table is for 10 s: not used for another horizon
+
+
+def test_a_bad_pulse_table_says_what_is_wrong():
+    spec = load_pack_spec("f450_4s1p_3300")
+    good = {"horizon_s": 10.0, "rate_c": [1.0, 2.0], "soc": [[0.2, 0.8], [0.2, 0.8]],
+            "r_ohm": [[0.03, 0.03], [0.025, 0.025]]}
+    for change, words in (({"rate_c": [2.0, 1.0]}, "rate_c"),
+                          ({"r_ohm": [[0.03, -0.01], [0.025, 0.025]]}, "r_ohm[0][1]"),
+                          ({"soc": [[0.2, 0.8]]}, "one list per rate"),
+                          ({"horizon_s": None}, "horizon_s")):
+        doc = {k: v for k, v in {**good, **change}.items() if v is not None}
+        with pytest.raises(BatteryInputError) as err:
+            PulseResistance.from_doc(doc, "m50_cell.toml: [fit.pulse_resistance]",
+                                     spec.cell.capacity_ah)
+        assert words in str(err.value) and "\n" not in str(err.value)
