@@ -12,6 +12,9 @@ Rules for imperfect telemetry (see docs/battery.md):
   value above 5 V in slot 0 is MAVLink's "pack voltage in cell 0"; in
   per_cell mode a sample with no cell voltages only predicts. In current_measured mode a
   missing current is replaced by the last one and counted.
+- per_cell with a current and 3 or more cells: a cell whose innovations stay apart from its
+  siblings' is filtered again from its first sample with a worn cell's resistance prior
+  (once per cell; flag `cell_unlike_siblings`; see `PackEstimator._compare_siblings`).
 """
 
 from __future__ import annotations
