@@ -19,8 +19,9 @@ PX4 1.14-1.15 where a ground station can see it:
 - geofence (seen on PX4 SITL with its SIH quadrotor): a mission with an item outside the
   fence is stored but flagged ("Geofence violation for waypoint N", N = seq + 1) and
   Mission mode is refused ("Switching to Mission is currently not available",
-  TEMPORARILY_REJECTED, then the violation said again); MISSION_CURRENT reports such a
-  mission as NO_MISSION; legs that cross an exclusion are not checked (PX4 flies them);
+  TEMPORARILY_REJECTED); MISSION_CURRENT reports such a mission as NO_MISSION; a new
+  fence re-checks the stored mission; legs that cross an exclusion are not checked (PX4
+  flies them);
   leaving the fence in flight says "Geofence: approaching or outside geofence" and takes
   GF_ACTION (PX4's default 2, Hold: "Failsafe activated").
 """
@@ -185,7 +186,6 @@ class Autopilot:
                 return mavlink.MAV_RESULT_DENIED
             if self.fence_violations:  # PX4: the mission failed its feasibility check
                 self.status(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Mission is currently not available")
-                self._say_fence_violation()  # PX4 SITL says its reason again after the refusal
                 return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             self.mode = MISSION
             if self.armed:
@@ -257,9 +257,6 @@ class Autopilot:
 
     def _check_mission_against_fence(self) -> None:
         self.fence_violations = self.fence.violations(self.missions.items, self._local_xy)
-        self._say_fence_violation()
-
-    def _say_fence_violation(self) -> None:
         if self.fence_violations:  # PX4 names the first one, counting from 1
             self.status(mavlink.MAV_SEVERITY_CRITICAL,
                         f"Geofence violation for waypoint {self.fence_violations[0] + 1}")

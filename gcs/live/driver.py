@@ -399,9 +399,11 @@ class FlightDriver:
         self._phase("uploading")
         moved(0.0)
         try:
+            # from before the fence: PX4 SITL checks its stored mission against a new fence
+            # ~1 s after the fence's ACK, and an unchanged mission is not checked again
+            texts_before = state.status_total
             if self.fence is not None:  # first: the vehicle checks the mission against it
                 await self._upload_fence(link)
-            texts_before = state.status_total
             report = await link.upload(mission, moved)
             state.upload_fraction = None
             refusal = await self._mission_verdict(texts_before)

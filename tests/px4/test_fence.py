@@ -132,6 +132,10 @@ def test_a_start_px4_refuses_is_one_line_with_its_reason_and_a_disarm(px4):
         mission = short_mission(WAYPOINT_INSIDE, home=DEMO_HOME)
         await link.upload_fence(fence.items())
         driver.upload_report, driver.mission = await link.upload(mission), mission
+        for _ in range(100):  # PX4 has judged it (~1 s after the fence), the driver not looked
+            if "vehicle: Geofence violation for waypoint 4" in messages:
+                break
+            await asyncio.sleep(0.1)
         with pytest.raises(StartRefused) as info:
             await driver.fly()
         for _ in range(100):  # the disarm's HEARTBEAT (10 s of wall time at most)
@@ -141,11 +145,7 @@ def test_a_start_px4_refuses_is_one_line_with_its_reason_and_a_disarm(px4):
         return info.value
 
     error = asyncio.run(_with_driver(px4, driver, body))
-    # PX4 says why after the refusal too: its last text, the one the driver gives
-    said = [m for m in messages if m.startswith("vehicle: ")]
-    i = said.index("vehicle: Switching to Mission is currently not available")
-    assert said[i + 1] == "vehicle: Geofence violation for waypoint 4", said
-    assert str(error) == "refused to start the mission: Geofence violation for waypoint 4", messages
+    assert str(error) == "refused to start the mission: Switching to Mission is currently not available", messages
     assert driver.outcome == str(error)
     assert not driver.state.armed and not driver.state.flew
 
