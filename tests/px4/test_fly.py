@@ -132,6 +132,8 @@ def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(px4: Px4Sitl, demo_m
     drops = udp_receive_errors() - drops_before
     assert code == 0 and summary["outcome"] == "completed", summary
     assert summary["upload_verified"] is True
+    # the .plan's own geoFence (boundary, obstacles) went up first, read back as sent
+    assert json.loads(Path(summary["sidecar"]).read_text())["fence"]["verified"] is True
     # PX4 SITL measures no current: energy is "not measured", never a number
     assert summary["energy_used_wh"] is None, summary
     assert summary["lost_packets"] <= drops, (summary["lost_packets"], summary["received_packets"], drops)
