@@ -179,14 +179,15 @@ class _Checker:
 
 
 # The searches below (simplify, optimise) are written as generators: each yields what it
-# needs to know next, a list of requests ("segments", a, b) -> are these segments safe? and
-# ("energies", xys) -> route_cost energies of these polylines of equal length, and is sent
+# needs to know next, a list of requests ("segments", ends) -> are these segments (ends[:, 0]
+# -> ends[:, 1]) safe? and ("energies", xys) -> route_cost energies of these polylines of
+# equal length, and is sent
 # the answers. `_run_together` runs several at once and answers the requests of all of
 # them in one safety query and one pricing call per polyline length: a query costs far
 # more than a segment in it. Each search takes the same steps as it would alone (the
 # answers are the same: route_costs is route_cost row by row, bit for bit), so the routes
 # are those of the plain loops (tests/planner/test_optimal_fast.py keeps them).
-Request = tuple[str, np.ndarray, np.ndarray] | tuple[str, np.ndarray]
+Request = tuple[str, np.ndarray]
 Steps = Generator[list[Request], list[np.ndarray], Any]
 
 
@@ -219,10 +220,11 @@ def _answer(requests: list[Request], check: _Checker, model: EnergyModel,
             known: dict[tuple[int, bytes], float]) -> list[np.ndarray]:
     """Every request answered: the segments of all in one query, the polylines priced in
     one call per number of vertices (a single polyline priced before is not priced again)."""
-    out: list[np.ndarray | None] = [None] * len(requests)
+    out: list[np.ndarray] = [np.zeros(0)] * len(requests)
     seg = [(i, r) for i, r in enumerate(requests) if r[0] == "segments"]
     if seg:
-        ok = check.segments_ok(np.concatenate([r[1] for _, r in seg]), np.concatenate([r[2] for _, r in seg]))
+        ends = np.concatenate([r[1] for _, r in seg])
+        ok = check.segments_ok(ends[:, 0], ends[:, 1])
         at = 0
         for i, r in seg:
             out[i] = ok[at:at + len(r[1])]
@@ -248,11 +250,16 @@ def _answer(requests: list[Request], check: _Checker, model: EnergyModel,
             if len(xys) == 1:
                 known[(xys.shape[1], xys.tobytes())] = float(out[i][0])
             at += len(xys)
-    return out  # type: ignore[return-value]  # every slot filled
+    return out
+
+
+def _segments(a: np.ndarray, b: np.ndarray) -> Request:
+    """The request: are the segments a[i] -> b[i] safe?"""
+    return ("segments", np.stack([a, b], axis=1))
 
 
 def _route_ok_steps(check: _Checker, xy: np.ndarray) -> Generator[list[Request], list[np.ndarray], bool]:
-    (ok,) = yield [("segments", *check.route_segments(xy))]
+    (ok,) = yield [_segments(*check.route_segments(xy))]
     return bool(np.all(ok))
 
 
@@ -282,8 +289,8 @@ def _simplify_steps(xy: np.ndarray, check: _Checker, max_run: int) -> Generator[
             points = np.array([x for _, x in meets])
             after = xy[[j + 1 for j, _ in meets]]
             m = len(meets)
-            (legs,) = yield [("segments", np.concatenate([np.repeat(p0[None], m, 0), points]),
-                              np.concatenate([points, after]))]
+            (legs,) = yield [_segments(np.concatenate([np.repeat(p0[None], m, 0), points]),
+                                       np.concatenate([points, after]))]
             both = np.flatnonzero(legs[:m] & legs[m:])
             if len(both):
                 best_j, best_x = meets[both[0]]
@@ -372,7 +379,7 @@ def _window(xy: np.ndarray, k: int) -> tuple[int, int]:
 
 
 def _try_remove(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Request], list[np.ndarray], bool]:
-    (ok,) = yield [("segments", xy[k - 1][None], xy[k + 1][None])]
+    (ok,) = yield [_segments(xy[k - 1][None], xy[k + 1][None])]
     if not ok[0]:
         return False
     trial = np.delete(xy, k, axis=0)
@@ -400,8 +407,8 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker) -> Generator[li
     if len(better) == 0:
         return -1
     n = len(better)
-    (legs,) = yield [("segments", np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
-                      np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))]
+    (legs,) = yield [_segments(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
+                               np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))]
     safe = better[legs[:n] & legs[n:]]
     trial = xy.copy()
     for i in safe[np.argsort(costs[safe], kind="stable")]:
@@ -421,7 +428,7 @@ def _chords_near_steps(xy: np.ndarray, k: int, check: _Checker) -> Generator[lis
     if check.r_acc <= 0:
         return True
     idx = _near(xy, k)
-    (ok,) = yield [("segments", *check.chord_ends(xy[idx - 1], xy[idx], xy[idx + 1]))]
+    (ok,) = yield [_segments(*check.chord_ends(xy[idx - 1], xy[idx], xy[idx + 1]))]
     return bool(np.all(ok))
 
 
