@@ -623,7 +623,7 @@ class FlightDriver:
                     self.outcome = "interrupted before takeoff"
                     return self.summary()
                 if self._resend_when_ready:
-                    self._say("the vehicle is ready: sending the mission again")
+                    self._say("sending the mission again, for the vehicle to judge it now")
                     await self.upload(self.mission)
                 await self._go_no_go()
                 await self._acknowledged("arm")
