@@ -128,3 +128,44 @@ def test_a_map_too_detailed_for_the_vehicle_says_so(demo) -> None:
     _, result, _ = demo
     with pytest.raises(ValueError, match=r"needs \d+ vertices .* at most 20 \(fly with --no-fence"):
         plan_fence(result, max_items=20)
+
+
+@pytest.mark.parametrize("method", ["optimal", "paper"])
+def test_the_ground_check_passes_every_planned_mission(method) -> None:
+    from planner.fence import leg_crossings
+    from planner.mission import Mission
+
+    m = load_map("demo")
+    result = plan_routes(m, m.takeoff, m.landing, PROFILE, method=method)
+    fence = polygons_from_items(plan_fence(result).items())  # as sent: rounded to 1e-7 degree
+    for route in (result.spp, result.eepp):
+        assert leg_crossings(Mission.from_route(route, PROFILE), fence) == [], route.name
+
+
+def test_the_ground_check_names_the_leg_and_the_obstacle_it_crosses() -> None:
+    from planner.fence import leg_crossings
+    from planner.mission import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+
+    boundary, obstacles = box(0, 0, 200, 100), [box(80, 0, 20, 60), box(140, 40, 20, 60)]
+    _, frame = local_map(boundary, obstacles)
+
+    def ring(xy: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        return [latlon(frame, x, y) for x, y in xy]
+
+    fence = Fence(ring(boundary), [ring(o) for o in obstacles])
+
+    def at(x: float, y: float, cmd: int = NAV_WAYPOINT) -> MissionItem:
+        lat, lon = latlon(frame, x, y)
+        return MissionItem(cmd, 3, (0, 0, 0, float("nan")), lat, lon, 10.0)
+
+    home = latlon(frame, 10, 80)
+    # takeoff at 0, 0 (= home), over the first obstacle's top (y 70: clear), down through
+    # the second (x 150, y 120 -> 20), out of the boundary (y 120), land
+    items = [MissionItem(NAV_TAKEOFF, 3, (0, 0, 0, float("nan")), 0.0, 0.0, 10.0),
+             at(90, 70), at(150, 120), at(150, 20), at(150, 20, NAV_LAND)]
+    found = leg_crossings(Mission(home[0], home[1], 0.0, items), fence)
+    assert [(c.start, c.end, c.exclusion) for c in found] == [(1, 2, None), (2, 3, None), (2, 3, 1)]
+    assert found[2].inside_m == pytest.approx(60.0, abs=0.1)
+    line = found[2].line()
+    assert line.startswith("mission leg from item 3 to item 4 crosses geofence exclusion 2 (the obstacle at ")
+    assert found[0].line().startswith("mission leg from item 2 to item 3 leaves the geofence inclusion")
