@@ -652,9 +652,9 @@ class FlightDriver:
         self._clock_start()
         if result == "ACCEPTED" and await self._within(lambda: mode_is(s.mode, "MISSION"), START_CONFIRM_S):
             return
-        said = self._texts_since(texts_before)
-        serious = [text for sev, text in said if sev <= 4]
-        reason = reason or (serious or [t for _, t in said] or [None])[-1] or f"it stayed in {s.mode}"
+        if reason is None:  # its last warning or worse since the command (not "Armed by ...")
+            said = [text for sev, text in self._texts_since(texts_before) if sev <= 4]
+            reason = said[-1] if said else f"it stayed in {s.mode}"
         if result == "ACCEPTED":
             result = f"ACCEPTED, yet not in Mission mode after {START_CONFIRM_S:g} s"
         self.outcome = f"refused to start the mission: {reason}"
