@@ -79,12 +79,16 @@ def ocv(soc: np.ndarray) -> np.ndarray:
     return np.asarray(u_p - u_n, dtype=float).ravel()
 
 
-@lru_cache(maxsize=1)
-def _sim_parameters() -> pybamm.ParameterValues:
+@lru_cache(maxsize=2)
+def _sim_parameters(temperature_c: float = 25.0) -> pybamm.ParameterValues:
     """The set the runs use: the SOC window is taken (above) from the published cut-offs;
-    a start at SOC 1 sits exactly on the 4.2 V one, which PyBaMM would read as an event."""
+    a start at SOC 1 sits exactly on the 4.2 V one, which PyBaMM would read as an event.
+    The cell is isothermal at `temperature_c` (Chen2020's exchange currents follow
+    Arrhenius, 35 kJ/mol; its OCPs have no entropic term, so the SOC window is the same)."""
     p = parameter_values().copy()
     p["Upper voltage cut-off [V]"] = 4.4
+    for key in ("Ambient temperature [K]", "Initial temperature [K]"):
+        p[key] = 273.15 + temperature_c
     return p
 
 
@@ -107,7 +111,7 @@ def _run(solution: pybamm.Solution, soc0: float) -> CellRun:
 @lru_cache(maxsize=4)
 def bench_discharge(rate_c: float = 1.0, pulse_soc: float = 0.05, rest_min: float = 30.0,
                     soc0: float = 1.0, hppc_rates_c: tuple[float, ...] = (),
-                    hppc_every: int = 2) -> CellRun:
+                    hppc_every: int = 2, temperature_c: float = 25.0) -> CellRun:
     """A GITT-like bench discharge: rest, then pulses of `pulse_soc` at `rate_c` each
     followed by `rest_min` of rest, down to the 2.5 V cut-off (the last pulse ends there).
     Sampled every second under load, every 5 s at rest (what a battery tester logs).
@@ -133,7 +137,8 @@ def bench_discharge(rate_c: float = 1.0, pulse_soc: float = 0.05, rest_min: floa
         if hppc and k % hppc_every == hppc_every - 1:
             steps += hppc
     experiment = pybamm.Experiment(steps)
-    sim = pybamm.Simulation(_model(), parameter_values=_sim_parameters(), experiment=experiment)
+    sim = pybamm.Simulation(_model(), parameter_values=_sim_parameters(temperature_c),
+                            experiment=experiment)
     return _run(sim.solve(initial_soc=soc0), soc0)
 
 
@@ -210,19 +215,20 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
     return _largest_current(hold, v_min, i_hi)
 
 
-def max_current_from_rest(soc: float, horizon_s: float, v_min: float,
-                          i_hi: float) -> tuple[float, float]:
+def max_current_from_rest(soc: float, horizon_s: float, v_min: float, i_hi: float,
+                          temperature_c: float = 25.0) -> tuple[float, float]:
     """`max_current_for` from rest at `soc` (a pack before take-off)."""
     def hold(current: float) -> tuple[float, float]:
-        v = _from_rest(soc, current, horizon_s)
+        v = _from_rest(soc, current, horizon_s, temperature_c)
         return float(v.min()), float(v[-1])
 
     return _largest_current(hold, v_min, i_hi)
 
 
-def _from_rest(soc: float, current_a: float, horizon_s: float) -> np.ndarray:
+def _from_rest(soc: float, current_a: float, horizon_s: float,
+               temperature_c: float = 25.0) -> np.ndarray:
     """The voltage over `horizon_s` (201 samples) of `current_a` held from rest at `soc`."""
-    q = _sim_parameters().copy()
+    q = _sim_parameters(temperature_c).copy()
     q["Current function [A]"] = current_a
     q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
     s = pybamm.Simulation(_model(), parameter_values=q).solve(

@@ -114,6 +114,25 @@ def test_sop_at_rest_is_within_5_percent(fitted_pack, soc, v_min):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("soc, v_min", [(0.75, 3.4), (0.45, 3.3)])
+def test_sop_at_rest_of_a_pack_fitted_cold_is_within_5_percent(tmp_path, soc, v_min):
+    """At 5 degC the cell's kinetics are slower (Arrhenius, 35 kJ/mol): a bench at 5 degC,
+    the SOP at rest at 5 degC, at SOCs and limits the bench did not pulse at."""
+    bench = pybamm_truth.bench_discharge(hppc_rates_c=(1.0, 2.0, 4.0), temperature_c=5.0)
+    i, v = bench.noisy(13, voltage_sigma_v=0.001, current_sigma_a=0.005)
+    path, _ = write_pack(fit_bench_discharge(bench.t_s, i, v), tmp_path / "m50_5c.toml",
+                         name="m50_5c", ns=1, v_min_v=v_min, v_max_v=4.2, c_rate=20.0,
+                         sources=["PyBaMM bench at 5 degC"])
+    spec = load_pack_spec(path)
+    z = np.atleast_1d(spec.cell.ocv.soc(pybamm_truth.ocv(np.array([soc]))))
+    sop = _limits(spec, z, np.zeros(1), np.zeros(1), np.zeros(1))
+    assert sop.limit == "voltage" and sop.resistance == PULSE
+    i_true, v_end = pybamm_truth.max_current_from_rest(soc, spec.sop_horizon_s, v_min, 150.0,
+                                                       temperature_c=5.0)
+    assert sop.power_w == pytest.approx(i_true * v_end, rel=0.05)
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the estimator does not pass the filter's OCV bias to "
                    "the SOP, nor the pulse table and the present current (battery/estimator.py "
                    "_sop_now): published SOP +60 % here, with them -1.3 % (test above)")
