@@ -20,7 +20,7 @@ PX4 1.14-1.15 where a ground station can see it:
   fence is stored but flagged ("Geofence violation for waypoint N", N = seq + 1) and
   Mission mode is refused ("Switching to Mission is currently not available",
   TEMPORARILY_REJECTED); MISSION_CURRENT reports such a mission as NO_MISSION; a new
-  fence re-checks the stored mission; legs that cross an exclusion are not checked (PX4
+  fence re-checks the stored mission FENCE_RECHECK_S later; legs that cross an exclusion are not checked (PX4
   flies them);
   leaving the fence in flight says "Geofence: approaching or outside geofence" and takes
   GF_ACTION (PX4's default 2, Hold: "Failsafe activated").
@@ -54,6 +54,10 @@ POSCTL = (MAIN_POSCTL, 0)
 MODE_NAMES = {HOLD: "Hold", MISSION: "Mission", RTL: "Return", LAND: "Land", TAKEOFF: "Takeoff",
               POSCTL: "Position"}
 
+# PX4 SITL (SIH, 2x) said a new fence's verdict on the stored mission ("Geofence violation
+# for waypoint N") ~1 s of wall time, 2 vehicle s, after the fence's ACK; a new mission's
+# verdict came with its ACK
+FENCE_RECHECK_S = 2.0
 GPS_FIX_AFTER_S = 1.0  # vehicle time from boot to a 3D fix (the simulated receiver's cold start)
 FORCE_MAGIC = 21196  # MAVLink's "force" value for arm/disarm param2
 TAKEOFF_DETECT_M = 0.3
@@ -106,6 +110,7 @@ class Autopilot:
         self._setpoint = Setpoint(idle=True)
         self.fence = Geofence([], self._local_xy)
         self.fence_violations: list[int] = []  # mission items outside the fence (seq)
+        self._fence_check_at: float | None = None  # vehicle time of the re-check a new fence asks
         self.fence_breached = False
         missions.on_fence_changed = self.fence_changed
 
@@ -244,12 +249,14 @@ class Autopilot:
         self._item_tasks_built = False
         if self.mode == MISSION:
             self._enter(HOLD)
+        self._fence_check_at = None  # checked now, against the fence as it is
         self._check_mission_against_fence()
 
     def fence_changed(self) -> None:
-        """A new geofence (or none) was stored: the mission is checked against it again."""
+        """A new geofence (or none) was stored: the mission is checked against it again, a
+        moment later (FENCE_RECHECK_S), as PX4 does; until then its last verdict stands."""
         self.fence = Geofence(self.missions.stores[mavlink.MAV_MISSION_TYPE_FENCE], self._local_xy)
-        self._check_mission_against_fence()
+        self._fence_check_at = self.t + FENCE_RECHECK_S
 
     def _local_xy(self, lat: float, lon: float) -> tuple[float, float]:
         x, y, _ = self.home.to_local(lat, lon, self.home.alt_m)
@@ -509,6 +516,9 @@ class Autopilot:
     # -- the 100 Hz step ---------------------------------------------------------------------
     def step(self, dt: float) -> Setpoint:
         self.t += dt
+        if self._fence_check_at is not None and self.t >= self._fence_check_at:
+            self._fence_check_at = None
+            self._check_mission_against_fence()
         self._detect_landing(dt)
         self._battery_failsafe()
         self._link_loss_failsafe()

@@ -241,3 +241,32 @@ def test_fly_with_a_map_sends_its_fence_and_no_fence_leaves_it_out():
     assert fence and {it.command for it in fence} == {5001, 5002}
     args.no_fence = True
     assert load_flight(args, load_profile())[3] is None
+
+
+def test_a_new_fence_rechecks_the_stored_mission_a_moment_later(udp_port):
+    # as PX4 SITL: a mission stored without a fence is good (MISSION_STATE NOT_STARTED);
+    # a fence that puts a waypoint outside it is judged on that mission ~2 vehicle s after
+    # the fence's ACK: "Geofence violation for waypoint 4" and NO_MISSION
+    messages: list[str] = []
+    driver = _driver(messages, [])
+
+    async def go(url: str) -> tuple[int | None, list[str], int | None]:
+        await driver.connect(url, timeout_s=20)
+        try:
+            await driver.upload(short_mission(WAYPOINT_INSIDE))
+            good = driver.state.mission_state
+            await driver._require_link().upload_fence(block_fence().items())
+            said_at_once = [m for m in messages if "Geofence violation" in m]
+            for _ in range(100):  # 10 s of wall time at most (the verdict: 1 s at 2x)
+                if any("Geofence violation" in m for m in messages) and driver.state.mission_state == 1:
+                    break
+                await asyncio.sleep(0.1)
+            return good, said_at_once, driver.state.mission_state
+        finally:
+            await driver.close()
+
+    # at 2x, as the PX4 tests run: the fence's read-back (tens of ms) is well inside the 1 s
+    with vehicle(udp_port, 2.0) as v:
+        good, said_at_once, judged = asyncio.run(asyncio.wait_for(go(v.url), 60))
+    assert good == 2 and said_at_once == []  # not with the fence's ACK
+    assert "vehicle: Geofence violation for waypoint 4" in messages and judged == 1, messages
