@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from planner.errors import PlanError
@@ -61,3 +62,39 @@ def test_a_geofence_that_cannot_be_sent_as_drawn_is_one_clear_line(fence, messag
     with pytest.raises(PlanError, match=message) as info:
         loads_plan_fence(text, "x.plan")
     assert str(info.value).startswith("x.plan: ") and "\n" not in str(info.value)
+
+
+def test_eepp_plans_files_carry_the_fence_that_is_uploaded(planned, tmp_path):
+    from gcs.planning import write_outputs
+
+    result, _ = planned
+    written = write_outputs(result, PROFILE, tmp_path, "demo")
+    for name in ("spp", "eepp"):
+        back = read_plan_fence(written[f"{name}_plan"])
+        assert back is not None and back.items() == plan_fence(result).items()
+
+
+def test_a_map_whose_fence_the_vehicle_cannot_store_keeps_its_obstacles_as_drawn(tmp_path):
+    from shapely.geometry import Polygon
+
+    from gcs.planning import write_outputs
+    from planner.geo import LocalFrame
+    from planner.maps import ObstacleMap
+
+    frame = LocalFrame(35.0536, 126.7203)
+
+    def poly(xy):
+        return Polygon(frame.xy_to_latlon(np.asarray(xy, dtype=float))[:, ::-1])
+
+    squares = [poly([(x, y), (x + 6, y), (x + 6, y + 6), (x, y + 6)])
+               for x in range(40, 300, 60) for y in range(40, 300, 60)]  # 25 obstacles, > 64 vertices
+    m = ObstacleMap(poly([(0, 0), (340, 0), (340, 340), (0, 340)]), squares, "grid", "grid")
+    start, goal = (tuple(float(v) for v in frame.to_gps(10.0, 10.0)),
+                   tuple(float(v) for v in frame.to_gps(330.0, 330.0)))
+    result = plan_routes(m, start, goal, PROFILE)
+    with pytest.raises(ValueError):
+        plan_fence(result)
+    written = write_outputs(result, PROFILE, tmp_path, "grid")
+    back = read_plan_fence(written["eepp_plan"])
+    assert back is not None and len(back.exclusions) == len(squares)
+    assert [len(p) for p in back.exclusions] == [4] * len(squares)  # as drawn, not grown
