@@ -48,6 +48,10 @@ DISARM_AFTER_LANDING_S = 3.0  # vehicle seconds on the ground, armed, before we 
 UNACKNOWLEDGED_WAIT_S = 3.0  # how long a command's effect may take to show
 COMMAND_ATTEMPTS = 3
 HOLD_SETTLE_S = 0.5
+# before the way home is planned: Hold brakes a multirotor from cruise in a few seconds
+# (PX4's MPC_ACC_HOR); slower than STOPPED_MPS counts as stopped
+HOLD_STOP_S = 8.0
+STOPPED_MPS = 0.5
 # PX4 judges a new mission (its feasibility check: geofence, first waypoint, takeoff and
 # landing items) a moment after the upload's ACK: it says why it refuses (STATUSTEXT) and
 # reports MISSION_CURRENT's state NO_MISSION for a refused mission, NOT_STARTED for a good
@@ -842,10 +846,23 @@ class FlightDriver:
         self._returning_home = why
         self._phase("returning")
         if self.decision is not None and s.lat_deg is not None and s.lon_deg is not None:
+            await self._stop_to_plan_home()
             back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
             if len(back.items) > 2 and await self._fly_home_around_obstacles(back):
                 return
         await self._safely("rtl")
+
+    async def _stop_to_plan_home(self) -> None:
+        """Hold, and wait (bounded) until the vehicle has stopped, so that the way home starts
+        where it is: planned on the move, it started where the vehicle had been, and with the
+        upload taking seconds (a slow radio; PX4 SITL under load) its first leg, flown from
+        where the vehicle had got to by then, cut through the obstacle it was planned around."""
+        s = self.state
+        if s.on_ground or not await self._safely("hold"):
+            return
+        self._clock_start()
+        await self._within(lambda: s.groundspeed_mps is not None and s.groundspeed_mps < STOPPED_MPS,
+                           HOLD_STOP_S)
 
     async def _fly_home_around_obstacles(self, back: Mission) -> bool:
         """Upload the re-planned way home in flight and start it: PX4 SITL and the built-in
