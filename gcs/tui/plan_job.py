@@ -268,7 +268,7 @@ def _stem(outcome: PlanOutcome) -> str:
 
 
 def export_route(outcome: PlanOutcome, route: str, directory: Path) -> list[Path]:
-    """The mission files of both routes (QGC WPL, .plan with the obstacles as geofence) and
+    """The mission files of both routes (QGC WPL, .plan with the geofence it uploads) and
     the map with every route (GeoJSON, KML), by `gcs.planning.write_outputs`; the chosen
     route's mission files first in the list."""
     from gcs.planning import write_outputs

@@ -88,22 +88,6 @@ def _analyze(path: Path) -> dict:
     return doc["flights"][0] if "flights" in doc else doc
 
 
-def _closed_ulg(px4: Px4Sitl, since: float, timeout_s: float = 30.0) -> Path:
-    """The .ulg PX4 wrote during this flight, once its logger stopped growing it (PX4 SITL's
-    SDLOG_MODE 1 logs from boot until the first disarm, then from each arming to disarm)."""
-    deadline = time.monotonic() + timeout_s
-    last_size = -1
-    while time.monotonic() < deadline:
-        written = [p for p in px4.ulg_files() if p.stat().st_mtime >= since]
-        if written:
-            size = written[-1].stat().st_size
-            if size == last_size and size > 0:
-                return written[-1]
-            last_size = size
-        time.sleep(1.0)
-    raise AssertionError(f"PX4 wrote no finished .ulg under {px4.log_dir}")
-
-
 def _vehicle_modes(tlog: Path) -> list[str]:
     """PX4's mode sequence as recorded (HEARTBEATs of the autopilot), repeats dropped."""
     from pymavlink import mavutil
@@ -141,7 +125,7 @@ def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(px4: Px4Sitl, demo_m
     modes = _vehicle_modes(tlog)
     assert modes[-1] == "AUTO.MISSION", modes  # PX4 lands by the mission's own LAND item
     ours = _analyze(tlog)
-    theirs = _analyze(_closed_ulg(px4, since))
+    theirs = _analyze(px4.closed_ulg(since))
     assert ours["format"] == "tlog" and theirs["format"] == "ulog"
     for a in (ours, theirs):
         assert a["current_mode"] == "voltage_only"
