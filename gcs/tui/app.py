@@ -19,7 +19,7 @@ from textual.notifications import SeverityLevel
 from textual.screen import Screen
 
 from gcs.errors import UserError
-from gcs.live.driver import FLYING_PHASES, FlightDriver, NoGo, Unacknowledged
+from gcs.live.driver import FLYING_PHASES, FlightDriver, MissionRejected, NoGo, Unacknowledged
 from gcs.tui.keymap import load_keymap
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.confirm import ConfirmScreen
@@ -30,6 +30,10 @@ from gcs.tui.session import Session
 
 if TYPE_CHECKING:
     from gcs.decision.live import FlightDecision
+
+# how the driver's ground check (FlightDriver._check_legs) begins a refusal of a leg across
+# the geofence; the vehicle's own rejection of a stored mission begins otherwise
+FENCE_REFUSAL = "refusing to upload:"
 
 
 class EeppApp(App[int]):
@@ -61,6 +65,7 @@ class EeppApp(App[int]):
         if self.flight.on_message is None:
             self.flight.on_message = self._driver_said
         self.flight.override_hint = "the override is offered in the next question"
+        self.flight.override_fence_hint = "the override is offered in the next question"
         self.message_log: deque[tuple[str, str]] = deque(maxlen=200)  # (severity, text)
         self.keymap_file: Path | None = None
 
@@ -108,7 +113,9 @@ class EeppApp(App[int]):
             self.session.last_recording = self.flight.recording_path
 
     @work(exclusive=True, group="vehicle")
-    async def upload_chosen_route(self) -> None:
+    async def upload_chosen_route(self, override_fence: bool = False) -> None:
+        """Upload the chosen route's mission; `override_fence`: even with a leg across the
+        geofence (the operator confirmed it after the refusal), for this upload only."""
         from gcs.logs.sidecar import map_note
         from gcs.planning import mission_prediction
 
@@ -124,12 +131,22 @@ class EeppApp(App[int]):
             f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
         self.flight.note("map", map_note(plan.map))  # the Analyse track draws it later
+        self.flight.override_fence = override_fence
         try:
             report = await self.flight.upload(session.mission, prediction=prediction,
                                               profile=plan.profile)
+        except MissionRejected as exc:
+            refused_here = str(exc).startswith(FENCE_REFUSAL)
+            self.notify(str(exc), title="Upload", severity="error",
+                        timeout=20 if refused_here else 10)
+            if refused_here:  # the ground check, before anything went up: it may be overridden
+                self._offer_fence_override(str(exc))
+            return
         except UserError as exc:
             self.notify(str(exc), title="Upload", severity="error", timeout=10)
             return
+        finally:
+            self.flight.override_fence = False  # an override is for one upload of one mission
         checked = "verified" if report.verified else "NOT verified"
         self.notify(f"{route.upper()} uploaded: {report.items} items, read-back {checked}",
                     title="Upload", severity="information" if report.verified else "warning")
@@ -215,6 +232,25 @@ class EeppApp(App[int]):
             f"The go / no-go refused to arm for this mission ({reserve:g} % reserve). "
             "Override it, arm and start anyway?",
             detail=reason, yes_label="Override and start", danger=True), answered)
+
+    def _offer_fence_override(self, refusal: str) -> None:
+        """After the ground check refused a leg across the geofence: the operator may upload
+        it anyway, explicitly, for this one upload (the vehicle flies such a leg until the
+        breach, then takes its geofence action)."""
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.notify("geofence crossing overridden by the operator: uploading",
+                            title="Upload", severity="warning")
+                self.upload_chosen_route(override_fence=True)
+
+        route = self.session.chosen_route.upper()
+        self.push_screen(ConfirmScreen(
+            f"The {route} mission has a leg across the geofence: the vehicle would fly it "
+            "until the breach, then take its geofence action. Override and upload it anyway?",
+            detail=refusal.removeprefix(FENCE_REFUSAL).removesuffix(
+                f" ({self.flight.override_fence_hint})").strip(),
+            yes_label="Override and upload", danger=True), answered)
 
     def set_auto_return(self, on: bool) -> None:
         """`--auto-return` in the app: at the point of no return the driver commands the
