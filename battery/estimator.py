@@ -42,7 +42,7 @@ from battery.ekf import (
 from battery.errors import BatteryInputError
 from battery.measurement import Measurement
 from battery.pack import PackSpec
-from battery.sop import SopResult, discharge_limits_from_ecm
+from battery.sop import PulseResistance, SopResult, discharge_limits_from_ecm
 from battery.validate import fraction, non_negative, positive
 
 PER_CELL = "per_cell"
@@ -197,6 +197,8 @@ class PackEstimator:
             factors = np.ones(spec.ns)
         self._capacity_factor = factors
         self.horizon_s = positive("sop_horizon_s", sop_horizon_s or spec.sop_horizon_s)
+        # the cell's measured 10 s pulse resistance per rate (None: the ECM's)
+        self._sop_pulse = PulseResistance.from_cell(spec.cell)
         self.soc_limit = soc_limit
         self._v_min = np.asarray(spec.v_min_v)
         self._v_max = np.asarray(spec.v_max_v)
@@ -426,16 +428,23 @@ class PackEstimator:
         f = self.filter
         assert f is not None  # set by the first sample
         z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
+        if isinstance(f, CellEkf):
+            names = f.state_names
+            bias = f.x[:, names.index("ocv_bias")] if "ocv_bias" in names else np.zeros(f.soc.size)
+            i_now = self._i_last + f.current_offset_a
+        else:
+            bias, i_now = np.zeros(f.soc.size), np.asarray(f.current_a, dtype=float)
         if self.mode == PACK_VOLTAGE_ONLY:  # the average cell, as Ns cells
-            z, sigma, v1, v2, rf = (np.repeat(a, self.spec.ns) for a in (z, sigma, v1, v2, rf))
+            z, sigma, v1, v2, rf, bias, i_now = (np.repeat(a, self.spec.ns)
+                                                 for a in (z, sigma, v1, v2, rf, bias, i_now))
         model = self._sop_model
         values = self._sop_lookup.evaluate(z)[0]
         return discharge_limits_from_ecm(
-            model.capacity_ah, model.eta, z, sigma, v1, v2, values[:, OCV], values[:, R0],
+            model.capacity_ah, model.eta, z, sigma, v1, v2, values[:, OCV] + bias, values[:, R0],
             values[:, R1], values[:, C1], values[:, R2], values[:, C2],
             c_rate=self.spec.c_rate, v_min_v=self._v_min, v_max_v=self._v_max,
             z_min=self.spec.z_min, horizon_s=self.horizon_s, soc_limit=self.soc_limit,
-            resistance_factor=rf,
+            resistance_factor=rf, pulse=self._sop_pulse, current_a=i_now,
         )
 
     @property

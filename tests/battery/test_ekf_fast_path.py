@@ -75,10 +75,13 @@ def test_the_estimators_sop_equals_discharge_limits(model):
     for k in range(30):
         est.update(Measurement(0.1 * k, 20.0, [3.70, 3.71, 3.69, 3.70], 14.8))
     f = est.filter
+    assert "ocv_bias" in f.state_names  # the SOP's voltage model is the filter's: OCV + bias
+    bias = f.x[:, f.state_names.index("ocv_bias")]
     ref = discharge_limits(f.model, f.soc, f.soc_sigma, f.v_c1, f.v_c2, c_rate=spec.c_rate,
                            v_min_v=np.asarray(spec.v_min_v), v_max_v=np.asarray(spec.v_max_v),
                            z_min=spec.z_min, horizon_s=spec.sop_horizon_s,
-                           resistance_factor=f.resistance_factor)
+                           resistance_factor=f.resistance_factor, ocv_bias_v=bias,
+                           current_a=20.0 + f.current_offset_a)
     got = est.sop
     assert got.power_w == pytest.approx(ref.power_w, rel=1e-12)
     assert got.cell_current_a == pytest.approx(ref.cell_current_a, rel=1e-12)

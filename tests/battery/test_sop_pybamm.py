@@ -133,9 +133,6 @@ def test_sop_at_rest_of_a_pack_fitted_cold_is_within_5_percent(tmp_path, soc, v_
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the estimator does not pass the filter's OCV bias to "
-                   "the SOP, nor the pulse table and the present current (battery/estimator.py "
-                   "_sop_now): published SOP +60 % here, with them -1.3 % (test above)")
 def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(fitted_pack):
     seed, minutes, soc0 = 22, 15.0, 0.9
     sop = _after_flight(fitted_pack, seed, minutes, soc0).sop
