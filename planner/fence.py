@@ -154,17 +154,17 @@ def _exclusions(obstacles: Sequence[Polygon], radius_m: float, quad_segs: int,
 
 
 def plan_fence(result: PlanResult, max_items: int = PX4_FENCE_ITEMS_MAX) -> Fence:
-    """The fence of a plan: its map's boundary, and its obstacles grown by the safety radius
-    less the acceptance radius.
+    """The fence of a plan: its map's boundary, and its obstacles as drawn.
 
-    The planner keeps the safety radius; the vehicle flies the corners inside its acceptance
-    radius (PX4 turns once it is within NAV_ACC_RAD of a waypoint), so a flown track comes up
-    to that much closer than the planned route (the demo EEPP, 5 m radius, was flown 4.33 m
-    from an obstacle on the built-in vehicle). A fence at the full radius held that flight;
-    the fence is the autopilot's hard limit, the rest of the radius the planner's margin."""
+    The planner keeps the safety radius; the fence is the autopilot's hard limit round the
+    obstacle itself. A fence nearer the route trips the autopilot: grown by the safety
+    radius less the acceptance radius (3 m, leaving 2 m to the route), PX4 SITL flying the
+    demo EEPP said "Geofence: approaching or outside geofence" (its breach prediction,
+    GF_PREDICT, looks ahead by its braking distance), took the failsafe and landed where it
+    was; at the full radius the built-in vehicle, which turns inside NAV_ACC_RAD, was held
+    4.33 m from an obstacle. As drawn, both routes were flown through on PX4 SITL."""
     free = result.free
-    radius = max(free.safety_radius_m - result.profile.flight.acceptance_radius_m, 0.0)
-    return fence_from_free_space(free.boundary, free.raw, radius, free.frame, max_items=max_items)
+    return fence_from_free_space(free.boundary, free.raw, 0.0, free.frame, max_items=max_items)
 
 
 # A leg that only grazes a fence polygon is not refused: planned routes run along the safety

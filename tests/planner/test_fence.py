@@ -11,6 +11,7 @@ from planner.fence import (
     MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     Fence,
     FenceItem,
+    fence_from_free_space,
     plan_fence,
     polygons_from_items,
 )
@@ -52,21 +53,22 @@ def test_items_one_per_vertex_with_the_polygon_size(demo) -> None:
         assert all(p == pytest.approx(q, abs=1e-7) for p, q in zip(a, b, strict=True))
 
 
-def test_exclusions_hold_every_obstacle_at_the_safety_radius_less_the_acceptance_radius(demo) -> None:
+def test_exclusions_are_the_obstacles_as_drawn(demo) -> None:
     m, result, fence = demo
     zones = [_lonlat(p) for p in fence.exclusions]
     for obstacle in m.obstacles:
-        assert any(z.contains(obstacle) for z in zones)
-    # in local metres: every fence vertex lies on the fence radius round an obstacle: the
-    # planner's safety radius less the acceptance radius the vehicle cuts corners by
+        assert any(z.contains(obstacle.buffer(-1e-9)) for z in zones)
+    # in local metres: every fence vertex is a vertex of an obstacle as drawn, so the
+    # planned route keeps its whole safety radius from the fence (PX4's breach prediction)
     frame = result.free.frame
-    r = result.free.safety_radius_m - result.profile.flight.acceptance_radius_m
-    assert 0 < r < result.free.safety_radius_m
     for poly in fence.exclusions:
         for lat, lon in poly:
             x, y = frame.latlon_to_xy([[lat, lon]])[0]
             gap = min(o.distance(Point(x, y)) for o in result.free.raw)
-            assert r - 0.1 <= gap <= r
+            assert gap <= 0.01
+    for route in (result.spp, result.eepp):
+        line = LineString(route.xy)
+        assert min(line.distance(o) for o in result.free.raw) >= result.free.safety_radius_m - 0.01
 
 
 @pytest.mark.parametrize("method", ["optimal", "paper"])
@@ -109,10 +111,17 @@ def test_a_polygon_of_two_vertices_cannot_be_made() -> None:
         Fence(None, [[(1.0, 1.0), (2.0, 2.0)]]).items()
 
 
-def test_a_fence_is_fitted_to_the_vehicles_store_keeping_the_obstacles_out(demo) -> None:
+def _grown(result, max_items: int):
+    """The demo's obstacles grown by the safety radius less the acceptance radius."""
+    free = result.free
+    radius = free.safety_radius_m - result.profile.flight.acceptance_radius_m
+    return fence_from_free_space(free.boundary, free.raw, radius, free.frame, max_items=max_items)
+
+
+def test_a_grown_fence_is_fitted_to_the_vehicles_store_keeping_the_obstacles_out(demo) -> None:
     m, result, _ = demo
-    full = plan_fence(result, max_items=10_000)
-    fitted = plan_fence(result)  # PX4's 64 items
+    full = _grown(result, 10_000)
+    fitted = _grown(result, 64)  # PX4's store
     assert len(full.items()) > 64 >= len(fitted.items())
     zones = [_lonlat(p) for p in fitted.exclusions]
     big = [_lonlat(p) for p in full.exclusions]
@@ -120,7 +129,7 @@ def test_a_fence_is_fitted_to_the_vehicles_store_keeping_the_obstacles_out(demo)
         assert any(z.contains(obstacle) for z in zones)
     for z in zones:  # fewer chords of the same circles: inside the finer fence
         assert any(b.buffer(1e-9).contains(z) for b in big)
-    bare = plan_fence(result, max_items=len(fitted.inclusion or []) + sum(len(o.exterior.coords) - 1 for o in m.obstacles))
+    bare = _grown(result, len(fitted.inclusion or []) + sum(len(o.exterior.coords) - 1 for o in m.obstacles))
     assert all(any(_lonlat(p).buffer(1e-9).contains(o) for p in bare.exclusions) for o in m.obstacles)
 
 

@@ -35,8 +35,6 @@ def test_the_plans_geofence_is_the_uploaded_fence_and_reads_back_as_its_items(pl
     doc = json.loads(path.read_text())
     polygons = doc["geoFence"]["polygons"]
     assert [p["inclusion"] for p in polygons] == [True] + [False] * len(fence.exclusions)
-    # the vertices are plan_fence's (the buffered obstacles), not the obstacles as drawn
-    assert len(polygons[1]["polygon"]) != len(result.map.obstacles[0].exterior.coords) - 1
     back = read_plan_fence(path)
     assert back is not None and back.items() == fence.items()
 
