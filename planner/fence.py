@@ -190,18 +190,30 @@ class LegCrossing:
                  f"{self.centre[0]:.6f}, {self.centre[1]:.6f})" if self.exclusion is not None
                  else "the geofence inclusion (the map's boundary)")
         verb = "crosses" if self.exclusion is not None else "leaves"
-        return f"mission leg from item {self.start + 1} to item {self.end + 1} {verb} {where} for {self.inside_m:.1f} m"
+        leg = (f"the way from where the vehicle is to item {self.end + 1}" if self.start == FROM_VEHICLE
+               else f"mission leg from item {self.start + 1} to item {self.end + 1}")
+        return f"{leg} {verb} {where} for {self.inside_m:.1f} m"
 
 
-def leg_crossings(mission: Mission, fence: Fence) -> list[LegCrossing]:
+FROM_VEHICLE = -1  # LegCrossing.start of the way from the vehicle's position to the first item
+
+
+def leg_crossings(mission: Mission, fence: Fence, vehicle: LatLon | None = None) -> list[LegCrossing]:
     """Every straight leg between consecutive positioned items of `mission` that enters an
-    exclusion of `fence` or leaves its inclusion by more than LEG_GRAZE_M. Neither PX4 nor
-    the built-in vehicle checks legs before flight (only the items): such a leg is flown
-    until the breach, then GF_ACTION. A takeoff at 0, 0 is taken at the mission's home."""
+    exclusion of `fence` or leaves its inclusion by more than LEG_GRAZE_M; with `vehicle`
+    (where it is), the way from there to the first item too: a vehicle landed elsewhere
+    (the end of its last mission) flies that straight (seen on PX4 SITL: its breach
+    prediction stopped it). Neither PX4 nor the built-in vehicle checks legs before flight
+    (only the items): such a leg is flown until the breach, then GF_ACTION. A takeoff at
+    0, 0 is taken where the vehicle is (at the mission's home if not given)."""
     frame = LocalFrame(mission.home_lat, mission.home_lon)
     points: list[tuple[int, tuple[float, float]]] = []
+    if vehicle is not None:
+        x, y = frame.to_local(*vehicle)
+        points.append((FROM_VEHICLE, (float(x), float(y))))
     for seq, it in mission.positions():
-        lat, lon = (mission.home_lat, mission.home_lon) if (it.lat, it.lon) == (0.0, 0.0) else (it.lat, it.lon)
+        lat, lon = ((vehicle or (mission.home_lat, mission.home_lon)) if (it.lat, it.lon) == (0.0, 0.0)
+                    else (it.lat, it.lon))
         x, y = frame.to_local(lat, lon)
         points.append((seq, (float(x), float(y))))
     if len(points) < 2:

@@ -445,7 +445,9 @@ class FlightDriver:
             return
         from planner.fence import leg_crossings, polygons_from_items
 
-        crossings = leg_crossings(mission, polygons_from_items(self.fence))
+        s = self.state
+        here = (s.lat_deg, s.lon_deg) if s.lat_deg is not None and s.lon_deg is not None else None
+        crossings = leg_crossings(mission, polygons_from_items(self.fence), here)
         if not crossings:
             return
         line = crossings[0].line() + (f" (and {len(crossings) - 1} more)" if len(crossings) > 1 else "")

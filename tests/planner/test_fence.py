@@ -178,3 +178,18 @@ def test_the_ground_check_names_the_leg_and_the_obstacle_it_crosses() -> None:
     line = found[2].line()
     assert line.startswith("mission leg from item 3 to item 4 crosses geofence exclusion 2 (the obstacle at ")
     assert found[0].line().startswith("mission leg from item 2 to item 3 leaves the geofence inclusion")
+
+
+def test_the_way_from_a_vehicle_landed_elsewhere_to_the_first_item_is_checked(demo) -> None:
+    from planner.fence import FROM_VEHICLE, leg_crossings
+    from planner.mission import Mission
+
+    m, result, fence = demo
+    mission = Mission.from_route(result.eepp, PROFILE, name="eepp")
+    assert leg_crossings(mission, fence) == []
+    at_start = (mission.home_lat, mission.home_lon)
+    assert leg_crossings(mission, fence, at_start) == []
+    # landed at the end of the last flight (the demo's landing, across the obstacles)
+    found = leg_crossings(mission, fence, (m.landing[0], m.landing[1]))
+    assert found and found[0].start == FROM_VEHICLE
+    assert found[0].line().startswith("the way from where the vehicle is to item ")

@@ -107,12 +107,14 @@ def _vehicle_modes(tlog: Path) -> list[str]:
     return modes
 
 
+# each on a PX4 of its own at the demo takeoff: landed at the demo's landing, the way from
+# there to the next takeoff crosses the obstacles, and the driver refuses it on the ground
 @pytest.mark.parametrize("route", ["spp", "eepp"])
-def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(px4: Px4Sitl, demo_missions: Path,
+def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(fresh_px4: Px4Sitl, demo_missions: Path,
                                                               tmp_path: Path, route: str) -> None:
     since = time.time()
     drops_before = udp_receive_errors()
-    code, summary = Fly(px4, demo_missions / f"demo-{route}.plan", tmp_path).finish()
+    code, summary = Fly(fresh_px4, demo_missions / f"demo-{route}.plan", tmp_path).finish()
     drops = udp_receive_errors() - drops_before
     assert code == 0 and summary["outcome"] == "completed", summary
     assert summary["upload_verified"] is True
@@ -125,7 +127,7 @@ def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(px4: Px4Sitl, demo_m
     modes = _vehicle_modes(tlog)
     assert modes[-1] == "AUTO.MISSION", modes  # PX4 lands by the mission's own LAND item
     ours = _analyze(tlog)
-    theirs = _analyze(px4.closed_ulg(since))
+    theirs = _analyze(fresh_px4.closed_ulg(since))
     assert ours["format"] == "tlog" and theirs["format"] == "ulog"
     for a in (ours, theirs):
         assert a["current_mode"] == "voltage_only"
