@@ -63,6 +63,7 @@ MISSION_VERDICT_TIMEOUT_S = 12.0  # no verdict by then: the vehicle did not take
 # first): Mission mode in the HEARTBEAT within this many vehicle seconds is the real answer
 START_CONFIRM_S = 4.0
 WALL_PER_VEHICLE_S = 3.0  # a bound in vehicle seconds waits at most this times it of wall time
+MIN_WALL_S = 5.0  # and at least this much wall time (several HEARTBEATs, on a loaded machine too)
 MISSION_STATE_NO_MISSION = 1  # MAVLink MISSION_STATE
 # How PX4's mission feasibility check (navigator's FeasibilityChecker, Geofence) begins the
 # texts it refuses a mission with
@@ -467,11 +468,16 @@ class FlightDriver:
     async def _within(self, done: Callable[[], bool], vehicle_s: float) -> bool:
         """Whether `done()` comes true within `vehicle_s` seconds of the vehicle's clock
         (PX4 SITL runs its checks on it, at any speed), and at most WALL_PER_VEHICLE_S times
-        that of wall time (a vehicle whose clock stalls, or that sends no time)."""
+        that of wall time (a vehicle whose clock stalls, or that sends no time). Never
+        before MIN_WALL_S of wall time: a vehicle flying 50x real time still reports its mode
+        in a HEARTBEAT about once a wall second (the built-in vehicle in the experiment was
+        judged "stayed in AUTO.LOITER" 80 ms after its start)."""
         loop = asyncio.get_running_loop()
-        wall_end = loop.time() + vehicle_s * WALL_PER_VEHICLE_S
+        wall_start = loop.time()
+        wall_end = wall_start + max(vehicle_s * WALL_PER_VEHICLE_S, MIN_WALL_S)
         while not done():
-            if self._elapsed_s() >= vehicle_s or loop.time() > wall_end:
+            late = self._elapsed_s() >= vehicle_s and loop.time() - wall_start >= MIN_WALL_S
+            if late or loop.time() > wall_end:
                 return done()
             await self._wait_change(0.1)
         return True
