@@ -666,6 +666,13 @@ class FlightDriver:
             return
         if reason is None:  # its last warning or worse since the command (not "Armed by ...")
             said = [text for sev, text in self._texts_since(texts_before) if sev <= 4]
+            if not said and result == "ACCEPTED":
+                # acknowledged, no word against it, only slow to show it (the built-in vehicle
+                # at 30x on a loaded CI machine): followed, not refused; a vehicle that then
+                # disarms on the ground ends the flight so ("disarmed before taking off")
+                self._say(f"the vehicle took the start but still reports {s.mode} after "
+                          f"{START_CONFIRM_S:g} s: following it")
+                return
             reason = said[-1] if said else f"it stayed in {s.mode}"
         if result == "ACCEPTED":
             result = f"ACCEPTED, yet not in Mission mode after {START_CONFIRM_S:g} s"
