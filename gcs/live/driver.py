@@ -121,6 +121,15 @@ class MissionRejected(UserError):
     crosses the geofence sent with it (`override_fence` uploads it anyway)."""
 
 
+class FenceCrossing(MissionRejected):
+    """The ground check refused the mission before anything went up: a leg crosses the
+    geofence (`line`: which, for the operator); `override_fence` uploads it anyway."""
+
+    def __init__(self, message: str, line: str) -> None:
+        super().__init__(message)
+        self.line = line
+
+
 class StartRefused(CommandRefused):
     """The vehicle did not enter Mission mode on "start" (`status_text`: its own reason)."""
 
@@ -214,7 +223,6 @@ class FlightDriver:
         self.interrupted = asyncio.Event()
         self._pump: asyncio.Task[None] | None = None
         self._changed = asyncio.Event()
-        self._clock0: tuple[float | None, float] = (None, 0.0)  # (vehicle s, wall s) of `_within`
 
     # -- state ---------------------------------------------------------------------------
 
@@ -455,7 +463,7 @@ class FlightDriver:
         self.note("fence_crossings", [c.line() for c in crossings])
         if not self.override_fence:
             self.outcome = "refused to upload: a mission leg crosses the geofence"
-            raise MissionRejected(f"refusing to upload: {line} ({self.override_fence_hint})")
+            raise FenceCrossing(f"refusing to upload: {line} ({self.override_fence_hint})", line)
         self._say(f"{line}; overridden: uploading it anyway")
 
     def _texts_since(self, count_before: int) -> list[tuple[int, str]]:
@@ -467,32 +475,39 @@ class FlightDriver:
 
     async def _within(self, done: Callable[[], bool], vehicle_s: float) -> bool:
         """Whether `done()` comes true within `vehicle_s` seconds of the vehicle's clock
-        (PX4 SITL runs its checks on it, at any speed), and at most WALL_PER_VEHICLE_S times
-        that of wall time (a vehicle whose clock stalls, or that sends no time). Never
-        before MIN_WALL_S of wall time: a vehicle flying 50x real time still reports its mode
-        in a HEARTBEAT about once a wall second (the built-in vehicle in the experiment was
-        judged "stayed in AUTO.LOITER" 80 ms after its start)."""
+        from now (PX4 SITL runs its checks on it, at any speed), and at most
+        WALL_PER_VEHICLE_S times that of wall time (a vehicle whose clock stalls, or that
+        sends no time: then wall seconds count). Never before MIN_WALL_S of wall time: a
+        vehicle flying 50x real time still reports its mode in a HEARTBEAT about once a wall
+        second (the built-in vehicle in the experiment was judged "stayed in AUTO.LOITER"
+        80 ms after its start)."""
         loop = asyncio.get_running_loop()
         wall_start = loop.time()
         wall_end = wall_start + max(vehicle_s * WALL_PER_VEHICLE_S, MIN_WALL_S)
+        elapsed_s = self._timer()
         while not done():
-            late = self._elapsed_s() >= vehicle_s and loop.time() - wall_start >= MIN_WALL_S
+            late = elapsed_s() >= vehicle_s and loop.time() - wall_start >= MIN_WALL_S
             if late or loop.time() > wall_end:
                 return done()
             await self._wait_change(0.1)
         return True
 
-    def _clock_start(self) -> None:
-        self._clock0 = (self.state.vehicle_s, time.monotonic())
+    def _timer(self) -> Callable[[], float]:
+        """Vehicle seconds since now (wall seconds from a vehicle that sends no time)."""
+        v0, w0 = self.state.vehicle_s, time.monotonic()
 
-    def _elapsed_s(self) -> float:
-        """Vehicle seconds since `_clock_start` (wall seconds from a vehicle that sends no time)."""
-        v0, w0 = self._clock0
-        now = self.state.vehicle_s
-        if v0 is None and now is not None:
-            self._clock0 = (now, w0)  # its first time came after the start: count from it
-            return 0.0
-        return now - v0 if now is not None and v0 is not None else time.monotonic() - w0
+        def elapsed_s() -> float:
+            nonlocal v0
+            now = self.state.vehicle_s
+            if v0 is None and now is not None:
+                v0 = now  # its first time came after the start: count from it
+            return now - v0 if now is not None and v0 is not None else time.monotonic() - w0
+
+        return elapsed_s
+
+    def _warnings_since(self, count_before: int) -> list[str]:
+        """The vehicle's warnings or worse since `status_total` was `count_before`."""
+        return [text for sev, text in self._texts_since(count_before) if sev <= 4]
 
     async def _mission_verdict(self, texts_before: int) -> str | None:
         """Wait for the vehicle's verdict on the mission just uploaded: None when it took it,
@@ -503,15 +518,16 @@ class FlightDriver:
             return next((text for sev, text in self._texts_since(texts_before)
                          if sev <= 3 and text.startswith(MISSION_REFUSALS)), None)
 
+        since = self._timer()
+
         def judged() -> bool:
-            return refusal() is not None or (self._elapsed_s() >= MISSION_VERDICT_SETTLE_S
+            return refusal() is not None or (since() >= MISSION_VERDICT_SETTLE_S
                                              and s.mission_state != MISSION_STATE_NO_MISSION)
 
-        self._clock_start()
         await self._within(judged, MISSION_VERDICT_TIMEOUT_S)
         why = refusal()
         if why is None and s.mission_state == MISSION_STATE_NO_MISSION:
-            said = [text for sev, text in self._texts_since(texts_before) if sev <= 4]
+            said = self._warnings_since(texts_before)
             why = (f"it reports no valid mission {MISSION_VERDICT_TIMEOUT_S:g} s after the upload"
                    + (f" (its last message: {said[-1]})" if said else ""))
         return why
@@ -661,11 +677,10 @@ class FlightDriver:
             await self._acknowledged("start")
         except CommandRefused as exc:
             result, reason = exc.result, exc.status_text
-        self._clock_start()
         if result == "ACCEPTED" and await self._within(lambda: mode_is(s.mode, "MISSION"), START_CONFIRM_S):
             return
         if reason is None:  # its last warning or worse since the command (not "Armed by ...")
-            said = [text for sev, text in self._texts_since(texts_before) if sev <= 4]
+            said = self._warnings_since(texts_before)
             if not said and result == "ACCEPTED":
                 # acknowledged, no word against it, only slow to show it (the built-in vehicle
                 # at 30x on a loaded CI machine): followed, not refused; a vehicle that then
@@ -875,7 +890,6 @@ class FlightDriver:
         s = self.state
         if s.on_ground or not await self._safely("hold"):
             return
-        self._clock_start()
         await self._within(lambda: s.groundspeed_mps is not None and s.groundspeed_mps < STOPPED_MPS,
                            HOLD_STOP_S)
 
@@ -1037,5 +1051,5 @@ class FlightDriver:
             self.state.phase = "closed"
 
 
-__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "MissionRejected", "NoGo", "StartRefused",
+__all__ = ["COMMAND_EFFECTS", "FLYING_PHASES", "FlightDriver", "FenceCrossing", "MissionRejected", "NoGo", "StartRefused",
            "Unacknowledged"]

@@ -19,7 +19,14 @@ from textual.notifications import SeverityLevel
 from textual.screen import Screen
 
 from gcs.errors import UserError
-from gcs.live.driver import FLYING_PHASES, FlightDriver, MissionRejected, NoGo, Unacknowledged
+from gcs.live.driver import (
+    FLYING_PHASES,
+    FenceCrossing,
+    FlightDriver,
+    MissionRejected,
+    NoGo,
+    Unacknowledged,
+)
 from gcs.tui.keymap import load_keymap
 from gcs.tui.screens.analyse import AnalyseScreen
 from gcs.tui.screens.confirm import ConfirmScreen
@@ -30,11 +37,6 @@ from gcs.tui.session import Session
 
 if TYPE_CHECKING:
     from gcs.decision.live import FlightDecision
-
-# how the driver's ground check (FlightDriver._check_legs) begins a refusal of a leg across
-# the geofence; the vehicle's own rejection of a stored mission begins otherwise
-FENCE_REFUSAL = "refusing to upload:"
-
 
 class EeppApp(App[int]):
     CSS_PATH = "app.tcss"
@@ -135,12 +137,12 @@ class EeppApp(App[int]):
         try:
             report = await self.flight.upload(session.mission, prediction=prediction,
                                               profile=plan.profile)
+        except FenceCrossing as exc:  # the ground check, before anything went up: it may be overridden
+            self.notify(str(exc), title="Upload", severity="error", timeout=20)
+            self._offer_fence_override(exc.line)
+            return
         except MissionRejected as exc:
-            refused_here = str(exc).startswith(FENCE_REFUSAL)
-            self.notify(str(exc), title="Upload", severity="error",
-                        timeout=20 if refused_here else 10)
-            if refused_here:  # the ground check, before anything went up: it may be overridden
-                self._offer_fence_override(str(exc))
+            self.notify(str(exc), title="Upload", severity="error", timeout=10)
             return
         except UserError as exc:
             self.notify(str(exc), title="Upload", severity="error", timeout=10)
@@ -248,8 +250,7 @@ class EeppApp(App[int]):
         self.push_screen(ConfirmScreen(
             f"The {route} mission has a leg across the geofence: the vehicle would fly it "
             "until the breach, then take its geofence action. Override and upload it anyway?",
-            detail=refusal.removeprefix(FENCE_REFUSAL).removesuffix(
-                f" ({self.flight.override_fence_hint})").strip(),
+            detail=refusal,
             yes_label="Override and upload", danger=True), answered)
 
     def set_auto_return(self, on: bool) -> None:
