@@ -62,6 +62,8 @@ MISSION_VERDICT_TIMEOUT_S = 12.0  # no verdict by then: the vehicle did not take
 # PX4 acknowledges a refused start ACCEPTED, then TEMPORARILY_REJECTED (MAVSDK reports the
 # first): Mission mode in the HEARTBEAT within this many vehicle seconds is the real answer
 START_CONFIRM_S = 4.0
+START_GRACE_S = 1.0  # after a warning, this long for Mission mode all the same
+START_GRACE_WALL_S = 1.5  # and this much wall time (a HEARTBEAT or so)
 WALL_PER_VEHICLE_S = 3.0  # a bound in vehicle seconds waits at most this times it of wall time
 MIN_WALL_S = 5.0  # and at least this much wall time (several HEARTBEATs, on a loaded machine too)
 MISSION_STATE_NO_MISSION = 1  # MAVLink MISSION_STATE
@@ -473,20 +475,21 @@ class FlightDriver:
         fresh = min(s.status_total - count_before, len(s.status_texts))
         return list(s.status_texts)[len(s.status_texts) - fresh:] if fresh > 0 else []
 
-    async def _within(self, done: Callable[[], bool], vehicle_s: float) -> bool:
+    async def _within(self, done: Callable[[], bool], vehicle_s: float,
+                      min_wall_s: float = MIN_WALL_S) -> bool:
         """Whether `done()` comes true within `vehicle_s` seconds of the vehicle's clock
         from now (PX4 SITL runs its checks on it, at any speed), and at most
         WALL_PER_VEHICLE_S times that of wall time (a vehicle whose clock stalls, or that
-        sends no time: then wall seconds count). Never before MIN_WALL_S of wall time: a
+        sends no time: then wall seconds count). Never before `min_wall_s` of wall time: a
         vehicle flying 50x real time still reports its mode in a HEARTBEAT about once a wall
         second (the built-in vehicle in the experiment was judged "stayed in AUTO.LOITER"
         80 ms after its start)."""
         loop = asyncio.get_running_loop()
         wall_start = loop.time()
-        wall_end = wall_start + max(vehicle_s * WALL_PER_VEHICLE_S, MIN_WALL_S)
+        wall_end = wall_start + max(vehicle_s * WALL_PER_VEHICLE_S, min_wall_s)
         elapsed_s = self._timer()
         while not done():
-            late = elapsed_s() >= vehicle_s and loop.time() - wall_start >= MIN_WALL_S
+            late = elapsed_s() >= vehicle_s and loop.time() - wall_start >= min_wall_s
             if late or loop.time() > wall_end:
                 return done()
             await self._wait_change(0.1)
@@ -668,8 +671,8 @@ class FlightDriver:
 
     async def _start_mission(self) -> None:
         """Start the mission and see it start: Mission mode in the HEARTBEAT within
-        START_CONFIRM_S, else StartRefused with the vehicle's last word (disarmed first,
-        if it is armed on the ground)."""
+        START_CONFIRM_S, else StartRefused with the vehicle's first word against it since the
+        command (disarmed first, if it is armed on the ground)."""
         s = self.state
         texts_before = s.status_total
         result, reason = "ACCEPTED", None
@@ -677,23 +680,35 @@ class FlightDriver:
             await self._acknowledged("start")
         except CommandRefused as exc:
             result, reason = exc.result, exc.status_text
-        if result == "ACCEPTED" and await self._within(lambda: mode_is(s.mode, "MISSION"), START_CONFIRM_S):
-            return
-        if reason is None:  # its last warning or worse since the command (not "Armed by ...")
-            said = self._warnings_since(texts_before)
-            if not said and result == "ACCEPTED":
+
+        def in_mission() -> bool:
+            return mode_is(s.mode, "MISSION")
+
+        def in_mission_or_warned() -> bool:
+            return in_mission() or bool(self._warnings_since(texts_before))
+
+        if result == "ACCEPTED":
+            # a warning ends the wait early (PX4 says "Switching to Mission is currently not
+            # available" at once; its EKF drifts on the armed, idle vehicle meanwhile under
+            # load); a HEARTBEAT's grace after it, for a warning not about the start
+            await self._within(in_mission_or_warned, START_CONFIRM_S)
+            if in_mission() or await self._within(in_mission, START_GRACE_S, min_wall_s=START_GRACE_WALL_S):
+                return
+        if reason is None:
+            said_list = self._warnings_since(texts_before)
+            if not said_list and result == "ACCEPTED":
                 # acknowledged, no word against it, only slow to show it (the built-in vehicle
                 # at 30x on a loaded CI machine): followed, not refused; a vehicle that then
                 # disarms on the ground ends the flight so ("disarmed before taking off")
                 self._say(f"the vehicle took the start but still reports {s.mode} after "
                           f"{START_CONFIRM_S:g} s: following it")
                 return
-            reason = said[-1] if said else f"it stayed in {s.mode}"
+            reason = said_list[0] if said_list else f"it stayed in {s.mode}"
         if result == "ACCEPTED":
-            result = f"ACCEPTED, yet not in Mission mode after {START_CONFIRM_S:g} s"
+            result = "ACCEPTED, yet not in Mission mode"
         self.outcome = f"refused to start the mission: {reason}"
         self.note("start_refused", {"result": result, "reason": reason})
-        if s.armed and s.on_ground and not s.flew:
+        if s.armed and s.on_ground:  # not `flew`: PX4's land detector can flicker at arming
             await self._safely("disarm")
         raise StartRefused(result, reason)
 

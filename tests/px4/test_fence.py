@@ -127,7 +127,25 @@ def test_a_start_px4_refuses_is_one_line_with_its_reason_and_a_disarm(px4):
     driver = _driver(messages, None)
     driver.max_flight_s = 60.0  # should PX4 take off after all, the test ends (it fails)
 
+    seen: dict[str, list] = {"landed": [], "alt_m": []}
+
+    async def watch():  # what the vehicle did, for the assertion (the driver is busy)
+        while True:
+            s = driver.state
+            if not seen["landed"] or seen["landed"][-1] != s.landed:
+                seen["landed"].append(s.landed)
+            if s.alt_rel_m is not None:
+                seen["alt_m"].append(s.alt_rel_m)
+            await asyncio.sleep(0.1)
+
     async def body():
+        watcher = asyncio.create_task(watch())
+        try:
+            return await refused()
+        finally:
+            watcher.cancel()
+
+    async def refused():
         link = driver._require_link()
         mission = short_mission(WAYPOINT_INSIDE, home=DEMO_HOME)
         await link.upload_fence(fence.items())
@@ -147,7 +165,10 @@ def test_a_start_px4_refuses_is_one_line_with_its_reason_and_a_disarm(px4):
     error = asyncio.run(_with_driver(px4, driver, body))
     assert str(error) == "refused to start the mission: Switching to Mission is currently not available", messages
     assert driver.outcome == str(error)
-    assert not driver.state.armed and not driver.state.flew
+    # it never left the ground (its land detector may flicker out of on_ground at the arming
+    # under load: PX4's word for it is not the test), and it ends disarmed
+    assert max(seen["alt_m"], default=0.0) < 1.0, seen
+    assert not driver.state.armed, seen
 
 
 def test_px4_flies_a_leg_across_an_exclusion_until_the_breach_then_holds(fresh_px4):
