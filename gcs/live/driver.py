@@ -709,7 +709,9 @@ class FlightDriver:
         self.outcome = f"refused to start the mission: {reason}"
         self.note("start_refused", {"result": result, "reason": reason})
         if s.armed and s.on_ground:  # not `flew`: PX4's land detector can flicker at arming
-            await self._safely("disarm")
+            # seen disarmed before the error goes up: the operator's screen shows it so
+            if await self._safely("disarm") and not await self._shows(lambda st: not st.armed):
+                self._say("disarm: the vehicle acknowledged it but still reports armed")
         raise StartRefused(result, reason)
 
     async def _acknowledged(self, name: str) -> None:

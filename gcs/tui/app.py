@@ -133,6 +133,12 @@ class EeppApp(App[int]):
             f"planned {route} route in the app, whole mission")
         self.notify(f"uploading the {route.upper()} mission…", timeout=3)
         self.flight.note("map", map_note(plan.map))  # the Analyse track draws it later
+        # the map's geofence goes up first, as `eepp fly` sends it (the ground check refuses
+        # a leg across it); a map too big for the vehicle's fence is said, never silent
+        self.flight.fence = plan.fence
+        if plan.fence is None:
+            self.notify(f"no geofence goes up with this mission: {plan.no_fence_why}",
+                        title="Upload", severity="warning", timeout=10)
         self.flight.override_fence = override_fence
         try:
             report = await self.flight.upload(session.mission, prediction=prediction,

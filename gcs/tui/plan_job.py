@@ -74,6 +74,11 @@ class PlanOutcome:
     lower_bound_wh: float | None = None
     eepp_mission_wh: float | None = None
     gap_pct: float | None = None
+    # The geofence uploaded before either route (`planner.fence.plan_fence(result).items()`:
+    # the map's boundary and its obstacles as drawn, as `eepp fly` sends); None, with
+    # `no_fence_why`, when the map has more vertices than the vehicle stores
+    fence: list[Any] | None = None
+    no_fence_why: str | None = None
 
     def prediction(self, route: str) -> dict[str, Any]:
         """The planner's figures for `route`, for the flight recording's sidecar."""
@@ -246,6 +251,13 @@ def run_plan(request: PlanRequest, progress: Progress | None = None) -> PlanOutc
             missions[name] = Mission.from_route(route, profile, name=name.upper())
         except PlanError as exc:
             raise UserError(str(exc)) from exc
+    from planner.fence import plan_fence
+
+    fence, no_fence_why = None, None
+    try:
+        fence = plan_fence(result).items()
+    except ValueError as exc:  # more vertices than the vehicle stores
+        no_fence_why = str(exc)
     report(PLAN_STEPS, "done")
     bound = result.lower_bound_mission_j
     return PlanOutcome(request, profile, result.frame, _plan_scene(result, obstacle_map), result,
@@ -253,7 +265,7 @@ def run_plan(request: PlanRequest, progress: Progress | None = None) -> PlanOutc
                        notes=list(result.notes),
                        lower_bound_wh=None if bound is None else bound / 3600.0,
                        eepp_mission_wh=result.mission_energy_j(result.eepp) / 3600.0,
-                       gap_pct=result.gap_pct)
+                       gap_pct=result.gap_pct, fence=fence, no_fence_why=no_fence_why)
 
 
 def export_directory(outcome: PlanOutcome) -> Path:

@@ -196,43 +196,56 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
     """After `flight(seed, minutes, soc0)`: the largest constant current the cell holds for
     `horizon_s` without its voltage falling below `v_min`, and the voltage at the end of
     the horizon (bisection over PyBaMM runs started from the flight's final state)."""
+    sim = _hold_after_flight(seed, minutes, soc0)
+    return _largest_current(lambda current: _hold(sim, current, horizon_s), v_min, i_hi)
+
+
+@lru_cache(maxsize=16)
+def _hold_after_flight(seed: int, minutes: float, soc0: float) -> pybamm.Simulation:
+    """The constant-current simulation (see _hold_simulation) from the final state of the
+    flight, one per flight: the SOP tests ask twice for some flights."""
     t, i = flight_current(seed, minutes)
     p = _sim_parameters().copy()
     p["Current function [A]"] = held_current(t, i)
     sim = pybamm.Simulation(_model(), parameter_values=p)
     first = sim.solve(t_eval=[float(t[0]), float(t[-1])], initial_soc=soc0)
-
-    def hold(current: float) -> tuple[float, float]:
-        model = _model().set_initial_conditions_from(first, inplace=False)
-        q = _sim_parameters().copy()
-        q["Current function [A]"] = current
-        q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
-        s = pybamm.Simulation(model, parameter_values=q).solve(
-            t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201))
-        v = s["Voltage [V]"].entries
-        return float(v.min()), float(v[-1])
-
-    return _largest_current(hold, v_min, i_hi)
+    return _hold_simulation(_model().set_initial_conditions_from(first, inplace=False))
 
 
 def max_current_from_rest(soc: float, horizon_s: float, v_min: float, i_hi: float,
                           temperature_c: float = 25.0) -> tuple[float, float]:
     """`max_current_for` from rest at `soc` (a pack before take-off)."""
-    def hold(current: float) -> tuple[float, float]:
-        v = _from_rest(soc, current, horizon_s, temperature_c)
-        return float(v.min()), float(v[-1])
-
-    return _largest_current(hold, v_min, i_hi)
+    sim = _hold_from_rest(soc, temperature_c)
+    return _largest_current(lambda current: _hold(sim, current, horizon_s, soc), v_min, i_hi)
 
 
-def _from_rest(soc: float, current_a: float, horizon_s: float,
-               temperature_c: float = 25.0) -> np.ndarray:
-    """The voltage over `horizon_s` (201 samples) of `current_a` held from rest at `soc`."""
+@lru_cache(maxsize=16)
+def _hold_from_rest(soc: float, temperature_c: float = 25.0) -> pybamm.Simulation:
+    sim = _hold_simulation(_model(), temperature_c)
+    sim.build(initial_soc=soc)
+    return sim
+
+
+def _hold_simulation(model: pybamm.BaseModel, temperature_c: float = 25.0) -> pybamm.Simulation:
+    """A simulation of `model` under a constant current that is an input parameter: built
+    once (about 2 s), then each current is a solve of a few ms (the bisection's 15 runs)."""
     q = _sim_parameters(temperature_c).copy()
-    q["Current function [A]"] = current_a
+    q["Current function [A]"] = "[input]"
     q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
-    s = pybamm.Simulation(_model(), parameter_values=q).solve(
-        t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201), initial_soc=soc)
+    return pybamm.Simulation(model, parameter_values=q)
+
+
+def _hold(sim: pybamm.Simulation, current_a: float, horizon_s: float,
+          soc: float | None = None) -> tuple[float, float]:
+    """(min, end) of the voltage over `horizon_s` (201 samples) of `current_a` held."""
+    v = _hold_voltage(sim, current_a, horizon_s, soc)
+    return float(v.min()), float(v[-1])
+
+
+def _hold_voltage(sim: pybamm.Simulation, current_a: float, horizon_s: float,
+                  soc: float | None = None) -> np.ndarray:
+    s = sim.solve(t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201),
+                  initial_soc=soc, inputs={"Current function [A]": current_a})
     return np.asarray(s["Voltage [V]"].entries)
 
 
@@ -254,5 +267,5 @@ def _largest_current(hold: Callable[[float], tuple[float, float]], v_min: float,
 def pulse_drop_v(soc: float, rate_c: float, horizon_s: float = 10.0) -> float:
     """How far the cell's voltage falls after `horizon_s` of a discharge at `rate_c` from
     rest at `soc` (from its open-circuit voltage there): an HPPC pulse on the cell."""
-    v = _from_rest(soc, rate_c * capacity_ah(), horizon_s)
+    v = _hold_voltage(_hold_from_rest(soc), rate_c * capacity_ah(), horizon_s, soc)
     return float(ocv(np.array([soc]))[0] - v[-1])

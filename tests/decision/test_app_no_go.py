@@ -54,7 +54,7 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
             await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
                            and flight.state.estimate is not None, what="a ready vehicle")
             await pilot.press("u")
-            await wait_for(pilot, lambda: any("uploaded" in m for m in messages(app))
+            await wait_for(pilot, lambda: any("read-back" in m for m in messages(app))
                            or messages(app, "error"), what="the upload's outcome")
             assert isinstance(flight.decision, FlightDecision), messages(app)
             assert flight.decision.reserve_pct == session.reserve_pct == 20.0

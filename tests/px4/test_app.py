@@ -1,6 +1,7 @@
 """The Textual app's Fly screen against a real PX4 SITL, driven only as an operator does: keys
 (F2, u, s + y) and what the app shows (notifications, the battery panel). The demo map is
-planned by the app itself; the EEPP route is uploaded, flown to the landing and disarm."""
+planned by the app itself; the SPP route is chosen (s), uploaded, flown to the landing and
+disarm. (The EEPP route flies on PX4 in tests/px4/test_fly.py, through `eepp fly`.)"""
 
 from __future__ import annotations
 
@@ -31,6 +32,8 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
     async with app.run_test(size=(120, 40)) as pilot:
         await wait_for(pilot, lambda: session.plan is not None and _said(app, "connected to"),
                        timeout_s=120, what="the plan and the connection to PX4")
+        await pilot.press("s")  # the shortest route, as an operator picks it on the Plan screen
+        await wait_for(pilot, lambda: session.chosen_route == "spp", what="SPP chosen")
         await pilot.press("f2")
         panel = app.screen.query_one(BatteryPanel)
         await wait_for(pilot, lambda: panel.shown_soc is not None, timeout_s=60,
@@ -41,9 +44,10 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
         await wait_for(pilot, lambda: app.flight.state.armable is True, timeout_s=60,
                        what="PX4's pre-arm checks to pass")
         await pilot.press("u")
-        await wait_for(pilot, lambda: _said(app, "uploaded") or messages(app, "error"),
+        await wait_for(pilot, lambda: _said(app, "read-back") or messages(app, "error"),
                        timeout_s=120, what="the upload's outcome")
         assert _said(app, "read-back verified"), messages(app)
+        assert _said(app, "geofence uploaded and verified"), messages(app)  # the map's, first
         await pilot.press("s")
         await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
         await pilot.press("y")

@@ -109,14 +109,15 @@ def _vehicle_modes(tlog: Path) -> list[str]:
     return modes
 
 
-# each on a PX4 of its own at the demo takeoff: landed at the demo's landing, the way from
-# there to the next takeoff crosses the obstacles, and the driver refuses it on the ground
-@pytest.mark.parametrize("route", ["spp", "eepp"])
+# on a PX4 of its own at the demo takeoff: landed at the demo's landing, the way from there
+# to the next takeoff crosses the obstacles, and the driver refuses it on the ground. One
+# route: the agreement is the formats' and the analysis', not the route's (the SPP route
+# flies on PX4 through the app, tests/px4/test_app.py)
 def test_fly_to_landed_then_our_analysis_and_px4s_log_agree(fresh_px4: Px4Sitl, demo_missions: Path,
-                                                              tmp_path: Path, route: str) -> None:
+                                                              tmp_path: Path) -> None:
     since = time.time()
     drops_before = udp_receive_errors()
-    code, summary = Fly(fresh_px4, demo_missions / f"demo-{route}.plan", tmp_path).finish()
+    code, summary = Fly(fresh_px4, demo_missions / "demo-eepp.plan", tmp_path).finish()
     drops = udp_receive_errors() - drops_before
     assert code == 0 and summary["outcome"] == "completed", summary
     assert summary["upload_verified"] is True

@@ -6,6 +6,7 @@ here as well) for that one upload only."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -79,8 +80,10 @@ async def test_a_leg_across_the_fence_is_refused_then_uploaded_only_when_overrid
     lat, lon = load_map("demo").takeoff
     with running_vehicle(speed=SPEED, home=f"{lat},{lon},0") as vehicle:
         flight = FlightDriver(record=False)
-        flight.fence = fence
-        session = Session(map_path="demo", plan=demo_plan, connect_url=vehicle.url)
+        # the plan's geofence replaced by one with an obstacle across the route, which the
+        # route was not planned around
+        plan = dataclasses.replace(demo_plan, fence=fence)
+        session = Session(map_path="demo", plan=plan, connect_url=vehicle.url)
         app = EeppApp(session, flight=flight)
         async with app.run_test(size=(120, 40)) as pilot:
             await wait_for(pilot, lambda: flight.link is not None, what="the connection")

@@ -52,14 +52,18 @@ async def test_plan_upload_fly_to_completion_and_analyse(tmp_path: Path) -> None
                            and flight.state.estimate is not None, what="a ready vehicle")
             for attempt in range(2):  # a starved vehicle can time out once: press u again
                 await pilot.press("u")
-                await wait_for(pilot, lambda: any("uploaded" in m for m in messages(app))
+                # "read-back": the mission's notification (the geofence's comes before it)
+                await wait_for(pilot, lambda: any("read-back" in m for m in messages(app))
                                or any(m.startswith("Upload") for m in messages(app, "error")),
                                what="the upload's outcome")
-                if any("uploaded" in m for m in messages(app)):
+                if any("read-back" in m for m in messages(app)):
                     break
                 assert attempt == 0 and "TIMEOUT" in messages(app, "error")[-1], messages(app)
                 app.message_log.clear()
             assert any("read-back verified" in m for m in messages(app))
+            # the map's geofence went up first, every vertex of it (as `eepp fly` sends it)
+            vertices = len(session.plan.fence)
+            assert f"Flight: geofence uploaded and verified: {vertices} vertices" in messages(app), messages(app)
             await _confirm(pilot, app, "s")  # arms and starts, as QGroundControl's slider
             socs: list[float] = []
             updates = panel.updates
