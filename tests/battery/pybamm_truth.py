@@ -221,9 +221,9 @@ def max_current_from_rest(soc: float, horizon_s: float, v_min: float, i_hi: floa
 
 @lru_cache(maxsize=16)
 def _hold_from_rest(soc: float, temperature_c: float = 25.0) -> pybamm.Simulation:
-    sim = _hold_simulation(_model(), temperature_c)
-    sim.build(initial_soc=soc)
-    return sim
+    """The constant-current simulation from rest; it is built at its first solve, which
+    gives it `soc` and the current (built without a current, PyBaMM warns)."""
+    return _hold_simulation(_model(), temperature_c)
 
 
 def _hold_simulation(model: pybamm.BaseModel, temperature_c: float = 25.0) -> pybamm.Simulation:
