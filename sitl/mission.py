@@ -194,6 +194,10 @@ class MissionProtocol:
         kind = msg.get_type()
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = getattr(msg, "mission_type", 0)
+        if kind in ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL"):
+            # the GCS has moved on, so it has the last upload's ACK: a repeat sent now would
+            # reach its next transfer, which MAVSDK ends on any ACCEPTED ACK (PROTOCOL_ERROR)
+            self._ack_repeats = []
         if kind == "MISSION_COUNT":
             self._count(partner, msg.count, mtype)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):

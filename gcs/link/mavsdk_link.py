@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 
 GROUND_SYSID = 245
 UPLOAD_ATTEMPTS = 2
+RESTARTED_UPLOAD_RESULTS = ("TIMEOUT", "PROTOCOL_ERROR")
 PARAM_TIMEOUT_S = 10.0
 PARAM_ATTEMPTS = 2
 TRANSFER_QUIET_S = 2.0  # no item request for this long: the vehicle dropped the transfer
@@ -305,10 +306,14 @@ class MavsdkLink(VehicleLink):
                 await self._upload_once(rows, progress)
                 break
             except CommandRefused as exc:
-                # A lossy link can defeat MAVSDK's own per-item retries: start over once.
-                if exc.result != "TIMEOUT" or attempt == UPLOAD_ATTEMPTS:
+                # Start over once when a lossy link defeated MAVSDK's own per-item retries
+                # (TIMEOUT), or a stray ACK ended the transfer: MAVSDK takes a MISSION_ACK
+                # ACCEPTED of any mission type as the end of an upload, so a late duplicate
+                # of the fence's ACK, just before, ends this one as PROTOCOL_ERROR (seen
+                # once under heavy load, the fence then the mission to the built-in vehicle)
+                if exc.result not in RESTARTED_UPLOAD_RESULTS or attempt == UPLOAD_ATTEMPTS:
                     raise
-                log.info("mission upload timed out, attempt %d of %d", attempt, UPLOAD_ATTEMPTS)
+                log.info("mission upload ended %s, attempt %d of %d", exc.result, attempt, UPLOAD_ATTEMPTS)
                 await self._vehicle_transfer_over()
         if progress is not None:
             progress(1.0)
