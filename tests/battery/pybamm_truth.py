@@ -96,16 +96,18 @@ def _model() -> pybamm.BaseModel:
     return pybamm.lithium_ion.SPMe()
 
 
+def sampled(solution: pybamm.Solution, *names: str) -> list[np.ndarray]:
+    """The variables `names` once per output time: experiment steps and the steps of
+    solve_held_current repeat their boundary time (to within rounding), one sample per ms."""
+    keep = np.concatenate(([True], np.diff(solution["Time [s]"].entries) > 1e-3))
+    return [solution[name].entries[keep] for name in names]
+
+
 def _run(solution: pybamm.Solution, soc0: float) -> CellRun:
-    t = solution["Time [s]"].entries
-    i = solution["Current [A]"].entries
-    v = solution["Voltage [V]"].entries
     # charge drawn, integrated by PyBaMM itself (exact for its current)
-    q = solution["Discharge capacity [A.h]"].entries
-    # experiment steps repeat their boundary time (to within rounding): one sample per ms
-    keep = np.concatenate(([True], np.diff(t) > 1e-3))
-    t = t[keep]
-    return CellRun(t, i[keep], v[keep], soc0 - q[keep] / capacity_ah(), capacity_ah())
+    t, i, v, q = sampled(solution, "Time [s]", "Current [A]", "Voltage [V]",
+                         "Discharge capacity [A.h]")
+    return CellRun(t, i, v, soc0 - q / capacity_ah(), capacity_ah())
 
 
 @lru_cache(maxsize=4)
@@ -164,12 +166,19 @@ def flight_current(seed: int, minutes: float, dt_s: float = 0.1, hover_c: float 
     return t, c * q
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=32)
 def flight(seed: int, minutes: float = 10.0, soc0: float = 1.0, dt_s: float = 0.1,
            hover_c: float = 1.2, rest_s: float = 20.0) -> CellRun:
     """A flight of one cell from rest at `soc0` (see flight_current), sampled every dt_s."""
+    return _run(_flight_solution(seed, minutes, soc0, dt_s, hover_c, rest_s), soc0)
+
+
+@lru_cache(maxsize=32)
+def _flight_solution(seed: int, minutes: float, soc0: float, dt_s: float = 0.1,
+                     hover_c: float = 1.2, rest_s: float = 20.0) -> pybamm.Solution:
     t, i = flight_current(seed, minutes, dt_s, hover_c, rest_s)
-    return _solve_current(t, i, soc0)
+    return solve_held_current(_model(), _sim_parameters().copy(),
+                              pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8), t, i, initial_soc=soc0)
 
 
 def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
@@ -177,18 +186,75 @@ def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
     current sensor's samples see it), as a PyBaMM current function."""
     tt = np.repeat(t, 2)[1:]
     ii = np.repeat(i, 2)[:-1]
-    tt[1::2] -= 1e-6
+    tt[1::2] -= HOLD_RAMP_S
     return pybamm.Interpolant(tt, ii, pybamm.t, interpolator="linear")
 
 
-def _solve_current(t: np.ndarray, i: np.ndarray, soc0: float,
-                   model: pybamm.BaseModel | None = None) -> CellRun:
-    p = _sim_parameters().copy()
-    p["Current function [A]"] = held_current(t, i)
-    sim = pybamm.Simulation(model or _model(), parameter_values=p,
-                            solver=pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8))
-    sol = sim.solve(t_eval=[float(t[0]), float(t[-1])], t_interp=t, initial_soc=soc0)
-    return _run(sol, soc0)
+HOLD_RAMP_S = 1e-6  # a held current steps to the next sample over its last microsecond
+CHUNK_SAMPLES = 10  # samples per solver step of solve_held_current
+ONE_TABLE_SAMPLES = 4000  # up to here one interpolant is faster than stepping the chunks
+
+
+def solve_held_current(model: pybamm.BaseModel, parameter_values: pybamm.ParameterValues,
+                       solver: pybamm.BaseSolver, t: np.ndarray, i: np.ndarray,
+                       **build: float) -> pybamm.Solution:
+    """`model` with `parameter_values` (its current is set here) under `held_current(t, i)`,
+    output at every t (from 0; read it with `sampled`), solved CHUNK_SAMPLES samples per solver step.
+
+    The same current as one `held_current` interpolant, but CasADi copies an interpolant's
+    whole table at each evaluation, so a 15-min flight at 0.1 s (18 000 knots) cost ~1 ms
+    per solver step (25 s a flight, growing with the square of its length). Here the model
+    is built once with a chunk's currents as input parameters (each on a box of 4 knots in
+    the chunk's own time) and stepped chunk by chunk: linear in the length. `t` must be
+    evenly spaced (the flights' sensor samples); `build` (initial_soc) goes to the build. A short run
+    (ONE_TABLE_SAMPLES) is one interpolant: the chunks' steps cost more there."""
+    dt = float(t[1] - t[0])
+    if t[0] != 0.0 or not np.allclose(np.diff(t), dt, rtol=0.0, atol=1e-9 * max(1.0, abs(t[-1]))):
+        raise ValueError("solve_held_current: the sample times must start at 0 and be evenly spaced")
+    if t.size <= ONE_TABLE_SAMPLES:
+        parameter_values["Current function [A]"] = held_current(t, i)
+        sim = pybamm.Simulation(model, parameter_values=parameter_values, solver=solver)
+        return sim.solve(t_eval=[0.0, float(t[-1])], t_interp=t, **build)
+    m = CHUNK_SAMPLES
+    chunk_start = pybamm.InputParameter("Chunk start [s]")
+    tau = pybamm.t - chunk_start
+    far = 1e7  # beyond any run: the boxes are flat (zero) outside the chunk, never extrapolated
+
+    def box(k: int) -> pybamm.Interpolant:
+        """1 while sample k of the chunk is held, ramping as held_current does; k = 0 is
+        on from the chunk's start, k = m ramps in at its end (the next chunk's first)."""
+        on, off = k * dt, (k + 1) * dt
+        if k == 0:
+            x, y = [-far, off - HOLD_RAMP_S, off, far], [1.0, 1.0, 0.0, 0.0]
+        elif k == m:
+            x, y = [-far, on - HOLD_RAMP_S, on, far], [0.0, 0.0, 1.0, 1.0]
+        else:
+            x = [-far, on - HOLD_RAMP_S, on, off - HOLD_RAMP_S, off, far]
+            y = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0]
+        return pybamm.Interpolant(np.array(x), np.array(y), tau, interpolator="linear")
+
+    names = [f"Chunk current {k} [A]" for k in range(m + 1)]
+    parameter_values["Current function [A]"] = sum(
+        (pybamm.InputParameter(n) * box(k) for k, n in enumerate(names)), pybamm.Scalar(0.0))
+    sim = pybamm.Simulation(model, parameter_values=parameter_values, solver=solver)
+    sol: pybamm.Solution | None = None
+    start = 0
+    while start < t.size - 1:
+        n = min(m, t.size - 1 - start)
+        # a short last chunk: no sample after its end, so nothing ramps in there
+        held = np.zeros(m + 1)
+        held[:n] = i[start:start + n]
+        if n == m:
+            held[m] = i[start + m]
+        inputs = dict(zip(names, held.tolist(), strict=True))
+        inputs["Chunk start [s]"] = float(sol.t[-1]) if sol is not None else 0.0
+        if sol is None:
+            sim.build(inputs=inputs, **build)
+        sol = sim.step(n * dt, t_eval=np.array([0.0, n * dt]), t_interp=np.arange(n + 1) * dt,
+                       inputs=inputs, starting_solution=sol)
+        start += n
+    assert sol is not None
+    return sol
 
 
 def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_min: float,
@@ -204,11 +270,7 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
 def _hold_after_flight(seed: int, minutes: float, soc0: float) -> pybamm.Simulation:
     """The constant-current simulation (see _hold_simulation) from the final state of the
     flight, one per flight: the SOP tests ask twice for some flights."""
-    t, i = flight_current(seed, minutes)
-    p = _sim_parameters().copy()
-    p["Current function [A]"] = held_current(t, i)
-    sim = pybamm.Simulation(_model(), parameter_values=p)
-    first = sim.solve(t_eval=[float(t[0]), float(t[-1])], initial_soc=soc0)
+    first = _flight_solution(seed, minutes, soc0)
     return _hold_simulation(_model().set_initial_conditions_from(first, inplace=False))
 
 
