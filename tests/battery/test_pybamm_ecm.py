@@ -43,7 +43,9 @@ def _thevenin_voltage(model, t_s, current_a, soc0):
     }, check_already_exists=False)
     sim = pybamm.Simulation(
         pybamm.equivalent_circuit.Thevenin(options={"number of rc elements": 2}),
-        parameter_values=p, solver=pybamm.IDAKLUSolver(rtol=1e-8, atol=1e-10))
+        # rtol 1e-6: its own error is ~2 uV RMS against ours (0.1 uV at 1e-8, in 4x the time),
+        # well below the 1 mV checked
+        parameter_values=p, solver=pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8))
     sol = sim.solve(t_eval=[float(t_s[0]), float(t_s[-1])], t_interp=t_s)
     return sol["Voltage [V]"].entries
 
