@@ -12,20 +12,26 @@ The true SOC is the stoichiometry window PyBaMM itself uses for `initial_soc` (t
 OCV between its 2.5 V and 4.2 V limits): SOC = z0 - charge / capacity_ah, with
 capacity_ah = (x_100 - x_0) Q_negative from `get_min_max_stoichiometries`.
 
-Every run is cached for the session (lru_cache): the runs take about a second each.
+Every run is cached for the session (lru_cache), and a flight also on disk for the test
+run's other xdist workers (RUN_CACHE, set by tests/battery/conftest.py): a flight takes
+5-20 s, and the fit and SOP tests fly the same ones.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pybamm
 
 PARAMETER_SET = "Chen2020"
 CUTOFF_V = (2.5, 4.2)
+RUN_CACHE: Path | None = None  # a folder of this test run (never kept beyond it)
 
 
 @dataclass(frozen=True)
@@ -170,12 +176,37 @@ def flight_current(seed: int, minutes: float, dt_s: float = 0.1, hover_c: float 
 def flight(seed: int, minutes: float = 10.0, soc0: float = 1.0, dt_s: float = 0.1,
            hover_c: float = 1.2, rest_s: float = 20.0) -> CellRun:
     """A flight of one cell from rest at `soc0` (see flight_current), sampled every dt_s."""
-    return _run(_flight_solution(seed, minutes, soc0, dt_s, hover_c, rest_s), soc0)
+    key = (seed, minutes, soc0, dt_s, hover_c, rest_s)
+    path = None if RUN_CACHE is None else RUN_CACHE / f"flight-{_digest(key)}.npz"
+    if path is not None and path.exists():
+        with np.load(path) as f:
+            return CellRun(f["t_s"], f["current_a"], f["voltage_v"], f["soc"],
+                           float(f["capacity_ah"]))
+    run = _run(_flight_solution(*key), soc0)
+    if path is not None:
+        part = path.with_name(f"{path.stem}-{os.getpid()}.part")
+        with open(part, "wb") as fh:
+            np.savez(fh, **{k: np.asarray(v) for k, v in vars(run).items()})
+        os.replace(part, path)  # whole, or not there: the other worker may read it now
+    return run
+
+
+def _digest(key: tuple) -> str:
+    """The run's arguments, PyBaMM's version and this file (how the runs are made)."""
+    text = repr((key, pybamm.__version__, Path(__file__).read_bytes()))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _flight_solution(seed: int, minutes: float, soc0: float, dt_s: float = 0.1,
+                     hover_c: float = 1.2, rest_s: float = 20.0) -> pybamm.Solution:
+    # one cache key however the arguments are given (flight and max_current_for differ)
+    return _flight_solution_of((seed, float(minutes), float(soc0), float(dt_s),
+                                float(hover_c), float(rest_s)))
 
 
 @lru_cache(maxsize=32)
-def _flight_solution(seed: int, minutes: float, soc0: float, dt_s: float = 0.1,
-                     hover_c: float = 1.2, rest_s: float = 20.0) -> pybamm.Solution:
+def _flight_solution_of(key: tuple[int, float, float, float, float, float]) -> pybamm.Solution:
+    seed, minutes, soc0, dt_s, hover_c, rest_s = key
     t, i = flight_current(seed, minutes, dt_s, hover_c, rest_s)
     return solve_held_current(_model(), _sim_parameters().copy(),
                               pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8), t, i, initial_soc=soc0)
