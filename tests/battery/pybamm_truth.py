@@ -233,8 +233,9 @@ def solve_held_current(model: pybamm.BaseModel, parameter_values: pybamm.Paramet
     output at every t (from 0; read it with `sampled`), solved CHUNK_SAMPLES samples per solver step.
 
     The same current as one `held_current` interpolant, but CasADi copies an interpolant's
-    whole table at each evaluation, so a 15-min flight at 0.1 s (18 000 knots) cost ~1 ms
-    per solver step (25 s a flight, growing with the square of its length). Here the model
+    whole table at each evaluation (a 15-min flight at 0.1 s: 18 000 knots), which grows with
+    the square of the length and suffers most on a busy machine (measured: a 15-min flight
+    25 s -> 15 s on the loaded 2-core machine; 20 min alone 7.1 s -> 6.5 s). Here the model
     is built once with a chunk's currents as input parameters (each on a box of 4 knots in
     the chunk's own time) and stepped chunk by chunk: linear in the length. `t` must be
     evenly spaced (the flights' sensor samples); `build` (initial_soc) goes to the build. A short run
