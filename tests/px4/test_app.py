@@ -56,7 +56,9 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
         def landed() -> bool:
             if panel.shown_soc is not None and panel.shown_soc != socs[-1]:
                 socs.append(panel.shown_soc)
-            return _said(app, "flight ") or bool(messages(app, "error"))
+            # the app's own end-of-flight notification, "Flight: flight <outcome>" (not any
+            # "flight ": PX4's "Preflight Fail: ..." ended this wait at once, mid-flight)
+            return any(m.startswith("Flight: flight ") for m in messages(app)) or bool(messages(app, "error"))
 
         await wait_for(pilot, landed, timeout_s=FLIGHT_TIMEOUT_S, what="the flight to end")
         if messages(app, "error") or not _said(app, "flight completed"):
