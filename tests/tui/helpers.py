@@ -22,6 +22,19 @@ async def wait_for(pilot: Pilot, condition: Callable[[], object], timeout_s: flo
         await pilot.pause(0.05)
 
 
+async def click_shown(pilot: Pilot, selector: str, attempts: int = 3) -> None:
+    """Click `selector` once it is laid out on the screen shown; a click that did not land
+    on it (a screen still settling on a loaded machine: the ConfirmScreen's No once took no
+    click in CI) is tried again, up to `attempts` times."""
+    for _ in range(attempts):
+        await wait_for(pilot, lambda: any(w.region.area for w in pilot.app.screen.query(selector)),
+                       what=f"{selector} on the screen")
+        await pilot.pause()
+        if await pilot.click(selector):
+            return
+    raise AssertionError(f"no click landed on {selector} in {attempts} attempts")
+
+
 def messages(app: object, severity: str | None = None) -> list[str]:
     """What the app told the operator (notifications), optionally of one severity."""
     return [text for sev, text in app.message_log if severity is None or sev == severity]

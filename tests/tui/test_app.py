@@ -8,7 +8,7 @@ from gcs.tui.screens.confirm import ConfirmScreen
 from gcs.tui.screens.fly import FlyScreen
 from gcs.tui.screens.plan import PlanScreen
 from gcs.tui.session import Session
-from tests.tui.helpers import wait_for
+from tests.tui.helpers import click_shown, wait_for
 
 
 async def test_function_keys_switch_screens_and_the_footer_lists_keys() -> None:
@@ -41,11 +41,11 @@ async def test_mouse_clicks_buttons_and_escape_leaves_a_field() -> None:
     app = EeppApp(Session(), live=False)
     async with app.run_test(size=(120, 40)) as pilot:
         await pilot.press("f2")
-        await pilot.click("#act-arm")
+        await click_shown(pilot, "#act-arm")
         await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="the question")
-        await pilot.click("#no")
+        await click_shown(pilot, "#no")
         await wait_for(pilot, lambda: isinstance(app.screen, FlyScreen), what="back")
-        await pilot.click("#url")
+        await click_shown(pilot, "#url")
         assert app.focused is not None and app.focused.id == "url"
         await pilot.press("escape")
         assert app.focused is None
