@@ -104,16 +104,14 @@ def write_outputs(result: PlanResult, profile: VehicleProfile, out_dir: str | Pa
     """Mission files of both routes (WPL, .plan) and the map with every route (GeoJSON, KML)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from planner.fence import plan_fence
+    from planner.fence import plan_fence_or_why
 
     exclusions = [[(lat, lon) for lon, lat in poly.exterior.coords[:-1]] for poly in result.map.obstacles]
     boundary = [(lat, lon) for lon, lat in result.map.boundary.exterior.coords[:-1]]
-    try:
-        fence = plan_fence(result)  # the .plan's geoFence is what `eepp fly` uploads from it
-    except ValueError:
-        # more vertices than PX4 stores: the obstacles as drawn, for QGroundControl to show;
-        # `eepp fly` of that .plan then refuses the fence in one line (or --no-fence)
-        fence = None
+    # the .plan's geoFence is what `eepp fly` uploads from it; with more vertices than PX4
+    # stores, none: the obstacles as drawn, for QGroundControl to show, and `eepp fly` of
+    # that .plan then refuses the fence in one line (or --no-fence)
+    fence, _ = plan_fence_or_why(result)
     written: dict[str, str] = {}
     for name in COMPARED:
         mission = Mission.from_route(result.routes()[name], profile, home_alt_m=home_alt_m, name=name)

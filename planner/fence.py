@@ -167,6 +167,15 @@ def plan_fence(result: PlanResult, max_items: int = PX4_FENCE_ITEMS_MAX) -> Fenc
     return fence_from_free_space(free.boundary, free.raw, 0.0, free.frame, max_items=max_items)
 
 
+def plan_fence_or_why(result: PlanResult) -> tuple[Fence | None, str | None]:
+    """`plan_fence(result)`, or None and why there is none (more vertices than the vehicle
+    stores): each caller says it its own way (a warning, an error line, a .plan without)."""
+    try:
+        return plan_fence(result), None
+    except ValueError as exc:
+        return None, str(exc)
+
+
 # A leg that only grazes a fence polygon is not refused: planned routes run along the safety
 # radius and a vertex is rounded to about 1 cm when sent (see EDGE_MARGIN_M).
 LEG_GRAZE_M = 0.01

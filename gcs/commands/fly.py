@@ -117,12 +117,12 @@ def load_flight(args: argparse.Namespace, profile: Any) -> tuple[Any, dict[str, 
     prediction = mission_prediction(route, f"planned {args.route} route, whole mission")
     fence = None
     if not getattr(args, "no_fence", False):  # callers that build their own args may lack it
-        from planner.fence import plan_fence
+        from planner.fence import plan_fence_or_why
 
-        try:
-            fence = plan_fence(result).items()
-        except ValueError as exc:  # more vertices than the vehicle stores
-            raise UserError(f"{args.map}: {exc}") from None
+        planned, why = plan_fence_or_why(result)
+        if planned is None:  # more vertices than the vehicle stores
+            raise UserError(f"{args.map}: {why}")
+        fence = planned.items()
     return mission, prediction, map_note(obstacle_map), fence
 
 

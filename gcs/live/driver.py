@@ -692,18 +692,19 @@ class FlightDriver:
             # available" at once; its EKF drifts on the armed, idle vehicle meanwhile under
             # load); a HEARTBEAT's grace after it, for a warning not about the start
             await self._within(in_mission_or_warned, START_CONFIRM_S)
-            if in_mission() or await self._within(in_mission, START_GRACE_S, min_wall_s=START_GRACE_WALL_S):
+            if in_mission() or (self._warnings_since(texts_before) and await self._within(
+                    in_mission, START_GRACE_S, min_wall_s=START_GRACE_WALL_S)):
                 return
         if reason is None:
-            said_list = self._warnings_since(texts_before)
-            if not said_list and result == "ACCEPTED":
+            warnings = self._warnings_since(texts_before)
+            if not warnings and result == "ACCEPTED":
                 # acknowledged, no word against it, only slow to show it (the built-in vehicle
                 # at 30x on a loaded CI machine): followed, not refused; a vehicle that then
                 # disarms on the ground ends the flight so ("disarmed before taking off")
                 self._say(f"the vehicle took the start but still reports {s.mode} after "
                           f"{START_CONFIRM_S:g} s: following it")
                 return
-            reason = said_list[0] if said_list else f"it stayed in {s.mode}"
+            reason = warnings[0] if warnings else f"it stayed in {s.mode}"
         if result == "ACCEPTED":
             result = "ACCEPTED, yet not in Mission mode"
         self.outcome = f"refused to start the mission: {reason}"

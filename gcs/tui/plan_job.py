@@ -251,13 +251,10 @@ def run_plan(request: PlanRequest, progress: Progress | None = None) -> PlanOutc
             missions[name] = Mission.from_route(route, profile, name=name.upper())
         except PlanError as exc:
             raise UserError(str(exc)) from exc
-    from planner.fence import plan_fence
+    from planner.fence import plan_fence_or_why
 
-    fence, no_fence_why = None, None
-    try:
-        fence = plan_fence(result).items()
-    except ValueError as exc:  # more vertices than the vehicle stores
-        no_fence_why = str(exc)
+    planned_fence, no_fence_why = plan_fence_or_why(result)
+    fence = None if planned_fence is None else planned_fence.items()
     report(PLAN_STEPS, "done")
     bound = result.lower_bound_mission_j
     return PlanOutcome(request, profile, result.frame, _plan_scene(result, obstacle_map), result,
