@@ -61,7 +61,8 @@ class GoDecision:
 
     @property
     def reason(self) -> str:
-        return self._verdict_line() + (f"; {self.wind_note}" if self.wind_note else "")
+        notes = (self.usable.basis, self.wind_note)
+        return self._verdict_line() + "".join(f"; {n}" for n in notes if n)
 
     def _verdict_line(self) -> str:
         n, u = self.needed.upper_j / 3600.0, self.usable.lower_j / 3600.0

@@ -24,7 +24,7 @@ import numpy as np
 from battery.cell import CellModel, CellState, current_for_power
 from battery.ekf import CellEkf
 from battery.errors import BatteryInputError
-from battery.estimator import PackEstimate, PackEstimator
+from battery.estimator import PACK_VOLTAGE_ONLY, VOLTAGE_ONLY, PackEstimate, PackEstimator
 from battery.pack import PackSpec
 
 # Integration steps of the discharge: at most STEP_S seconds and at most SOC_STEP of SOC
@@ -49,6 +49,7 @@ class CellStates:
     capacity_factor: np.ndarray  # relative to the spec's group capacity
     source: str  # "filter" (full EKF state) or "estimate" (SOC and sigma only)
     ocv_bias_v: np.ndarray | None = None  # the filter's OCV error estimate (OCV = table + this)
+    basis: str = ""  # what the telemetry lacked, said with every figure ("" = per cell, with current)
 
     @classmethod
     def from_estimator(cls, est: PackEstimator) -> CellStates:
@@ -72,13 +73,13 @@ class CellStates:
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
                    per_cell(f.v_c1), per_cell(f.v_c2), per_cell(f.resistance_factor),
-                   cap_factor, "filter", bias)
+                   cap_factor, "filter", bias, telemetry_basis(e))
 
     @classmethod
     def from_estimate(cls, e: PackEstimate) -> CellStates:
         n = len(e.cell_soc)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float), np.zeros(n),
-                   np.zeros(n), np.ones(n), np.ones(n), "estimate")
+                   np.zeros(n), np.ones(n), np.ones(n), "estimate", basis=telemetry_basis(e))
 
     @classmethod
     def rested(cls, spec: PackSpec, soc: float, sigma: float) -> CellStates:
@@ -86,6 +87,21 @@ class CellStates:
         n = spec.ns
         return cls(np.full(n, float(soc)), np.full(n, float(sigma)), np.zeros(n), np.zeros(n),
                    np.ones(n), np.ones(n), "rested")
+
+
+def telemetry_basis(e: PackEstimate) -> str:
+    """What the estimate could not see, for the operator: a verdict read from the voltage
+    alone (PX4 SITL, a vehicle without a current sensor) is wider and must say so."""
+    gaps = []
+    if e.current_mode == VOLTAGE_ONLY:
+        gaps.append("no current")
+    if e.mode == PACK_VOLTAGE_ONLY:
+        gaps.append("the pack voltage only (no cell voltages: the weakest cell is not known)")
+    if not gaps:
+        return ""
+    what = "voltage only" if e.current_mode == VOLTAGE_ONLY else "pack voltage only"
+    return (f"{what}: the vehicle reports {' and '.join(gaps)}, so the SOC "
+            f"({100 * e.soc:.0f} % +-{300 * e.soc_sigma:.0f} at 3 sigma) is read from the voltage")
 
 
 @dataclass(frozen=True)
@@ -108,6 +124,7 @@ class UsableEnergy:
     ended_by: str
     lower_ended_by: str
     source: str
+    basis: str = ""  # CellStates.basis: what the telemetry lacked
 
     @property
     def energy_wh(self) -> float:
@@ -121,7 +138,7 @@ class UsableEnergy:
         return {"power_w": self.power_w, "usable_wh": self.energy_wh, "usable_lower_wh": self.lower_wh,
                 "soc_capacity_wh": self.soc_capacity_j / 3600.0, "usable_time_s": self.time_s,
                 "usable_lower_time_s": self.lower_time_s, "ended_by": self.ended_by,
-                "lower_ended_by": self.lower_ended_by, "source": self.source}
+                "lower_ended_by": self.lower_ended_by, "source": self.source, "basis": self.basis}
 
 
 def discharge_energy(spec: PackSpec, cells: CellStates, power_w: float, soc_offset_sigmas: float = 0.0,
@@ -186,4 +203,4 @@ def usable_energy(spec: PackSpec, cells: CellStates, power_w: float, sigmas: flo
     cap_ah = spec.group_capacity_ah * float(cells.capacity_factor[weakest])
     soc_cap = float(cells.soc[weakest]) * cap_ah * spec.nominal_voltage_v * 3600.0
     return UsableEnergy(float(power_w), mean.energy_j, low.energy_j, soc_cap, mean.time_s, low.time_s,
-                        mean.ended_by, low.ended_by, cells.source)
+                        mean.ended_by, low.ended_by, cells.source, cells.basis)

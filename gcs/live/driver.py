@@ -146,7 +146,7 @@ def _default_link() -> VehicleLink:
     return MavsdkLink()
 
 
-PRE_ARM_BATTERY_WAIT_S = 10.0  # go / no-go: how long to wait for a first battery sample
+PRE_ARM_BATTERY_WAIT_S = 10.0  # go / no-go: how long to wait for the filter to settle
 
 
 class FlightDriver:
@@ -822,6 +822,17 @@ class FlightDriver:
         """The live estimator's per-cell filter (None before the first connection)."""
         return None if self.estimator is None else self.estimator.pack_estimator
 
+    async def settled_pack(self) -> Any:
+        """The per-cell filter once it has measured the pack (`LiveEstimator.settled`), waiting
+        at most PRE_ARM_BATTERY_WAIT_S for it: judged on its first sample, a full PX4 SITL pack
+        read as NO-GO (its SOC sigma still the prior's). After the wait, as it is (wider: the
+        verdict errs towards NO-GO, which can be overridden); None before the first connection."""
+        deadline = time.monotonic() + PRE_ARM_BATTERY_WAIT_S
+        while (self.estimator is not None and not self.estimator.settled
+               and time.monotonic() < deadline):
+            await self._wait_change(0.5)
+        return self._pack_estimator()
+
     async def _go_no_go(self) -> None:
         """Before arming: the mission against the pack as the filter reads it (gcs.decision)."""
         if self.decision is None:
@@ -830,10 +841,7 @@ class FlightDriver:
         # the homes from every point of the mission are re-planned once (seconds on a long
         # mission): off the event loop, so an app on the same loop keeps drawing
         await asyncio.to_thread(lambda: self.decision.planner)
-        deadline = time.monotonic() + PRE_ARM_BATTERY_WAIT_S
-        while getattr(self._pack_estimator(), "filter", None) is None and time.monotonic() < deadline:
-            await self._wait_change(0.5)  # the first battery sample may not have come yet
-        pack = self._pack_estimator()
+        pack = await self.settled_pack()
         try:
             if pack is None:
                 raise UserError("no pack estimator")

@@ -68,6 +68,12 @@ class LiveEstimate:
         return 3.0 * float(self.estimate.soc_sigma)
 
 
+# The filter's first sample sets its prior (read from the pack voltage alone: SOC +-45 % at
+# 3 sigma), the next ones measure (+-17 % after the second): a verdict on the pack waits for
+# this many samples
+SETTLED_AFTER_SAMPLES = 3
+
+
 class LiveEstimator:
     """Feed it a link's events; read `latest` (or the return of `feed`) for the figures.
 
@@ -99,6 +105,12 @@ class LiveEstimator:
         self.latest: LiveEstimate | None = None
         self.fed: list[Measurement] = []  # every measurement given to the EKF, in order
         self.keep_fed = False
+        self.samples = 0  # battery samples the filter has taken
+
+    @property
+    def settled(self) -> bool:
+        """Whether the filter has measured the pack, not only set its prior from it."""
+        return self.samples >= SETTLED_AFTER_SAMPLES
 
     def set_mission(self, mission: Mission | None) -> None:
         self.mission = mission
@@ -121,6 +133,7 @@ class LiveEstimator:
         if self.latest is not None and m.t_s <= self.latest.measurement.t_s:
             return None  # a duplicate or reordered frame: the EKF needs time to move forward
         estimate = self.pack_estimator.update(m)
+        self.samples += 1
         if self.keep_fed:
             self.fed.append(m)
         mean_power = self._mean_power(m)

@@ -191,7 +191,7 @@ class EeppApp(App[int]):
         """The verdict on the pack as it reads now, before Start is pressed (the driver judges
         again before it arms): a NO-GO is said at once, not only when Start is refused."""
         await asyncio.to_thread(lambda: decision.planner)  # the homes re-planned, off the loop
-        pack = None if self.flight.estimator is None else self.flight.estimator.pack_estimator
+        pack = await self.flight.settled_pack()
         if pack is None or pack.filter is None or self.flight.decision is not decision:
             return  # no battery telemetry yet: the driver waits for it before arming
         try:

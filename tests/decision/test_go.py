@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from gcs.cli import main
@@ -80,3 +81,28 @@ def test_plan_cli_says_no_go_where_the_route_cannot_be_flown(tmp_path, capsys):
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "NO-GO" in text and "EEPP NO-GO: needs up to" in text
+
+
+@pytest.mark.parametrize("cells, current, said", [
+    (True, True, None),
+    (True, False, "voltage only: the vehicle reports no current, so the SOC"),
+    (False, True, "pack voltage only: the vehicle reports the pack voltage only"),
+    (False, False, "voltage only: the vehicle reports no current and the pack voltage only"),
+])
+def test_the_verdict_says_what_the_telemetry_lacked(long_plan, cells, current, said):
+    """PX4 SITL sends no current and only the pack voltage: its verdict must say it was read
+    from the voltage (a wider SOC), and a full-telemetry verdict must not."""
+    from battery.estimator import PackEstimator
+    from battery.measurement import Measurement
+    from gcs.decision.usable import CellStates
+
+    result, _, _, spec = long_plan
+    volts = [float(v) for v in spec.cell.ocv.voltage(np.full(spec.ns, 0.9))]
+    est = PackEstimator(spec)
+    est.update(Measurement(0.0, 0.0 if current else None, volts if cells else None, float(sum(volts))))
+    d = decide(needed_for_route(result.eepp, CALM), CellStates.from_estimator(est), spec)
+    if said is None:
+        assert "voltage" not in d.reason and d.as_dict()["usable"]["basis"] == ""
+    else:
+        assert said in d.reason, d.reason
+        assert d.as_dict()["usable"]["basis"] in d.reason

@@ -39,9 +39,8 @@ class Fly:
     """`eepp fly` running in the background; stderr is read as it comes."""
 
     def __init__(self, px4: Px4Sitl, plan: Path, record_dir: Path) -> None:
-        # PX4 SITL's battery is a 16.2 V timer, not our pack: read through the F450 pack
-        # (the paper's 3.63-3.68 V cell floors under load, voltage only) the pre-arm check
-        # finds too little usable energy and says NO-GO, so these flights override it
+        # the pre-arm verdict on PX4's pack (voltage only) is test_pre_arm.py's; these
+        # flights test the flight and its records, so a verdict does not stop them
         cmd = [sys.executable, "-m", "gcs", "fly", str(plan), "--connect", px4.url,
                "--record-dir", str(record_dir), "--json", "--timeout", "30", "--override-no-go"]
         env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -1,7 +1,7 @@
 """The way home around obstacles on a real PX4: `FlightDriver.return_home` uploads the
 re-planned route in flight and starts it (what --auto-return and the app's auto-return do at
-the point of no return). PX4 SITL's pack reads as NO-GO (voltage only), so the flight is
-overridden and the return commanded once the straight line home crosses the block."""
+the point of no return), commanded once the straight line home crosses the block. The
+pre-arm verdict is overridden: it is test_pre_arm.py's, and this tests the way home."""
 
 from __future__ import annotations
 
