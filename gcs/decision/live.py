@@ -8,7 +8,9 @@ once a second). `return_mission(position)` is the way home along the re-planned 
 `--auto-return`.
 
 Wind: the vehicle's own estimate (WIND_COV, `FlightState.wind`) replaces the user's wind
-when it is recent (`gcs.decision.wind.wind_in_use`). `follow(lambda: driver.state)` hands the decision the
+when it is recent; without one, the wind fitted to the power residual over the
+`FlightState.power_window` (`gcs.decision.wind_residual`, at most once a second) when it is
+observable (`gcs.decision.wind.wind_in_use`). `follow(lambda: driver.state)` hands the decision the
 flight driver's `FlightState` (the driver makes a new one per connection), which it then
 reads by itself at every call; `tick` also takes
 the estimate directly (`wind_estimate=`). The tables are re-priced when the wind in use
@@ -31,7 +33,8 @@ from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, decide
 from gcs.decision.needed import CALM, Wind, needed_remaining
 from gcs.decision.pnr import PnrPlanner, PnrStatus
 from gcs.decision.usable import CellStates, usable_lower_j
-from gcs.decision.wind import WindInUse, differs, wind_in_use
+from gcs.decision.wind import VEHICLE, WindInUse, differs, wind_in_use
+from gcs.decision.wind_residual import PowerCurve, PowerSamples, ResidualWind, fit_residual_wind
 from gcs.errors import UserError
 from gcs.link.events import WindEstimate
 from planner.freespace import FreeSpace
@@ -44,6 +47,7 @@ from planner.mission import (
     Mission,
     MissionItem,
 )
+from planner.power import PowerModel
 from planner.profile import VehicleProfile
 
 if TYPE_CHECKING:
@@ -79,6 +83,9 @@ class FlightDecision:
         self.wind_used: WindInUse = wind_in_use(wind, None, None)
         self._flight_state: Callable[[], FlightState | None] | None = None  # see follow
         self.reprices = 0  # how often the tables were priced again for a new wind
+        self.residual: ResidualWind | None = None  # the last power-residual fit
+        self._curve: PowerCurve | None = None  # the profile's power curve, tabulated on first fit
+        self._last_fit_t = -math.inf
         self.reserve_pct = reserve_pct
         self.map_known = obstacle_map is not None
         self.free = mission_free_space(mission, profile, obstacle_map)
@@ -104,19 +111,34 @@ class FlightDecision:
         (`lambda: driver.state`) at every call from now on."""
         self._flight_state = flight_state
 
+    def fit_residual(self, samples: PowerSamples, now_s: float) -> ResidualWind:
+        """The wind from the power residual over `samples` (the last WINDOW_S of them), kept
+        as `.residual`; refitted at most once every UPDATE_S (vehicle time)."""
+        if self.residual is None or now_s - self._last_fit_t >= UPDATE_S:
+            if self._curve is None:
+                self._curve = PowerCurve(PowerModel(self.profile.airframe))
+            self.residual = fit_residual_wind(self._curve, samples, previous=self.residual)
+            self._last_fit_t = now_s
+        return self.residual
+
     def _update_wind(self, estimate: WindEstimate | None, now_s: float | None) -> None:
         state = self._flight_state() if estimate is None and self._flight_state is not None else None
         if state is not None:
             estimate = state.wind
             now_s = now_s if now_s is not None else state.vehicle_s
-        used = wind_in_use(self.user_wind, estimate, now_s)
+        residual = None
+        if state is not None and now_s is not None and len(state.power_window):
+            vehicle = wind_in_use(self.user_wind, estimate, now_s)
+            if vehicle.source != VEHICLE:  # the vehicle's own estimate comes first: no fit needed
+                residual = self.fit_residual(PowerSamples.from_rows(state.power_window.rows), now_s)
+        used = wind_in_use(self.user_wind, estimate, now_s, residual=residual)
         if used.source != self.wind_used.source or differs(self.wind_used.wind, used.wind):
             self.wind_used = used
             if self._planner is not None:
                 self._planner.set_wind(used.wind)
                 self.reprices += 1
         elif used.source == self.wind_used.source:
-            self.wind_used = WindInUse(self.wind_used.wind, used.source, used.estimate, used.age_s)
+            self.wind_used = WindInUse(self.wind_used.wind, used.source, used.estimate, used.age_s, used.residual)
 
     def pre_arm(self, estimator: PackEstimator, wind_estimate: WindEstimate | None = None,
                 now_s: float | None = None) -> GoDecision:

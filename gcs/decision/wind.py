@@ -1,10 +1,12 @@
 """Which wind the decision prices: the vehicle's own estimate (WIND_COV) when it sends a
-recent one, else the user's (`--wind`), else calm; and the line that says which.
+recent one, else the wind fitted to the power residual (`gcs.decision.wind_residual`) when
+it is observable, else the user's (`--wind`), else calm; and the line that says which.
 
-The vehicle's estimate enters as an upper bound: its speed plus 3 sigma of its own doubt
-(PX4's `var_horiz`), from the estimated direction; when the doubt is as large as the wind
-(speed <= 3 sigma, e.g. just after take-off, when EKF2's wind states start at zero with a
-1 m/s doubt), the direction means nothing and the worst one for the path is taken.
+An estimate enters as an upper bound: its speed plus 3 sigma of its doubt (PX4's
+`var_horiz`; the residual fit's covariance, its worst direction), from the estimated
+direction; when the doubt is as large as the wind (speed <= 3 sigma, e.g. just after
+take-off, when EKF2's wind states start at zero with a 1 m/s doubt), the direction means
+nothing and the worst one for the path is taken.
 """
 
 from __future__ import annotations
@@ -13,24 +15,27 @@ from dataclasses import dataclass
 from typing import Any
 
 from gcs.decision.needed import CALM, Wind
+from gcs.decision.wind_residual import ResidualWind
 from gcs.link.events import WindEstimate
 
 VEHICLE_WIND_MAX_AGE_S = 10.0  # vehicle seconds; an older estimate is not "now" (PX4 sends 0.5-10 Hz)
+RESIDUAL_WIND_MAX_AGE_S = 10.0  # since its last steady sample: the fit's window is two minutes
 SIGMAS = 3.0
 # Re-price the point-of-no-return tables only for a change the energy notices (gusts move
 # the estimate every second; each re-pricing costs a few ms).
 REPRICE_SPEED_MPS = 0.5
 REPRICE_DIRECTION_DEG = 15.0
 
-USER, VEHICLE, NONE = "user", "vehicle", "none"
+USER, VEHICLE, RESIDUAL, NONE = "user", "vehicle", "power residual", "none"
 
 
 @dataclass(frozen=True)
 class WindInUse:
-    wind: Wind  # what the energy is priced with (for the vehicle's: the upper bound)
-    source: str  # "vehicle" (WIND_COV) | "user" (--wind) | "none" (calm)
+    wind: Wind  # what the energy is priced with (for an estimate: the upper bound)
+    source: str  # "vehicle" (WIND_COV) | "power residual" | "user" (--wind) | "none" (calm)
     estimate: WindEstimate | None = None
     age_s: float | None = None
+    residual: ResidualWind | None = None  # the last power-residual fit, used or not (why not)
 
     def describe(self) -> str:
         if self.source == VEHICLE and self.estimate is not None:
@@ -38,14 +43,23 @@ class WindInUse:
             doubt = "" if e.sigma_mps is None else f" +- {SIGMAS * e.sigma_mps:.1f}"
             return (f"{self.wind.describe()} (the vehicle's estimate, WIND_COV: {e.speed_mps:.1f}{doubt} m/s "
                     f"from {e.from_deg:.0f} deg, {self.age_s or 0.0:.0f} s old)")
+        if self.source == RESIDUAL and self.residual is not None:
+            return (f"{self.wind.describe()} (estimated from the power residual: {self.residual.describe()}, "
+                    f"{self.age_s or 0.0:.0f} s old)")
+        why_not = ""
+        if self.residual is not None:
+            why_not = (f"; the power-residual estimate is over {RESIDUAL_WIND_MAX_AGE_S:.0f} s old"
+                       if self.residual.observable else f"; {self.residual.describe()}")
         if self.source == USER:
-            return f"{self.wind.describe()} (given with --wind)"
-        return "no wind (none given, none estimated by the vehicle)"
+            return f"{self.wind.describe()} (given with --wind{why_not})"
+        return f"no wind (none given, none estimated by the vehicle{why_not})"
 
     def short(self) -> str:
         """For the live line: 'wind <= 4.1 m/s from 268 deg (vehicle, WIND_COV)'."""
         if self.source == VEHICLE:
             return f"wind <= {self.wind.describe()[5:]} (vehicle, WIND_COV)"
+        if self.source == RESIDUAL and self.residual is not None:
+            return f"wind <= {self.wind.describe()[5:]} (power residual, sigma {self.residual.sigma_mps or 0.0:.1f} m/s)"
         if self.source == USER:
             return f"{self.wind.describe()} (--wind)"
         return "no wind (none given or estimated)"
@@ -55,6 +69,8 @@ class WindInUse:
         if self.estimate is not None:
             out.update({"estimate_speed_mps": self.estimate.speed_mps, "estimate_from_deg": self.estimate.from_deg,
                         "estimate_sigma_mps": self.estimate.sigma_mps, "estimate_age_s": self.age_s})
+        if self.residual is not None:
+            out["power_residual"] = self.residual.as_dict()
         return out
 
 
@@ -69,17 +85,30 @@ def vehicle_wind_bound(e: WindEstimate) -> Wind:
     return Wind(bound, float(round(e.from_deg)) % 360.0)
 
 
+def _age(estimate: WindEstimate | None, now_s: float | None, max_age_s: float) -> float | None:
+    """How old the estimate is (vehicle s), None when it has no time or is not recent."""
+    if estimate is None or estimate.vehicle_s is None or now_s is None:
+        return None
+    age = now_s - estimate.vehicle_s
+    return max(age, 0.0) if -1.0 <= age <= max_age_s else None
+
+
 def wind_in_use(user: Wind, estimate: WindEstimate | None, now_s: float | None,
-                max_age_s: float = VEHICLE_WIND_MAX_AGE_S) -> WindInUse:
+                max_age_s: float = VEHICLE_WIND_MAX_AGE_S, residual: ResidualWind | None = None) -> WindInUse:
     """The vehicle's estimate if there is one no older than `max_age_s` (vehicle time), else
-    the user's wind (calm when none was given)."""
-    if estimate is not None and estimate.vehicle_s is not None and now_s is not None:
-        age = now_s - estimate.vehicle_s
-        if -1.0 <= age <= max_age_s:
-            return WindInUse(vehicle_wind_bound(estimate), VEHICLE, estimate, max(age, 0.0))
+    the power-residual fit when it is observable and recent, else the user's wind (calm when
+    none was given); a residual fit not used is kept for the line that says why."""
+    age = _age(estimate, now_s, max_age_s)
+    if estimate is not None and age is not None:
+        return WindInUse(vehicle_wind_bound(estimate), VEHICLE, estimate, age)
+    if residual is not None and residual.observable:
+        fitted = residual.as_wind_estimate()
+        age = _age(fitted, now_s, RESIDUAL_WIND_MAX_AGE_S)
+        if age is not None:
+            return WindInUse(vehicle_wind_bound(fitted), RESIDUAL, fitted, age, residual)
     if user.speed_mps > 0.0:
-        return WindInUse(user, USER)
-    return WindInUse(CALM, NONE)
+        return WindInUse(user, USER, residual=residual)
+    return WindInUse(CALM, NONE, residual=residual)
 
 
 def differs(a: Wind, b: Wind) -> bool:

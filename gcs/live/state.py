@@ -27,6 +27,13 @@ TRAIL_POINTS = 2000
 TRAIL_MIN_STEP_DEG = 2e-6  # about 0.2 m: don't store a trail point for every 50 Hz sample
 ENERGY_MAX_STEP_S = 5.0  # across a longer gap between battery samples the integral would be a guess
 ENERGY_NOT_MEASURED = "not measured: the vehicle reports no battery current"
+# Steady flight for the wind from the power residual (gcs.decision.wind_residual): what the
+# power model prices is level flight at a constant ground velocity.
+STEADY_CLIMB_MPS = 0.5
+STEADY_ACCEL_MPS2 = 0.5  # horizontal, turns included (v^2 / r)
+STEADY_VELOCITY_AGE_S = 0.5  # the velocity paired with a battery reading is at most this old
+STEADY_MIN_STEP_S = 0.19  # about 5 rows a second whatever the battery rate (5 Hz kept whole)
+POWER_WINDOW_ROWS = 1500  # 5 minutes at 5 Hz: more than the fit's window
 
 
 def mode_is(mode: str, name: str) -> bool:
@@ -51,6 +58,38 @@ class History:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+
+@dataclass
+class PowerWindow:
+    """Steady-flight rows for the wind from the power residual: (vehicle s, ground velocity
+    east, north, up, V x I) at the battery readings taken in the air while the velocity was
+    steady (`gcs.decision.wind_residual.PowerSamples.from_rows` reads them)."""
+
+    rows: deque[tuple[float, float, float, float, float]] = field(
+        default_factory=lambda: deque(maxlen=POWER_WINDOW_ROWS))
+    _velocity: tuple[float, float, float, float] | None = None  # latest (t, east, north, up)
+    _at_last_power: tuple[float, float, float, float] | None = None  # the velocity at the last reading
+
+    def velocity(self, t_s: float, east: float, north: float, up: float) -> None:
+        self._velocity = (t_s, east, north, up)
+
+    def power(self, t_s: float, power_w: float, in_air: bool) -> None:
+        v, last = self._velocity, self._at_last_power
+        if not in_air or v is None or not 0.0 <= t_s - v[0] <= STEADY_VELOCITY_AGE_S:
+            self._at_last_power = None
+            return
+        if last is not None and last[0] == v[0]:
+            return  # no new velocity since the last reading: nothing to tell steadiness by
+        self._at_last_power = v
+        if last is None or not 0.0 < v[0] - last[0] <= 3.0 * STEADY_VELOCITY_AGE_S or abs(v[3]) > STEADY_CLIMB_MPS:
+            return
+        accel = math.hypot(v[1] - last[1], v[2] - last[2]) / (v[0] - last[0])
+        if accel <= STEADY_ACCEL_MPS2 and (not self.rows or t_s - self.rows[-1][0] >= STEADY_MIN_STEP_S):
+            self.rows.append((t_s, v[1], v[2], v[3], power_w))
+
+    def __len__(self) -> int:
+        return len(self.rows)
 
 
 @dataclass
@@ -99,6 +138,7 @@ class FlightState:
     soc_band: History = field(default_factory=History)  # 3 sigma, same times as soc
     sop_w: History = field(default_factory=History)
     power_w: History = field(default_factory=History)
+    power_window: PowerWindow = field(default_factory=PowerWindow)  # for the wind from the power residual
     upload_fraction: float | None = None  # 0..1 while a mission upload runs
     parameters: dict[str, float] = field(default_factory=dict)  # read before the flight
     revision: int = 0
@@ -193,6 +233,8 @@ def _position(state: FlightState, e: ev.Position) -> None:
         > TRAIL_MIN_STEP_DEG
     ):
         state.trail.append((e.lat_deg, e.lon_deg))
+    if e.vehicle_s is not None:
+        state.power_window.velocity(e.vehicle_s, e.vel_east_mps, e.vel_north_mps, e.vel_up_mps)
 
 
 def _speed(state: FlightState, e: ev.Speed) -> None:
@@ -272,6 +314,7 @@ def _battery(state: FlightState, e: ev.Battery) -> None:
     if e.vehicle_s is None:
         return
     state._last_power = (e.vehicle_s, power)
+    state.power_window.power(e.vehicle_s, power, state.landed == "in_air")
     if last is not None and 0.0 < e.vehicle_s - last[0] < ENERGY_MAX_STEP_S:
         state.energy_used_j += 0.5 * (power + last[1]) * (e.vehicle_s - last[0])
 
