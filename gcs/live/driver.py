@@ -512,14 +512,18 @@ class FlightDriver:
         """The vehicle's warnings or worse since `status_total` was `count_before`."""
         return [text for sev, text in self._texts_since(count_before) if sev <= 4]
 
+    def _mission_refusal_since(self, texts_before: int) -> str | None:
+        """The vehicle's refusal of a mission (its feasibility check's text) since then, if any."""
+        return next((text for sev, text in self._texts_since(texts_before)
+                     if sev <= 3 and text.startswith(MISSION_REFUSALS)), None)
+
     async def _mission_verdict(self, texts_before: int) -> str | None:
         """Wait for the vehicle's verdict on the mission just uploaded: None when it took it,
         else its reason (its own text, or that it reports no valid mission)."""
         s = self.state
 
         def refusal() -> str | None:
-            return next((text for sev, text in self._texts_since(texts_before)
-                         if sev <= 3 and text.startswith(MISSION_REFUSALS)), None)
+            return self._mission_refusal_since(texts_before)
 
         since = self._timer()
 
@@ -926,6 +930,7 @@ class FlightDriver:
         take it (then RTL, which flies straight)."""
         link = self._require_link()
         turns = len(back.items) - 2  # the corners before home, then home, then the landing
+        texts_before = self.state.status_total
         try:
             report = await link.upload(back)
         except UserError as exc:
@@ -934,12 +939,20 @@ class FlightDriver:
         if not report.verified:
             self._say("the way home was not read back as sent: RTL instead, which flies straight")
             return False
+        # PX4 says a refusal with the upload's ACK (see MISSION_VERDICT_SETTLE_S): in the air
+        # that is not waited for longer, as the start's Mission mode shows whether it took it
+        refused = self._mission_refusal_since(texts_before)
+        if refused is not None:
+            self._say(f"the vehicle refused the way home ({refused}): RTL instead, which flies straight")
+            return False
         self.mission = back
         if self.estimator is not None:
             self.estimator.set_mission(back)
         self.note("auto_return_mission", [[it.lat, it.lon, it.alt] for it in back.items])
         if not await self._safely("start"):
-            self._say("the vehicle did not start the way home: RTL instead, which flies straight")
+            said = self._warnings_since(texts_before)
+            self._say("the vehicle did not start the way home" + (f" ({said[0]})" if said else "")
+                      + ": RTL instead, which flies straight")
             return False
         self._say(f"flying home around the obstacles ({turns} turn{'s' if turns != 1 else ''}, "
                   "then the landing at home)")
