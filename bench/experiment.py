@@ -1,11 +1,12 @@
 """Benchmark of the experiment: prediction error of both energy models against flights of the
 built-in vehicle, and the wall time a flight takes (how fast a study runs).
 
-    .venv/bin/python bench/experiment.py [--repeat 2] [--wind 2] [--speed 50] [--jobs 2]
-    .venv/bin/python bench/experiment.py --study docs/results.md [--repeat 5] [--maps 30]
+    .venv/bin/python bench/experiment.py [--method optimal] [--repeat 2] [--wind 2] [--speed 50] [--jobs 2]
+    .venv/bin/python bench/experiment.py --study docs/results.md [--repeat 5] [--maps 30] [--ranking-repeat 3]
 
 The second form runs the whole study behind docs/results.md (experiment without and with
-wind, calibration, ranking over random maps, PX4-SITL-like telemetry) and writes it.
+wind, calibration, ranking over random maps, PX4-SITL-like telemetry, all with the paper's
+routes; then the default method's routes on the same random maps, paired repeats) and writes it.
 
 Targets: physics model within +-10 % of the flown energy on every flight; EEPP never
 predicted to cost more than SPP; a flight at --speed 50 takes a few seconds of wall time.
@@ -35,6 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed", type=float, default=50.0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--map", default="demo")
+    ap.add_argument("--method", choices=("optimal", "paper"), default="optimal", help="planning method (first form)")
+    ap.add_argument("--ranking-repeat", type=int, default=3,
+                    help="paired repeats per map of the study's default-method ranking part")
     ap.add_argument("--study", type=Path, metavar="RESULTS_MD", help="run the full study, write this page")
     ap.add_argument("--maps", type=int, default=30, help="random maps of the study's ranking part")
     ap.add_argument("--work", type=Path, help="where the study keeps recordings (default: a temporary folder)")
@@ -52,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.study:
         return study(args)
     with tempfile.TemporaryDirectory() as tmp:
-        config = ExperimentConfig(map=args.map, repeat=args.repeat, wind_mps=args.wind,
+        config = ExperimentConfig(map=args.map, method=args.method, repeat=args.repeat, wind_mps=args.wind,
                                   speed=args.speed, jobs=args.jobs, out_dir=Path(tmp))
         result = run_experiment(config)
     rows, physics_errors = [], []
@@ -86,10 +90,10 @@ def study(args: argparse.Namespace) -> int:
     from gcs.experiment.study import run_study
 
     command = (f".venv/bin/python bench/experiment.py --study {args.study} --repeat {args.repeat} "
-               f"--maps {args.maps} --speed {args.speed:g} --jobs {args.jobs}")
+               f"--maps {args.maps} --ranking-repeat {args.ranking_repeat} --speed {args.speed:g} --jobs {args.jobs}")
     with tempfile.TemporaryDirectory() as tmp:
         s = run_study(args.study, args.work or Path(tmp), repeat=args.repeat, maps=args.maps,
-                      speed=args.speed, jobs=args.jobs, command=command,
+                      ranking_repeat=args.ranking_repeat, speed=args.speed, jobs=args.jobs, command=command,
                       say=lambda t: print(t, file=sys.stderr, flush=True))
     worst = {name: max(max(abs(e.min), abs(e.max)) for e in
                        (r.model_error_pct(route, "physics") for route in ("spp", "eepp")))
@@ -103,8 +107,11 @@ def study(args: argparse.Namespace) -> int:
         "paper_mean_error_calm_pct": s.calm.model_error_pct("spp", "paper").mean,
         "ranking_confirmed_pct": s.ranking.confirmed_pct,
         "ranking_decided_maps": len(s.ranking.decided),
+        "optimal_ranking_confirmed_pct": s.ranking_optimal.confirmed_pct if s.ranking_optimal else math.nan,
+        "optimal_below_paper_eepp_clear_margin_pct": (
+            s.ranking_optimal.method_lower_pct(s.ranking_optimal.method_clear_margin) if s.ranking_optimal else math.nan),
         "flights": sum(len(r.flights) for r in (s.calm, s.windy, s.cal_before, s.cal_after, s.px4))
-        + len(s.ranking.flights),
+        + len(s.ranking.flights) + (len(s.ranking_optimal.flights) if s.ranking_optimal else 0),
         "target_physics_within_pct": 10.0,
         "target_ranking_confirmed_pct": 90.0,
     })

@@ -92,20 +92,24 @@ def predict_route(route: Route, profile: VehicleProfile, plan_time_s: float) -> 
 
 
 def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str,
-             method: str = "paper") -> PlannedExperiment:
-    """Plan SPP and EEPP on a map and predict both missions."""
+             method: str = "paper", with_paper_eepp: bool = False) -> PlannedExperiment:
+    """Plan SPP and EEPP on a map with `method` and predict both missions.
+
+    `with_paper_eepp` (optimal method only) also predicts the paper's EEPP the optimal
+    method compared against, as route `paper_eepp` (the method comparison of the study).
+    """
     from planner.plan import plan_routes
 
+    if with_paper_eepp and method != "optimal":
+        raise ValueError("the paper's EEPP is compared against only with the optimal method")
     start, goal = _endpoints(omap)
-    # the experiment reproduces the paper's: its Voronoi SPP/EEPP (docs/results.md's tables),
-    # not the default optimal method, whose routes `eepp plan` compares beside them
     plan = plan_routes(omap, start, goal, profile, model="physics", method=method)
     frame = LocalFrame(start[0], start[1])
     predictions, missions = {}, {}
-    for route_name in ROUTES:
-        route = getattr(plan, route_name)
+    for route_name in (*ROUTES, "paper_eepp") if with_paper_eepp else ROUTES:
+        route = plan.paper[route_name] if route_name == "paper_eepp" else getattr(plan, route_name)
         # The paper's "algorithm run time": roadmap plus that route's own search.
-        p = predict_route(route, profile, float(plan.timings_s[f"{route_name}_s"]))
+        p = predict_route(route, profile, float(plan.timings_s.get(f"{route_name}_s", math.nan)))
         p.route = route_name
         predictions[route_name] = p
         missions[route_name] = Mission.from_route(route, profile, name=route_name)
@@ -121,11 +125,11 @@ def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str,
     )
 
 
-def plan_experiment(map_source: str | Path, profile_path: Path | None) -> PlannedExperiment:
+def plan_experiment(map_source: str | Path, profile_path: Path | None, method: str) -> PlannedExperiment:
     omap = load_map(map_source)
     profile = load_profile(profile_path)
     name = "demo" if str(map_source) == "demo" else Path(map_source).name
-    planned = plan_map(omap, profile, name)
+    planned = plan_map(omap, profile, name, method)
     if not all(math.isfinite(p.mission_energy_wh) for p in planned.predictions.values()):
         raise UserError(f"{map_source}: the planner gave no finite energy for a route")
     return planned

@@ -225,7 +225,7 @@ def render_figures(result: ExperimentResult) -> dict[str, Figure]:
 def markdown(result: ExperimentResult, figure_prefix: str = "") -> str:
     s = result.summary()
     lines = [
-        f"# Experiment: {result.map_name}, wind {result.wind_mps:g} m/s, {result.repeat} repeat(s)",
+        f"# Experiment: {result.map_name}, {result.method} routes, wind {result.wind_mps:g} m/s, {result.repeat} repeat(s)",
         "",
         f"Regenerate: `{result.command}`" if result.command else "",
         "",

@@ -119,6 +119,7 @@ class ExperimentResult:
     boundary_xy: list[list[float]] = field(default_factory=list)
     command: str = ""
     wall_s: float = 0.0
+    method: str = "paper"  # the planning method of both routes (planner.plan.METHODS)
 
     def ok_flights(self, route: str) -> list[FlightResult]:
         return [f for f in self.flights if f.route == route and f.ok]
@@ -162,6 +163,7 @@ class ExperimentResult:
         """The figures of the report as one JSON-able dict (units in the keys)."""
         out: dict[str, Any] = {
             "map": self.map_name,
+            "method": self.method,
             "home": list(self.home),
             "wind_mps": self.wind_mps,
             "repeat": self.repeat,

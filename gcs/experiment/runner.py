@@ -37,6 +37,7 @@ from planner.mission import Mission
 @dataclass
 class ExperimentConfig:
     map: str = "demo"
+    method: str = "optimal"  # planner.plan.METHODS; docs/results.md's paper tables use "paper"
     repeat: int = 3
     wind_mps: float = 2.0
     speed: float = 50.0
@@ -48,9 +49,14 @@ class ExperimentConfig:
     vehicle_profile: Path | None = None  # what the simulated vehicle really is (default: same)
     battery: str = "model"
     timeout_s: float | None = None  # per flight, wall; default from the predicted time
+    time_limit_s: float | None = None  # wall: no flight starts after this (the rest: not flown)
     command: str = ""
 
     def check(self) -> None:
+        from planner.plan import METHODS
+
+        if self.method not in METHODS:
+            raise UserError(f"--method must be one of {', '.join(METHODS)} (got {self.method!r})")
         if self.repeat < 1:
             raise UserError(f"--repeat must be at least 1 (got {self.repeat})")
         if self.jobs < 1:
@@ -59,6 +65,10 @@ class ExperimentConfig:
             raise UserError(f"--speed must be a positive number (got {self.speed})")
         if not (self.wind_mps >= 0 and math.isfinite(self.wind_mps)):
             raise UserError(f"--wind must be >= 0 m/s (got {self.wind_mps})")
+        if self.timeout_s is not None and not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
+            raise UserError(f"--flight-timeout must be a positive number of seconds (got {self.timeout_s:g})")
+        if self.time_limit_s is not None and not (self.time_limit_s > 0 and math.isfinite(self.time_limit_s)):
+            raise UserError(f"--time-limit must be a positive number of minutes (got {self.time_limit_s / 60.0:g})")
 
 
 @dataclass
@@ -114,11 +124,14 @@ def run_flight(job: FlightJob) -> FlightResult:
     return result
 
 
-def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "") -> list[FlightJob]:
+def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "",
+              routes: tuple[str, ...] = ROUTES) -> list[FlightJob]:
+    """The flights of `routes`, `config.repeat` times each; every route of a repeat is flown
+    under the same conditions (vehicle seed, wind), so they compare pair by pair."""
     jobs = []
     for r in range(config.repeat):
         seed, direction = conditions(r, config.seed)
-        for route in ROUTES:
+        for route in routes:
             p = planned.predictions[route]
             timeout = config.timeout_s or (60.0 + 4.0 * p.mission_time_s / config.speed + 30.0)
             jobs.append(
@@ -134,7 +147,7 @@ def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "
                     profile=config.profile,
                     timeout_s=timeout,
                     notes={
-                        "experiment": {"map": planned.map_name, "repeat": r, "seed": seed,
+                        "experiment": {"map": planned.map_name, "method": config.method, "repeat": r, "seed": seed,
                                        "wind_mps": config.wind_mps, "wind_from_deg": direction},
                         "profile": {"source": str(config.profile or "bundled f450"), "pack": planned.pack},
                         "prediction": {"source": "planner physics model, whole mission", "route": route,
@@ -163,14 +176,25 @@ def _kill_vehicle(workdir: Path) -> None:
         os.kill(pid, signal.SIGKILL)
 
 
-def run_jobs(jobs: list[FlightJob], n_workers: int, progress: Callable[[FlightResult], None] | None = None) -> list[FlightResult]:
+NOT_FLOWN = "not flown: the time limit had passed"
+
+
+def run_jobs(jobs: list[FlightJob], n_workers: int, progress: Callable[[FlightResult], None] | None = None,
+             time_limit_s: float | None = None) -> list[FlightResult]:
     """Fly `jobs`, `n_workers` at a time, each in its own spawned process (MAVSDK's threads
-    and a forked asyncio loop do not mix) with a hard deadline; results in job order."""
+    and a forked asyncio loop do not mix) with a hard deadline; results in job order.
+    No job starts after `time_limit_s` (wall, from now): those are failed flights `NOT_FLOWN`."""
     ctx = multiprocessing.get_context("spawn")
     results: list[FlightResult | None] = [None] * len(jobs)
     pending = list(enumerate(jobs))
     running: dict[int, tuple[SpawnProcess, Connection[object, FlightResult], float]] = {}
+    stop_at = time.monotonic() + time_limit_s if time_limit_s is not None else math.inf
     while pending or running:
+        if pending and time.monotonic() > stop_at:
+            for k, job in pending:
+                results[k] = FlightResult(job.route, job.repeat, job.seed, job.wind_mps, job.wind_dir_deg,
+                                          "", ok=False, error=NOT_FLOWN)
+            pending = []
         while pending and len(running) < n_workers:
             k, job = pending.pop(0)
             parent, child = ctx.Pipe(duplex=False)
@@ -208,9 +232,9 @@ def run_jobs(jobs: list[FlightJob], n_workers: int, progress: Callable[[FlightRe
 def run_experiment(config: ExperimentConfig, progress: Callable[[FlightResult], None] | None = None) -> ExperimentResult:
     config.check()
     started = time.monotonic()
-    planned = plan_experiment(config.map, config.profile)
+    planned = plan_experiment(config.map, config.profile, config.method)
     jobs = make_jobs(config, planned)
-    flights = run_jobs(jobs, config.jobs, progress)
+    flights = run_jobs(jobs, config.jobs, progress, config.time_limit_s)
     return ExperimentResult(
         map_name=planned.map_name,
         home=planned.home,
@@ -223,4 +247,5 @@ def run_experiment(config: ExperimentConfig, progress: Callable[[FlightResult], 
         boundary_xy=planned.boundary_xy,
         command=config.command,
         wall_s=time.monotonic() - started,
+        method=config.method,
     )

@@ -6,7 +6,10 @@ Parts, each an `eepp experiment` / `eepp calibrate` run written to its own folde
    profile is calibrated on those recordings, and new flights (other seeds, not fitted on)
    are predicted with the calibrated profile;
 3. the ranking study over random maps;
-4. the whole app on PX4-SITL-like telemetry (no current, pack voltage only).
+4. the whole app on PX4-SITL-like telemetry (no current, pack voltage only);
+5. the default (optimal) routes on the same random maps, with paired repeats: its SPP
+   against its EEPP, and its EEPP against the paper's.
+Parts 1-4 fly the paper's routes (`--method paper`), as the paper's tables do.
 Every number in the Markdown comes from these runs.
 """
 
@@ -30,7 +33,7 @@ from gcs.experiment.calibration import (
     samples_from_series,
     write_profile,
 )
-from gcs.experiment.ranking import RankingResult, run_ranking, write_ranking
+from gcs.experiment.ranking import RankingResult, headline, run_ranking, write_ranking
 from gcs.experiment.report import (
     comparison_table,
     difference_table,
@@ -61,6 +64,7 @@ class Study:
     out_dir: Path
     fit_on: list[Path]
     held: list[Path]
+    ranking_optimal: RankingResult | None = None  # part 5 (absent from studies before it)
 
 
 def run_study(
@@ -69,13 +73,14 @@ def run_study(
     *,
     repeat: int = 5,
     maps: int = 30,
+    ranking_repeat: int = 3,
     speed: float = 50.0,
     jobs: int = 2,
     command: str = "",
     say: Callable[[str], None] = print,
 ) -> Study:
     figs = out_md.parent / out_md.stem  # docs/results.md -> docs/results/
-    base = ExperimentConfig(repeat=repeat, speed=speed, jobs=jobs)
+    base = ExperimentConfig(method="paper", repeat=repeat, speed=speed, jobs=jobs)
 
     def experiment(name: str, **changes: Any) -> ExperimentResult:  # ExperimentConfig fields
         cfg = replace(base, out_dir=figs / name, flights_dir=work_dir / name, **changes)
@@ -108,16 +113,26 @@ def run_study(
 
     say(f"ranking: {maps} random maps")
     rcfg = replace(base, repeat=1, wind_mps=2.0, seed=5, out_dir=figs / "ranking", flights_dir=work_dir / "ranking")
-    rcfg.command = f"eepp experiment --random-maps {maps} --repeat 1 --wind 2 --seed 5 --speed {speed:g} --jobs {jobs} --out {rcfg.out_dir}"
-    ranking = run_ranking(rcfg, maps, 1, say)
-    write_ranking(ranking, rcfg.out_dir)
+    ranking = _ranking(rcfg, maps, say)
 
     px4 = experiment("px4sitl", wind_mps=0.0, seed=6, repeat=1, battery="px4sitl")
-    study = Study(calm, windy, before, calibration, after, ranking, px4, command, figs, fit_on, held)
+    say(f"ranking with the default method: {maps} random maps, {ranking_repeat} repeats")
+    ocfg = replace(rcfg, method="optimal", repeat=ranking_repeat, out_dir=figs / "ranking-optimal",
+                   flights_dir=work_dir / "ranking-optimal")
+    optimal = _ranking(ocfg, maps, say)
+    study = Study(calm, windy, before, calibration, after, ranking, px4, command, figs, fit_on, held, optimal)
     with open(work_dir / "study.pickle", "wb") as fh:  # to re-render the page without flying
         pickle.dump(study, fh)
     render(study, out_md)
     return study
+
+
+def _ranking(cfg: ExperimentConfig, maps: int, say: Callable[[str], None]) -> RankingResult:
+    cfg.command = (f"eepp experiment --random-maps {maps} --method {cfg.method} --repeat {cfg.repeat} "
+                   f"--wind {cfg.wind_mps:g} --seed {cfg.seed} --speed {cfg.speed:g} --jobs {cfg.jobs} --out {cfg.out_dir}")
+    result = run_ranking(cfg, maps, 1, say)
+    write_ranking(result, cfg.out_dir)
+    return result
 
 
 def render(study: Study, out_md: Path) -> None:
@@ -125,7 +140,7 @@ def render(study: Study, out_md: Path) -> None:
 
 
 def _command(cfg: ExperimentConfig) -> str:
-    parts = [f"eepp experiment --map {cfg.map} --repeat {cfg.repeat} --wind {cfg.wind_mps:g}",
+    parts = [f"eepp experiment --map {cfg.map} --method {cfg.method} --repeat {cfg.repeat} --wind {cfg.wind_mps:g}",
              f"--seed {cfg.seed} --speed {cfg.speed:g} --jobs {cfg.jobs}"]
     if cfg.profile:
         parts.append(f"--profile {cfg.profile}")
@@ -266,7 +281,7 @@ def results_markdown(s: Study, fit_on: list[Path], held: list[Path]) -> str:
     rsub = f"{d}/ranking"
     lines += [
         "",
-        "## 5. Ranking over random maps",
+        "## 5. Ranking over random maps (paper routes)",
         "",
         f"`{r.command}` — full table: [{rsub}/ranking.md]({rsub}/ranking.md)",
         "",
@@ -292,6 +307,8 @@ def results_markdown(s: Study, fit_on: list[Path], held: list[Path]) -> str:
             lines.append(f"| {m.seed} | {_f(m.predicted_saving_pct)} | {_f(m.flown_saving_pct)} | {m.status} | {m.reason} |")
         lines.append("")
     lines += [f"![ranking]({rsub}/ranking.png)", ""]
+    if s.ranking_optimal is not None:
+        lines += optimal_ranking_section(s.ranking_optimal, f"{d}/ranking-optimal")
     p = s.px4
     psub = _rel(res_dir(s, p), root)
     lines += [
@@ -314,6 +331,38 @@ def results_markdown(s: Study, fit_on: list[Path], held: list[Path]) -> str:
                      f"{_f(f.soc_left_pct, 1)} | {_f(f.soc_left_truth_pct, 1)} | {_f(f.energy_wh)} |")
     lines += ["", "## 7. Against the paper", "", _paper_table(s.calm, s.windy), ""]
     return "\n".join(lines)
+
+
+def optimal_ranking_section(r: RankingResult, rsub: str) -> list[str]:
+    """Section 5b: the default method's routes flown on the random maps, with paired repeats."""
+    lines = [
+        "## 5b. The default (optimal) routes on the same random maps, paired repeats",
+        "",
+        f"`{r.command}` — full tables: [{rsub}/ranking.md]({rsub}/ranking.md)",
+        "",
+        "The same seeded maps and wind; on each, three routes flown in every repeat under the same "
+        "conditions: the default method's SPP and EEPP and the paper's EEPP (`paper_eepp`, the roadmap "
+        "route the default method compared against). Each repeat has its own vehicle seed and wind "
+        "direction. A map's saving is confirmed when its mean flown EEPP energy is below its mean "
+        "flown SPP energy over the repeats both flew.",
+        "",
+        *headline(r),
+    ]
+    below = [m for m in r.decided if not m.predicted_saving_pct > m.saving_noise_pct]
+    below += [m for m in r.method_decided if not abs(m.predicted_method_saving_pct) > m.method_noise_pct]
+    failed = [m for m in r.maps if m.status not in ("confirmed", "same route")
+              or m.method_status not in ("default lower", "same route")]
+    if failed or below:
+        lines += ["Maps not confirmed, not flown, or whose predicted difference is below the flight noise:", "",
+                  "| map seed | SPP-EEPP predicted / flown % | noise % | status | default-paper predicted / flown % | "
+                  "noise % | status | why |", "|---|---|---|---|---|---|---|---|"]
+        for m in sorted({m.seed: m for m in failed + below}.values(), key=lambda m: m.seed):
+            lines.append(
+                f"| {m.seed} | {_f(m.predicted_saving_pct)} / {_f(m.flown_saving_pct)} | {_f(m.saving_noise_pct)} | "
+                f"{m.status} | {_f(m.predicted_method_saving_pct)} / {_f(m.flown_method_saving_pct)} | "
+                f"{_f(m.method_noise_pct)} | {m.method_status} | {'; '.join(x for x in (m.reason, m.method_reason) if x)} |")
+        lines.append("")
+    return [*lines, f"![ranking, default method]({rsub}/ranking.png)", ""]
 
 
 def _summary(s: Study) -> list[str]:
@@ -353,7 +402,21 @@ def _summary(s: Study) -> list[str]:
         + (f" Every failure had a predicted saving of at most {_f(max(failed), 2)} %." if failed else ""),
         f"- Flight-to-flight noise of one route over repeats (2 m/s wind): {_f(min(noise), 1)}-{_f(max(noise), 1)} % "
         "of its energy (sd / mean).",
+        *_optimal_summary(s.ranking_optimal),
         "",
+    ]
+
+
+def _optimal_summary(r: RankingResult | None) -> list[str]:
+    if r is None:
+        return []
+    mc = r.method_clear_margin
+    return [
+        f"- Default (optimal) routes, {r.repeat} paired repeats on {len(r.decided)} random maps: EEPP's saving "
+        f"over SPP confirmed on {_f(r.confirmed_pct, 1)} % (target ≥ 90 %: "
+        f"{'met' if r.confirmed_pct >= 90.0 else 'NOT met'}); the default EEPP spent less than the paper's "
+        f"EEPP on {_f(r.method_lower_pct(mc), 1)} % of the {len(mc)} maps where they are predicted to differ "
+        f"by more than the flight noise (target ≥ 90 %: {'met' if r.method_lower_pct(mc) >= 90.0 else 'NOT met'}).",
     ]
 
 

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def px4_flight(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("px4sitl")
-    planned = plan_experiment("demo", None)
+    planned = plan_experiment("demo", None, "paper")
     profile = load_profile()
     spec = PackSpec.from_profile_section(profile.pack)
     options = VehicleOptions(home=planned.home, speed=100.0, seed=3, battery="px4sitl")
