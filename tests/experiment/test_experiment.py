@@ -67,7 +67,7 @@ def experiment(tmp_path_factory):
     # 30x, not 100x: the built-in vehicle now sends PX4's streams (~90 frames per vehicle
     # second), and two flights at 100x outran the ground station's relay on 2 busy cores
     with contextlib.redirect_stdout(buf):  # module scope: capsys is per test
-        code = main(["experiment", "--map", "demo", "--repeat", "1", "--speed", "30",
+        code = main(["experiment", "--map", "demo", "--method", "paper", "--repeat", "1", "--speed", "30",
                      "--jobs", "2", "--wind", "0", "--out", str(out), "--json"])
     summary = json.loads(buf.getvalue().strip().splitlines()[-1])
     return code, summary, out
