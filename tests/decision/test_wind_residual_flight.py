@@ -1,0 +1,178 @@
+"""Wind from the power residual on a real flight: the built-in vehicle (`python -m sitl`,
+its own process, MAVLink over UDP through MAVSDK and the flight driver, 10x) flies a
+six-leg loop of six headings at two speeds in 7 m/s from 270 deg (with gusts) with
+EKF2_DRAG_CTRL=0, so no WIND_COV comes; the decision fits the wind to the BATTERY_STATUS
+power (V x I) and the telemetry's ground velocity and prices the point of no return with
+it instead of the user's --wind.
+
+A self-check, said plainly: the built-in vehicle draws its power from our own power model
+(planner.power, sitl/powertrain.py), the one the fit inverts; what it adds over the unit
+tests is real flight (corners, accelerations, PX4-like speed control, gusts, the pack's
+sampling, the link). To make it less of one, the second flight flies a vehicle whose
+airframe differs from the planner's profile (the study's "real" vehicle of
+gcs.experiment.study, via the vehicle's --profile as the experiment's --vehicle-profile
+does): motor efficiency 0.72 -> 0.66 (scale, which k should take), avionics 5 -> 8 W
+(an offset) and body drag area 0.04 -> 0.06 m^2 (the shape of the power curve, which k
+cannot take and which is read partly as wind). The errors measured are in docs/decision.md.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from pathlib import Path
+
+import pytest
+
+from battery.pack import PackSpec
+from gcs.decision.live import FlightDecision
+from gcs.decision.needed import Wind
+from gcs.decision.wind import RESIDUAL
+from gcs.decision.wind_residual import ResidualWind
+from gcs.experiment.calibration import profile_text, replace_airframe_values
+from gcs.experiment.study import REAL_VEHICLE
+from gcs.link import events as ev
+from gcs.live.driver import FlightDriver
+from planner.geo import LocalFrame
+from planner.mission import (
+    DO_CHANGE_SPEED,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_MISSION,
+    NAV_LAND,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    Mission,
+    MissionItem,
+)
+from planner.profile import load_profile
+from tests.conftest import free_udp_port
+from tests.decision.flying import fly_builtin
+from tests.gcs.helpers import HOME, vehicle
+
+pytestmark = pytest.mark.slow
+
+SIMULATED = "7,270"  # the vehicle's mean wind (gusts of 15 % about it): the truth compared with
+TRUE_AIR = (7.0, 0.0)  # blowing to the east, m/s (east, north)
+USER_WIND = Wind(2.0, 90.0)  # what the operator typed
+LEG_M = 100.0
+# heading (deg) and groundspeed (m/s) of each leg: six headings, two speeds
+LEGS = [(0, 8.0), (60, 8.0), (120, 8.0), (180, 5.0), (240, 5.0), (300, 5.0)]
+TRUE_SPEED, TRUE_FROM = 7.0, 270.0
+# Against the mean wind (the window's own mean wind is off it by ~0.4 m/s per axis: gusts
+# with a 7 s time constant over 120 s), for the same model: speed within 1 m/s, direction
+# within 20 deg (seen: 7.0-7.3 m/s from 257-263 deg, vector error 1.0-1.7 m/s).
+SPEED_TOLERANCE_MPS = 1.0
+DIRECTION_TOLERANCE_DEG = 20.0
+# A vehicle with 50 % more drag than the model reads a stronger wind (seen 8.4-9.2 m/s):
+# the extra power at high airspeed looks like headwind. Too much wind is the cautious side.
+SPEED_TOLERANCE_OTHER_MPS = (1.0, 3.0)  # below, above the true speed
+NAN = float("nan")
+
+
+def loop_mission(alt_m: float = 20.0) -> Mission:
+    frame = LocalFrame(HOME[0], HOME[1])
+    items = [MissionItem(NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), HOME[0], HOME[1], alt_m)]
+    east = north = 0.0
+    lat, lon = HOME[0], HOME[1]
+    for heading, speed in LEGS:
+        items.append(MissionItem(DO_CHANGE_SPEED, FRAME_MISSION, (1, speed, -1, 0)))
+        east += LEG_M * math.sin(math.radians(heading))
+        north += LEG_M * math.cos(math.radians(heading))
+        lat, lon = (float(v) for v in frame.to_gps(east, north))
+        items.append(MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 2, 0, NAN), lat, lon, alt_m))
+    items.append(MissionItem(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), lat, lon, 0.0))
+    return Mission(HOME[0], HOME[1], HOME[2], items, "wind-loop")
+
+
+class RecordingDecision(FlightDecision):
+    """The flight's decision, keeping what each tick priced with (for the assertions)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.seen: list[tuple[str, ResidualWind | None]] = []
+
+    def tick(self, *args, **kwargs):
+        status = super().tick(*args, **kwargs)
+        if status is not None:
+            self.seen.append((self.wind_used.source, self.residual))
+        return status
+
+
+async def _fly(vehicle_profile: Path | None = None):
+    profile = load_profile()
+    spec = PackSpec.from_profile_section(profile.pack)
+    decision = RecordingDecision(loop_mission(), profile, spec, wind=USER_WIND)
+    winds: list[ev.WindEstimate] = []
+
+    def on_event(e: ev.TelemetryEvent) -> None:
+        if isinstance(e, ev.WindEstimate):
+            winds.append(e)
+
+    options = {"wind": SIMULATED, "param": ["EKF2_DRAG_CTRL=0"]}
+    if vehicle_profile is None:
+        driver = await fly_builtin(loop_mission(), profile, decision=decision, on_event=on_event, **options)
+    else:
+        driver = await _fly_other_vehicle(loop_mission(), profile, decision, on_event, vehicle_profile, options)
+    return decision, driver, winds
+
+
+async def _fly_other_vehicle(mission, profile, decision, on_event, vehicle_profile: Path, options) -> FlightDriver:
+    """fly_builtin with the vehicle's own --profile (its `profile` argument is the planner's)."""
+    port = free_udp_port()
+    with vehicle(port, 10.0, profile=str(vehicle_profile), **options):
+        driver = FlightDriver(profile=profile, on_event=on_event, record=False)
+        driver.decision = decision
+        decision.follow(lambda: driver.state)
+        summary: dict = {}
+        try:
+            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
+            summary = await asyncio.wait_for(driver.run(mission), 200.0)
+        finally:
+            await driver.close(summary)
+    return driver
+
+
+def _error(r: ResidualWind) -> float:
+    return math.hypot(r.east_mps - TRUE_AIR[0], r.north_mps - TRUE_AIR[1])
+
+
+def _turn(r: ResidualWind) -> float:
+    return abs((r.from_deg - TRUE_FROM + 180.0) % 360.0 - 180.0)
+
+
+def _last_observable(decision: RecordingDecision) -> ResidualWind:
+    fits = [r for source, r in decision.seen if source == RESIDUAL and r is not None]
+    assert fits, f"the power residual never gave an observable wind: {decision.residual}"
+    return fits[-1]
+
+
+def test_the_power_residual_recovers_the_wind_the_vehicle_flies_in():
+    decision, driver, winds = asyncio.run(_fly())
+    assert winds == [] and driver.state.wind is None  # no WIND_COV: the residual is all there is
+    assert len(driver.state.power_window) > 100
+    # before the window holds several legs it says so and the user's wind stays
+    assert decision.seen[0][0] == "user"
+    assert any(r is not None and not r.observable and "needs" in r.reason for _, r in decision.seen[:30])
+    fit = _last_observable(decision)
+    print(f"power residual, same model: {fit.describe()}; error {_error(fit):.2f} m/s")
+    assert abs(fit.speed_mps - TRUE_SPEED) <= SPEED_TOLERANCE_MPS and _turn(fit) <= DIRECTION_TOLERANCE_DEG
+    assert fit.sigma_mps is not None and fit.speed_mps + 3.0 * fit.sigma_mps >= TRUE_SPEED  # what is priced
+    assert fit.scale is not None and abs(fit.scale - 1.0) < 0.05
+    # the point of no return was priced with it, and said so
+    assert decision.reprices >= 1
+    assert any(source == RESIDUAL for source, _ in decision.seen)
+    assert driver.pnr is not None and ("(power residual, sigma" in driver.pnr.line() or "(--wind)" in driver.pnr.line())
+
+
+def test_on_a_vehicle_unlike_the_model_the_scale_takes_the_efficiency(tmp_path):
+    real = tmp_path / "f450-real.toml"
+    real.write_text(replace_airframe_values(profile_text(None), REAL_VEHICLE,
+                                            "unlike the planner's profile (nominal {old})"), encoding="utf-8")
+    decision, driver, winds = asyncio.run(_fly(real))
+    assert winds == []
+    fit = _last_observable(decision)
+    print(f"power residual, vehicle unlike the model: {fit.describe()}; error {_error(fit):.2f} m/s")
+    below, above = SPEED_TOLERANCE_OTHER_MPS
+    assert TRUE_SPEED - below <= fit.speed_mps <= TRUE_SPEED + above and _turn(fit) <= DIRECTION_TOLERANCE_DEG
+    assert fit.sigma_mps is not None and fit.speed_mps + 3.0 * fit.sigma_mps >= TRUE_SPEED
+    assert fit.scale is not None and fit.scale > 1.05  # 0.72 / 0.66 = 1.09 more power: in k, not wind
