@@ -6,7 +6,10 @@
    (gcs.decision.usable) and the point of no return (gcs.decision.pnr.PnrPlanner.update,
    the home re-plans cached per sample). Target: p99 < 50 ms. The one-off set-up (every
    home re-plan) is timed beside it. Wall time and this process's CPU time are both shown:
-   on a loaded machine the wall time includes waiting for a core.
+   on a loaded machine the wall time includes waiting for a core. Included in each update:
+   the wind fitted to the power residual (gcs.decision.wind_residual) over the last two
+   minutes of 5 Hz samples of the flight (the legs' ground velocity and power, 2 W of
+   sensor noise), as a vehicle without WIND_COV would have it refitted every second.
 2. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
    cells drawn at random that the fix was not tuned on (UNSEEN); for each, where the warning
    came, where the real point was (the plant flown out and back from each sample), the energy
@@ -31,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gcs.decision.needed import Wind  # noqa: E402
 from gcs.decision.pnr import PnrPlanner  # noqa: E402
 from gcs.decision.usable import CellStates, usable_lower_j  # noqa: E402
+from gcs.decision.wind_residual import PowerCurve, PowerSamples, ResidualWind, fit_residual_wind  # noqa: E402
 from gcs.output import format_table, print_json  # noqa: E402
 from tests.decision.sim import fly, long_mission, path_legs, run_case, start_flight  # noqa: E402
 
@@ -65,22 +69,81 @@ def per_second_cost(result, mission, profile, spec) -> dict:
     reserve = 0.2 * usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
     costs: list[float] = []
     cpu: list[float] = []
+    fit_ms: list[float] = []
+    legs = path_legs(pl, pl.vertices, Wind(5.0, 270.0), pl.vertex_item, 0.0, True)
+    samples = power_samples(legs)
+    curve = PowerCurve(pl.model.power)
+    residual: list[ResidualWind] = []
 
     def each(t, xy, alt, item):
         a, b = time.perf_counter(), time.process_time()
         u = usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
         pl.update((*pl.frame.to_gps(*xy), alt), item, u, reserve)
+        c = time.perf_counter()
+        upto = samples.t_s <= t
+        residual.append(fit_residual_wind(curve, PowerSamples(samples.t_s[upto], samples.vel_enu_mps[upto],
+                                                              samples.power_w[upto]),
+                                          previous=residual[-1] if residual else None))
+        fit_ms.append(1000.0 * (time.perf_counter() - c))
         costs.append(time.perf_counter() - a)
         cpu.append(time.process_time() - b)
         return False
 
-    fly(pack, path_legs(pl, pl.vertices, Wind(5.0, 270.0), pl.vertex_item, 0.0, True), est, on_second=each)
+    fly(pack, legs, est, on_second=each)
+    observable = [r for r in residual if r.observable]
     c = np.array(costs) * 1000.0
     cc = np.array(cpu) * 1000.0
     return {"update_cpu_p50_ms": float(np.percentile(cc, 50)), "update_cpu_p99_ms": float(np.percentile(cc, 99)),
             "setup_s": setup_s, "samples": int(len(pl.samples_s)), "updates": int(len(c)),
             "update_p50_ms": float(np.percentile(c, 50)), "update_p99_ms": float(np.percentile(c, 99)),
-            "update_max_ms": float(c.max())}
+            "update_max_ms": float(c.max()), "residual_fit_p50_ms": float(np.percentile(fit_ms, 50)),
+            "residual_fit_p99_ms": float(np.percentile(fit_ms, 99)),
+            "residual_observable_updates": len(observable),
+            "residual_last_speed_mps": observable[-1].speed_mps if observable else None,
+            "residual_last_from_deg": observable[-1].from_deg if observable else None,
+            "residual_last_reason": residual[-1].reason if residual else None, **full_window_fit(curve)}
+
+
+def full_window_fit(curve: PowerCurve, repeat: int = 100) -> dict:
+    """The fit's cost when it runs whole: two minutes of a six-leg loop (six headings, two
+    speeds) in 7 m/s, refitted `repeat` times from the last answer, as every second in flight."""
+    rng = np.random.default_rng(1)
+    air = np.array([7.0, 0.0])
+    rows, t = [], 0.0
+    for heading, speed in [(0, 8.0), (60, 8.0), (120, 8.0), (180, 5.0), (240, 5.0), (300, 5.0)]:
+        v = speed * np.array([np.sin(np.radians(heading)), np.cos(np.radians(heading))])
+        for _ in range(100):  # 20 s at 5 Hz
+            gust = rng.normal(0.0, 1.0, 2)
+            rows.append((t, v[0], v[1], 0.0, float(curve.model.flight_power_w(float(np.hypot(*(v - air - gust)))))
+                         + rng.normal(0.0, 2.0)))
+            t += 0.2
+    window = PowerSamples.from_rows(rows)
+    wall, cpu, last = [], [], None
+    for _ in range(repeat):
+        a, b = time.perf_counter(), time.process_time()
+        last = fit_residual_wind(curve, window, previous=last)
+        wall.append(1000.0 * (time.perf_counter() - a))
+        cpu.append(1000.0 * (time.process_time() - b))
+    assert last is not None
+    return {"full_fit_p50_ms": float(np.percentile(wall, 50)), "full_fit_p99_ms": float(np.percentile(wall, 99)),
+            "full_fit_cpu_p99_ms": float(np.percentile(cpu, 99)), "full_fit_observable": last.observable,
+            "full_fit_speed_mps": last.speed_mps, "full_fit_from_deg": last.from_deg}
+
+
+def power_samples(legs, rate_hz: float = 5.0, noise_w: float = 2.0) -> PowerSamples:
+    """5 Hz (t, ground velocity, V x I) rows of the level legs, as the flight state keeps
+    them: the power the plant draws there, with sensor noise."""
+    rng = np.random.default_rng(0)
+    rows, t = [], 0.0
+    for leg in legs:
+        if leg.duration_s <= 1e-6:
+            continue
+        if leg.alt0 == leg.alt1:
+            v = (leg.b - leg.a) / leg.duration_s
+            for k in np.arange(0.0, leg.duration_s, 1.0 / rate_hz):
+                rows.append((t + k, v[0], v[1], 0.0, leg.power_w + rng.normal(0.0, noise_w)))
+        t += leg.duration_s
+    return PowerSamples.from_rows(rows)
 
 
 def main() -> int:
@@ -95,7 +158,15 @@ def main() -> int:
         ("update p50 (ms)", cost["update_p50_ms"]), ("update p99 (ms)", cost["update_p99_ms"]),
         ("update max (ms)", cost["update_max_ms"]),
         ("update p50, CPU time of this process (ms)", cost["update_cpu_p50_ms"]),
-        ("update p99, CPU time of this process (ms)", cost["update_cpu_p99_ms"])]))
+        ("update p99, CPU time of this process (ms)", cost["update_cpu_p99_ms"]),
+        ("of which the power-residual wind fit, p50 (ms)", cost["residual_fit_p50_ms"]),
+        ("of which the power-residual wind fit, p99 (ms)", cost["residual_fit_p99_ms"]),
+        ("updates with an observable residual wind", cost["residual_observable_updates"]),
+        ("  (why not, at the end)", cost["residual_last_reason"] or "-"),
+        ("whole fit, six-leg window, p50 (ms)", cost["full_fit_p50_ms"]),
+        ("whole fit, six-leg window, p99 (ms)", cost["full_fit_p99_ms"]),
+        ("whole fit, six-leg window, p99 CPU (ms)", cost["full_fit_cpu_p99_ms"]),
+        ("update p99 + whole fit p99 (ms)", cost["update_p99_ms"] + cost["full_fit_p99_ms"])]))
     rows, cases = [], []
     study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
     for which, (name, wind, soc0, seed, weak) in study:

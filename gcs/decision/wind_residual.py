@@ -54,12 +54,15 @@ MAX_SIGMA_MPS = 1.0  # worst-direction 1 sigma above which the wind is "not obse
 MAX_CONDITION = 200.0  # of the column-normalised Jacobian; one heading gives 1e12 and more
 MAX_WIND_MPS = 25.0  # a fit beyond it is no answer: a multirotor cannot hold its track there
 SCALE_BOUNDS = (0.5, 2.0)  # k outside: not a model error the fit should absorb
-# Starts: calm, a moderate wind from four sides, and the last answer. Seen on synthetic
-# windows: with four headings at one speed a second minimum can fit nearly as well (the
-# bowl); one that fits within AMBIGUOUS_CHI2 of the best, elsewhere, makes the wind
-# "not observable" rather than a coin toss.
-START_SPEED_MPS = 6.0
-START_FROM_DEG = (0.0, 90.0, 180.0, 270.0)
+# Starts: the best wind of a coarse grid, the best one at least GRID_RIVAL_APART_MPS away
+# from it, and the last answer. Seen on synthetic windows and in flight: a second minimum
+# of the bowl can fit nearly as well (often near the mirror of the first); one that fits
+# within AMBIGUOUS_CHI2 of the best, elsewhere, makes the wind "not observable" rather than
+# a coin toss.
+GRID_STEP_MPS = 1.5
+GRID_MAX_MPS = 18.0
+GRID_DIRECTION_DEG = 15.0
+GRID_RIVAL_APART_MPS = 3.0
 AMBIGUOUS_CHI2 = 9.0  # likelihood-ratio distance (in sigma^2 units) of a rival minimum
 AMBIGUOUS_APART_MPS = 0.5  # and at least this far from the best (or 3 sigma)
 
@@ -174,8 +177,10 @@ class PowerCurve:
 
     def power_and_slope(self, airspeed_mps: np.ndarray, climb_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Power and d power / d airspeed (the climb term's own slope is left out: second order)."""
-        power = np.interp(airspeed_mps, self.v, self.level) + climb_mps * np.interp(airspeed_mps, self.v, self.per_climb)
-        return power, np.interp(airspeed_mps, self.v, self.slope)
+        return self.power(airspeed_mps, climb_mps), np.interp(airspeed_mps, self.v, self.slope)
+
+    def power(self, airspeed_mps: np.ndarray, climb_mps: np.ndarray) -> np.ndarray:
+        return np.interp(airspeed_mps, self.v, self.level) + climb_mps * np.interp(airspeed_mps, self.v, self.per_climb)
 
 
 def _binned(s: PowerSamples) -> PowerSamples:
@@ -232,8 +237,7 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
         d_air = -(x[2] * slope / air)[:, None] * rel  # d airspeed / d wind = -(v - w) / |v - w|
         return np.column_stack([d_air, power])
 
-    starts = [(0.0, 0.0, 1.0)] + [(-START_SPEED_MPS * math.sin(math.radians(d)),
-                                   -START_SPEED_MPS * math.cos(math.radians(d)), 1.0) for d in START_FROM_DEG]
+    starts = _grid_starts(curve, ground, measured)
     if previous is not None and previous.scale is not None:
         starts.append((previous.east_mps, previous.north_mps, previous.scale))
     minima = []
@@ -284,6 +288,26 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
                 and 2.0 * (r.cost - best.cost) / s2 < AMBIGUOUS_CHI2):
             return not_yet(f"two winds fit as well: {_wind_text(x)} and {_wind_text(r.x)}")
     return ResidualWind(True, "", n_samples, span, last_t, **fitted)
+
+
+def _grid_starts(curve: PowerCurve, ground: np.ndarray, measured: np.ndarray) -> list[tuple[float, float, float]]:
+    """Where to start the fit: the best wind of a coarse grid (k solved for in closed form at
+    each, one numpy call for the whole grid), and the best one well away from it, where a
+    second minimum of the bowl would be."""
+    speeds = np.arange(GRID_STEP_MPS, GRID_MAX_MPS + 1e-9, GRID_STEP_MPS)
+    to = np.radians(np.arange(0.0, 360.0, GRID_DIRECTION_DEG))
+    winds = np.vstack([[0.0, 0.0], (speeds[:, None, None] * np.stack([np.sin(to), np.cos(to)], -1)[None]).reshape(-1, 2)])
+    rel = ground[None, :, :] - winds[:, None, :]
+    power = np.interp(np.hypot(rel[..., 0], rel[..., 1]), curve.v, curve.level)  # level flight: only a start
+    k = np.clip((power @ measured) / np.einsum("ij,ij->i", power, power), *SCALE_BOUNDS)
+    cost = np.sum((k[:, None] * power - measured) ** 2, axis=1)
+    best = int(np.argmin(cost))
+    away = np.hypot(*(winds - winds[best]).T) > GRID_RIVAL_APART_MPS
+    starts = [(float(winds[best, 0]), float(winds[best, 1]), float(k[best]))]
+    if np.any(away):
+        rival = int(np.flatnonzero(away)[np.argmin(cost[away])])
+        starts.append((float(winds[rival, 0]), float(winds[rival, 1]), float(k[rival])))
+    return starts
 
 
 def _wind_text(x: np.ndarray) -> str:
