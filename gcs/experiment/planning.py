@@ -92,7 +92,7 @@ def predict_route(route: Route, profile: VehicleProfile, plan_time_s: float) -> 
 
 
 def plan_map(omap: ObstacleMap, profile: VehicleProfile, name: str,
-             method: str = "paper", with_paper_eepp: bool = False) -> PlannedExperiment:
+             method: str, with_paper_eepp: bool = False) -> PlannedExperiment:
     """Plan SPP and EEPP on a map with `method` and predict both missions.
 
     `with_paper_eepp` (optimal method only) also predicts the paper's EEPP the optimal

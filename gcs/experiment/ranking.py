@@ -347,7 +347,7 @@ def noise_text(result: RankingResult) -> str:
                 f"for SPP against EEPP" + (f" and {_fmt(result.method_run_sd_pct)} % for the two EEPPs"
                                             if math.isfinite(result.method_run_sd_pct) else "")
                 + "; a map's mean over n repeats is off by that over sqrt(n)")
-    return (f"one flight per route and map, so not measured: assumed sqrt(2) x the prediction scatter, "
+    return (f"no map has two paired repeats, so not measured: assumed sqrt(2) x the prediction scatter, "
             f"{_fmt(math.sqrt(2) * result.noise_pct)} %")
 
 
@@ -355,8 +355,12 @@ def headline(result: RankingResult) -> list[str]:
     """The study's figures against the targets, as Markdown paragraphs."""
     d, c = result.decided, result.clear_margin
     below = [m for m in d if not m.predicted_saving_pct > m.saving_noise_pct]
+    flown = [len(m.saving_runs_pct) for m in d]
     lines = [
-        f"Routes planned with the **{result.method}** method; {result.repeat} paired repeat(s) per map "
+        f"Routes planned with the **{result.method}** method; {result.repeat} paired repeat(s) per map asked for, "
+        + (f"{min(flown)}-{max(flown)} flown (SPP and EEPP both; a study cut short by its time limit flies "
+           "repeat by repeat over all maps)" if flown else "none flown")
+        + " "
         f"(each repeat its own vehicle seed and wind direction, the same for every route of the map); "
         f"wind {result.wind_mps:g} m/s, {result.speed:g}x real time.",
         "",

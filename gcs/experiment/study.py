@@ -360,7 +360,7 @@ def optimal_ranking_section(r: RankingResult, rsub: str) -> list[str]:
             lines.append(
                 f"| {m.seed} | {_f(m.predicted_saving_pct)} / {_f(m.flown_saving_pct)} | {_f(m.saving_noise_pct)} | "
                 f"{m.status} | {_f(m.predicted_method_saving_pct)} / {_f(m.flown_method_saving_pct)} | "
-                f"{_f(m.method_noise_pct)} | {m.method_status} | {'; '.join(x for x in (m.reason, m.method_reason) if x)} |")
+                f"{_f(m.method_noise_pct)} | {m.method_status} | {'; '.join(dict.fromkeys(x for x in (m.reason, m.method_reason) if x))} |")
         lines.append("")
     return [*lines, f"![ranking, default method]({rsub}/ranking.png)", ""]
 
