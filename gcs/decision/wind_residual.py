@@ -111,12 +111,12 @@ class ResidualWind:
 
     @property
     def speed_mps(self) -> float:
-        return math.hypot(self.east_mps, self.north_mps)
+        return self.as_wind_estimate().speed_mps
 
     @property
     def from_deg(self) -> float:
-        """Where it blows from, degrees clockwise from north (as WindEstimate.from_deg)."""
-        return math.degrees(math.atan2(-self.east_mps, -self.north_mps)) % 360.0
+        """Where it blows from, degrees clockwise from north."""
+        return self.as_wind_estimate().from_deg
 
     def as_wind_estimate(self, wall_s: float = 0.0) -> WindEstimate:
         """As a WIND_COV-like event, so that it is priced as the vehicle's estimate is
@@ -312,7 +312,8 @@ def _grid_starts(curve: PowerCurve, ground: np.ndarray, measured: np.ndarray) ->
 
 def _wind_text(x: np.ndarray) -> str:
     """'4.9 m/s from 148 deg' for a fitted (east, north, k) of the air's velocity."""
-    return f"{math.hypot(x[0], x[1]):.1f} m/s from {math.degrees(math.atan2(-x[0], -x[1])) % 360.0:.0f} deg"
+    w = ResidualWind(True, "", 0, 0.0, None, float(x[0]), float(x[1]))
+    return f"{w.speed_mps:.1f} m/s from {w.from_deg:.0f} deg"
 
 
 def _legs(ground_en: np.ndarray) -> np.ndarray:

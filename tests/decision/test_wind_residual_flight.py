@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -33,21 +34,11 @@ from gcs.experiment.calibration import profile_text, replace_airframe_values
 from gcs.experiment.study import REAL_VEHICLE
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
-from planner.geo import LocalFrame
-from planner.mission import (
-    DO_CHANGE_SPEED,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_MISSION,
-    NAV_LAND,
-    NAV_TAKEOFF,
-    NAV_WAYPOINT,
-    Mission,
-    MissionItem,
-)
+from planner.mission import DO_CHANGE_SPEED, FRAME_MISSION, Mission, MissionItem
 from planner.profile import load_profile
 from tests.conftest import free_udp_port
 from tests.decision.flying import fly_builtin
-from tests.gcs.helpers import HOME, vehicle
+from tests.gcs.helpers import short_mission, vehicle
 
 pytestmark = pytest.mark.slow
 
@@ -66,22 +57,20 @@ DIRECTION_TOLERANCE_DEG = 20.0
 # A vehicle with 50 % more drag than the model reads a stronger wind (seen 8.4-9.2 m/s):
 # the extra power at high airspeed looks like headwind. Too much wind is the cautious side.
 SPEED_TOLERANCE_OTHER_MPS = (1.0, 3.0)  # below, above the true speed
-NAN = float("nan")
 
 
 def loop_mission(alt_m: float = 20.0) -> Mission:
-    frame = LocalFrame(HOME[0], HOME[1])
-    items = [MissionItem(NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), HOME[0], HOME[1], alt_m)]
-    east = north = 0.0
-    lat, lon = HOME[0], HOME[1]
-    for heading, speed in LEGS:
-        items.append(MissionItem(DO_CHANGE_SPEED, FRAME_MISSION, (1, speed, -1, 0)))
+    """The legs of LEGS from home, each at its own groundspeed (DO_CHANGE_SPEED before it)."""
+    points, east, north = [], 0.0, 0.0
+    for heading, _ in LEGS:
         east += LEG_M * math.sin(math.radians(heading))
         north += LEG_M * math.cos(math.radians(heading))
-        lat, lon = (float(v) for v in frame.to_gps(east, north))
-        items.append(MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0, 2, 0, NAN), lat, lon, alt_m))
-    items.append(MissionItem(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, NAN), lat, lon, 0.0))
-    return Mission(HOME[0], HOME[1], HOME[2], items, "wind-loop")
+        points.append((east, north))
+    m = short_mission(points, alt_m=alt_m, speed_mps=LEGS[0][1])
+    items = m.items[:1]  # take-off (its DO_CHANGE_SPEED is replaced by one per leg)
+    for item, (_, speed) in zip(m.items[2:], LEGS, strict=False):
+        items += [MissionItem(DO_CHANGE_SPEED, FRAME_MISSION, (1, speed, -1, 0)), item]
+    return replace(m, items=items + m.items[2 + len(LEGS):], name="wind-loop")
 
 
 class RecordingDecision(FlightDecision):
