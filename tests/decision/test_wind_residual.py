@@ -155,3 +155,28 @@ def test_the_flight_state_keeps_steady_flight_in_the_air_only():
     assert len(s.power_window) == steady
     rows = PowerSamples.from_rows(s.power_window.rows)
     assert np.allclose(rows.power_w, 150.0) and np.allclose(rows.vel_enu_mps[:, 0], 8.0)
+
+
+def test_on_random_windows_the_stated_sigma_holds_and_few_legs_say_not_observable():
+    """120 seeded random windows (3-7 headings at one speed of 4-12 m/s, wind 0-12 m/s from
+    anywhere with gusts of 15 % of it, model scale 0.9-1.1): an estimate given is within 3 of
+    its sigmas of the wind nearly always (seen: 71 given, all within 3 sigma, the worst at
+    2.4); the rest say why not (17 two minima, 25 too few legs, 7 sigma > 1 m/s)."""
+    rng = np.random.default_rng(7)
+    given, within, reasons = 0, 0, set()
+    for trial in range(120):
+        n_legs = int(rng.integers(3, 8))
+        headings = rng.uniform(0.0, 360.0, n_legs)
+        speed = float(rng.uniform(4.0, 12.0))
+        wind = float(rng.uniform(0.0, 12.0))
+        air = air_velocity(wind, float(rng.uniform(0.0, 360.0)))
+        r = fit_residual_wind(CURVE, window([(h, speed) for h in headings], air, scale=float(rng.uniform(0.9, 1.1)),
+                                            seed=trial, leg_s=100.0 / n_legs, noise_w=3.0, gust_mps=0.15 * wind))
+        if r.observable:
+            given += 1
+            assert r.sigma_mps is not None
+            within += math.hypot(r.east_mps - air[0], r.north_mps - air[1]) <= 3.0 * r.sigma_mps
+        else:
+            reasons.add(r.reason.split(":")[0].split(" ")[-1])
+    assert given >= 50 and within >= 0.95 * given, (given, within)
+    assert len(reasons) >= 2  # not one blanket refusal
