@@ -5,7 +5,9 @@
 - `needed`: the energy a route or the rest of a mission needs, with an upper bound (the
   model's measured error and the wind);
 - `go`: the verdict with a reserve policy; `plan_decisions` for `eepp plan`;
-- `pnr`: the point of no return along the rest of a mission.
+- `pnr`: the point of no return along the rest of a mission;
+- `wind`: which wind is priced (the vehicle's WIND_COV, the power residual's, --wind);
+  `wind_residual`: the wind fitted to the measured power over a window of steady flight.
 """
 
 from __future__ import annotations
