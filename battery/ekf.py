@@ -1,8 +1,9 @@
 """Per-cell extended Kalman filters (paper equations 22-26), batched over all cells.
 
-Every cell has its own filter, but the filters run together as numpy arrays of shape (N,)
-and (N, n, n): one Python-level step updates all cells at once, which is what makes the
-estimator fast enough for log analysis (see bench/battery_accuracy.py).
+Every cell has its own filter, but the filters' states are kept together as arrays of shape
+(N, n) and (N, n, n): one step updates all cells at once (`CellEkf`'s in one compiled call,
+battery.ekf_kernel), which is what makes the estimator fast enough for log analysis and for
+a live pack (see bench/battery_accuracy.py).
 
 `CellEkf` (state [v_c1, v_c2, z], input the measured current) is the paper's filter, with
 optional current-offset, capacity and resistance states. `VoltageOnlyEkf` adds the current
@@ -12,13 +13,26 @@ as a fourth state, a random walk, for telemetry without a current sensor (PX4 SI
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import as_strided
 
 from battery.cell import CellModel
+from battery.ekf_kernel import (
+    C1,
+    C2,
+    NONE,
+    OCV,
+    R0,
+    R1,
+    R2,
+    SLOPE,
+    TAU1,
+    TAU2,
+    StepConstants,
+    evaluate_table,
+    step_cells,
+)
 from battery.errors import BatteryInputError
 from battery.validate import non_negative, positive
 
@@ -122,23 +136,12 @@ def scalar_update(
     return x, p, s
 
 
-# the polynomial rows of a CellLookup, each evaluated at [dz^3, dz^2, dz, 1]
-OCV, SLOPE, R0, R1, R2, C1, C2, TAU1, TAU2 = range(9)
-
-
-def _diagonal(a: np.ndarray, row: int, col: int, length: int) -> np.ndarray:
-    """A writable view of a[:, row + j, col + j] for j < length (a of shape (N, r, c))."""
-    s0, s1, s2 = a.strides
-    return as_strided(a[:, row, col:], shape=(a.shape[0], length), strides=(s0, s1 + s2))
-
-
 class CellLookup:
     """OCV, dOCV/dz, R0, R1, R2, C1, C2 and tau = R C of N cells as polynomials on one grid.
 
     An EKF step needs the ECM at the step's start SOC and the OCV with its slope at the
-    predicted SOC. For a 4-cell pack numpy's per-call overhead, not arithmetic, is what that
-    costs, so here all of them come from one searchsorted, one gather (skipped while every
-    point stays in its interval) and one small product, written into buffers kept here. The grid is the union of the OCV's and the ECM's table
+    predicted SOC: all of them come from one table row each, found by one binary search
+    (battery.ekf_kernel, compiled). The grid is the union of the OCV's and the ECM's table
     points; each interval holds the Taylor coefficients at its left end of the OCV curve and
     of the linearly interpolated ECM, and one row below and one above the grid hold the OCV's
     straight-line extension and the ECM held constant. The values equal `OcvCurve`'s and
@@ -173,6 +176,7 @@ class CellLookup:
         for tau, r, c in ((TAU1, R1, C1), (TAU2, R2, C2)):  # (r + r' dz)(c + c' dz)
             rv, rs, cv, cs = coef[:, :, r, 3], coef[:, :, r, 2], coef[:, :, c, 3], coef[:, :, c, 2]
             coef[:, :, tau, 1:] = np.stack((rs * cs, rv * cs + rs * cv, rv * cv), axis=-1)
+        self._n = model.n
         self._table = coef.reshape(model.n * rows, 9, 4)
         # side="right" on these edges: z < grid[0] -> row 0, grid[k] <= z < grid[k + 1] ->
         # row k + 1, z == grid[-1] -> the last interval (closed, as in OcvCurve and ecm_at),
@@ -183,26 +187,13 @@ class CellLookup:
         m = model.n * points
         self.coef = np.zeros((m, 9, 4))
         self.values = np.zeros((m, 9))
-        self._powers = np.ones((m, 1, 4))  # [dz^3, dz^2, dz, 1]
-        self._dz3, self._dz2, self._dz = (self._powers[:, 0, k] for k in range(3))
-        # the rows of the last call: a SOC stays in its table interval for many steps, so
-        # the gather of coefficients is skipped while no point changed interval
-        self._rows = b""
-        self._row_origin = np.zeros(m)
-        self._row_index = np.zeros(m, dtype=np.intp)
 
     def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        row = self._edges.searchsorted(z, side="right")
-        rows = row.tobytes()
-        if rows != self._rows:
-            self._rows = rows
-            self._origin.take(row, out=self._row_origin)
-            np.add(row, self._base, out=self._row_index)
-            self._table.take(self._row_index, axis=0, out=self.coef)
-        np.subtract(z, self._row_origin, out=self._dz)
-        np.multiply(self._dz, self._dz, out=self._dz2)
-        np.multiply(self._dz2, self._dz, out=self._dz3)
-        np.vecdot(self.coef, self._powers, out=self.values)
+        z = np.asarray(z, dtype=np.float64)
+        if z.shape != (self.values.shape[0],):
+            raise ValueError(f"CellLookup.evaluate takes {self.values.shape[0]} SOCs, got shape {z.shape}")
+        evaluate_table(self._table, self._edges, self._origin, self._n, np.ascontiguousarray(z),
+                       self.values, self.coef)
         return self.values, self.coef
 
 
@@ -225,13 +216,11 @@ class CellEkf:
     drift by a few % while the filter's sigma keeps shrinking. v_c1 and v_c2 are kept at
     nominal resistance; the properties return the physical ones.
 
-    One 4-cell pack is as much the use as many cells at once, and for a few cells numpy's
-    per-call overhead is the cost: a step with every state is ~60 numpy calls into buffers
-    kept here (see `__init__`), ~1 us each on the shared build machine whatever the number
-    of cells. The step before this one is kept in tests/battery/test_ekf_reference.py,
-    which checks that this one gives its numbers. `x` and `p` are new arrays after every
-    step (a reference kept from before keeps its values); they may be changed in place
-    between steps.
+    One 4-cell pack is as much the use as many cells at once; the step is one compiled
+    call for all cells (battery.ekf_kernel.step_cells). The numpy step before it is kept in
+    tests/battery/test_ekf_reference.py, which checks that this one gives its numbers.
+    `x` and `p` are new arrays after every step (a reference kept from before keeps its
+    values); they may be changed in place between steps.
     """
 
     def __init__(self, model: CellModel, soc0: np.ndarray, soc_sigma0: np.ndarray,
@@ -272,7 +261,7 @@ class CellEkf:
         self._ik = ik = names.index("capacity") if estimate_capacity else None
         self._it = it = names.index("resistance") if estimate_resistance else None
         self._io = io = names.index("ocv_bias") if estimate_ocv_bias else None
-        # the projection: lower and upper bound of every state, clipped in one call
+        # the projection: lower and upper bound of every state
         lo, hi = np.full(n_x, -np.inf), np.full(n_x, np.inf)
         lo[2], hi[2] = 0.0, 1.0
         if ib is not None:
@@ -290,101 +279,21 @@ class CellEkf:
         self.x[:, 2] = soc0
         self.p = np.zeros((n, n_x, n_x)) + np.diag(p0)
         self.p[:, 2, 2] = np.asarray(soc_sigma0, float) ** 2
-        self._neg_k = -model.eta / (3600.0 * model.capacity_ah)
-        self._var_v = nz.voltage_sigma_v**2
-        self._sigma_i = nz.current_sigma_a
-
-        # A step is ~60 numpy calls on the buffers below, each writing where the next reads
-        # (for a pack's few cells a call's overhead, not its arithmetic, is the cost; every
-        # state's entries are views made here, not per step).
-        #
-        # The prediction is one chain of two products, (G @ M) @ R:
-        #   G = [F | B | sqrt(q)], M = [blockdiag(P, sigma_i^2, dt I) | (x, i_prev, 0)],
-        #   R = [[G^T, 0], [0, 1]], so (G M) R = [F P F^T + sigma_i^2 B B^T + diag(q dt) | F x + B i].
-        # F x + B i is the predicted state in every row but the SOC's (there F holds the
-        # Jacobian of the bilinear (1 + kappa) i term), which is written after. A step writes
-        # only the entries that change; G is a transposed view into R.
-        k = 2 * n_x + 1
-        r_buf = np.zeros((n, k + 1, n_x + 1))
-        r_buf[:, k, n_x] = 1.0
-        g = r_buf[:, :k, :n_x].transpose(0, 2, 1)
-        g[:, :, :n_x] = np.eye(n_x)
-        m = np.zeros((n, k, k + 1))
-        m[:, n_x, n_x] = nz.current_sigma_a**2
-        _diagonal(g, 0, n_x + 1, n_x)[...] = np.sqrt(q)
-        self._g, self._m, self._r = g, m, r_buf
-        self._m_dt = _diagonal(m, n_x + 1, n_x + 1, n_x)
-        self._m_p, self._m_x, self._m_i = m[:, :n_x, :n_x], m[:, :n_x, k], m[:, n_x, k]
-        # the prior's states the prediction reads, in M (where each step copies x)
-        self._prior_z = m[:, 2, k]
-        self._prior_offset = None if ib is None else m[:, ib, k]
-        self._prior_kappa = None if ik is None else m[:, ik, k]
-        self._prior_bias = None if io is None else m[:, io, k]
-        self._g_rc = _diagonal(g, 0, 0, 2)  # e^(-dt/tau) of both branches
-        self._g_b = g[:, :3, n_x]  # B: the response to the current
-        self._g_b_rc, self._g_b_z = g[:, :2, n_x], g[:, 2, n_x]
-        self._g_offset = None if ib is None else g[:, :3, ib]  # an offset acts like current
-        self._g_capacity = None if ik is None else g[:, 2, ik]
-        # the OCV bias's process noise, rewritten per step: its variance over the step in
-        # M's diagonal (where the other states have dt), with 1 in G
-        self._m_q_bias = None
-        if io is not None:
-            g[:, io, n_x + 1 + io] = 1.0
-            self._m_q_bias = m[:, n_x + 1 + io, n_x + 1 + io]
-        self._q_bias_t = ocv_rw**2
-        self._q_bias_z = ocv_drift**2  # per |dz|, times max(1, (bias / 2 sigma0)^2)
-        self._q_bias_z_wrong = self._q_bias_z * (0.5 / max(ocv_sigma, 1e-6)) ** 2
-        self._dt = math.nan  # the dt that the dt-dependent entries below hold
-        self._neg_dt = math.nan
-        self._k_dt = np.zeros(n)  # B's SOC entry at nominal capacity: -eta dt / (3600 Q)
-        # k_dt of the dts seen: with samples lost, dt changes on most steps between a few
-        # values (0.1, 0.2, 0.3 s at 10 Hz)
-        self._k_dt_of: dict[float, np.ndarray] = {}
-        self._q_bias_dt = math.nan  # the OCV bias's time walk over dt
-
-        # true currents (measured + the offset state): over the step and now
+        lookup = CellLookup(model)
+        # what the compiled step takes after its inputs (battery.ekf_kernel.step_cells):
+        # the table, -eta / (3600 Q), the random walks and bounds, the optional states, the
+        # noise, and the OCV bias's walk: per second, and per |dz| max(1, (bias / 2
+        # sigma0)^2) times ocv_drift^2
+        self._constants: StepConstants = (
+            lookup._table, lookup._edges, lookup._origin,
+            np.ascontiguousarray(-model.eta / (3600.0 * model.capacity_ah), dtype=np.float64),
+            np.array(q), lo, hi, _index(ib), _index(ik), _index(it), _index(io),
+            nz.voltage_sigma_v**2, nz.current_sigma_a, ocv_rw**2, ocv_drift**2,
+            ocv_drift**2 * (0.5 / max(ocv_sigma, 1e-6)) ** 2,
+        )
+        # the step's currents, one per filter (a single value is spread over all)
         self._i_prev, self._i_now = np.zeros(n), np.zeros(n)
-        # the SOC at the step's start (row 0) and predicted (row 1): the lookup's points
-        z2 = np.zeros((2, n))
-        self._z_start, self._z_pred = z2
-        self._z2_points = z2.reshape(-1)
-        self._dz = np.zeros(n)
-        # the ECM at the step's start SOC (first n points), the OCV at the predicted one
-        lookup = self._lookup = CellLookup(model, points=2)
-        vals = lookup.values
-        self._r0, self._r_rc, self._tau = vals[:n, R0], vals[:n, R1:R2 + 1], vals[:n, TAU1:]
-        self._dr0_dz = lookup.coef[:n, R0, 2]
-        self._ocv, self._slope = vals[n:, OCV], vals[n:, SLOPE]
-        self._rc_work = np.zeros((n, 2))
-
-        # H, the measurement's row: dv_t/dv_c = -(1 + theta), the rest written per step
-        h = self._h = np.zeros((n, n_x))
-        h[:, :2] = -1.0
-        self._h_vc, self._h_z = h[:, :2], h[:, 2]
-        self._h_offset = None if ib is None else h[:, ib]
-        self._h_resistance = None if it is None else h[:, it]
-        if io is not None:
-            h[:, io] = 1.0  # the OCV bias adds to the voltage
-        self._h_row = h[:, None, :]
-        self._scale = np.ones(n)  # 1 + theta, the estimated resistance factor
-        self._scale_col = self._scale[:, None]
-        self._scaled_r0 = self._r0 if it is None else np.zeros(n)
-        self._drop = np.zeros(n)  # the voltage drop at nominal resistance
-        self._work, self._work2 = np.zeros(n), np.zeros(n)
-        self._r_v = np.zeros(n)  # the measurement's variance
-        self._s = np.zeros(n)  # the innovation's variance
-        self._inv_s = np.zeros(n)
-        self._inv_s_col = self._inv_s[:, None]
-        # the update [P | x] -= K [P H^T | predicted - measured voltage]^T, K = P H^T / s
-        w = np.zeros((n, 1, n_x + 1))
-        self._w, self._w_pht, self._w_innovation = w, w[:, 0, :n_x], w[:, 0, n_x]
-        self._gain = np.zeros((n, n_x, 1))
-        self._gain_rows = self._gain[:, :, 0]
-        self._correction = np.zeros((n, n_x, n_x + 1))
-        self._all_measured = np.ones(n, bool).tobytes()
-        self._below, self._above = np.zeros((n, n_x), bool), np.zeros((n, n_x), bool)
-        self._inside = self._below.tobytes()
-        self._ratio = np.zeros(n)
+        self._normalized = np.zeros(n)
 
     @property
     def soc(self) -> np.ndarray:
@@ -425,7 +334,7 @@ class CellEkf:
     def normalized_innovation(self) -> np.ndarray:
         """The last step's innovation (predicted minus measured voltage) over its sigma, per
         filter (0 where no voltage was read)."""
-        return self._w_innovation / np.sqrt(self._s)
+        return self._normalized.copy()
 
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
@@ -434,147 +343,19 @@ class CellEkf:
         Currents are one value for all filters or one per filter (shape (N,)). Where `mask`
         is False the voltage is not read (it may be NaN) and that filter only predicts.
         """
-        mask = np.asarray(mask, dtype=bool)
-        if dt_s != self._dt:  # telemetry's time steps repeat
-            self._set_dt(dt_s)
-        self._m_p[...] = self.p
-        self._m_x[...] = self.x
-        self._m_i[...] = current_prev_a
-        pred, i_now = self._predict(current_prev_a, current_a)
-        n_x = self.n_states
-        p, x = pred[:, :, :n_x], pred[:, :, n_x]
-        self._update(pred, p, x, i_now, voltage_v, mask)
-        self._project(x, p)
+        self._i_prev[...] = current_prev_a
+        self._i_now[...] = current_a
+        # new arrays, stepped in place: a reference kept from before keeps its values
+        x, p = self.x.copy(), self.p.copy()
+        step_cells(x, p, float(dt_s), self._i_prev, self._i_now,
+                   np.asarray(voltage_v, dtype=np.float64), np.asarray(mask, dtype=np.bool_),
+                   self._normalized, *self._constants)
         self.x, self.p = x, p
 
-    def _set_dt(self, dt_s: float) -> None:
-        self._dt = dt_s
-        self._neg_dt = -dt_s
-        self._m_dt[...] = dt_s
-        k_dt = self._k_dt_of.get(dt_s)
-        if k_dt is None:
-            if len(self._k_dt_of) >= 64:  # irregular timestamps: keep the cache small
-                self._k_dt_of.clear()
-            k_dt = self._k_dt_of[dt_s] = self._neg_k * dt_s
-        self._k_dt = k_dt
-        if self._ik is None:
-            self._g_b_z[...] = self._k_dt
-        self._q_bias_dt = self._q_bias_t * dt_s
 
-    def _predict(self, current_prev_a: float | np.ndarray, current_a: float | np.ndarray
-                 ) -> tuple[np.ndarray, float | np.ndarray]:
-        """[P | x] predicted over the step (a new array) and the true current now; the OCV
-        and its slope at the predicted SOC and the ECM at the step's start SOC are left in
-        the lookup's buffers."""
-        i_prev, i_now = current_prev_a, current_a
-        if self._prior_offset is not None:  # the true currents
-            i_prev = np.add(self._prior_offset, current_prev_a, out=self._i_prev)
-            i_now = np.add(self._prior_offset, current_a, out=self._i_now)
-        # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
-        b_z = self._g_b_z
-        if self._prior_kappa is not None:
-            np.add(self._prior_kappa, 1.0, out=b_z)
-            b_z *= self._k_dt
-        np.multiply(b_z, i_prev, out=self._dz)
-        self._z_start[...] = self._prior_z
-        np.add(self._prior_z, self._dz, out=self._z_pred)
-        self._lookup.evaluate(self._z2_points)
-        rc = self._rc_work
-        np.divide(self._neg_dt, self._tau, out=rc)
-        np.exp(rc, out=self._g_rc)
-        np.subtract(1.0, self._g_rc, out=rc)
-        np.multiply(self._r_rc, rc, out=self._g_b_rc)
-        if self._g_offset is not None:
-            self._g_offset[...] = self._g_b
-        if self._g_capacity is not None:
-            np.multiply(self._k_dt, i_prev, out=self._g_capacity)
-        if self._m_q_bias is not None and self._prior_bias is not None:
-            # the OCV error may change as much as the SOC moves, and more where the curve
-            # has shown itself wrong: a bias already beyond twice its prior says the table
-            # is not this cell's, so its shape is doubted as much (the drift's variance
-            # q_z |dz| grows with (bias / 2 sigma0)^2)
-            var = self._work
-            np.multiply(self._prior_bias, self._prior_bias, out=var)
-            var *= self._q_bias_z_wrong
-            np.maximum(var, self._q_bias_z, out=var)
-            np.abs(self._dz, out=self._work2)
-            var *= self._work2
-            np.add(var, self._q_bias_dt, out=self._m_q_bias)
-        pred = self._g @ self._m @ self._r
-        pred[:, 2, self.n_states] = self._z_pred
-        return pred, i_now
-
-    def _update(self, pred: np.ndarray, p: np.ndarray, x: np.ndarray,
-                i_now: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
-        """Fuse the voltages into `pred` ([P | x] predicted, in place)."""
-        r0, work = self._r0, self._work
-        drop = self._drop
-        np.add(x[:, 0], x[:, 1], out=drop)
-        np.multiply(r0, i_now, out=work)
-        drop += work
-        it, io = self._it, self._io
-        if it is None:
-            scaled_drop = drop
-            np.multiply(i_now, self._dr0_dz, out=work)
-        else:
-            scale = self._scale
-            np.add(x[:, it], 1.0, out=scale)
-            np.negative(self._scale_col, out=self._h_vc)
-            np.multiply(scale, r0, out=self._scaled_r0)
-            np.negative(drop, out=self._h_resistance)
-            np.multiply(scale, i_now, out=work)
-            work *= self._dr0_dz
-            scaled_drop = self._work2
-            np.multiply(scale, drop, out=scaled_drop)
-        np.subtract(self._slope, work, out=self._h_z)
-        if self._h_offset is not None:
-            np.negative(self._scaled_r0, out=self._h_offset)
-        r_v = self._r_v
-        np.multiply(self._scaled_r0, self._sigma_i, out=r_v)
-        np.square(r_v, out=r_v)
-        r_v += self._var_v
-        innovation = self._w_innovation  # predicted minus measured voltage
-        if io is None:
-            np.subtract(self._ocv, scaled_drop, out=innovation)
-        else:
-            np.add(self._ocv, x[:, io], out=innovation)
-            innovation -= scaled_drop
-        innovation -= voltage_v
-        pht = self._w_pht
-        np.vecdot(p, self._h_row, out=pht)
-        s = self._s
-        np.vecdot(self._h, pht, out=s)
-        s += r_v
-        if mask.tobytes() == self._all_measured:  # the usual case, tested cheaply
-            np.divide(1.0, s, out=self._inv_s)
-        else:  # zero gain where nothing was measured, and the voltage (maybe NaN) unused
-            innovation[~mask] = 0.0
-            np.divide(mask, s, out=self._inv_s)
-        np.multiply(pht, self._inv_s_col, out=self._gain_rows)
-        np.multiply(self._gain, self._w, out=self._correction)
-        pred -= self._correction
-
-    def _project(self, x: np.ndarray, p: np.ndarray) -> None:
-        """Move a state that left its physical range back onto the bound, and the states
-        correlated with it along (estimate projection, Simon & Chia 2002: x -= P e_j
-        (x_j - bound) / P_jj), so that e.g. a SOC held at 1 keeps what the measurement said
-        in the OCV bias instead of losing it. The covariance is kept."""
-        below = np.less(x, self._lo, out=self._below)
-        above = np.greater(x, self._hi, out=self._above)
-        if below.tobytes() == self._inside and above.tobytes() == self._inside:
-            return  # the usual case
-        lo, hi = self._lo, self._hi
-        np.logical_or(below, above, out=below)
-        ratio = self._ratio
-        for j in np.logical_or.reduce(below, axis=0).nonzero()[0].tolist():
-            col = x[:, j]
-            excess = col - np.minimum(np.maximum(col, lo[j]), hi[j])
-            pjj = p[:, j, j]
-            ratio.fill(0.0)
-            np.divide(excess, pjj, out=ratio, where=pjj > 0.0)
-            x -= p[:, :, j] * ratio[:, None]
-        np.maximum(x, lo, out=x)  # exactly on the bounds (and any other state)
-        np.minimum(x, hi, out=x)
+def _index(state: int | None) -> int:
+    """A state's index as the compiled step takes it (NONE: not estimated)."""
+    return NONE if state is None else state
 
 
 class VoltageOnlyEkf:

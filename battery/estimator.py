@@ -39,6 +39,7 @@ from battery.ekf import (
     StateBounds,
     VoltageOnlyEkf,
 )
+from battery.ekf_kernel import drift_from_siblings
 from battery.errors import BatteryInputError
 from battery.measurement import Measurement
 from battery.pack import PackSpec
@@ -103,8 +104,10 @@ MAX_HISTORY = 36_000
 UNDER_LOAD_C = 0.2  # no lithium cell sits above this; a larger "cell" is a pack voltage
 
 
-def _cell_vector(values: Sequence[float | None], ns: int) -> tuple[np.ndarray | None, float | None]:
-    """Cell voltages as (ns,) with NaN for "not measured", or (None, pack voltage).
+def _cell_vector(values: Sequence[float | None], ns: int
+                 ) -> tuple[np.ndarray | None, float | None, bool]:
+    """Cell voltages as (ns,) with NaN for "not measured", or None and the pack voltage;
+    and whether every cell was measured.
 
     Conventions of the telemetry we read: None/NaN and exactly 0 V (how PX4 logs an
     unmeasured cell) mean "not measured"; slots beyond ns must be empty; MAVLink's
@@ -118,10 +121,12 @@ def _cell_vector(values: Sequence[float | None], ns: int) -> tuple[np.ndarray | 
         raise BatteryInputError(f"cell_voltages_v must be a flat list, got {values!r}")
     # checked on Python floats: for a pack's few cells several times faster than numpy calls
     volts = arr.tolist()
+    if len(volts) == ns and all(0.0 < v <= CELL_VOLTAGE_MAX_V for v in volts):
+        return arr, None, True  # the usual sample: every cell measured (NaN fails the test)
     measured = [v != 0.0 and math.isfinite(v) for v in volts]
     if ns > 1 and measured and measured[0] and not any(measured[1:]) \
             and volts[0] > CELL_VOLTAGE_MAX_V:
-        return None, volts[0]
+        return None, volts[0], False
     if len(volts) < ns or any(measured[ns:]):
         raise BatteryInputError(
             f"cell_voltages_v has {sum(measured)} measured cells in "
@@ -131,11 +136,12 @@ def _cell_vector(values: Sequence[float | None], ns: int) -> tuple[np.ndarray | 
         if measured[k] and not 0.0 <= volts[k] <= CELL_VOLTAGE_MAX_V:
             raise BatteryInputError(f"cell_voltages_v[{k}] = {volts[k]!r} V is not a cell voltage")
     if not any(measured[:ns]):
-        return None, None
+        return None, None, False
     arr = arr[:ns]
-    if not all(measured[:ns]):
+    complete = all(measured[:ns])
+    if not complete:
         arr = np.where(arr == 0.0, np.nan, arr)
-    return arr, None
+    return arr, None, complete
 
 
 def _pack_voltage(m: Measurement, cells: np.ndarray | None,
@@ -213,9 +219,12 @@ class PackEstimator:
         # per cell: how far its innovation runs apart from its siblings' and whether it was
         # found unlike them (see _compare_siblings); what its filter started from and the
         # samples since (a per-cell pack with current and resistance states, >= 3 cells)
-        # (Python lists: for a pack's few cells several times faster than numpy calls)
-        self._unlike = [0.0] * spec.ns
-        self._found_unlike = [False] * spec.ns
+        self._unlike = np.zeros(spec.ns)
+        self._found_unlike = np.zeros(spec.ns, dtype=bool)
+        self._newly_unlike = np.zeros(spec.ns, dtype=bool)
+        self._any_unlike = False
+        # the mask of a sample with every cell measured (never written: history keeps it)
+        self._all_cells = np.ones(spec.ns, dtype=bool)
         self._first: tuple[CellModel, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._history: list[tuple[float, float, float, np.ndarray, np.ndarray]] | None = None
         self.estimate: PackEstimate | None = None
@@ -286,8 +295,8 @@ class PackEstimator:
     # -- one sample ------------------------------------------------------------------------
     def update(self, m: Measurement) -> PackEstimate:
         """Fuse one sample; returns the estimate after it (the last one if it was skipped)."""
-        cells, slot0_pack_v = (None, None) if m.cell_voltages_v is None else _cell_vector(
-            m.cell_voltages_v, self.spec.ns)
+        cells, slot0_pack_v, complete = (None, None, False) if m.cell_voltages_v is None \
+            else _cell_vector(m.cell_voltages_v, self.spec.ns)
 
         if self.filter is None:
             pack_v = _pack_voltage(m, cells, slot0_pack_v)
@@ -303,8 +312,12 @@ class PackEstimator:
             self.skipped_samples += 1
             return self._publish(self._t_last)
 
-        if self.mode == PER_CELL:
+        # the filters do not read a voltage where mask is False
+        if self.mode == PER_CELL and complete and cells is not None:
+            v, mask = cells, self._all_cells
+        elif self.mode == PER_CELL:
             v = cells if cells is not None else self._no_cells
+            mask = np.isfinite(v)
         else:
             pack_v = _pack_voltage(m, cells, slot0_pack_v)
             if pack_v is not None:
@@ -313,7 +326,7 @@ class PackEstimator:
                 v = np.array([np.nanmean(cells)])
             else:
                 v = np.array([np.nan])
-        mask = np.isfinite(v)  # the filters do not read a voltage where mask is False
+            mask = np.isfinite(v)
 
         f = self.filter
         if isinstance(f, CellEkf):
@@ -347,27 +360,21 @@ class PackEstimator:
         lower SOC and an OCV error, so its voltage floor was predicted too late. Such a cell
         is filtered again from its first sample with a worn cell's resistance prior
         (EkfNoise.worn_resistance_sigma): what the flight so far says about it under the
-        prior that fits it (once per cell)."""
-        measured = mask.tolist()
-        r = f.normalized_innovation.tolist()
-        read = sorted(x for x, m in zip(r, measured, strict=True) if m)
-        n = len(read)
-        if n < 3:  # with two cells, which one is unlike the other?
-            return
-        median = read[n // 2] if n % 2 else 0.5 * (read[n // 2 - 1] + read[n // 2])
+        prior that fits it (once per cell). The comparison is compiled
+        (battery.ekf_kernel.drift_from_siblings): it runs on every sample."""
         nz = self.noise
-        a = min(1.0, dt / nz.unlike_siblings_window_s)
-        unlike, found = self._unlike, self._found_unlike
-        for k, (x, m) in enumerate(zip(r, measured, strict=True)):
-            unlike[k] += a * ((x - median if m else 0.0) - unlike[k])
-            if abs(unlike[k]) > nz.unlike_siblings_threshold and not found[k]:
+        weight = min(1.0, dt / nz.unlike_siblings_window_s)
+        if drift_from_siblings(f.normalized_innovation, mask, self._unlike, weight,
+                               nz.unlike_siblings_threshold, self._found_unlike,
+                               self._newly_unlike):
+            self._any_unlike = True
+            for k in np.flatnonzero(self._newly_unlike).tolist():
                 self._refilter_cell(f, k)
-                found[k] = True
 
     @property
     def unlike_siblings(self) -> np.ndarray:
         """Per cell: was it found unlike its siblings (and filtered again)? See _compare_siblings."""
-        return np.array(self._found_unlike, dtype=bool)
+        return self._found_unlike.copy()
 
     def _refilter_cell(self, f: CellEkf, k: int) -> None:
         """Cell k's filter run again over the flight's samples with a worn cell's prior."""
@@ -403,7 +410,7 @@ class PackEstimator:
             flags += ("skipped_samples",)
         if self.missing_current_samples:
             flags += ("current_held",)
-        if any(self._found_unlike):
+        if self._any_unlike:
             flags += ("cell_unlike_siblings",)
         self.estimate = PackEstimate.published(
             t_s=float(t_s),

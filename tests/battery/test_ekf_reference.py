@@ -1,11 +1,12 @@
-"""The fast EKF step (issue 14's throughput) against the step it replaced, on seeded flights.
+"""The compiled EKF step (issue 14's throughput) against the numpy step, on seeded flights.
 
-`ReferenceCellEkf` is `battery.ekf.CellEkf` as it was at commit 2b93b7a, before the fast
-step, kept verbatim with its lookup evaluation (`ReferenceLookup`): the oracle of the tests
-here, and the "before" throughput that bench/battery_accuracy.py prints beside the fast
-step. Do not optimise it; `battery.ekf` is where speed goes. It takes its lookup table
-from `battery.ekf.CellLookup`, whose values tests/battery/test_ekf_fast_path.py checks
-against `OcvCurve` and `CellModel.ecm_at` directly.
+`ReferenceCellEkf` is `battery.ekf.CellEkf` as it was at commit 2b93b7a, in numpy, kept
+verbatim with its lookup evaluation (`ReferenceLookup`) and its strided-view helper
+(`_diagonal`): the oracle of the tests here, and the numpy throughput that
+bench/battery_accuracy.py prints beside the compiled step (battery.ekf_kernel). Do not
+optimise it; `battery.ekf` is where speed goes. It takes its lookup table from
+`battery.ekf.CellLookup`, whose values tests/battery/test_ekf_fast_path.py checks against
+`OcvCurve` and `CellModel.ecm_at` directly.
 """
 
 from __future__ import annotations
@@ -13,9 +14,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from battery.cell import CellModel
-from battery.ekf import OCV, R0, R1, R2, SLOPE, TAU1, CellLookup, EkfNoise, StateBounds, _diagonal
+from battery.ekf import OCV, R0, R1, R2, SLOPE, TAU1, CellLookup, EkfNoise, StateBounds
+
+
+def _diagonal(a: np.ndarray, row: int, col: int, length: int) -> np.ndarray:
+    """A writable view of a[:, row + j, col + j] for j < length (a of shape (N, r, c))."""
+    s0, s1, s2 = a.strides
+    return as_strided(a[:, row, col:], shape=(a.shape[0], length), strides=(s0, s1 + s2))
 
 
 class ReferenceLookup(CellLookup):

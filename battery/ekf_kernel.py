@@ -1,0 +1,301 @@
+"""The cell filters' step compiled with numba: one call steps every cell of `CellEkf`.
+
+For one 4-cell pack the step's arithmetic is a few thousand flops; as numpy calls on
+arrays of 4 it was ~60 calls of ~1 us, whatever the number of cells. Compiled, the whole
+step is one call whose cost is the arithmetic (and ~2 us of argument passing).
+
+The functions are compiled when this module is imported, for the one signature
+`CellEkf` calls them with (no compile on a live sample), and kept in numba's on-disk
+cache (cache=True: `__pycache__` beside this file, or the user's cache directory when the
+installation is read-only; NUMBA_CACHE_DIR overrides both). docs/battery.md gives the
+measured cold and warm costs.
+
+Arithmetic is IEEE like numpy's (no fastmath, so no reassociation or fused multiply-add)
+and division by zero gives inf/NaN as numpy does (error_model="numpy"), so the step gives
+the numpy step's numbers to rounding (tests/battery/test_ekf_reference.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# the polynomial rows of a CellLookup table, each evaluated at [dz^3, dz^2, dz, 1]
+OCV, SLOPE, R0, R1, R2, C1, C2, TAU1, TAU2 = range(9)
+# the states every CellEkf has (the optional ones follow, at indices given per filter)
+V_C1, V_C2, SOC = 0, 1, 2
+NONE = -1  # the index of a state the filter does not estimate
+
+# x (N, n) and P (N, n, n): the filter's own arrays, C-contiguous; the inputs of a step may
+# be any float64 / bool vector (layout A), e.g. a row of a recorded array
+STEP_SIGNATURE = (
+    "void(float64[:, ::1], float64[:, :, ::1], float64, float64[::1], float64[::1], "
+    "float64[:], boolean[:], float64[::1], "
+    "float64[:, :, ::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
+    "float64[::1], int64, int64, int64, int64, float64, float64, float64, float64, float64)"
+)
+# what step_cells takes after its inputs, in its order (CellEkf makes it once)
+StepConstants = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                      np.ndarray, int, int, int, int, float, float, float, float, float]
+SIBLINGS_SIGNATURE = ("int64(float64[::1], boolean[:], float64[::1], float64, float64, "
+                      "boolean[::1], boolean[::1])")
+EVALUATE_SIGNATURE = ("void(float64[:, :, ::1], float64[::1], float64[::1], int64, "
+                      "float64[::1], float64[:, ::1], float64[:, :, ::1])")
+
+
+@njit(cache=True, error_model="numpy")
+def table_row(edges: np.ndarray, origin: np.ndarray, z: float) -> tuple[int, float]:
+    """The table interval of SOC z (row 0 below the grid, the last row above it) and z's
+    distance from the interval's left end (see CellLookup).
+
+    np.searchsorted(edges, z, side="right") written out (NaN last, as numpy sorts it):
+    numba's generic one adds ~0.6 s to the first compile."""
+    lo, hi = 0, edges.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if z < edges[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo, z - origin[lo]
+
+
+@njit(cache=True, error_model="numpy")
+def polynomial(coef: np.ndarray, dz: float) -> float:
+    """coef . [dz^3, dz^2, dz, 1]: one row of the table at distance dz from its origin."""
+    dz2 = dz * dz
+    return float(coef[0] * (dz2 * dz) + coef[1] * dz2 + coef[2] * dz + coef[3])
+
+
+@njit(EVALUATE_SIGNATURE, cache=True, error_model="numpy")
+def evaluate_table(table: np.ndarray, edges: np.ndarray, origin: np.ndarray, n_cells: int,
+                   z: np.ndarray, values: np.ndarray, coef: np.ndarray) -> None:
+    """CellLookup.evaluate: every row at z[k] for cell k % n_cells, into values (m, 9),
+    and the interval's coefficients into coef (m, 9, 4)."""
+    rows = origin.size
+    for k in range(z.size):
+        row, dz = table_row(edges, origin, z[k])
+        piece = table[(k % n_cells) * rows + row]
+        for r in range(piece.shape[0]):
+            for j in range(piece.shape[1]):
+                coef[k, r, j] = piece[r, j]
+            values[k, r] = polynomial(piece[r], dz)
+
+
+@njit(cache=True, error_model="numpy")
+def predicted_covariance(f: np.ndarray, p: np.ndarray, b: np.ndarray, current_var: float,
+                         q: np.ndarray, out: np.ndarray) -> None:
+    """out = F P F^T + var_i B B^T + diag(q): the prior's doubt carried over the step, the
+    current sensor's noise entering through B, the states' random walks."""
+    n = p.shape[0]
+    fp = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            if f[i, k] != 0.0:  # F is the identity but for a few entries
+                for j in range(n):
+                    fp[i, j] += f[i, k] * p[k, j]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += fp[i, k] * f[j, k]
+            out[i, j] = acc + current_var * b[i] * b[j]
+        out[i, i] += q[i]
+
+
+@njit(cache=True, error_model="numpy")
+def fuse_voltage(x: np.ndarray, p: np.ndarray, h: np.ndarray, innovation: float,
+                 variance: float) -> float:
+    """The scalar measurement update of one cell in place (innovation = predicted minus
+    measured voltage); returns the innovation's variance S = H P H^T + R."""
+    n = x.size
+    pht = np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            pht[i] += p[i, j] * h[j]
+    s = 0.0
+    for i in range(n):
+        s += h[i] * pht[i]
+    s += variance
+    inv_s = 1.0 / s
+    for i in range(n):
+        gain = pht[i] * inv_s
+        x[i] -= gain * innovation
+        for j in range(n):
+            p[i, j] -= gain * pht[j]
+    return s
+
+
+@njit(cache=True, error_model="numpy")
+def clip(value: float, lo: float, hi: float) -> float:
+    """np.clip of one value (NaN stays NaN, as in numpy; Python's min and max would not)."""
+    return float(np.minimum(np.maximum(value, lo), hi))
+
+
+@njit(cache=True, error_model="numpy")
+def project_onto_bounds(x: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Move every state that left [lo, hi] back onto its bound, and the states correlated
+    with it along (estimate projection, Simon & Chia 2002: x -= P e_j (x_j - bound) / P_jj),
+    so that e.g. a SOC held at 1 keeps what the measurement said in the OCV bias instead of
+    losing it; then clip every state exactly onto the bounds. The covariance is kept.
+
+    The states projected are those outside in any cell, in index order, as the numpy step
+    did for all cells at once (a projection may move another state of the same cell)."""
+    n_cells, n = x.shape
+    outside = np.zeros(n, np.bool_)
+    any_outside = False
+    for c in range(n_cells):
+        for j in range(n):
+            if x[c, j] < lo[j] or x[c, j] > hi[j]:
+                outside[j] = any_outside = True
+    if not any_outside:
+        return  # the usual case
+    for c in range(n_cells):
+        for j in range(n):
+            if not outside[j]:
+                continue
+            excess = x[c, j] - clip(x[c, j], lo[j], hi[j])
+            pjj = p[c, j, j]
+            ratio = excess / pjj if pjj > 0.0 else 0.0
+            for i in range(n):
+                x[c, i] -= p[c, i, j] * ratio
+        for j in range(n):
+            x[c, j] = clip(x[c, j], lo[j], hi[j])
+
+
+@njit(STEP_SIGNATURE, cache=True, error_model="numpy")
+def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray,
+               current_now: np.ndarray, voltage: np.ndarray, measured: np.ndarray,
+               normalized_innovation: np.ndarray,
+               table: np.ndarray, edges: np.ndarray, origin: np.ndarray,
+               neg_k: np.ndarray, q_rate: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               offset: int, capacity: int, resistance: int, ocv_bias: int,
+               voltage_var: float, current_sigma: float, bias_rw_var: float,
+               bias_soc_var: float, bias_soc_var_wrong: float) -> None:
+    """One CellEkf step of every cell, x and P in place (see CellEkf for the states).
+
+    Predict over dt with the previous current held, fuse the cell's voltage where
+    `measured`, project onto [lo, hi]. The measured currents are per cell;
+    normalized_innovation gets each cell's innovation over its sigma (0 where not
+    measured). The filter's constants follow: its CellLookup table (table, edges, origin),
+    neg_k = -eta / (3600 Q) per cell, the states' random-walk variances per second
+    (q_rate) and bounds (lo, hi), the optional states' indices (offset, capacity,
+    resistance, ocv_bias; NONE: absent), the voltage's and the current's noise; the OCV
+    bias walks bias_rw_var per second plus, per |dz| of SOC moved,
+    max(bias_soc_var, bias_soc_var_wrong bias^2)."""
+    n_cells, n = x.shape
+    rows = origin.size
+    f = np.empty((n, n))
+    b = np.zeros(n)
+    q = np.empty(n)
+    h = np.empty(n)
+    prior = np.empty((n, n))
+    for c in range(n_cells):
+        xc, pc = x[c], p[c]
+        true_offset = xc[offset] if offset != NONE else 0.0
+        i_prev = current_prev[c] + true_offset
+        i_now = current_now[c] + true_offset
+        # B's SOC entry, -eta dt / (3600 Q), carries the charge-rate factor 1 + kappa
+        k_dt = neg_k[c] * dt
+        b_z = k_dt * (1.0 + xc[capacity]) if capacity != NONE else k_dt
+        z_start = xc[SOC]
+        dz = b_z * i_prev
+        z_pred = z_start + dz
+
+        # the ECM at the step's start SOC
+        row, d = table_row(edges, origin, z_start)
+        ecm = table[c * rows + row]
+        r0, r1, r2 = polynomial(ecm[R0], d), polynomial(ecm[R1], d), polynomial(ecm[R2], d)
+        a1 = math.exp(-dt / polynomial(ecm[TAU1], d))
+        a2 = math.exp(-dt / polynomial(ecm[TAU2], d))
+        dr0_dz = ecm[R0, 2]  # the ECM is linear in each interval
+
+        # F (the Jacobian), B (the response to the current), Q (the random walks)
+        f[...] = 0.0
+        for i in range(n):
+            f[i, i] = 1.0
+            q[i] = q_rate[i] * dt
+        f[V_C1, V_C1], f[V_C2, V_C2] = a1, a2
+        b[V_C1], b[V_C2], b[SOC] = r1 * (1.0 - a1), r2 * (1.0 - a2), b_z
+        if offset != NONE:  # an offset acts like current
+            f[V_C1, offset], f[V_C2, offset], f[SOC, offset] = b[V_C1], b[V_C2], b[SOC]
+        if capacity != NONE:  # the bilinear (1 + kappa) i term
+            f[SOC, capacity] = k_dt * i_prev
+        if ocv_bias != NONE:
+            # the OCV error may change as much as the SOC moves, and more where the curve
+            # has shown itself wrong: a bias already beyond twice its prior says the table
+            # is not this cell's, so its shape is doubted as much
+            bias = xc[ocv_bias]
+            q[ocv_bias] = (max(bias * bias * bias_soc_var_wrong, bias_soc_var) * abs(dz)
+                           + bias_rw_var * dt)
+        for i in range(n):  # (not prior[...] = pc: numba's array copy adds ~6 s to the compile)
+            for j in range(n):
+                prior[i, j] = pc[i, j]
+        predicted_covariance(f, prior, b, current_sigma * current_sigma, q, pc)
+        xc[V_C1] = a1 * xc[V_C1] + b[V_C1] * i_prev
+        xc[V_C2] = a2 * xc[V_C2] + b[V_C2] * i_prev
+        xc[SOC] = z_pred
+
+        # the measurement: v = OCV(z) + bias - (1 + theta) (v_c1 + v_c2 + R0(z) i)
+        row, d = table_row(edges, origin, z_pred)
+        curve = table[c * rows + row]
+        ocv, slope = polynomial(curve[OCV], d), polynomial(curve[SLOPE], d)
+        drop = xc[V_C1] + xc[V_C2] + r0 * i_now  # at nominal resistance
+        scale = 1.0 + xc[resistance] if resistance != NONE else 1.0
+        h[...] = 0.0
+        h[V_C1] = h[V_C2] = -scale
+        h[SOC] = slope - scale * i_now * dr0_dz
+        if resistance != NONE:
+            h[resistance] = -drop
+        if offset != NONE:
+            h[offset] = -scale * r0
+        predicted = ocv - scale * drop
+        if ocv_bias != NONE:
+            h[ocv_bias] = 1.0  # the OCV bias adds to the voltage
+            predicted = ocv + xc[ocv_bias] - scale * drop
+        # the current sensor's noise reaches the voltage through R0
+        variance = voltage_var + (scale * r0 * current_sigma) ** 2
+        if measured[c]:
+            innovation = predicted - voltage[c]
+            s = fuse_voltage(xc, pc, h, innovation, variance)
+            normalized_innovation[c] = innovation / math.sqrt(s)
+        else:  # the voltage (maybe NaN) is not read: that filter only predicts
+            normalized_innovation[c] = 0.0
+    project_onto_bounds(x, p, lo, hi)
+
+
+@njit(SIBLINGS_SIGNATURE, cache=True, error_model="numpy")
+def drift_from_siblings(normalized_innovation: np.ndarray, measured: np.ndarray,
+                        drift: np.ndarray, weight: float, threshold: float, found: np.ndarray,
+                        newly_found: np.ndarray) -> int:
+    """PackEstimator's sibling check (see PackEstimator._compare_siblings): each cell's
+    drift, its normalized innovation minus the median of the measured cells' (0 where not
+    measured), averaged with `weight` per step; a cell whose |drift| passes `threshold`
+    for the first time is marked in `found` and `newly_found`. Returns how many were.
+    Fewer than 3 cells measured: nothing is compared (which of two is unlike the other?)."""
+    n_cells = drift.size
+    read = np.empty(n_cells)  # the measured cells' innovations, in increasing order
+    n = 0
+    for c in range(n_cells):
+        if measured[c]:
+            # insertion sort: a pack's few cells (numba's np.sort adds ~3 s to the first compile)
+            k = n
+            while k > 0 and read[k - 1] > normalized_innovation[c]:
+                read[k] = read[k - 1]
+                k -= 1
+            read[k] = normalized_innovation[c]
+            n += 1
+    newly_found[:] = False
+    if n < 3:
+        return 0
+    median = read[n // 2] if n % 2 else 0.5 * (read[n // 2 - 1] + read[n // 2])
+    count = 0
+    for c in range(n_cells):
+        apart = normalized_innovation[c] - median if measured[c] else 0.0
+        drift[c] += weight * (apart - drift[c])
+        if abs(drift[c]) > threshold and not found[c]:
+            found[c] = newly_found[c] = True
+            count += 1
+    return count
