@@ -30,6 +30,15 @@ CIRCUMSCRIBE = 1.0 / math.cos(math.pi / (4 * QUAD_SEGS))
 TOUCH_M = 1e-3
 # Long segments are collision-tested in pieces, the first this long (FreeSpace.segments_ok).
 FIRST_PIECE_M = 25.0
+# Sight lines from one point (FreeSpace.fan_ok) are first checked against the shadows of the
+# convex buffer zones within this distance of it.
+SHADOW_REACH_M = 120.0
+# ... on maps of at least this many buffer zones, for fans of at least this many lines (fewer
+# are tested faster by GEOS alone: the demo map's searches took twice as long with shadows).
+SHADOW_FROM_PIECES = 200
+SHADOW_FROM_TARGETS = 16
+# Lines this close (relative) to a piece's extreme vertex are left to GEOS (rounding).
+SHADOW_MARGIN = 1e-9
 
 
 @dataclass
@@ -120,6 +129,103 @@ class FreeSpace:
             alive = alive[~bad & ~last]
             lo, step = hi, step * 2.0
         return ok
+
+    def fan_ok(self, here: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """`segments_ok` of the segments here -> targets[i], the same answers, cheaper when most
+        are blocked close to `here` (the visibility search's sight lines: on a city map about
+        1 in 50 is clear). A segment that passes right through a convex buffer zone near `here`
+        is blocked without asking GEOS (`_shadowed`); the others are tested as before."""
+        targets = _rows(targets)
+        here = np.asarray(here, dtype=float)
+        ok = np.zeros(len(targets), dtype=bool)
+        if len(targets) == 0:
+            return ok
+        if len(targets) < SHADOW_FROM_TARGETS or len(self.pieces) < SHADOW_FROM_PIECES:
+            return self.segments_ok(here, targets)
+        rest = np.flatnonzero(~self._shadowed(here, targets))
+        if len(rest):
+            ok[rest] = self.segments_ok(here, targets[rest])
+        return ok
+
+    def _shadowed(self, here: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Which segments here -> targets[i] surely enter a buffer zone: seen from `here`, a
+        convex piece of the shrunk buffers (`_inner`) spans the angles from its vertex at `lo` to
+        its vertex at `hi`; a segment at an angle strictly between them has vertices of the
+        piece strictly on both sides of its line, so the line crosses the piece's interior, and
+        a segment longer than the piece's farthest vertex crosses all of it."""
+        shadows = self._shadow_pieces()
+        blocked = np.zeros(len(targets), dtype=bool)
+        if shadows is None:
+            return blocked
+        xs, verts, centres, boxes = shadows
+        # the pieces whose box comes within the reach: a slice of them in order of x, then y
+        x, y = float(here[0]), float(here[1])
+        band = slice(int(np.searchsorted(xs, x - SHADOW_REACH_M - boxes[1], "left")),
+                     int(np.searchsorted(xs, x + SHADOW_REACH_M + boxes[1], "right")))
+        box = boxes[0][band]
+        near = band.start + np.flatnonzero((box[:, 0] <= x + SHADOW_REACH_M) & (box[:, 2] >= x - SHADOW_REACH_M)
+                                           & (box[:, 1] <= y + SHADOW_REACH_M) & (box[:, 3] >= y - SHADOW_REACH_M))
+        if len(near) == 0:
+            return blocked
+        v = verts[near] - here  # (m, V, 2)
+        c = centres[near] - here  # (m, 2): a direction inside each piece's span (here is outside it)
+        ang = np.arctan2(c[:, None, 0] * v[..., 1] - c[:, None, 1] * v[..., 0],
+                         c[:, None, 0] * v[..., 0] + c[:, None, 1] * v[..., 1])
+        rows = np.arange(len(near))
+        lo, hi = v[rows, ang.argmin(axis=1)], v[rows, ang.argmax(axis=1)]  # (m, 2) the extreme vertices
+        far = np.hypot(v[..., 0], v[..., 1]).max(axis=1) * (1.0 + 1e-9) + 1e-9
+        d = targets - here
+        length = np.hypot(d[:, 0], d[:, 1])
+        # strictly between lo and hi (counter-clockwise, less than half a turn apart): both
+        # vertices strictly on either side of the segment's line, with a margin for rounding
+        right = d[:, None, 1] * lo[None, :, 0] - d[:, None, 0] * lo[None, :, 1]  # cross(lo, d)
+        left = d[:, None, 0] * hi[None, :, 1] - d[:, None, 1] * hi[None, :, 0]  # cross(d, hi)
+        tol = SHADOW_MARGIN * length[:, None] * far[None, :]
+        through = (right > tol) & (left > tol) & (length[:, None] > far[None, :])
+        return through.any(axis=1)
+
+    def _shadow_pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, float]] | None:
+        """The obstacles' round buffers of a hair less than the safety radius that are convex
+        (every turn of the ring one way, exactly: one with the smallest dent is left to GEOS),
+        in order of their boxes' centre x: (those
+        x, vertices (P, V, 2) padded with each one's last vertex, vertex means, (boxes
+        (P, 4), the largest half width)). Built once."""
+        if "_shadows" in self.__dict__:
+            return self.__dict__["_shadows"]
+        # Each obstacle grown by a hair less than the safety radius: inside the round buffer,
+        # so inside every buffer zone shrunk by TOUCH_M (`_inner`), here or in `grown`.
+        radius = self.safety_radius_m - 2.0 * TOUCH_M
+        shadows = None
+        if self._has_inner and self.raw and radius > 0:
+            grown = shapely.buffer(np.array(self.raw, dtype=object), radius, quad_segs=QUAD_SEGS)
+            grown = grown[(shapely.get_type_id(grown) == 3) & ~shapely.is_empty(grown)
+                          & (shapely.get_num_interior_rings(grown) == 0)]
+            coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(grown), return_index=True)
+            count = np.bincount(ring, minlength=len(grown))
+            first = np.concatenate([[0], np.cumsum(count)[:-1]])
+            open_ = np.arange(len(coords)) - first[ring] < count[ring] - 1  # without the closing point
+            xy, ring = coords[open_], ring[open_]
+            n = count - 1
+            start = np.concatenate([[0], np.cumsum(n)[:-1]])
+            pos = np.arange(len(xy)) - start[ring]
+            nxt = np.where(pos + 1 < n[ring], np.arange(len(xy)) + 1, start[ring])
+            e = xy[nxt] - xy
+            turn = e[:, 0] * e[nxt, 1] - e[:, 1] * e[nxt, 0]
+            convex = (n >= 3) & ((np.minimum.reduceat(turn, start) >= 0.0) | (np.maximum.reduceat(turn, start) <= 0.0))
+            convex &= shapely.area(grown) > 0
+            keep = np.flatnonzero(convex)
+            if len(keep):
+                width = int(n[keep].max())
+                at = start[keep][:, None] + np.minimum(np.arange(width)[None, :], n[keep][:, None] - 1)
+                verts = xy[at]  # (P, width, 2), a short ring repeating its last vertex
+                centres = np.add.reduceat(xy, start)[keep] / n[keep][:, None]
+                boxes = np.concatenate([verts.min(axis=1), verts.max(axis=1)], axis=1)
+                mid = 0.5 * (boxes[:, 0] + boxes[:, 2])
+                order = np.argsort(mid, kind="stable")
+                half = float(np.max(boxes[:, 2] - boxes[:, 0])) / 2.0
+                shadows = (mid[order], verts[order], centres[order], (boxes[order], half))
+        self.__dict__["_shadows"] = shadows
+        return shadows
 
     def _pieces_blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         coords = np.empty((len(a), 2, 2))

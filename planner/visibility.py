@@ -160,7 +160,7 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
         cand, gk = cand[keep], gk[keep]
         if len(cand) == 0:
             continue
-        ok = fs.segments_ok(here, nodes[cand])
+        ok = fs.fan_ok(here, nodes[cand])
         cand, gk = cand[ok], gk[ok]
         best[cand] = gk
         prev[cand] = j
@@ -202,6 +202,8 @@ class _Grid:
         occupied = self.first[1:] > self.first[:-1]
         self.centre, self.to_goal = self.centre[occupied], self.to_goal[occupied]
         self.start, self.stop = self.first[:-1][occupied], self.first[1:][occupied]
+        # the occupied cells are in order of their column i: a band of columns is a slice
+        self.column, self.lo, self.size, self.goal = ci[occupied], lo, size, nodes[1]
 
     def candidates(self, here: np.ndarray, budget: float, a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray:
         """Nodes (and the goal, 1) of every cell that may hold a point p with
@@ -209,16 +211,35 @@ class _Grid:
         cross(p - here, b) >= 0 (the side a taut path leaves a vertex on)."""
         if self.everything is not None:
             return self.everything
-        rel = self.centre - here
-        near = np.maximum(np.hypot(rel[:, 0], rel[:, 1]) - self.radius, 0.0) + self.to_goal <= budget
+        cells = self._band(here, budget)
+        rel = self.centre[cells] - here
+        near = np.maximum(np.hypot(rel[:, 0], rel[:, 1]) - self.radius, 0.0) + self.to_goal[cells] <= budget
         if a is not None and b is not None:
             for v in (a, b):
                 near &= _cross(rel, v) >= -self.radius * float(np.hypot(*v)) * (1 + 1e-9) - 1e-9
-        starts, stops = self.start[near], self.stop[near]
+        starts, stops = self.start[cells][near], self.stop[cells][near]
         counts = stops - starts
         total = int(counts.sum())
         idx = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
         return np.concatenate([[1], idx])
+
+    def _band(self, here: np.ndarray, budget: float) -> slice:
+        """The occupied cells in the columns a cell passing `candidates`' distance test can be
+        in: its centre c has |c here| + |c goal| <= budget + 2 radius (each distance is at most
+        a radius more than the cell's own), inside the ellipse of foci here and goal, whose
+        x extent is its centre -+ sqrt(a^2 - (dy / 2)^2) (a the half sum, dy the foci's y
+        gap). The cells left out fail that test: the answer is the same, the work smaller on
+        a large map."""
+        if not math.isfinite(budget):
+            return slice(None)
+        a = 0.5 * budget + self.radius
+        mid_x = 0.5 * (float(here[0]) + float(self.goal[0]))
+        dy = float(here[1]) - float(self.goal[1])
+        half = math.sqrt(max(a * a - 0.25 * dy * dy, 0.0)) + self.size  # a cell of slack for rounding
+        first = math.floor((mid_x - half - float(self.lo[0])) / self.size)
+        last = math.floor((mid_x + half - float(self.lo[0])) / self.size)
+        return slice(int(np.searchsorted(self.column, first, "left")),
+                     int(np.searchsorted(self.column, last, "right")))
 
 
 def _taut(d_in: np.ndarray, d_out: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from planner import visibility
+from planner import freespace, visibility
 from planner.freespace import CIRCUMSCRIBE, FreeSpace
 from planner.geo import LocalFrame
 from planner.visibility import corner_vertices, visibility_path
@@ -68,9 +68,11 @@ def _plain_shortest_path(fs: FreeSpace, start: np.ndarray, goal: np.ndarray) -> 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("large", ["", "cells", "cells+quick"])
 def test_fast_search_gives_the_plain_visibility_graphs_route(seed, large, monkeypatch):
-    if large:  # the cell grid large maps use, here on a small one (a few vertices per cell)
+    if large:  # the cell grid and the shadows large maps use, here on a small one (a few vertices per cell)
         monkeypatch.setattr(visibility, "GRID_MIN_NODES", 0)
         monkeypatch.setattr(visibility, "CELL_NODES", 3)
+        monkeypatch.setattr(freespace, "SHADOW_FROM_PIECES", 0)
+        monkeypatch.setattr(freespace, "SHADOW_FROM_TARGETS", 0)
     if large == "cells+quick":  # and the exact search bounded by a weighted search's path
         monkeypatch.setattr(visibility, "QUICK_FROM_NODES", 0)
     fs, start, goal = _random_map(seed)
@@ -115,3 +117,26 @@ def test_the_quick_bound_is_a_real_path_no_shorter_than_the_shortest():
     assert quick is not None and length * (1 - 1e-12) <= quick <= 1.5 * length
     # a bound no path fits in: no quick path
     assert visibility._quick_length(fs, start, goal, 0.9 * float(np.hypot(*(goal - start)))) is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sight_lines_blocked_by_a_shadow_are_blocked_and_the_fan_answers_as_whole_segments(seed, monkeypatch):
+    """`FreeSpace.fan_ok` (shadows of the convex buffers near the fan's point, then GEOS on the
+    rest) against every segment tested whole; a shadow never blocks a clear segment, and it
+    does the work it is there for (most blocked lines never reach GEOS)."""
+    monkeypatch.setattr(freespace, "SHADOW_FROM_PIECES", 0)
+    monkeypatch.setattr(freespace, "SHADOW_FROM_TARGETS", 0)
+    fs, start, goal = _random_map(seed)
+    rng = np.random.default_rng(seed)
+    for space in (fs, fs.grown(0.52)):
+        corners = corner_vertices(space).xy
+        shadowed = blocked = 0
+        for here in [start, goal, *corners[rng.choice(len(corners), 40, replace=False)]]:
+            targets = np.concatenate([corners, rng.uniform(0, SIDE, (100, 2))])
+            lines = shapely.linestrings(np.stack([np.repeat(here[None], len(targets), 0), targets], axis=1))
+            whole = shapely.covers(space._outer, lines) & ~shapely.intersects(space._inner, lines)
+            shadow = space._shadowed(here, targets)
+            assert not np.any(shadow & whole)
+            assert np.array_equal(space.fan_ok(here, targets), whole)
+            shadowed, blocked = shadowed + int(shadow.sum()), blocked + int((~whole).sum())
+        assert shadowed > 0.5 * blocked
