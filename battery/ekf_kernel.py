@@ -5,14 +5,12 @@ arrays of 4 it was ~60 calls of ~1 us, whatever the number of cells. Compiled, t
 step is one call whose cost is the arithmetic (and ~2 us of argument passing).
 
 The functions are compiled when this module is imported, for the one signature
-`CellEkf` calls them with (no compile on a live sample), and kept in numba's on-disk
-cache (cache=True: `__pycache__` beside this file, or the user's cache directory when the
-installation is read-only; NUMBA_CACHE_DIR overrides both). docs/battery.md gives the
-measured cold and warm costs.
-
-Arithmetic is IEEE like numpy's (no fastmath, so no reassociation or fused multiply-add)
-and division by zero gives inf/NaN as numpy does (error_model="numpy"), so the step gives
-the numpy step's numbers to rounding (tests/battery/test_ekf_reference.py).
+`CellEkf` calls them with (no compile on a live sample), and cached on disk; IEEE as
+numpy, so the step gives the numpy step's numbers to rounding
+(tests/battery/test_ekf_reference.py). See battery.compiled for both, and docs/battery.md
+for the measured cold and warm costs. Numba's generic array routines (np.sort,
+np.searchsorted, array-to-array copies) are written out as loops where they made the
+first compile seconds longer.
 """
 
 from __future__ import annotations
@@ -20,7 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from battery.compiled import compiled
 
 # the polynomial rows of a CellLookup table, each evaluated at [dz^3, dz^2, dz, 1]
 OCV, SLOPE, R0, R1, R2, C1, C2, TAU1, TAU2 = range(9)
@@ -45,7 +44,7 @@ EVALUATE_SIGNATURE = ("void(float64[:, :, ::1], float64[::1], float64[::1], int6
                       "float64[::1], float64[:, ::1], float64[:, :, ::1])")
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def table_row(edges: np.ndarray, origin: np.ndarray, z: float) -> tuple[int, float]:
     """The table interval of SOC z (row 0 below the grid, the last row above it) and z's
     distance from the interval's left end (see CellLookup).
@@ -62,14 +61,14 @@ def table_row(edges: np.ndarray, origin: np.ndarray, z: float) -> tuple[int, flo
     return lo, z - origin[lo]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def polynomial(coef: np.ndarray, dz: float) -> float:
     """coef . [dz^3, dz^2, dz, 1]: one row of the table at distance dz from its origin."""
     dz2 = dz * dz
     return float(coef[0] * (dz2 * dz) + coef[1] * dz2 + coef[2] * dz + coef[3])
 
 
-@njit(EVALUATE_SIGNATURE, cache=True, error_model="numpy")
+@compiled(EVALUATE_SIGNATURE)
 def evaluate_table(table: np.ndarray, edges: np.ndarray, origin: np.ndarray, n_cells: int,
                    z: np.ndarray, values: np.ndarray, coef: np.ndarray) -> None:
     """CellLookup.evaluate: every row at z[k] for cell k % n_cells, into values (m, 9),
@@ -84,7 +83,7 @@ def evaluate_table(table: np.ndarray, edges: np.ndarray, origin: np.ndarray, n_c
             values[k, r] = polynomial(piece[r], dz)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def predicted_covariance(f: np.ndarray, p: np.ndarray, b: np.ndarray, current_var: float,
                          q: np.ndarray, out: np.ndarray) -> None:
     """out = F P F^T + var_i B B^T + diag(q): the prior's doubt carried over the step, the
@@ -105,7 +104,7 @@ def predicted_covariance(f: np.ndarray, p: np.ndarray, b: np.ndarray, current_va
         out[i, i] += q[i]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def fuse_voltage(x: np.ndarray, p: np.ndarray, h: np.ndarray, innovation: float,
                  variance: float) -> float:
     """The scalar measurement update of one cell in place (innovation = predicted minus
@@ -128,13 +127,13 @@ def fuse_voltage(x: np.ndarray, p: np.ndarray, h: np.ndarray, innovation: float,
     return s
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def clip(value: float, lo: float, hi: float) -> float:
     """np.clip of one value (NaN stays NaN, as in numpy; Python's min and max would not)."""
     return float(np.minimum(np.maximum(value, lo), hi))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def project_onto_bounds(x: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
     """Move every state that left [lo, hi] back onto its bound, and the states correlated
     with it along (estimate projection, Simon & Chia 2002: x -= P e_j (x_j - bound) / P_jj),
@@ -165,7 +164,7 @@ def project_onto_bounds(x: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.nda
             x[c, j] = clip(x[c, j], lo[j], hi[j])
 
 
-@njit(STEP_SIGNATURE, cache=True, error_model="numpy")
+@compiled(STEP_SIGNATURE)
 def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray,
                current_now: np.ndarray, voltage: np.ndarray, measured: np.ndarray,
                normalized_innovation: np.ndarray,
@@ -266,7 +265,7 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
     project_onto_bounds(x, p, lo, hi)
 
 
-@njit(SIBLINGS_SIGNATURE, cache=True, error_model="numpy")
+@compiled(SIBLINGS_SIGNATURE)
 def drift_from_siblings(normalized_innovation: np.ndarray, measured: np.ndarray,
                         drift: np.ndarray, weight: float, threshold: float, found: np.ndarray,
                         newly_found: np.ndarray) -> int:

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from battery.cell import CellModel, CellParameters
+from battery.compiled import compiled
 from battery.errors import BatteryInputError
 from battery.validate import fraction, increasing, positive, series
 
@@ -247,9 +247,8 @@ def _per_cell(value: np.ndarray | float, n: int) -> np.ndarray:
 
 # the cells' limits are compiled: the estimator refreshes its SOP once a second, and as ~25
 # numpy calls on a pack's few cells the SOP was ~40 us, a tenth of every sample's budget
-@njit("void(" + "float64[:], float64, " + "float64[:], " * 12
-      + "float64, float64, float64, boolean, float64[::1], float64[::1], float64[:, ::1])",
-      cache=True, error_model="numpy")
+@compiled("void(" + "float64[:], float64, " + "float64[:], " * 12
+          + "float64, float64, float64, boolean, float64[::1], float64[::1], float64[:, ::1])")
 def _cell_limits(q: np.ndarray, eta: float, z: np.ndarray, z_sigma: np.ndarray,
                  v_c1: np.ndarray, v_c2: np.ndarray, ocv_v: np.ndarray, r0: np.ndarray,
                  r1: np.ndarray, c1: np.ndarray, r2: np.ndarray, c2: np.ndarray,
@@ -272,7 +271,7 @@ def _cell_limits(q: np.ndarray, eta: float, z: np.ndarray, z_sigma: np.ndarray,
         limits[2, k] = np.maximum((emf_h[k] - v_min[k]) / r_h[k], 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled()
 def _first_lowest(values: np.ndarray) -> int:
     """np.argmin (the first of equal values; the first NaN if there is one) written out:
     numba's own adds ~0.4 s per array layout to the first compile."""
@@ -285,7 +284,7 @@ def _first_lowest(values: np.ndarray) -> int:
     return best
 
 
-@njit("int64(float64[:, ::1], int64[::1], float64[::1])", cache=True, error_model="numpy")
+@compiled("int64(float64[:, ::1], int64[::1], float64[::1])")
 def _binding_limits(limits: np.ndarray, which: np.ndarray, cell_i: np.ndarray) -> int:
     """Per cell the limit that binds (its row, the first of equal ones) and its current;
     returns the weakest cell, the one whose current is the lowest (the first of equal)."""
