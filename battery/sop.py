@@ -154,10 +154,13 @@ def discharge_limits(
     With a `pulse` table for this horizon, the resistance of the step from the present
     `current_a` (per cell, A) to the limit's is the measured one (see `_pulse_limit`)."""
     _check_soc_limit(soc_limit)
+    n = np.size(z)
+    z, z_sigma, v_c1, v_c2 = (_per_cell(a, n) for a in (z, z_sigma, v_c1, v_c2))
     ecm = model.ecm_at(z)
     return discharge_limits_from_ecm(
-        model.capacity_ah, model.eta, z, z_sigma, v_c1, v_c2, model.ocv.voltage(z) + ocv_bias_v,
-        ecm.r0, ecm.r1, ecm.c1, ecm.r2, ecm.c2, c_rate=c_rate, v_min_v=v_min_v,
+        model.capacity_ah, model.eta, z, z_sigma, v_c1, v_c2,
+        _per_cell(model.ocv.voltage(z) + ocv_bias_v, n), ecm.r0, ecm.r1, ecm.c1, ecm.r2,
+        ecm.c2, c_rate=c_rate, v_min_v=v_min_v,
         v_max_v=v_max_v, z_min=z_min, horizon_s=horizon_s, soc_limit=soc_limit,
         resistance_factor=resistance_factor, pulse=pulse, current_a=current_a,
     )
@@ -194,13 +197,13 @@ def discharge_limits_from_ecm(
 ) -> SopResult:
     """`discharge_limits` for a caller that has the cells' OCV and ECM parameters at z
     already (the pack estimator's lookup table): capacity (Ah) and coulombic efficiency
-    of the cells, then the state and the parameters, each of shape (N,). `ocv_v` is the
-    OCV the filter believes: the table's plus its OCV bias (see the module's docstring)."""
+    of the cells, then the state and the parameters, each a float64 array of shape (N,)
+    (the compiled limits take nothing else). `ocv_v` is the OCV the filter believes: the
+    table's plus its OCV bias (see the module's docstring)."""
     _check_soc_limit(soc_limit)
-    n = np.size(z)
-    q, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, rf, v_min = (
-        _per_cell(a, n) for a in (capacity_ah, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2,
-                                  resistance_factor, v_min_v))
+    n = z.size
+    q = capacity_ah
+    rf, v_min = _per_cell(resistance_factor, n), _per_cell(v_min_v, n)
     emf_h, r_h = np.empty(n), np.empty(n)
     limits = np.empty((3, n))  # the rows follow LIMIT_NAMES
     _cell_limits(q, eta, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, rf, v_min, c_rate,

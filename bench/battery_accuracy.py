@@ -7,7 +7,9 @@ with 5 mV Gaussian noise, current with 0.1 A noise and a +0.2 A sensor bias, at 
 SOC (sigma 30 %); the PX4-style baseline starts the way PX4 does, from the voltage. Scores are for the pack SOC (the weakest cell, equation 27) and for
 the worst single cell.
 
-Then issue 14's mismatch cases (battery.mismatch; the PyBaMM ones need the `test` extra).
+Then issue 14's mismatch cases (battery.mismatch; the PyBaMM ones need the `test` extra),
+and the throughput: the compiled step (battery.ekf_kernel) beside the numpy step it replaced
+(tests/battery/test_ekf_reference.py), and what compiling costs a process that starts.
 
 Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0] [--throughput-only]
        [--reference-step]
@@ -18,7 +20,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -39,12 +45,12 @@ TARGETS = {"rmse_pct": 1.0, "inside_3sigma_pct": 99.0, "converge_s": 60.0,
            "baseline_ratio": 3.0, "cell_steps_per_s": 100_000}
 
 
-REPEATS = 3  # throughput: the best of 3 runs (the build machine is shared)
+REPEATS = 5  # throughput: the best of 5 runs (the build machine is shared)
 
 
 def _reference_step():
-    """The EKF step as it was before issue 14's fast step (tests/battery, a frozen copy),
-    or None where the tests are not installed."""
+    """The EKF step in numpy, as it was before the compiled one (tests/battery, a frozen
+    copy), or None where the tests are not installed."""
     try:
         from tests.battery.test_ekf_reference import ReferenceCellEkf
     except ImportError as exc:
@@ -110,12 +116,58 @@ def update_throughput(spec, sensor: SensorNoise, seed: int, filters: dict,
     return best_rates(run_once, filters)
 
 
+# a process that starts the estimator: imports it, makes one, and fuses its first samples
+_START = """
+import json, sys, time
+cpu0, wall0 = time.process_time(), time.perf_counter()
+from battery.estimator import PackEstimator
+from battery.measurement import Measurement
+from battery.pack import load_pack_spec
+cpu1, wall1 = time.process_time(), time.perf_counter()
+est = PackEstimator(load_pack_spec(), initial_soc=0.8, initial_soc_sigma=0.1)
+est.update(Measurement(0.0, 10.0, [3.9, 3.91, 3.9, 3.89], None))
+wall2 = time.perf_counter()
+est.update(Measurement(0.1, 10.0, [3.9, 3.91, 3.9, 3.89], None))
+wall3 = time.perf_counter()
+print(json.dumps({"import_cpu_s": cpu1 - cpu0, "import_wall_s": wall1 - wall0,
+                  "first_sample_s": wall2 - wall1, "second_sample_s": wall3 - wall2}))
+"""
+
+
+def startup_section() -> dict:
+    """What the compiled step costs a process at start: importing battery.estimator with
+    numba's cache empty (the first run after an install: everything is compiled) and full
+    (every later run), and the first two samples after it (no compile: the signatures are
+    compiled at import). Fresh processes, cache in a temporary NUMBA_CACHE_DIR; CPU time
+    is the child's (its wall time counts the machine's other jobs)."""
+    root = Path(__file__).resolve().parents[1]
+    runs = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for name in ("cold", "warm"):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            out = subprocess.run([sys.executable, "-c", _START], cwd=root, env=env, check=True,
+                                 capture_output=True, text=True).stdout
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            runs[name] = {**json.loads(out.splitlines()[-1]),
+                          "process_cpu_s": (after.ru_utime + after.ru_stime)
+                          - (before.ru_utime + before.ru_stime)}
+    print("\nstart-up (fresh process: import battery.estimator, then its first two samples)")
+    print(f"{'numba cache':<14}{'import CPU s':>13}{'import wall s':>14}{'1st sample ms':>15}"
+          f"{'2nd sample ms':>15}{'process CPU s':>15}")
+    for name, r in runs.items():
+        print(f"{name:<14}{r['import_cpu_s']:>13.2f}{r['import_wall_s']:>14.2f}"
+              f"{1e3 * r['first_sample_s']:>15.2f}{1e3 * r['second_sample_s']:>15.2f}"
+              f"{r['process_cpu_s']:>15.2f}")
+    return {f"{name}_cache_{key}": value for name, r in runs.items() for key, value in r.items()}
+
+
 def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float | None) -> tuple:
-    """The throughput table, the reference step beside the fast one: (rates, checks)."""
-    filters = {"fast": CellEkf}
+    """The throughput table, the numpy step beside the compiled one: (rates, checks)."""
+    filters = {"compiled": CellEkf}
     reference = _reference_step()
     if reference is not None:
-        filters = {"reference": reference, "fast": CellEkf}
+        filters = {"numpy": reference, "compiled": CellEkf}
     rows = [
         (f"one {spec.ns}-cell pack: PackEstimator.update (incl. SOP)", "cell_steps_per_s",
          update_throughput(spec, sensor, seed, filters), True),
@@ -127,22 +179,23 @@ def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float |
          throughput(spec, 256, filters, steps=1000), False),
     ]
     if batch_rate is not None:
-        rows.append(("Monte-Carlo run, one batched EKF (fast step)",
-                     "batched_monte_carlo_cell_steps_per_s", {"fast": batch_rate}, False))
+        rows.append(("Monte-Carlo run, one batched EKF (compiled step)",
+                     "batched_monte_carlo_cell_steps_per_s", {"compiled": batch_rate}, False))
     target = TARGETS["cell_steps_per_s"]
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"\nthroughput, cell-steps per CPU-second (best of {REPEATS}, the steps taking turns; "
-          f"target {target:,}); reference: the step before issue 14's fast one")
-    print(f"{'what':<54}{'reference':>11}{'fast':>11}{'speed-up':>10}{'target':>8}")
-    rates, checks = {}, {}
+          f"target {target:,}; load average {load}); numpy: the step before the compiled one")
+    print(f"{'what':<54}{'numpy':>11}{'compiled':>11}{'speed-up':>10}{'target':>8}")
+    rates, checks = {"load_average_1min": os.getloadavg()[0]}, {}
     for label, key, rate, checked in rows:
-        fast, ref = rate["fast"], rate.get("reference", math.nan)
+        fast, ref = rate["compiled"], rate.get("numpy", math.nan)
         met = ("yes" if fast >= target else "NO") if checked else ""
         ref_s = "-" if math.isnan(ref) else f"{ref:,.0f}"
         gain = "-" if math.isnan(ref) else f"{fast / ref:.2f}x"
         print(f"{label:<54}{ref_s:>11}{fast:>11,.0f}{gain:>10}{met:>8}")
         rates[key] = fast
-        if "reference" in rate:
-            rates[f"reference_{key}"] = ref
+        if "numpy" in rate:
+            rates[f"numpy_{key}"] = ref
         if checked:
             checks[{"cell_steps_per_s": "throughput_one_pack_update",
                     "ekf_step_cell_steps_per_s": "throughput_one_pack_step",
@@ -249,6 +302,7 @@ def main() -> None:
                          drop_fraction=0.2)
     if args.throughput_only:
         rates, checks = throughput_section(spec, sensor, args.seed, None)
+        rates.update(startup_section())
         print(json.dumps({"seed": args.seed, **rates,
                           **{f"target_{k}_met": v for k, v in checks.items()}}))
         return
@@ -346,6 +400,7 @@ def main() -> None:
 
     batch_rate = float(np.mean(batch_rates))
     rates, throughput_checks = throughput_section(spec, sensor, args.seed, batch_rate)
+    rates.update(startup_section())
     checks = {
         "rmse": all(figures[f]["soc_rmse_pct"] <= TARGETS["rmse_pct"] for f in FLIGHTS),
         "inside_3sigma": all(figures[f]["inside_3sigma_pct"] >= TARGETS["inside_3sigma_pct"] for f in FLIGHTS),

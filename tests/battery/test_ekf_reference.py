@@ -7,6 +7,11 @@ bench/battery_accuracy.py prints beside the compiled step (battery.ekf_kernel). 
 optimise it; `battery.ekf` is where speed goes. It takes its lookup table from
 `battery.ekf.CellLookup`, whose values tests/battery/test_ekf_fast_path.py checks against
 `OcvCurve` and `CellModel.ecm_at` directly.
+
+Two more pieces of the update were compiled with it and are kept here as they were, in
+numpy and Python, as the oracles of theirs: the SOP's ECM limits (`reference_ecm_limits`,
+battery.sop.discharge_limits_from_ecm without a pulse table) and PackEstimator's sibling
+check (`reference_drift_from_siblings`).
 """
 
 from __future__ import annotations
@@ -326,6 +331,53 @@ class ReferenceCellEkf:
 
 
 
+def reference_ecm_limits(q, eta, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, *, c_rate,
+                         v_min_v, v_max_v, z_min, horizon_s, soc_limit, resistance_factor):
+    """battery.sop.discharge_limits_from_ecm's ECM path as it was in numpy (commit 0a5621e):
+    (cell limits (3, N), the binding row per cell, weakest cell, pack current, pack power)."""
+    e1 = np.exp(-horizon_s / (r1 * c1))
+    e2 = np.exp(-horizon_s / (r2 * c2))
+    emf_h = ocv_v - v_c1 * e1 - v_c2 * e2  # the RC voltages decay over the horizon
+    r_h = (r0 + r1 * (1.0 - e1) + r2 * (1.0 - e2)) * resistance_factor
+
+    n = z.size
+    limits = np.empty((3, n))  # the rows follow LIMIT_NAMES
+    i_c = limits[0]
+    i_c[...] = c_rate * q
+    margin = np.maximum(z - 3.0 * z_sigma - z_min, 0.0)
+    if soc_limit == "paper":
+        np.multiply(margin * c_rate, q, out=limits[1])
+    else:
+        np.divide(margin * 3600.0 * q, eta * horizon_s, out=limits[1])
+    np.maximum((emf_h - v_min_v) / r_h, 0.0, out=limits[2])
+    which = limits.argmin(axis=0)
+    cell_i = limits[which, np.arange(n)]
+
+    weakest = int(cell_i.argmin())
+    i_pack = float(cell_i[weakest])
+    v_t = emf_h - r_h * i_pack
+    p_sum = float((i_pack * v_t).sum())
+    p_rated = n * float((v_max_v * i_c).min())
+    return limits, which, weakest, i_pack, max(min(p_rated, p_sum), 0.0)
+
+
+def reference_drift_from_siblings(r, measured, unlike, found, a, threshold):
+    """PackEstimator._compare_siblings as it was in Python (commit 0a5621e), without the
+    refilter: the cells found unlike their siblings this step, in order."""
+    read = sorted(x for x, m in zip(r, measured, strict=True) if m)
+    n = len(read)
+    if n < 3:  # with two cells, which one is unlike the other?
+        return []
+    median = read[n // 2] if n % 2 else 0.5 * (read[n // 2 - 1] + read[n // 2])
+    newly = []
+    for k, (x, m) in enumerate(zip(r, measured, strict=True)):
+        unlike[k] += a * ((x - median if m else 0.0) - unlike[k])
+        if abs(unlike[k]) > threshold and not found[k]:
+            newly.append(k)
+            found[k] = True
+    return newly
+
+
 # -- the fast step against the reference ---------------------------------------------------
 
 import dataclasses  # noqa: E402  (the tests below; the reference above needs nothing else)
@@ -477,3 +529,68 @@ def test_the_pack_estimator_publishes_the_same_estimates(spec, start, monkeypatc
     names = [f.name for f in dataclasses.fields(PackEstimate)]
     assert sorted(vars(last)) == sorted(names)
     assert last == PackEstimate(**{n: getattr(last, n) for n in names})
+
+
+@pytest.mark.parametrize("soc_limit", ["paper", "horizon"])
+def test_the_compiled_sop_limits_equal_the_numpy_ones(spec, soc_limit):
+    """Random cell states (empty and full cells, high and low voltage limits, cells with no
+    SOC margin) through the compiled limits and the numpy ones."""
+    from battery.ekf import C1, C2, R0, R1, R2
+    from battery.sop import LIMIT_NAMES, discharge_limits_from_ecm
+
+    rng = np.random.default_rng(11)
+    n = 6
+    model = spec.cell_model().subset(np.arange(n) % spec.ns)
+    bound = {"c_rate": 0, "soc": 0, "voltage": 0}
+    for k in range(300):
+        z = rng.uniform(0.0, 1.0, n)
+        z[k % n] = 0.0 if k % 3 == 0 else z[k % n]  # a cell with no SOC margin
+        sigma = rng.uniform(0.0, 0.05, n)
+        v1, v2 = rng.uniform(0.0, 0.1, n), rng.uniform(0.0, 0.05, n)
+        ocv = rng.uniform(3.3, 4.2, n)
+        rf = rng.uniform(0.5, 2.0, n)
+        v_min = rng.uniform(3.0, 3.8, n)
+        values = CellLookup(model).evaluate(z)[0]
+        args = (model.capacity_ah, model.eta, z, sigma, v1, v2, ocv, values[:, R0],
+                values[:, R1], values[:, C1], values[:, R2], values[:, C2])
+        kw = {"c_rate": float(rng.uniform(0.2, 15.0)), "v_min_v": v_min,
+              "v_max_v": np.full(n, 4.2), "z_min": 0.05, "horizon_s": float(rng.uniform(2, 30)),
+              "soc_limit": soc_limit, "resistance_factor": rf}
+        got = discharge_limits_from_ecm(*args, **kw)
+        limits, which, weakest, i_pack, power = reference_ecm_limits(*args, **kw)
+        np.testing.assert_allclose(got.cell_current_a, limits[which, np.arange(n)], rtol=1e-12)
+        assert got.cell_limit == tuple(LIMIT_NAMES[j] for j in which)
+        assert (got.weakest_cell, got.limit) == (weakest, LIMIT_NAMES[which[weakest]])
+        assert got.current_a == pytest.approx(i_pack, rel=1e-12)
+        assert got.power_w == pytest.approx(power, rel=1e-12, abs=1e-12)
+        for name in got.cell_limit:
+            bound[name] += 1
+    # each limit bound cells somewhere (the C-rate one only with the horizon SOC limit: the
+    # paper's SOC limit is the C-rate one times a margin below 1)
+    assert bound["soc"] > 50 and bound["voltage"] > 50, bound
+    assert (bound["c_rate"] > 50) == (soc_limit == "horizon"), bound
+
+
+def test_the_compiled_sibling_check_equals_the_python_one():
+    """Innovations of 5 cells with cells unmeasured at random (some steps fewer than three
+    measured, where nothing is compared), one cell drifting apart, then another."""
+    from battery.ekf_kernel import drift_from_siblings
+
+    rng = np.random.default_rng(5)
+    n = 5
+    drift, found, newly = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+    ref_drift, ref_found = [0.0] * n, [False] * n
+    events = []
+    for k in range(2000):
+        r = rng.standard_normal(n)
+        r[1] += 0.6 if k > 300 else 0.0
+        r[3] -= 0.8 if k > 1200 else 0.0
+        measured = rng.random(n) > (0.6 if k % 50 == 0 else 0.1)
+        a = float(rng.uniform(0.002, 0.01))
+        count = drift_from_siblings(r, measured, drift, a, 0.25, found, newly)
+        want = reference_drift_from_siblings(r.tolist(), measured.tolist(), ref_drift, ref_found,
+                                             a, 0.25)
+        assert list(np.flatnonzero(newly)) == want and count == len(want), k
+        np.testing.assert_allclose(drift, ref_drift, rtol=1e-12, atol=1e-15, err_msg=str(k))
+        events += [(k, c) for c in want]
+    assert [c for _, c in events] == [1, 3]  # both drifting cells, once each

@@ -1,0 +1,126 @@
+"""The compiled parts of the battery estimator (battery.ekf_kernel, battery.compiled) as a
+caller meets them: the inputs the numpy step took, no compile after import, and a cache
+where the installation is read-only. Their numbers against the numpy step are checked in
+tests/battery/test_ekf_reference.py."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from battery.ekf import CellEkf
+from battery.ekf_kernel import drift_from_siblings, evaluate_table, step_cells
+from battery.estimator import PackEstimator
+from battery.measurement import Measurement
+from battery.pack import load_pack_spec
+from battery.sop import _binding_limits, _cell_limits, _first_lowest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_pack_spec()
+
+
+def test_the_step_takes_what_the_numpy_step_took_with_the_same_numbers(spec):
+    """Lists and tuples, integer currents and masks, a row of a recorded (N, k) array (not
+    contiguous) and per-filter currents: converted, not refused, and nothing is compiled
+    for them (each compiled function keeps its one signature)."""
+    model = spec.cell_model()
+    plain = CellEkf(model, np.full(4, 0.8), np.full(4, 0.1), None, True, True, True, True)
+    other = CellEkf(model, np.full(4, 0.8), np.full(4, 0.1), None, True, True, True, True)
+    rng = np.random.default_rng(1)
+    volts = 3.9 + 0.01 * rng.standard_normal((4, 50))  # column k is step k: strided rows
+    for k in range(50):
+        v = volts[:, k]
+        mask = np.array([True, k % 7 != 0, True, True])
+        current = 12 + k % 3
+        plain.step(0.1, float(current), float(current), np.ascontiguousarray(v), mask)
+        if k % 3 == 0:
+            other.step(0.1, current, current, v.tolist(), mask.tolist())
+        elif k % 3 == 1:
+            other.step(0.1, np.full(4, current), np.full(4, current), v, mask.astype(int))
+        else:
+            other.step(0.1, current, current, tuple(v.tolist()), tuple(mask.tolist()))
+        np.testing.assert_array_equal(other.x, plain.x)
+        np.testing.assert_array_equal(other.p, plain.p)
+    for function in (step_cells, evaluate_table, drift_from_siblings, _cell_limits,
+                     _binding_limits):
+        assert len(function.signatures) == 1, function
+
+
+def test_the_first_live_sample_compiles_nothing(spec):
+    """Compiled at import: a new estimator's first samples (every mode) find the machine
+    code there; numba would otherwise add signatures as it compiled them."""
+    before = {f: len(f.overloads) for f in (step_cells, evaluate_table, drift_from_siblings)}
+    for current, cells in ((10.0, [3.9, 3.91, 3.9, 3.89]), (10.0, None), (None, [3.9] * 4)):
+        est = PackEstimator(spec, initial_soc=0.8)
+        for k in range(3):
+            est.update(Measurement(0.1 * k, current, cells, 15.6))
+        assert est.estimate is not None and np.isfinite(est.estimate.soc)
+    assert {f: len(f.overloads) for f in before} == before
+
+
+def test_first_lowest_is_numpys_argmin():
+    rng = np.random.default_rng(3)
+    cases = [[3.0, 1.0, 1.0, 2.0], [np.nan, 1.0, 0.0], [1.0, np.nan, 0.0, np.nan], [2.0, 2.0],
+             [5.0], [1.0, 0.0, np.nan], [-np.inf, -np.inf, 0.0]]
+    cases += [np.where(rng.random(6) < 0.1, np.nan, rng.integers(0, 3, 6)).tolist()
+              for _ in range(200)]
+    for values in cases:
+        a = np.array(values, dtype=float)
+        assert _first_lowest(a) == int(np.argmin(a)), values
+        assert _first_lowest(a[::-1]) == int(np.argmin(a[::-1])), values  # strided
+
+
+def _can_mount_read_only() -> bool:
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run(["unshare", "-m", "true"], capture_output=True)
+    return probe.returncode == 0
+
+
+@pytest.mark.skipif(not _can_mount_read_only(), reason="needs a mount namespace (unshare -m)")
+def test_a_read_only_install_with_a_read_only_home_still_caches(tmp_path):
+    """numba caches beside the source or in the user's cache directory and raises
+    RuntimeError at import when neither can be written (the app would not start):
+    battery.compiled then caches in the user's folder in the temporary directory. The
+    package is copied into a folder mounted read-only (root ignores file modes), which is
+    also HOME."""
+    ro = tmp_path / "ro"
+    shutil.copytree(ROOT / "battery", ro / "battery",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (ro / "home").mkdir()
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    script = tmp_path / "probe.py"
+    script.write_text(
+        "import errno, sys\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "import numba\n"
+        "import battery.compiled as c\n"
+        "try:\n"
+        "    open(sys.argv[1] + '/w', 'w')\n"
+        "    read_only = False\n"
+        "except OSError as e:\n"
+        "    read_only = e.errno == errno.EROFS\n"
+        "print(c.CACHE, numba.config.CACHE_DIR, read_only)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(HOME=str(ro / "home"), XDG_CACHE_HOME=str(ro / "home" / ".cache"),
+               TMPDIR=str(tmp), PYTHONDONTWRITEBYTECODE="1")
+    shell = (f"mount --bind {ro} {ro} && mount -o remount,ro,bind {ro} && "
+             f"exec {sys.executable} {script} {ro}")
+    run = subprocess.run(["unshare", "-m", "sh", "-c", shell], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    cached, folder, read_only = run.stdout.split()
+    assert read_only == "True"  # the package's folder could not be written
+    assert cached == "True" and folder == str(tmp / f"eepp-numba-cache-{os.getuid()}")
