@@ -9,7 +9,9 @@ visibility path) on every map, within 3 % of the lower bound on the median map; 
 10,000-footprint city <= 10 s and <= 1 GB; exact search >= 100x faster than enumeration
 wherever enumeration finishes (each enumeration is cut at a time limit).
 
-Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only] [--json]
+Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only [--compare-old]] [--json]
+(--compare-old: the speed targets also with the visibility search as it was before issue 13's
+shadows and column bands, `old_search`, side by side.)
 Prints tables, then as its last line one JSON object of the figures (--json: only that).
 """
 
@@ -211,9 +213,30 @@ def city_geojson(footprints: int = 10000, seed: int = 1) -> tuple[str, tuple, tu
     return json.dumps(doc), (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
 
 
-def city_run(footprints: int) -> dict:
+@contextlib.contextmanager
+def old_search():
+    """The visibility search as it was before issue 13's shadows and column bands, kept here
+    only to be compared with: every sight line goes to GEOS (`FreeSpace.segments_ok`, not
+    `fan_ok`) and every occupied cell of the grid is looked at. Same routes, slower."""
+    from planner import freespace, visibility
+
+    saved = freespace.FreeSpace.fan_ok, visibility._Grid._band
+    freespace.FreeSpace.fan_ok = lambda self, here, targets: self.segments_ok(here, targets)
+    visibility._Grid._band = lambda self, here, budget: slice(None)
+    try:
+        yield
+    finally:
+        freespace.FreeSpace.fan_ok, visibility._Grid._band = saved
+
+
+def city_run(footprints: int, old: bool = False) -> dict:
     """Plan across the city once, in this process (run in a child process, so that its
-    peak resident memory is the plan's own)."""
+    peak resident memory is the plan's own); `old`: with `old_search`."""
+    with old_search() if old else contextlib.nullcontext():
+        return _city_run(footprints)
+
+
+def _city_run(footprints: int) -> dict:
     text, start, goal = city_geojson(footprints)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "district.geojson")
@@ -232,12 +255,14 @@ def city_run(footprints: int) -> dict:
             "timings_s": {k: v for k, v in r.timings_s.items() if k.startswith("cpu_")}, "notes": r.notes}
 
 
-def city_child(n: int, timeout_s: float) -> dict:
+def city_child(n: int, timeout_s: float, old: bool = False) -> dict:
     """Plan across an n-footprint city in a child process (its own peak memory); prints
-    one line of figures."""
-    print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process)")
+    one line of figures. `old`: with `old_search`."""
+    print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process"
+          f"{', the old visibility search' if old else ''})")
     try:
-        child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n)],
+        child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n),
+                                *(["--old-search"] if old else [])],
                                capture_output=True, text=True, timeout=timeout_s, check=False)
     except subprocess.TimeoutExpired:
         print(f"did not finish within {timeout_s:g} s")
@@ -260,22 +285,36 @@ def _visibility_cpu(t: dict) -> float:
     return t.get("cpu_visibility_s", 0.0) + t.get("cpu_spp_search_s", 0.0)
 
 
+def _demo_and_largest(profile) -> tuple[dict, dict]:
+    """The demo map (best of 7) and 1000 random obstacles (best of 2), default method."""
+    d = load_map("demo")
+    _, t = timed_plan(d, d.takeoff, d.landing, profile, "physics", 7, method="optimal")
+    demo = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"], "cpu_phases_s": t}
+    m, s, g = random_map(1000, seed=1000)
+    _, t = timed_plan(m, s, g, profile, "physics", repeats=2, method="optimal")
+    largest = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"],
+               "cpu_visibility_searches_s": _visibility_cpu(t)}
+    return demo, largest
+
+
 def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int | None, city_timeout_s: float | None,
-                  city: dict | None = None) -> dict:
+                  city: dict | None = None, compare_old: bool = False) -> dict:
     """The issue's three speed targets side by side (default method, planner CPU time):
     the demo map (<= 50 ms), 1000 random obstacles (<= 2 s), the city (<= 10 s, <= 1 GB).
-    Figures already measured are passed in; missing ones are measured here."""
-    if demo is None:
-        d = load_map("demo")
-        _, t = timed_plan(d, d.takeoff, d.landing, profile, "physics", 7, method="optimal")
-        demo = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"], "cpu_phases_s": t}
-    if largest is None:
-        m, s, g = random_map(1000, seed=1000)
-        _, t = timed_plan(m, s, g, profile, "physics", repeats=2, method="optimal")
-        largest = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"],
-                   "cpu_visibility_searches_s": _visibility_cpu(t)}
+    Figures already measured are passed in; missing ones are measured here. `compare_old`:
+    each also with `old_search` (column `old CPU s`)."""
+    if demo is None or largest is None:
+        demo, largest = _demo_and_largest(profile)
     if city is None and city_n:
         city = city_child(city_n, city_timeout_s or 600.0)
+    old: dict[str, float | None] = {}
+    if compare_old:
+        with old_search():
+            old_demo, old_largest = _demo_and_largest(profile)
+        old = {"demo": old_demo["cpu_eepp_time_s"], "random_1000": old_largest["cpu_eepp_time_s"]}
+        if city_n:
+            old_city = city_child(city_n, city_timeout_s or 600.0, old=True)
+            old[f"city_{city_n}"] = old_city["cpu_total_s"] if old_city.get("finished") else None
     rows = {"demo": (7, demo["cpu_eepp_time_s"], demo["eepp_time_s"], _visibility_cpu(demo["cpu_phases_s"]), 0.05),
             "random_1000": (1000, largest["cpu_eepp_time_s"], largest["eepp_time_s"],
                             largest["cpu_visibility_searches_s"], 2.0)}
@@ -283,14 +322,19 @@ def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int 
         rows[f"city_{city['footprints']}"] = (city["footprints"], city["cpu_total_s"], city["total_s"],
                                               _visibility_cpu(city["timings_s"]), 10.0)
     print("\nSpeed targets, default method (CPU time of the planner; wall time on a shared machine)")
-    print(f"{'map':12} {'obstacles':>9} {'CPU s':>8} {'wall s':>8} {'visib. s':>8} {'target s':>8} {'met':>5}")
+    print(f"{'map':12} {'obstacles':>9} {'old CPU s':>9} {'CPU s':>8} {'wall s':>8} {'visib. s':>8} {'target s':>8} {'met':>5}")
     out: dict = {}
     for name, (n, cpu, wall, vis, target) in rows.items():
         # the city's target is for 10,000 footprints: a smaller district only shows the trend
         met = cpu <= target if not name.startswith("city") or n >= 10000 else None
-        print(f"{name:12} {n:9d} {cpu:8.3f} {wall:8.3f} {vis:8.3f} {target:8.2f} {'-' if met is None else str(met):>5}")
+        before = old.get(name)
+        before_text = "-" if before is None else f"{before:.3f}"
+        print(f"{name:12} {n:9d} {before_text:>9} {cpu:8.3f} {wall:8.3f} {vis:8.3f} {target:8.2f} "
+              f"{'-' if met is None else str(met):>5}")
         out[name] = {"obstacles": n, "cpu_time_s": cpu, "wall_time_s": wall, "cpu_visibility_searches_s": vis,
                      "target_s": target, "met": met}
+        if compare_old:
+            out[name]["old_search_cpu_time_s"] = before
     if city is not None and not city.get("finished"):
         print(f"city_{city['footprints']:<7} {city['footprints']:9d}  did not finish")
         out[f"city_{city['footprints']}"] = {"obstacles": city["footprints"], "finished": False}
@@ -307,11 +351,16 @@ def main() -> None:
     ap.add_argument("--city-timeout", type=float, default=600.0, metavar="S", help="give the city up after S s (600)")
     ap.add_argument("--speed-only", action="store_true",
                     help="only the speed targets: the demo, 1000 obstacles and the city, side by side")
+    ap.add_argument("--compare-old", action="store_true",
+                    help="with --speed-only: also with the visibility search before issue 13's speed work")
     ap.add_argument("--json", action="store_true", help="print only the one JSON object, no tables")
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
+    ap.add_argument("--old-search", action="store_true", help=argparse.SUPPRESS)  # ... with old_search
     args = ap.parse_args()
+    if args.compare_old and not args.speed_only:
+        ap.error("--compare-old goes with --speed-only")
     if args.city_only:
-        print(json.dumps(city_run(args.city_only)))
+        print(json.dumps(city_run(args.city_only, old=args.old_search)))
         return
     with contextlib.redirect_stdout(io.StringIO()) if args.json else contextlib.nullcontext():
         figures = run(args)
@@ -322,7 +371,8 @@ def run(args: argparse.Namespace) -> dict:
     """Every table (printed) and the figures behind them."""
     profile = load_profile()
     if args.speed_only:
-        figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout)}
+        figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout,
+                                          compare_old=args.compare_old)}
         figures["load_average_1min"] = os.getloadavg()[0]
         return figures
     repeats = 3 if args.quick else 7

@@ -32,11 +32,11 @@ TOUCH_M = 1e-3
 FIRST_PIECE_M = 25.0
 # Sight lines from one point (FreeSpace.fan_ok) are first checked against the shadows of the
 # convex buffer zones within this distance of it.
-SHADOW_REACH_M = 120.0
+SHADOW_REACH_M = 60.0
 # ... on maps of at least this many buffer zones, for fans of at least this many lines (fewer
 # are tested faster by GEOS alone: the demo map's searches took twice as long with shadows).
 SHADOW_FROM_PIECES = 200
-SHADOW_FROM_TARGETS = 16
+SHADOW_FROM_TARGETS = 32
 # Lines this close (relative) to a piece's extreme vertex are left to GEOS (rounding).
 SHADOW_MARGIN = 1e-9
 
