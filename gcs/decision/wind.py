@@ -85,6 +85,14 @@ def vehicle_wind_bound(e: WindEstimate) -> Wind:
     return Wind(bound, float(round(e.from_deg)) % 360.0)
 
 
+def residual_wind_bound(r: ResidualWind) -> Wind:
+    """The power-residual fit as a wind to price with: as the vehicle's estimate when its
+    direction is known, else the stronger of its two minima + 3 sigma from the worst direction."""
+    if r.direction_known:
+        return vehicle_wind_bound(r.as_wind_estimate())
+    return Wind(round(r.priced_speed_mps + SIGMAS * (r.sigma_mps or 0.0), 1), None)
+
+
 def _age(estimate: WindEstimate | None, now_s: float | None, max_age_s: float) -> float | None:
     """How old the estimate is (vehicle s), None when it has no time or is not recent."""
     if estimate is None or estimate.vehicle_s is None or now_s is None:
@@ -105,7 +113,7 @@ def wind_in_use(user: Wind, estimate: WindEstimate | None, now_s: float | None,
         fitted = residual.as_wind_estimate()
         age = _age(fitted, now_s, RESIDUAL_WIND_MAX_AGE_S)
         if age is not None:
-            return WindInUse(vehicle_wind_bound(fitted), RESIDUAL, fitted, age, residual)
+            return WindInUse(residual_wind_bound(residual), RESIDUAL, fitted, age, residual)
     if user.speed_mps > 0.0:
         return WindInUse(user, USER, residual=residual)
     return WindInUse(CALM, NONE, residual=residual)

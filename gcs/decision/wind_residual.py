@@ -57,13 +57,18 @@ SCALE_BOUNDS = (0.5, 2.0)  # k outside: not a model error the fit should absorb
 # Starts: the best wind of a coarse grid, the best one at least GRID_RIVAL_APART_MPS away
 # from it, and the last answer. Seen on synthetic windows and in flight: a second minimum
 # of the bowl can fit nearly as well (often near the mirror of the first); one that fits
-# within AMBIGUOUS_CHI2 of the best, elsewhere, makes the wind "not observable" rather than
-# a coin toss.
+# within AMBIGUOUS_CHI2 of the best, elsewhere, makes the direction "not known" (the speed
+# is still priced, from the worst direction) rather than a coin toss.
 GRID_STEP_MPS = 1.5
 GRID_MAX_MPS = 18.0
 GRID_DIRECTION_DEG = 15.0
 GRID_RIVAL_APART_MPS = 3.0
-AMBIGUOUS_CHI2 = 9.0  # likelihood-ratio distance (in sigma^2 units) of a rival minimum
+# Likelihood-ratio distance (chi^2 in the fit's s^2) within which another minimum leaves
+# the direction unknown. Not 9: on the built-in vehicle (our own power model, gusts of
+# 15 %) the wrong one of a wind and its mirror fitted better by up to chi^2 48 (4 flights
+# of one route, the mirror won 2), the gusts' share of the power being larger than s^2
+# holds; on synthetic windows from the model the mirror was 750 and more worse.
+AMBIGUOUS_CHI2 = 100.0
 AMBIGUOUS_APART_MPS = 0.5  # and at least this far from the best (or 3 sigma)
 
 
@@ -108,6 +113,22 @@ class ResidualWind:
     scale_sigma: float | None = None
     condition: float | None = None
     rms_w: float | None = None  # residual power after the fit
+    # a second minimum elsewhere (the mirror, or one that fits within AMBIGUOUS_CHI2): the
+    # direction is then not known, and the stronger of the two speeds is what is priced
+    rival_east_mps: float | None = None
+    rival_north_mps: float | None = None
+    rival_chi2: float | None = None  # how much worse the best other minimum fits (None: there is none)
+
+    @property
+    def direction_known(self) -> bool:
+        return self.rival_east_mps is None
+
+    @property
+    def priced_speed_mps(self) -> float:
+        """The speed an upper bound starts from: the fit's, or the rival's when stronger."""
+        if self.rival_east_mps is None or self.rival_north_mps is None:
+            return self.speed_mps
+        return max(self.speed_mps, math.hypot(self.rival_east_mps, self.rival_north_mps))
 
     @property
     def speed_mps(self) -> float:
@@ -130,7 +151,11 @@ class ResidualWind:
     def describe(self) -> str:
         if not self.observable:
             return f"power residual not observable yet ({self.reason})"
-        return (f"{self.speed_mps:.1f} +- {3.0 * (self.sigma_mps or 0.0):.1f} m/s from {self.from_deg:.0f} deg, "
+        where = f"from {self.from_deg:.0f} deg"
+        if self.rival_east_mps is not None and self.rival_north_mps is not None:
+            rival = np.array([self.rival_east_mps, self.rival_north_mps])
+            where = f"{where} or {_wind_text(rival)} (direction not known)"
+        return (f"{self.speed_mps:.1f} +- {3.0 * (self.sigma_mps or 0.0):.1f} m/s {where}, "
                 f"model x{self.scale or 1.0:.3f}, {self.samples} samples over {self.span_s:.0f} s")
 
     def as_dict(self) -> dict[str, Any]:
@@ -138,7 +163,8 @@ class ResidualWind:
                                "span_s": self.span_s, "condition": self.condition}
         if self.observable:
             out.update({"speed_mps": self.speed_mps, "from_deg": self.from_deg, "sigma_mps": self.sigma_mps,
-                        "scale": self.scale, "scale_sigma": self.scale_sigma, "rms_w": self.rms_w})
+                        "scale": self.scale, "scale_sigma": self.scale_sigma, "rms_w": self.rms_w,
+                        "direction_known": self.direction_known, "priced_speed_mps": self.priced_speed_mps})
         return out
 
 
@@ -282,11 +308,23 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
                        f"headings within {_heading_spread_deg(ground):.0f} deg")
     if sigma > MAX_SIGMA_MPS:
         return not_yet(f"sigma {sigma:.1f} m/s > {MAX_SIGMA_MPS:.1f}")
+    # The mirror of the best wind, tried always: near the bottom of the power curve a
+    # headwind and the opposite tailwind cost alike, and a model error of a few W (gusts:
+    # the power is convex in the airspeed) decides which fits better. Seen on the built-in
+    # vehicle: the mirror won in 2 of 4 flights of one route, by as much as the truth won
+    # in the others; so where it is a minimum of its own, at any cost, the direction is
+    # not known.
+    mirror = least_squares(residuals, np.array([-x[0], -x[1], x[2]]), jac=jacobian, method="lm",
+                           x_scale=[1.0, 1.0, 0.05])
     apart = max(AMBIGUOUS_APART_MPS, 3.0 * sigma)
-    for r in minima:
-        if (math.hypot(r.x[0] - x[0], r.x[1] - x[1]) > apart
-                and 2.0 * (r.cost - best.cost) / s2 < AMBIGUOUS_CHI2):
-            return not_yet(f"two winds fit as well: {_wind_text(x)} and {_wind_text(r.x)}")
+    rivals = [(2.0 * (r.cost - best.cost) / s2, r.x) for r in [*minima, mirror]]
+    rivals = [(chi2, r) for chi2, r in rivals if math.hypot(r[0] - x[0], r[1] - x[1]) > apart
+              and math.hypot(r[0], r[1]) <= MAX_WIND_MPS and SCALE_BOUNDS[0] <= r[2] <= SCALE_BOUNDS[1]]
+    if rivals:
+        chi2, rival = min(rivals, key=lambda cr: cr[0])
+        fitted["rival_chi2"] = float(chi2)
+        if chi2 < AMBIGUOUS_CHI2:
+            fitted.update(rival_east_mps=float(rival[0]), rival_north_mps=float(rival[1]))
     return ResidualWind(True, "", n_samples, span, last_t, **fitted)
 
 
@@ -311,7 +349,7 @@ def _grid_starts(curve: PowerCurve, ground: np.ndarray, measured: np.ndarray) ->
 
 
 def _wind_text(x: np.ndarray) -> str:
-    """'4.9 m/s from 148 deg' for a fitted (east, north, k) of the air's velocity."""
+    """'4.9 m/s from 148 deg' for a fitted (east, north[, k]) of the air's velocity."""
     w = ResidualWind(True, "", 0, 0.0, None, float(x[0]), float(x[1]))
     return f"{w.speed_mps:.1f} m/s from {w.from_deg:.0f} deg"
 

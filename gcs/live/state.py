@@ -30,7 +30,8 @@ ENERGY_NOT_MEASURED = "not measured: the vehicle reports no battery current"
 # Steady flight for the wind from the power residual (gcs.decision.wind_residual): what the
 # power model prices is level flight at a constant ground velocity.
 STEADY_CLIMB_MPS = 0.5
-STEADY_ACCEL_MPS2 = 0.5  # horizontal, turns included (v^2 / r)
+STEADY_ACCEL_MPS2 = 0.3  # horizontal, turns included, over the baseline: below PX4's ramps (MPC_ACC_HOR)
+STEADY_BASELINE_S = 1.0  # the velocity change is judged over at least this long (one reading is noisy)
 STEADY_VELOCITY_AGE_S = 0.5  # the velocity paired with a battery reading is at most this old
 STEADY_MIN_STEP_S = 0.19  # about 5 rows a second whatever the battery rate (5 Hz kept whole)
 POWER_WINDOW_ROWS = 1500  # 5 minutes at 5 Hz: more than the fit's window
@@ -69,23 +70,28 @@ class PowerWindow:
     rows: deque[tuple[float, float, float, float, float]] = field(
         default_factory=lambda: deque(maxlen=POWER_WINDOW_ROWS))
     _velocity: tuple[float, float, float, float] | None = None  # latest (t, east, north, up)
-    _at_last_power: tuple[float, float, float, float] | None = None  # the velocity at the last reading
+    # the velocities at the last readings, to judge steadiness over STEADY_BASELINE_S
+    _recent: deque[tuple[float, float, float, float]] = field(default_factory=lambda: deque(maxlen=200))
 
     def velocity(self, t_s: float, east: float, north: float, up: float) -> None:
         self._velocity = (t_s, east, north, up)
 
     def power(self, t_s: float, power_w: float, in_air: bool) -> None:
-        v, last = self._velocity, self._at_last_power
+        v, recent = self._velocity, self._recent
         if not in_air or v is None or not 0.0 <= t_s - v[0] <= STEADY_VELOCITY_AGE_S:
-            self._at_last_power = None
+            recent.clear()
             return
-        if last is not None and last[0] == v[0]:
+        if recent and recent[-1][0] >= v[0]:
             return  # no new velocity since the last reading: nothing to tell steadiness by
-        self._at_last_power = v
-        if last is None or not 0.0 < v[0] - last[0] <= 3.0 * STEADY_VELOCITY_AGE_S or abs(v[3]) > STEADY_CLIMB_MPS:
+        recent.append(v)
+        while len(recent) > 1 and v[0] - recent[1][0] >= STEADY_BASELINE_S:
+            recent.popleft()  # keep the newest velocity at least STEADY_BASELINE_S old as the reference
+        ref = recent[0]
+        dt = v[0] - ref[0]
+        if not STEADY_BASELINE_S <= dt <= 2.0 * STEADY_BASELINE_S or abs(v[3]) > STEADY_CLIMB_MPS:
             return
-        accel = math.hypot(v[1] - last[1], v[2] - last[2]) / (v[0] - last[0])
-        if accel <= STEADY_ACCEL_MPS2 and (not self.rows or t_s - self.rows[-1][0] >= STEADY_MIN_STEP_S):
+        if (math.hypot(v[1] - ref[1], v[2] - ref[2]) / dt <= STEADY_ACCEL_MPS2
+                and (not self.rows or t_s - self.rows[-1][0] >= STEADY_MIN_STEP_S)):
             self.rows.append((t_s, v[1], v[2], v[3], power_w))
 
     def __len__(self) -> int:

@@ -120,6 +120,17 @@ def test_precedence_vehicle_then_residual_then_user():
     assert wind_in_use(CALM, None, now, residual=one_leg).source == "none"
 
 
+def test_a_direction_not_known_is_priced_from_the_worst_one():
+    from gcs.decision.wind_residual import ResidualWind
+
+    r = ResidualWind(True, "", 300, 120.0, 100.0, east_mps=-6.0, north_mps=0.5, sigma_mps=0.4, scale=1.02,
+                     rival_east_mps=7.5, rival_north_mps=-1.0, rival_chi2=30.0)
+    assert not r.direction_known and r.priced_speed_mps == pytest.approx(math.hypot(7.5, 1.0))
+    used = wind_in_use(CALM, None, 101.0, residual=r)
+    assert used.source == RESIDUAL and used.wind == Wind(round(math.hypot(7.5, 1.0) + 1.2, 1), None)
+    assert "from the worst direction (power residual" in used.short() and "direction not known" in used.describe()
+
+
 def _position(t: float, ve: float, vn: float, vu: float = 0.0) -> ev.Position:
     return ev.Position(wall_s=t, vehicle_s=t, lat_deg=47.4, lon_deg=8.5, alt_amsl_m=500.0, alt_rel_m=20.0,
                        vel_east_mps=ve, vel_north_mps=vn, vel_up_mps=vu, heading_deg=None)
@@ -159,11 +170,13 @@ def test_the_flight_state_keeps_steady_flight_in_the_air_only():
 
 def test_on_random_windows_the_stated_sigma_holds_and_few_legs_say_not_observable():
     """120 seeded random windows (3-7 headings at one speed of 4-12 m/s, wind 0-12 m/s from
-    anywhere with gusts of 15 % of it, model scale 0.9-1.1): an estimate given is within 3 of
-    its sigmas of the wind nearly always (seen: 71 given, all within 3 sigma, the worst at
-    2.4); the rest say why not (17 two minima, 25 too few legs, 7 sigma > 1 m/s)."""
+    anywhere with gusts of 15 % of it, model scale 0.9-1.1). A wind with its direction is
+    within 3 of its sigmas (seen: 60 of 60); one whose direction is not known (a second
+    minimum fits nearly as well) has its priced speed + 3 sigma above the true speed
+    (seen: 27 of 28); the rest say why not (too few legs, sigma)."""
     rng = np.random.default_rng(7)
-    given, within, reasons = 0, 0, set()
+    known = known_within = unknown = unknown_covered = 0
+    reasons = set()
     for trial in range(120):
         n_legs = int(rng.integers(3, 8))
         headings = rng.uniform(0.0, 360.0, n_legs)
@@ -172,11 +185,16 @@ def test_on_random_windows_the_stated_sigma_holds_and_few_legs_say_not_observabl
         air = air_velocity(wind, float(rng.uniform(0.0, 360.0)))
         r = fit_residual_wind(CURVE, window([(h, speed) for h in headings], air, scale=float(rng.uniform(0.9, 1.1)),
                                             seed=trial, leg_s=100.0 / n_legs, noise_w=3.0, gust_mps=0.15 * wind))
-        if r.observable:
-            given += 1
-            assert r.sigma_mps is not None
-            within += math.hypot(r.east_mps - air[0], r.north_mps - air[1]) <= 3.0 * r.sigma_mps
+        if not r.observable:
+            reasons.add(r.reason.split(" ")[1])
+            continue
+        assert r.sigma_mps is not None
+        if r.direction_known:
+            known += 1
+            known_within += math.hypot(r.east_mps - air[0], r.north_mps - air[1]) <= 3.0 * r.sigma_mps
         else:
-            reasons.add(r.reason.split(":")[0].split(" ")[-1])
-    assert given >= 50 and within >= 0.95 * given, (given, within)
-    assert len(reasons) >= 2  # not one blanket refusal
+            unknown += 1
+            unknown_covered += r.priced_speed_mps + 3.0 * r.sigma_mps >= wind
+    assert known >= 40 and known_within >= 0.95 * known, (known, known_within)
+    assert unknown_covered >= 0.9 * unknown, (unknown, unknown_covered)
+    assert len(reasons) >= 2, reasons  # not one blanket refusal

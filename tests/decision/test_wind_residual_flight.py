@@ -1,6 +1,6 @@
 """Wind from the power residual on a real flight: the built-in vehicle (`python -m sitl`,
 its own process, MAVLink over UDP through MAVSDK and the flight driver, 10x) flies a
-six-leg loop of six headings at two speeds in 7 m/s from 270 deg (with gusts) with
+six-leg out-and-back pattern (east and west at 5 and 2.5 m/s, north, south) in 7 m/s from 270 deg (with gusts) with
 EKF2_DRAG_CTRL=0, so no WIND_COV comes; the decision fits the wind to the BATTERY_STATUS
 power (V x I) and the telemetry's ground velocity and prices the point of no return with
 it instead of the user's --wind.
@@ -28,7 +28,7 @@ import pytest
 from battery.pack import PackSpec
 from gcs.decision.live import FlightDecision
 from gcs.decision.needed import Wind
-from gcs.decision.wind import RESIDUAL
+from gcs.decision.wind import RESIDUAL, residual_wind_bound
 from gcs.decision.wind_residual import ResidualWind
 from gcs.experiment.calibration import profile_text, replace_airframe_values
 from gcs.experiment.study import REAL_VEHICLE
@@ -43,15 +43,19 @@ from tests.gcs.helpers import short_mission, vehicle
 pytestmark = pytest.mark.slow
 
 SIMULATED = "7,270"  # the vehicle's mean wind (gusts of 15 % about it): the truth compared with
-TRUE_AIR = (7.0, 0.0)  # blowing to the east, m/s (east, north)
 USER_WIND = Wind(2.0, 90.0)  # what the operator typed
-LEG_M = 100.0
-# heading (deg) and groundspeed (m/s) of each leg: six headings, two speeds
-LEGS = [(0, 8.0), (60, 8.0), (120, 8.0), (180, 5.0), (240, 5.0), (300, 5.0)]
+LEG_M = 60.0
+# PX4's default horizontal acceleration: with the profile's 0.5 m/s^2 (the paper's) the
+# vehicle would spend half of each leg speeding up and slowing down
+PX4_SPEEDS = ["MPC_ACC_HOR=3"]
+# heading (deg) and groundspeed (m/s) of each leg: a loop of eight headings, alternately at
+# 5 m/s (the vehicle profile's cap, the paper's) and 3 m/s
+LEGS = [(heading, 5.0 if i % 2 == 0 else 3.0) for i, heading in enumerate(range(0, 360, 45))]
 TRUE_SPEED, TRUE_FROM = 7.0, 270.0
 # Against the mean wind (the window's own mean wind is off it by ~0.4 m/s per axis: gusts
-# with a 7 s time constant over 120 s), for the same model: speed within 1 m/s, direction
-# within 20 deg (seen: 7.0-7.3 m/s from 257-263 deg, vector error 1.0-1.7 m/s).
+# with a 7 s time constant over 120 s), for the same model: the fit's wind or, when its
+# direction is not known, one of its two minima within 1 m/s and 20 deg of the truth
+# (seen in 5 flights: 7.5-7.8 m/s from 262-274 deg, 3 of them as the rival of the mirror).
 SPEED_TOLERANCE_MPS = 1.0
 DIRECTION_TOLERANCE_DEG = 20.0
 # A vehicle with 50 % more drag than the model reads a stronger wind (seen 8.4-9.2 m/s):
@@ -97,7 +101,7 @@ async def _fly(vehicle_profile: Path | None = None):
         if isinstance(e, ev.WindEstimate):
             winds.append(e)
 
-    options = {"wind": SIMULATED, "param": ["EKF2_DRAG_CTRL=0"]}
+    options = {"wind": SIMULATED, "param": ["EKF2_DRAG_CTRL=0", *PX4_SPEEDS]}
     if vehicle_profile is None:
         driver = await fly_builtin(loop_mission(), profile, decision=decision, on_event=on_event, **options)
     else:
@@ -121,12 +125,14 @@ async def _fly_other_vehicle(mission, profile, decision, on_event, vehicle_profi
     return driver
 
 
-def _error(r: ResidualWind) -> float:
-    return math.hypot(r.east_mps - TRUE_AIR[0], r.north_mps - TRUE_AIR[1])
-
-
-def _turn(r: ResidualWind) -> float:
-    return abs((r.from_deg - TRUE_FROM + 180.0) % 360.0 - 180.0)
+def _one_minimum_is_the_truth(r: ResidualWind, below: float, above: float) -> bool:
+    """The fit's wind, or (direction not known) one of its two minima, near the true wind."""
+    candidates = [r]
+    if r.rival_east_mps is not None and r.rival_north_mps is not None:
+        candidates.append(replace(r, east_mps=r.rival_east_mps, north_mps=r.rival_north_mps))
+    return any(TRUE_SPEED - below <= c.speed_mps <= TRUE_SPEED + above
+               and abs((c.from_deg - TRUE_FROM + 180.0) % 360.0 - 180.0) <= DIRECTION_TOLERANCE_DEG
+               for c in candidates)
 
 
 def _last_observable(decision: RecordingDecision) -> ResidualWind:
@@ -143,9 +149,9 @@ def test_the_power_residual_recovers_the_wind_the_vehicle_flies_in():
     assert decision.seen[0][0] == "user"
     assert any(r is not None and not r.observable and "needs" in r.reason for _, r in decision.seen[:30])
     fit = _last_observable(decision)
-    print(f"power residual, same model: {fit.describe()}; error {_error(fit):.2f} m/s")
-    assert abs(fit.speed_mps - TRUE_SPEED) <= SPEED_TOLERANCE_MPS and _turn(fit) <= DIRECTION_TOLERANCE_DEG
-    assert fit.sigma_mps is not None and fit.speed_mps + 3.0 * fit.sigma_mps >= TRUE_SPEED  # what is priced
+    print(f"power residual, same model: {fit.describe()}; priced {residual_wind_bound(fit).describe()}")
+    assert _one_minimum_is_the_truth(fit, SPEED_TOLERANCE_MPS, SPEED_TOLERANCE_MPS)
+    assert residual_wind_bound(fit).speed_mps >= TRUE_SPEED  # what is priced
     assert fit.scale is not None and abs(fit.scale - 1.0) < 0.05
     # the point of no return was priced with it, and said so
     assert decision.reprices >= 1
@@ -160,8 +166,7 @@ def test_on_a_vehicle_unlike_the_model_the_scale_takes_the_efficiency(tmp_path):
     decision, driver, winds = asyncio.run(_fly(real))
     assert winds == []
     fit = _last_observable(decision)
-    print(f"power residual, vehicle unlike the model: {fit.describe()}; error {_error(fit):.2f} m/s")
-    below, above = SPEED_TOLERANCE_OTHER_MPS
-    assert TRUE_SPEED - below <= fit.speed_mps <= TRUE_SPEED + above and _turn(fit) <= DIRECTION_TOLERANCE_DEG
-    assert fit.sigma_mps is not None and fit.speed_mps + 3.0 * fit.sigma_mps >= TRUE_SPEED
+    print(f"power residual, vehicle unlike the model: {fit.describe()}; priced {residual_wind_bound(fit).describe()}")
+    assert _one_minimum_is_the_truth(fit, *SPEED_TOLERANCE_OTHER_MPS)
+    assert residual_wind_bound(fit).speed_mps >= TRUE_SPEED
     assert fit.scale is not None and fit.scale > 1.05  # 0.72 / 0.66 = 1.09 more power: in k, not wind
