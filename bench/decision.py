@@ -9,7 +9,9 @@
    on a loaded machine the wall time includes waiting for a core. Included in each update:
    the wind fitted to the power residual (gcs.decision.wind_residual) over the last two
    minutes of 5 Hz samples of the flight (the legs' ground velocity and power, 2 W of
-   sensor noise), as a vehicle without WIND_COV would have it refitted every second.
+   sensor noise), as a vehicle without WIND_COV would have it refitted every second; the
+   mission's route has too few distinct legs for it to run whole, so each update is timed
+   again with the fit run whole on a six-leg window (the worst case).
 2. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
    cells drawn at random that the fix was not tuned on (UNSEEN); for each, where the warning
    came, where the real point was (the plant flown out and back from each sample), the energy
@@ -75,6 +77,11 @@ def per_second_cost(result, mission, profile, spec) -> dict:
     curve = PowerCurve(pl.model.power)
     residual: list[ResidualWind] = []
 
+    six_legs = six_leg_window(curve)
+    whole: list[ResidualWind] = []
+    with_whole: list[float] = []
+    with_whole_cpu: list[float] = []
+
     def each(t, xy, alt, item):
         a, b = time.perf_counter(), time.process_time()
         u = usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
@@ -87,6 +94,11 @@ def per_second_cost(result, mission, profile, spec) -> dict:
         fit_ms.append(1000.0 * (time.perf_counter() - c))
         costs.append(time.perf_counter() - a)
         cpu.append(time.process_time() - b)
+        # the worst case: the same update with the fit run whole (a six-leg window)
+        a, b = time.perf_counter(), time.process_time()
+        whole.append(fit_residual_wind(curve, six_legs, previous=whole[-1] if whole else None))
+        with_whole.append(costs[-1] + time.perf_counter() - a - fit_ms[-1] / 1000.0)
+        with_whole_cpu.append(cpu[-1] + time.process_time() - b)
         return False
 
     fly(pack, legs, est, on_second=each)
@@ -101,12 +113,17 @@ def per_second_cost(result, mission, profile, spec) -> dict:
             "residual_observable_updates": len(observable),
             "residual_last_speed_mps": observable[-1].speed_mps if observable else None,
             "residual_last_from_deg": observable[-1].from_deg if observable else None,
-            "residual_last_reason": residual[-1].reason if residual else None, **full_window_fit(curve)}
+            "residual_last_reason": residual[-1].reason if residual else None,
+            "update_whole_fit_p50_ms": float(np.percentile(with_whole, 50)) * 1000.0,
+            "update_whole_fit_p99_ms": float(np.percentile(with_whole, 99)) * 1000.0,
+            "update_whole_fit_cpu_p99_ms": float(np.percentile(with_whole_cpu, 99)) * 1000.0,
+            "whole_fit_observable": whole[-1].observable, "whole_fit_speed_mps": whole[-1].speed_mps,
+            "whole_fit_from_deg": whole[-1].from_deg, "whole_fit_direction_known": whole[-1].direction_known}
 
 
-def full_window_fit(curve: PowerCurve, repeat: int = 100) -> dict:
-    """The fit's cost when it runs whole: two minutes of a six-leg loop (six headings, two
-    speeds) in 7 m/s, refitted `repeat` times from the last answer, as every second in flight."""
+def six_leg_window(curve: PowerCurve) -> PowerSamples:
+    """Two minutes of a six-leg loop (six headings, 8 and 5 m/s) in 7 m/s from 270 deg with
+    gusts of 1 m/s: a window the residual fit runs whole on."""
     rng = np.random.default_rng(1)
     air = np.array([7.0, 0.0])
     rows, t = [], 0.0
@@ -117,17 +134,7 @@ def full_window_fit(curve: PowerCurve, repeat: int = 100) -> dict:
             rows.append((t, v[0], v[1], 0.0, float(curve.model.flight_power_w(float(np.hypot(*(v - air - gust)))))
                          + rng.normal(0.0, 2.0)))
             t += 0.2
-    window = PowerSamples.from_rows(rows)
-    wall, cpu, last = [], [], None
-    for _ in range(repeat):
-        a, b = time.perf_counter(), time.process_time()
-        last = fit_residual_wind(curve, window, previous=last)
-        wall.append(1000.0 * (time.perf_counter() - a))
-        cpu.append(1000.0 * (time.process_time() - b))
-    assert last is not None
-    return {"full_fit_p50_ms": float(np.percentile(wall, 50)), "full_fit_p99_ms": float(np.percentile(wall, 99)),
-            "full_fit_cpu_p99_ms": float(np.percentile(cpu, 99)), "full_fit_observable": last.observable,
-            "full_fit_speed_mps": last.speed_mps, "full_fit_from_deg": last.from_deg}
+    return PowerSamples.from_rows(rows)
 
 
 def power_samples(legs, rate_hz: float = 5.0, noise_w: float = 2.0) -> PowerSamples:
@@ -163,10 +170,9 @@ def main() -> int:
         ("of which the power-residual wind fit, p99 (ms)", cost["residual_fit_p99_ms"]),
         ("updates with an observable residual wind", cost["residual_observable_updates"]),
         ("  (why not, at the end)", cost["residual_last_reason"] or "-"),
-        ("whole fit, six-leg window, p50 (ms)", cost["full_fit_p50_ms"]),
-        ("whole fit, six-leg window, p99 (ms)", cost["full_fit_p99_ms"]),
-        ("whole fit, six-leg window, p99 CPU (ms)", cost["full_fit_cpu_p99_ms"]),
-        ("update p99 + whole fit p99 (ms)", cost["update_p99_ms"] + cost["full_fit_p99_ms"])]))
+        ("update with the fit run whole (six-leg window), p50 (ms)", cost["update_whole_fit_p50_ms"]),
+        ("update with the fit run whole (six-leg window), p99 (ms)", cost["update_whole_fit_p99_ms"]),
+        ("  the same, CPU time of this process, p99 (ms)", cost["update_whole_fit_cpu_p99_ms"])]))
     rows, cases = [], []
     study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
     for which, (name, wind, soc0, seed, weak) in study:

@@ -63,6 +63,7 @@ GRID_STEP_MPS = 1.5
 GRID_MAX_MPS = 18.0
 GRID_DIRECTION_DEG = 15.0
 GRID_RIVAL_APART_MPS = 3.0
+SAME_START_MPS = 1.0  # a start (or a minimum found) this close to another is not tried again
 # Likelihood-ratio distance (chi^2 in the fit's s^2) within which another minimum leaves
 # the direction unknown. Not 9: on the built-in vehicle (our own power model, gusts of
 # 15 %) the wrong one of a wind and its mirror fitted better by up to chi^2 48 (4 flights
@@ -263,11 +264,13 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
         d_air = -(x[2] * slope / air)[:, None] * rel  # d airspeed / d wind = -(v - w) / |v - w|
         return np.column_stack([d_air, power])
 
-    starts = _grid_starts(curve, ground, measured)
+    starts = _grid_starts(curve, ground, measured, legs)
     if previous is not None and previous.scale is not None:
         starts.append((previous.east_mps, previous.north_mps, previous.scale))
     minima = []
-    for start in starts:
+    for i, start in enumerate(starts):
+        if any(math.hypot(start[0] - o[0], start[1] - o[1]) < SAME_START_MPS for o in starts[:i]):
+            continue  # the same basin as an earlier start (the last answer is often the grid's)
         # Levenberg-Marquardt (MINPACK): unbounded, checked against the limits after
         r = least_squares(residuals, np.array(start), jac=jacobian, method="lm", x_scale=[1.0, 1.0, 0.05])
         if math.hypot(r.x[0], r.x[1]) <= MAX_WIND_MPS and SCALE_BOUNDS[0] <= r.x[2] <= SCALE_BOUNDS[1]:
@@ -314,10 +317,11 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
     # vehicle: the mirror won in 2 of 4 flights of one route, by as much as the truth won
     # in the others; so where it is a minimum of its own, at any cost, the direction is
     # not known.
-    mirror = least_squares(residuals, np.array([-x[0], -x[1], x[2]]), jac=jacobian, method="lm",
-                           x_scale=[1.0, 1.0, 0.05])
+    if not any(math.hypot(r.x[0] + x[0], r.x[1] + x[1]) < SAME_START_MPS for r in minima):
+        minima.append(least_squares(residuals, np.array([-x[0], -x[1], x[2]]), jac=jacobian, method="lm",
+                                    x_scale=[1.0, 1.0, 0.05]))
     apart = max(AMBIGUOUS_APART_MPS, 3.0 * sigma)
-    rivals = [(2.0 * (r.cost - best.cost) / s2, r.x) for r in [*minima, mirror]]
+    rivals = [(2.0 * (r.cost - best.cost) / s2, r.x) for r in minima]
     rivals = [(chi2, r) for chi2, r in rivals if math.hypot(r[0] - x[0], r[1] - x[1]) > apart
               and math.hypot(r[0], r[1]) <= MAX_WIND_MPS and SCALE_BOUNDS[0] <= r[2] <= SCALE_BOUNDS[1]]
     if rivals:
@@ -328,17 +332,21 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
     return ResidualWind(True, "", n_samples, span, last_t, **fitted)
 
 
-def _grid_starts(curve: PowerCurve, ground: np.ndarray, measured: np.ndarray) -> list[tuple[float, float, float]]:
+def _grid_starts(curve: PowerCurve, ground: np.ndarray, measured: np.ndarray,
+                 legs: np.ndarray) -> list[tuple[float, float, float]]:
     """Where to start the fit: the best wind of a coarse grid (k solved for in closed form at
-    each, one numpy call for the whole grid), and the best one well away from it, where a
-    second minimum of the bowl would be."""
+    each, one numpy call for the whole grid, on the legs' means), and the best one well away
+    from it, where a second minimum of the bowl would be."""
+    counts = np.bincount(legs).astype(float)
+    ground = np.column_stack([np.bincount(legs, weights=ground[:, i]) for i in (0, 1)]) / counts[:, None]
+    measured = np.bincount(legs, weights=measured) / counts
     speeds = np.arange(GRID_STEP_MPS, GRID_MAX_MPS + 1e-9, GRID_STEP_MPS)
     to = np.radians(np.arange(0.0, 360.0, GRID_DIRECTION_DEG))
     winds = np.vstack([[0.0, 0.0], (speeds[:, None, None] * np.stack([np.sin(to), np.cos(to)], -1)[None]).reshape(-1, 2)])
     rel = ground[None, :, :] - winds[:, None, :]
     power = np.interp(np.hypot(rel[..., 0], rel[..., 1]), curve.v, curve.level)  # level flight: only a start
-    k = np.clip((power @ measured) / np.einsum("ij,ij->i", power, power), *SCALE_BOUNDS)
-    cost = np.sum((k[:, None] * power - measured) ** 2, axis=1)
+    k = np.clip((power @ (counts * measured)) / ((power * power) @ counts), *SCALE_BOUNDS)
+    cost = ((k[:, None] * power - measured) ** 2) @ counts
     best = int(np.argmin(cost))
     away = np.hypot(*(winds - winds[best]).T) > GRID_RIVAL_APART_MPS
     starts = [(float(winds[best, 0]), float(winds[best, 1]), float(k[best]))]
