@@ -8,7 +8,8 @@ a vertex's neighbours when it expands it, among the vertices where an obstacle i
 convex (`corner_vertices`), in the cells of a grid the path can still reach within the
 bound, on the side where the path wraps the vertex (taut), tangent at both ends and
 improving on their best distance; those few are tested for collision in one vectorised
-call (`FreeSpace.segments_ok`). Tested against a plain visibility graph of every vertex
+call (`FreeSpace.fan_ok`: a line through the round buffer of a convex obstacle near the
+vertex is blocked without asking GEOS). Tested against a plain visibility graph of every vertex
 and every pair (tests/planner/test_visibility.py): the same routes.
 
 What it costs on a city: A* expands every vertex p with g(p) + |p goal| below the
@@ -16,8 +17,9 @@ shortest length, and on a street grid that is a large share of the map. Across t
 bench's district of 2000 footprints (corner to far corner, the shortest path 9 % longer
 than the straight line) the ellipse of that length holds 58 % of the 25,000 corner
 vertices and A* expands 47 % of those; each expansion looks at about 1,300 vertices in the
-reachable cells and tests about 100 sight lines, of which 1 or 2 are clear. Only a
-better heuristic than the straight line (one that knows the streets) would expand fewer.
+reachable cells and tests about 100 sight lines, of which 1 or 2 are clear (the shadows of
+the convex buffers within 60 m settle 93 % of them without GEOS). Only a better heuristic
+than the straight line (one that knows the streets) would expand fewer.
 """
 
 from __future__ import annotations
