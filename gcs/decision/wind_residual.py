@@ -160,8 +160,9 @@ class ResidualWind:
                 f"model x{self.scale or 1.0:.3f}, {self.samples} samples over {self.span_s:.0f} s")
 
     def as_dict(self) -> dict[str, Any]:
+        finite = self.condition is not None and math.isfinite(self.condition)
         out: dict[str, Any] = {"observable": self.observable, "reason": self.reason, "samples": self.samples,
-                               "span_s": self.span_s, "condition": self.condition}
+                               "span_s": self.span_s, "condition": self.condition if finite else None}
         if self.observable:
             out.update({"speed_mps": self.speed_mps, "from_deg": self.from_deg, "sigma_mps": self.sigma_mps,
                         "scale": self.scale, "scale_sigma": self.scale_sigma, "rms_w": self.rms_w,

@@ -8,6 +8,7 @@ observability logic, not the model: tests/decision/test_wind_residual_flight.py 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -73,6 +74,7 @@ def test_one_heading_is_not_observable():
     assert not speeds.observable
     assert "too alike" in speeds.reason or "sigma" in speeds.reason or "two winds" in speeds.reason
     assert "not observable yet" in speeds.describe()
+    json.dumps(speeds.as_dict(), allow_nan=False)  # what `--json` prints: no Infinity for a singular fit
 
 
 def test_too_few_samples_is_not_observable():
