@@ -4,7 +4,7 @@ EKF2_DRAG_CTRL=1, most of them): fit the wind vector to the measured electrical 
 
 PX4 holds the commanded speed over the ground, so each sample's airspeed is
 |ground velocity - wind| and the model says what that costs. Over the window the fit solves,
-by nonlinear least squares (scipy.optimize.least_squares, trust-region reflective),
+by nonlinear least squares (scipy.optimize.least_squares, Levenberg-Marquardt),
 
     measured_power_i = k x P_model(|v_ground_i - w|, climb_i) + e_i
 
@@ -15,9 +15,11 @@ bowl: two airspeeds give one power, and no direction); the window has to hold he
 speeds different enough. That is judged from the fit itself: the columns of its Jacobian
 (one per unknown) are too alike when the window's legs are (condition number), and the
 covariance s^2 (J^T J)^-1 (s^2 the residuals' variance, inflated by their correlation time,
-because gusts and the pack's sampling make neighbouring residuals alike) gives the wind's
-sigma. Too alike or too uncertain: the result says "not observable yet" and why, and has no
-number to price with.
+because gusts and the pack's sampling make neighbouring residuals alike, or the legs'
+lack of fit, or a floor) gives the wind's sigma. Too few legs, too alike or too uncertain:
+the result says "not observable yet" and why, and has no number to price with. A second
+minimum that fits nearly as well (the mirror of the wind, near the bowl's bottom) leaves
+the direction unknown: the speed is then priced from the worst direction.
 
 What is not absorbed: a model wrong in shape rather than scale (body drag, a profile power
 that grows differently with speed) is read partly as wind, and so is a current sensor's
