@@ -17,10 +17,13 @@ from tests.gcs.helpers import vehicle
 async def fly_builtin(mission: Mission, profile: VehicleProfile, *, decision: Any = None,
                       record_dir: Any = None, record_name: str = "flight",
                       on_event: Callable[[Any], None] | None = None, timeout_s: float = 200.0,
-                      **vehicle_options: Any) -> FlightDriver:
+                      vehicle_profile: Any = None, **vehicle_options: Any) -> FlightDriver:
     """Fly `mission` to its end at 10x; the decision (if any) follows the driver's state, as
-    `eepp fly` should set it up. Returns the driver (state, messages, recording_path)."""
+    `eepp fly` should set it up. Returns the driver (state, messages, recording_path).
+    `profile` is the planner's; `vehicle_profile` (a profile file) the one the vehicle flies."""
     port = free_udp_port()
+    if vehicle_profile is not None:
+        vehicle_options["profile"] = str(vehicle_profile)
     with vehicle(port, 10.0, **vehicle_options):
         record = {"record_dir": record_dir, "record_name": record_name} if record_dir else {"record": False}
         driver = FlightDriver(profile=profile, on_event=on_event, **record)

@@ -33,12 +33,10 @@ from gcs.decision.wind_residual import ResidualWind
 from gcs.experiment.calibration import profile_text, replace_airframe_values
 from gcs.experiment.study import REAL_VEHICLE
 from gcs.link import events as ev
-from gcs.live.driver import FlightDriver
 from planner.mission import DO_CHANGE_SPEED, FRAME_MISSION, Mission, MissionItem
 from planner.profile import load_profile
-from tests.conftest import free_udp_port
 from tests.decision.flying import fly_builtin
-from tests.gcs.helpers import short_mission, vehicle
+from tests.gcs.helpers import short_mission
 
 pytestmark = pytest.mark.slow
 
@@ -102,27 +100,9 @@ async def _fly(vehicle_profile: Path | None = None):
             winds.append(e)
 
     options = {"wind": SIMULATED, "param": ["EKF2_DRAG_CTRL=0", *PX4_SPEEDS]}
-    if vehicle_profile is None:
-        driver = await fly_builtin(loop_mission(), profile, decision=decision, on_event=on_event, **options)
-    else:
-        driver = await _fly_other_vehicle(loop_mission(), profile, decision, on_event, vehicle_profile, options)
+    driver = await fly_builtin(loop_mission(), profile, decision=decision, on_event=on_event,
+                               vehicle_profile=vehicle_profile, **options)
     return decision, driver, winds
-
-
-async def _fly_other_vehicle(mission, profile, decision, on_event, vehicle_profile: Path, options) -> FlightDriver:
-    """fly_builtin with the vehicle's own --profile (its `profile` argument is the planner's)."""
-    port = free_udp_port()
-    with vehicle(port, 10.0, profile=str(vehicle_profile), **options):
-        driver = FlightDriver(profile=profile, on_event=on_event, record=False)
-        driver.decision = decision
-        decision.follow(lambda: driver.state)
-        summary: dict = {}
-        try:
-            await driver.connect(f"udpin://127.0.0.1:{port}", timeout_s=15)
-            summary = await asyncio.wait_for(driver.run(mission), 200.0)
-        finally:
-            await driver.close(summary)
-    return driver
 
 
 def _one_minimum_is_the_truth(r: ResidualWind, below: float, above: float) -> bool:
