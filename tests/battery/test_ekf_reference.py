@@ -378,7 +378,7 @@ def reference_drift_from_siblings(r, measured, unlike, found, a, threshold):
     return newly
 
 
-# -- the fast step against the reference ---------------------------------------------------
+# -- the compiled step against the reference ---------------------------------------------------
 
 import dataclasses  # noqa: E402  (the tests below; the reference above needs nothing else)
 
@@ -430,39 +430,39 @@ def _flight(spec, seed: int, minutes: float = 4.0, packs: int = 1) -> list[tuple
     return [(float(dt[k - 1]), i[k - 1], i[k], v[k], mask[k]) for k in range(1, len(t_s))]
 
 
-def _same(fast, ref, where: str) -> None:
-    np.testing.assert_allclose(fast.x, ref.x, rtol=1e-9, atol=1e-12, err_msg=where)
-    np.testing.assert_allclose(fast.normalized_innovation, ref.normalized_innovation, rtol=1e-9,
+def _same(compiled, ref, where: str) -> None:
+    np.testing.assert_allclose(compiled.x, ref.x, rtol=1e-9, atol=1e-12, err_msg=where)
+    np.testing.assert_allclose(compiled.normalized_innovation, ref.normalized_innovation, rtol=1e-9,
                                atol=1e-9, err_msg=where)
     scale = np.sqrt(np.abs(np.einsum("nii->ni", ref.p)))  # each state's sigma
-    np.testing.assert_allclose(fast.p, ref.p, rtol=0.0,
+    np.testing.assert_allclose(compiled.p, ref.p, rtol=0.0,
                                atol=1e-9 * (scale[:, :, None] * scale[:, None, :]).max(),
                                err_msg=where)
 
 
 @pytest.mark.parametrize("states", CONFIGS)
-def test_the_fast_step_equals_the_reference_on_a_seeded_flight(spec, states):
+def test_the_compiled_step_equals_the_reference_on_a_seeded_flight(spec, states):
     model = spec.cell_model()
     soc0, sigma0 = np.full(spec.ns, 0.65), np.full(spec.ns, 0.3)  # 30 % low
-    fast = CellEkf(model, soc0, sigma0, None, *states)
+    compiled = CellEkf(model, soc0, sigma0, None, *states)
     ref = ReferenceCellEkf(model, soc0, sigma0, None, *states)
     for k, (dt, i_prev, i, v, mask) in enumerate(_flight(spec, seed=3)):
-        fast.step(dt, i_prev, i, v, mask)
+        compiled.step(dt, i_prev, i, v, mask)
         ref.step(dt, i_prev, i, v, mask)
-        _same(fast, ref, f"step {k}")
-    assert fast.state_names == ref.state_names
+        _same(compiled, ref, f"step {k}")
+    assert compiled.state_names == ref.state_names
 
 
 def test_many_packs_with_their_own_currents_filtered_together(spec):
     flight = _flight(spec, seed=5, minutes=2.0, packs=3)
     model = spec.cell_model().subset(np.zeros(3 * spec.ns, dtype=int))
     soc0, sigma0 = np.full(model.n, 0.7), np.full(model.n, 0.3)
-    fast = CellEkf(model, soc0, sigma0, None, True, True, True, True)
+    compiled = CellEkf(model, soc0, sigma0, None, True, True, True, True)
     ref = ReferenceCellEkf(model, soc0, sigma0, None, True, True, True, True)
     for k, (dt, i_prev, i, v, mask) in enumerate(flight):
-        fast.step(dt, i_prev, i, v, mask)
+        compiled.step(dt, i_prev, i, v, mask)
         ref.step(dt, i_prev, i, v, mask)
-        _same(fast, ref, f"step {k}")
+        _same(compiled, ref, f"step {k}")
 
 
 def test_irregular_timestamps_every_step_a_new_dt(spec):
@@ -470,13 +470,13 @@ def test_irregular_timestamps_every_step_a_new_dt(spec):
     model = spec.cell_model()
     rng = np.random.default_rng(2)
     flight = _flight(spec, seed=4, minutes=1.0)
-    fast = CellEkf(model, np.full(4, 0.9), np.full(4, 0.1), None, True, True, True, True)
+    compiled = CellEkf(model, np.full(4, 0.9), np.full(4, 0.1), None, True, True, True, True)
     ref = ReferenceCellEkf(model, np.full(4, 0.9), np.full(4, 0.1), None, True, True, True, True)
     for k, (_, i_prev, i, v, mask) in enumerate(flight):
         dt = float(rng.uniform(0.05, 0.3))
-        fast.step(dt, i_prev, i, v, mask)
+        compiled.step(dt, i_prev, i, v, mask)
         ref.step(dt, i_prev, i, v, mask)
-        _same(fast, ref, f"step {k}")
+        _same(compiled, ref, f"step {k}")
     assert len(flight) > 100
 
 
@@ -486,21 +486,21 @@ def test_states_held_on_their_bounds_are_projected_alike(spec):
     projection acts on most steps."""
     model = spec.cell_model()
     rng = np.random.default_rng(0)
-    fast = CellEkf(model, np.full(4, 0.8), np.full(4, 0.3), None, True, True, True, True)
+    compiled = CellEkf(model, np.full(4, 0.8), np.full(4, 0.3), None, True, True, True, True)
     ref = ReferenceCellEkf(model, np.full(4, 0.8), np.full(4, 0.3), None, True, True, True, True)
     on_bound = 0
     for k in range(1500):
         v = 3.9 + 0.005 * rng.standard_normal(4)
-        fast.step(0.1, 15.0, 15.0, v, np.ones(4, bool))
+        compiled.step(0.1, 15.0, 15.0, v, np.ones(4, bool))
         ref.step(0.1, 15.0, 15.0, v, np.ones(4, bool))
-        _same(fast, ref, f"step {k}")
-        on_bound += bool(np.any((fast.x == fast._lo) | (fast.x == fast._hi)))
+        _same(compiled, ref, f"step {k}")
+        on_bound += bool(np.any((compiled.x == compiled._lo) | (compiled.x == compiled._hi)))
     assert on_bound > 500
 
 
 @pytest.mark.parametrize("start", ["given SOC, 30 % low", "first voltage, under load"])
 def test_the_pack_estimator_publishes_the_same_estimates(spec, start, monkeypatch):
-    """The whole update (parsing, filter, SOP, the published estimate) with the fast step
+    """The whole update (parsing, filter, SOP, the published estimate) with the compiled step
     and with the reference one, on the same telemetry."""
     t, power = power_profile("aggressive", 4.0, seed=7)
     trace = simulate_power_trace(spec, t, power, seed=7, initial_soc=0.9)
@@ -510,22 +510,22 @@ def test_the_pack_estimator_publishes_the_same_estimates(spec, start, monkeypatc
         kwargs = {}
     else:
         kwargs = {"initial_soc": 0.6, "initial_soc_sigma": 0.3}
-    fast = PackEstimator(spec, **kwargs)
-    fast_estimates = [fast.update(m) for m in samples]
+    compiled = PackEstimator(spec, **kwargs)
+    compiled_estimates = [compiled.update(m) for m in samples]
     import battery.estimator
 
     monkeypatch.setattr(battery.estimator, "CellEkf", ReferenceCellEkf)
     ref = PackEstimator(spec, **kwargs)
-    for k, (m, got) in enumerate(zip(samples, fast_estimates, strict=True)):
+    for k, (m, got) in enumerate(zip(samples, compiled_estimates, strict=True)):
         want = ref.update(m)
         assert got.cell_soc == pytest.approx(want.cell_soc, rel=1e-9, abs=1e-12), k
         assert got.cell_sigma == pytest.approx(want.cell_sigma, rel=1e-9, abs=1e-12), k
         assert got.sop_power_w == pytest.approx(want.sop_power_w, rel=1e-9), k
         assert (got.weakest_cell, got.sop_limit, got.flags) == (
             want.weakest_cell, want.sop_limit, want.flags)
-    assert isinstance(ref.filter, ReferenceCellEkf) and type(fast.filter) is CellEkf
+    assert isinstance(ref.filter, ReferenceCellEkf) and type(compiled.filter) is CellEkf
     # the estimates were made without the dataclass's __init__: the same records it makes
-    last = fast_estimates[-1]
+    last = compiled_estimates[-1]
     names = [f.name for f in dataclasses.fields(PackEstimate)]
     assert sorted(vars(last)) == sorted(names)
     assert last == PackEstimate(**{n: getattr(last, n) for n in names})
