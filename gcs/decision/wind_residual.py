@@ -210,7 +210,8 @@ class PowerCurve:
         return self.power(airspeed_mps, climb_mps), np.interp(airspeed_mps, self.v, self.slope)
 
     def power(self, airspeed_mps: np.ndarray, climb_mps: np.ndarray) -> np.ndarray:
-        return np.interp(airspeed_mps, self.v, self.level) + climb_mps * np.interp(airspeed_mps, self.v, self.per_climb)
+        level = np.interp(airspeed_mps, self.v, self.level)
+        return np.asarray(level + climb_mps * np.interp(airspeed_mps, self.v, self.per_climb), float)
 
 
 def _binned(s: PowerSamples) -> PowerSamples:
@@ -260,7 +261,7 @@ def fit_residual_wind(curve: PowerCurve, samples: PowerSamples, window_s: float 
         return memo[key]
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        return x[2] * model_at(x)[0] - measured
+        return np.asarray(x[2] * model_at(x)[0] - measured, float)
 
     def jacobian(x: np.ndarray) -> np.ndarray:
         power, slope, rel, air = model_at(x)
