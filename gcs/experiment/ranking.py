@@ -342,7 +342,7 @@ def _why(m: MapOutcome) -> str:
 def noise_text(result: RankingResult) -> str:
     """How the noise of a map's flown difference was obtained (measured, or assumed)."""
     if math.isfinite(result.saving_run_sd_pct):
-        return (f"measured from the {result.repeat} paired repeats: the sd of one repeat's flown "
+        return (f"measured from the paired repeats: the sd of one repeat's flown "
                 f"difference about its map's mean, pooled over the maps, is {_fmt(result.saving_run_sd_pct)} % "
                 f"for SPP against EEPP" + (f" and {_fmt(result.method_run_sd_pct)} % for the two EEPPs"
                                             if math.isfinite(result.method_run_sd_pct) else "")
@@ -351,18 +351,22 @@ def noise_text(result: RankingResult) -> str:
             f"{_fmt(math.sqrt(2) * result.noise_pct)} %")
 
 
+def repeats_flown(result: RankingResult) -> str:
+    """How many paired SPP/EEPP repeats the decided maps flew: `3` or `2-4`."""
+    n = sorted(len(m.saving_runs_pct) for m in result.decided)
+    return "0" if not n else str(n[0]) if n[0] == n[-1] else f"{n[0]}-{n[-1]}"
+
+
 def headline(result: RankingResult) -> list[str]:
     """The study's figures against the targets, as Markdown paragraphs."""
     d, c = result.decided, result.clear_margin
     below = [m for m in d if not m.predicted_saving_pct > m.saving_noise_pct]
-    flown = [len(m.saving_runs_pct) for m in d]
     lines = [
         f"Routes planned with the **{result.method}** method; {result.repeat} paired repeat(s) per map asked for, "
-        + (f"{min(flown)}-{max(flown)} flown (SPP and EEPP both; a study cut short by its time limit flies "
-           "repeat by repeat over all maps)" if flown else "none flown")
-        + " "
-        f"(each repeat its own vehicle seed and wind direction, the same for every route of the map); "
-        f"wind {result.wind_mps:g} m/s, {result.speed:g}x real time.",
+        + f"{repeats_flown(result)} flown by both SPP and EEPP"
+        + " (a study cut short by its time limit flies repeat by repeat over all maps); each repeat its own "
+        f"vehicle seed and wind direction, the same for every route of the map; wind {result.wind_mps:g} m/s, "
+        f"{result.speed:g}x real time.",
         "",
         f"Ranking, SPP against EEPP: EEPP's predicted saving confirmed by the flights (mean flown EEPP "
         f"energy below mean flown SPP) on **{_fmt(result.confirmed_pct, 1)} %** of the {len(d)} maps where "

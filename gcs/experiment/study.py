@@ -33,7 +33,13 @@ from gcs.experiment.calibration import (
     samples_from_series,
     write_profile,
 )
-from gcs.experiment.ranking import RankingResult, headline, run_ranking, write_ranking
+from gcs.experiment.ranking import (
+    RankingResult,
+    headline,
+    repeats_flown,
+    run_ranking,
+    write_ranking,
+)
 from gcs.experiment.report import (
     comparison_table,
     difference_table,
@@ -412,7 +418,7 @@ def _optimal_summary(r: RankingResult | None) -> list[str]:
         return []
     mc = r.method_clear_margin
     return [
-        f"- Default (optimal) routes, {r.repeat} paired repeats on {len(r.decided)} random maps: EEPP's saving "
+        f"- Default (optimal) routes, {repeats_flown(r)} paired repeats on each of {len(r.decided)} random maps: EEPP's saving "
         f"over SPP confirmed on {_f(r.confirmed_pct, 1)} % (target ≥ 90 %: "
         f"{'met' if r.confirmed_pct >= 90.0 else 'NOT met'}); the default EEPP spent less than the paper's "
         f"EEPP on {_f(r.method_lower_pct(mc), 1)} % of the {len(mc)} maps where they are predicted to differ "
