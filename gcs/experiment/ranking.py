@@ -33,6 +33,16 @@ SAME_ROUTE_M = 0.5  # routes whose vertices differ by less than this are the sam
 PAPER_EEPP = "paper_eepp"  # the method comparison's third route (optimal method only)
 
 
+class _Saving:
+    """(base - other) / base x 100 of two energies of a map, read like a property."""
+
+    def __init__(self, base: str, other: str) -> None:
+        self.base, self.other = base, other
+
+    def __get__(self, outcome: Any, owner: type | None = None) -> float:
+        return percent_difference(getattr(outcome, self.base), getattr(outcome, self.other))
+
+
 @dataclass
 class MapOutcome:
     seed: int
@@ -59,21 +69,10 @@ class MapOutcome:
     method_status: str = ""  # default lower | default not lower | same route | flight failed | not flown
     method_reason: str = ""
 
-    @property
-    def predicted_saving_pct(self) -> float:
-        return percent_difference(self.predicted_spp_wh, self.predicted_eepp_wh)
-
-    @property
-    def flown_saving_pct(self) -> float:
-        return percent_difference(self.flown_spp_wh, self.flown_eepp_wh)
-
-    @property
-    def predicted_method_saving_pct(self) -> float:
-        return percent_difference(self.predicted_paper_eepp_wh, self.predicted_eepp_wh)
-
-    @property
-    def flown_method_saving_pct(self) -> float:
-        return percent_difference(self.flown_paper_eepp_wh, self.flown_method_eepp_wh)
+    predicted_saving_pct = _Saving("predicted_spp_wh", "predicted_eepp_wh")
+    flown_saving_pct = _Saving("flown_spp_wh", "flown_eepp_wh")
+    predicted_method_saving_pct = _Saving("predicted_paper_eepp_wh", "predicted_eepp_wh")
+    flown_method_saving_pct = _Saving("flown_paper_eepp_wh", "flown_method_eepp_wh")
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -308,26 +307,31 @@ def run_ranking(
     for m in flown:
         fs = by_map.get(m.seed, [])
         m.saving_noise_pct = mean_noise_pct(saving_sd, len(m.saving_runs_pct), noise_pct)
-        if not m.saving_runs_pct:
-            m.status, m.reason = _unflown(fs)
-        elif m.flown_eepp_wh < m.flown_spp_wh:
-            m.status = "confirmed"
-        else:
-            m.status, m.reason = "not confirmed", _why(m)
+        m.status, m.reason = _verdict(m, m.saving_runs_pct, fs, m.flown_eepp_wh < m.flown_spp_wh,
+                                      ("confirmed", "not confirmed"), _why)
         if not compare_methods or m.method_status == "same route":
             continue
         m.method_noise_pct = mean_noise_pct(method_sd, len(m.method_runs_pct), noise_pct)
-        if not m.method_runs_pct:
-            m.method_status, m.method_reason = _unflown(fs)
-        elif m.flown_method_eepp_wh < m.flown_paper_eepp_wh:
-            m.method_status = "default lower"
-        else:
-            m.method_status = "default not lower"
-            m.method_reason = (f"predicted saving {m.predicted_method_saving_pct:.2f} %, flown "
-                               f"{m.flown_method_saving_pct:.2f} % (noise {m.method_noise_pct:.2f} %)")
+        m.method_status, m.method_reason = _verdict(
+            m, m.method_runs_pct, fs, m.flown_method_eepp_wh < m.flown_paper_eepp_wh,
+            ("default lower", "default not lower"), _why_method)
     return RankingResult(outcomes, noise_pct, config.wind_mps, config.speed, config.command,
                          time.monotonic() - started, flights, config.method, config.repeat,
                          saving_sd, method_sd)
+
+
+def _verdict(m: MapOutcome, runs: list[float], flights: list[FlightResult], lower: bool,
+             statuses: tuple[str, str], why_not: Callable[[MapOutcome], str]) -> tuple[str, str]:
+    """Status and reason of one comparison: statuses[0] when the candidate's mean flown energy
+    is the lower, statuses[1] (and why) when not, or why there is no pair to compare."""
+    if not runs:
+        return _unflown(flights)
+    return (statuses[0], "") if lower else (statuses[1], why_not(m))
+
+
+def _why_method(m: MapOutcome) -> str:
+    return (f"predicted saving {m.predicted_method_saving_pct:.2f} %, flown "
+            f"{m.flown_method_saving_pct:.2f} % (noise {m.method_noise_pct:.2f} %)")
 
 
 def _why(m: MapOutcome) -> str:

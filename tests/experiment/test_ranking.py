@@ -85,7 +85,7 @@ def test_two_random_maps_three_routes_each(tmp_path):
         if m["method_status"] != "same route":
             assert m["method_status"] == ("default lower" if energy["eepp"] < energy[PAPER_EEPP]
                                           else "default not lower")
-    assert math.isnan(s["saving_run_sd_pct"])
+    assert s["saving_run_sd_pct"] is None  # one repeat: nothing measured (JSON null)
     report = (out / "ranking.md").read_text()
     assert "optimal** method" in report and "The default EEPP against the paper's EEPP" in report
     assert (out / "ranking.png").stat().st_size > 10_000
