@@ -112,7 +112,7 @@ class Flight:
     go: bool | None = None
     warned_at_m: float | None = None
     warned_item: int | None = None
-    warned_t_s: float | None = None
+    warned_t_s: float | None = None  # vehicle time from take-off
     ticks: int = 0
     airborne_s: float = 0.0
     reserve_j: float = float("nan")
@@ -146,7 +146,10 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
         driver.override_no_go = True  # the packs are too weak for the mission: that is the case
         driver.auto_return = auto_return
         await driver.connect(vehicle.url, timeout_s=30)
-        summary = await asyncio.wait_for(driver.run(mission), timeout_s)
+        try:
+            summary = await asyncio.wait_for(driver.run(mission), timeout_s)
+        except TimeoutError:  # the truth up to here is still measured
+            summary = {"outcome": f"no end within {timeout_s:g} s wall (driver: {driver.outcome})"}
     finally:
         if driver is not None:
             await driver.close(summary)
@@ -243,6 +246,8 @@ def fly_case(case: Case, auto_return: bool, speed: float, timeout_s: float) -> F
             out.landed_from_home_m = float(np.hypot(truth["x_m"][last], truth["y_m"][last]))
             flying = truth["z_m"] > 0.5
             out.airborne_s = float(truth["t_s"][flying][-1] - truth["t_s"][flying][0]) if flying.any() else 0.0
+            if out.warned_t_s is not None and flying.any():
+                out.warned_t_s -= float(truth["t_s"][flying][0])
             if not auto_return:
                 out.point_flown_out_m = _point_flown_out(case, spec, truth, decision.planner,
                                                          out.reserve_power_w, out.reserve_j)
@@ -262,7 +267,7 @@ def main() -> int:
     ap.add_argument("--only", default="", help="comma-separated case numbers (1-based, STUDY then UNSEEN)")
     ap.add_argument("--jobs", type=int, default=2, help="flights at a time (at most 2 on this machine)")
     ap.add_argument("--speed", type=float, default=20.0, help="the vehicle's speed factor")
-    ap.add_argument("--timeout", type=float, default=900.0, help="wall seconds per flight")
+    ap.add_argument("--timeout", type=float, default=300.0, help="wall seconds per flight")
     args = ap.parse_args()
     if not 1 <= args.jobs <= 2:
         print("bench/decision_flown.py: --jobs must be 1 or 2", file=sys.stderr)
