@@ -30,7 +30,12 @@ The vehicle's battery plant is our own model, the equivalent circuit the EKF use
 checks the decision in real flights, not the battery model against a real pack.
 
 Usage: nice -n 10 python bench/decision_flown.py [--unseen] [--only N,...] [--jobs 2]
-[--speed 20]. Table first, one JSON object last.
+[--speed 10]. Table first, one JSON object last.
+
+At 20x on the shared 2-core machine the flight driver fell behind the vehicle (8 PNR
+updates in a 268 s flight; the auto-return flight landed at the mission's end, 1048 m from
+home, with nothing usable left); 10x, as the tests fly, kept about one update per vehicle
+second (`pnr_updates_per_s`).
 """
 
 from __future__ import annotations
@@ -266,7 +271,8 @@ def main() -> int:
     ap.add_argument("--unseen", action="store_true", help="also bench/decision.py's UNSEEN cases")
     ap.add_argument("--only", default="", help="comma-separated case numbers (1-based, STUDY then UNSEEN)")
     ap.add_argument("--jobs", type=int, default=2, help="flights at a time (at most 2 on this machine)")
-    ap.add_argument("--speed", type=float, default=20.0, help="the vehicle's speed factor")
+    ap.add_argument("--speed", type=float, default=10.0,
+                    help="the vehicle's speed factor (at 20x the driver fell behind: see the docstring)")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall seconds per flight")
     args = ap.parse_args()
     if not 1 <= args.jobs <= 2:
@@ -303,7 +309,10 @@ def main() -> int:
             "landed_from_home_m": acted.landed_from_home_m, "reserve_kept": kept, "ok": ok,
             "unacted_outcome": unacted.outcome, "unacted_warned_at_m": unacted.warned_at_m,
             "unacted_reserve_wh": unacted.reserve_j / 3600, "unacted_left_wh": unacted.landed_left_j / 3600,
-            "unacted_below_reserve": below, "pnr_updates": acted.ticks, "airborne_s": acted.airborne_s,
+            "unacted_below_reserve": below, "pnr_updates": acted.ticks,
+            # about 1 when the driver keeps up with the vehicle (at 20x here: 8 updates in 268 s flown)
+            "pnr_updates_per_s": acted.ticks / acted.warned_t_s if acted.warned_t_s else None,
+            "airborne_s": acted.airborne_s,
             "unacted_airborne_s": unacted.airborne_s,
             "soc_replay_err": max(acted.soc_replay_err, unacted.soc_replay_err),
             "wall_s": acted.wall_s + unacted.wall_s, "errors": [e for e in (acted.error, unacted.error) if e]})
