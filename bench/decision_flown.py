@@ -126,12 +126,15 @@ class Flight:
     landed_from_home_m: float = float("nan")
     soc_replay_err: float = float("nan")
     point_flown_out_m: float | None = None
+    returned_by: str = "-"  # "way home" (the re-planned path uploaded) or "RTL" (the vehicle's own)
+    max_alt_after_warning_m: float | None = None
     wall_s: float = 0.0
     error: str = ""
     notes: list[str] = field(default_factory=list)
 
 
-async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout_s: float) -> tuple[Flight, Any]:
+async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout_s: float,
+               params: tuple[str, ...]) -> tuple[Flight, Any]:
     from gcs.link.builtin import BuiltinVehicle
     from gcs.live.driver import FlightDriver
 
@@ -140,7 +143,7 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     decision.ticks = []
     out = Flight(case, auto_return)
     vehicle = BuiltinVehicle((mission.home_lat, mission.home_lon, mission.home_alt_m), speed=speed,
-                             extra_args=case.sitl_args(truth)).start()
+                             extra_args=case.sitl_args(truth) + [a for p in params for a in ("--param", p)]).start()
     driver: Any = None
     summary: dict[str, Any] = {}
     try:
@@ -165,6 +168,9 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     out.reserve_power_w = float(decision.decision.usable.power_w) if decision.decision is not None \
         else float(decision.planner.power_w)
     out.ticks = len(decision.ticks)
+    if driver is not None and driver._returning_home is not None:
+        uploaded = any(m.startswith("flying home around the obstacles") for m in driver.messages)
+        out.returned_by = "way home" if uploaded else "RTL"
     for t, item, st in decision.ticks:
         if st.should_return or st.crossed:
             out.warned_at_m, out.warned_item, out.warned_t_s = float(st.along_m), item, float(t)
@@ -237,13 +243,13 @@ def _point_flown_out(case: Case, spec: PackSpec, truth: dict[str, np.ndarray], p
     return state["best"]
 
 
-def fly_case(case: Case, auto_return: bool, speed: float, timeout_s: float) -> Flight:
+def fly_case(case: Case, auto_return: bool, speed: float, timeout_s: float, params: tuple[str, ...] = ()) -> Flight:
     """One flight (in a worker process) and its truth; errors become the flight's `error`."""
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="decision-flown-") as tmp:
         truth_path = Path(tmp) / "truth.csv"
         try:
-            out, decision = asyncio.run(_fly(case, auto_return, speed, truth_path, timeout_s))
+            out, decision = asyncio.run(_fly(case, auto_return, speed, truth_path, timeout_s, params))
             spec = _mission()[3]
             truth = _read_truth(truth_path)
             pack, out.soc_replay_err, last = _replay(case, spec, truth)
@@ -252,6 +258,8 @@ def fly_case(case: Case, auto_return: bool, speed: float, timeout_s: float) -> F
             flying = truth["z_m"] > 0.5
             out.airborne_s = float(truth["t_s"][flying][-1] - truth["t_s"][flying][0]) if flying.any() else 0.0
             if out.warned_t_s is not None and flying.any():
+                after = truth["t_s"] >= out.warned_t_s
+                out.max_alt_after_warning_m = float(truth["z_m"][after].max()) if after.any() else None
                 out.warned_t_s -= float(truth["t_s"][flying][0])
             if not auto_return:
                 out.point_flown_out_m = _point_flown_out(case, spec, truth, decision.planner,
@@ -273,6 +281,8 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2, help="flights at a time (at most 2 on this machine)")
     ap.add_argument("--speed", type=float, default=10.0,
                     help="the vehicle's speed factor (at 20x the driver fell behind: see the docstring)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a vehicle parameter for every flight (python -m sitl --param)")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall seconds per flight")
     args = ap.parse_args()
     if not 1 <= args.jobs <= 2:
@@ -289,7 +299,7 @@ def main() -> int:
             return 2
     t0 = time.monotonic()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [(c, pool.submit(fly_case, c, auto, args.speed, args.timeout)) for c in cases for auto in (True, False)]
+        futures = [(c, pool.submit(fly_case, c, auto, args.speed, args.timeout, tuple(args.param))) for c in cases for auto in (True, False)]
         flights = [f.result() for _, f in futures]
     rows, out_cases = [], []
     for k in range(0, len(flights), 2):
@@ -305,7 +315,8 @@ def main() -> int:
             "wind_from_deg": c.wind.from_deg, "weak_cell": None if c.weak is None else list(c.weak),
             "go_before_arming": acted.go, "warned_at_m": acted.warned_at_m, "warned_item": acted.warned_item,
             "warned_t_s": acted.warned_t_s, "point_flown_out_m": point, "warning_before_point": before,
-            "outcome": acted.outcome, "reserve_wh": acted.reserve_j / 3600, "landed_left_wh": acted.landed_left_j / 3600,
+            "outcome": acted.outcome, "returned_by": acted.returned_by,
+            "max_alt_after_warning_m": acted.max_alt_after_warning_m, "reserve_wh": acted.reserve_j / 3600, "landed_left_wh": acted.landed_left_j / 3600,
             "landed_from_home_m": acted.landed_from_home_m, "reserve_kept": kept, "ok": ok,
             "unacted_outcome": unacted.outcome, "unacted_warned_at_m": unacted.warned_at_m,
             "unacted_reserve_wh": unacted.reserve_j / 3600, "unacted_left_wh": unacted.landed_left_j / 3600,
@@ -321,7 +332,9 @@ def main() -> int:
                      "-" if acted.warned_at_m is None else f"{acted.warned_at_m:.0f} (item {acted.warned_item}, "
                      f"{acted.warned_t_s:.0f} s)", _fmt(point),
                      _fmt(acted.reserve_j / 3600, 2), _fmt(acted.landed_left_j / 3600, 2),
-                     acted.error or acted.outcome.replace("returned home at the point of no return", "returned"),
+                     acted.error or acted.outcome.replace("returned home at the point of no return (auto-return)",
+                                                          f"returned by {acted.returned_by}, up to "
+                                                          f"{_fmt(acted.max_alt_after_warning_m)} m"),
                      _fmt(unacted.landed_left_j / 3600, 2), unacted.error or ("yes" if below else "no"),
                      "yes" if ok else "NO"))
     print(format_table(["set", "case", "seed", "SOC0", "weak cell (i: Q, R)", "pre-arm", "warned at (m)",
@@ -334,7 +347,7 @@ def main() -> int:
           f"{sum(c['warning_before_point'] for c in out_cases)} of {len(out_cases)}")
     print_json({"flights_ok": n_ok, "flights_total": len(out_cases), "unacted_below_reserve": n_below,
                 "warning_before_point": sum(c["warning_before_point"] for c in out_cases),
-                "speed_x": args.speed, "jobs": args.jobs, "noise": NOISE, "reserve_pct": RESERVE_PCT,
+                "speed_x": args.speed, "jobs": args.jobs, "vehicle_params": args.param, "noise": NOISE, "reserve_pct": RESERVE_PCT,
                 "wall_s": time.monotonic() - t0, "cases": out_cases})
     return 0
 
