@@ -34,6 +34,13 @@ def _describe(flight: FlightDriver) -> str:
             f"driver said {flight.messages[-3:]}")
 
 
+def _override_asked(app) -> bool:
+    """The override question is up and composed (a ConfirmScreen just pushed has no buttons
+    yet: querying one then raised NoMatches in CI)."""
+    return isinstance(app.screen, ConfirmScreen) and any(
+        "Override" in str(b.label) for b in app.screen.query("#yes"))
+
+
 async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp_path: Path) -> None:
     lat, lon = load_map("demo").takeoff
     armed_seen: list[bool] = []
@@ -66,8 +73,7 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
             await pilot.press("s")
             await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
             await pilot.press("y")
-            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen)
-                           and "Override" in str(app.screen.query_one("#yes").label),
+            await wait_for(pilot, lambda: _override_asked(app),
                            timeout_s=60, what="the refusal and the override question",
                            state=lambda: _describe(flight))
             refusals = [m for m in messages(app, "error") if m.startswith("Start refused")]
@@ -120,8 +126,7 @@ async def test_auto_return_confirmed_in_the_app_flies_home_at_the_point_of_no_re
             await pilot.press("s")
             await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
             await pilot.press("y")
-            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen)
-                           and "Override" in str(app.screen.query_one("#yes").label),
+            await wait_for(pilot, lambda: _override_asked(app),
                            timeout_s=60, what="the NO-GO's override question", state=lambda: _describe(flight))
             await pilot.press("y")
             await wait_for(pilot, lambda: flight.outcome.startswith("returned home at the point of no return"),

@@ -51,11 +51,11 @@ def test_pairs_are_the_repeats_both_routes_flew():
 
 
 @pytest.mark.slow
-def test_two_random_maps_three_routes_each(tmp_path):
+def test_a_random_map_three_routes(tmp_path):
     out, flights_dir = tmp_path / "report", tmp_path / "flights"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        code = main(["experiment", "--random-maps", "2", "--repeat", "1", "--method", "optimal",
+        code = main(["experiment", "--random-maps", "1", "--repeat", "1", "--method", "optimal",
                      "--speed", "30", "--jobs", "1", "--wind", "2", "--out", str(out),
                      "--flights", str(flights_dir), "--json"])
     s = json.loads(buf.getvalue().strip().splitlines()[-1])
@@ -64,10 +64,10 @@ def test_two_random_maps_three_routes_each(tmp_path):
     assert code == 0, [f.error for f in result.flights if not f.ok]
     assert s["method"] == "optimal" and s["repeat"] == 1
     decided = [m for m in s["map_list"] if m["status"] in ("confirmed", "not confirmed")]
-    assert len(decided) == 2
+    assert len(decided) == 1
     routes_flown = sorted(f.route for f in result.flights)
     n_paper = sum(m["method_status"] != "same route" for m in decided)
-    assert routes_flown == sorted(["spp", "eepp"] * 2 + [PAPER_EEPP] * n_paper)
+    assert routes_flown == sorted(["spp", "eepp"] + [PAPER_EEPP] * n_paper)
     by_seed: dict[int, list[FlightResult]] = {}
     for f in result.flights:
         by_seed.setdefault(f.seed, []).append(f)

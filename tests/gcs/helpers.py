@@ -93,15 +93,15 @@ def eepp(*args: str, timeout: float = 120.0, **popen) -> subprocess.CompletedPro
                           timeout=timeout, env=env, **popen)  # fmt: skip
 
 
-def tlog_frames(path: Path, sysid: int = 1) -> list:
-    """Every frame from `sysid` in a .tlog, read back with pymavlink."""
+def tlog_frames(path: Path, sysid: int | None = 1) -> list:
+    """Every frame from `sysid` (None: from any system) in a .tlog, read back with pymavlink."""
     from pymavlink import mavutil
 
     log = mavutil.mavlink_connection(str(path))
     out = []
     try:
         while (m := log.recv_msg()) is not None:
-            if m.get_type() != "BAD_DATA" and m.get_srcSystem() == sysid:
+            if m.get_type() != "BAD_DATA" and (sysid is None or m.get_srcSystem() == sysid):
                 out.append(m)
     finally:
         log.close()

@@ -64,6 +64,8 @@ def test_eepp_fly_refuses_a_mission_beyond_the_pack_before_px4_arms(px4: Px4Sitl
     assert errors[0].startswith("eepp: error: refusing to arm: NO-GO: needs up to"), errors[0]
     assert VOLTAGE_ONLY in errors[0] and "--override-no-go" in errors[0], errors[0]
     assert "Traceback" not in r.stderr
-    heartbeats = [m for m in tlog_frames(next(tmp_path.glob("*.tlog"))) if m.get_type() == "HEARTBEAT"]
+    # PX4 SITL instance I is system I + 1: its HEARTBEATs are the autopilot's, whatever its id
+    heartbeats = [m for m in tlog_frames(next(tmp_path.glob("*.tlog")), sysid=None)
+                  if m.get_type() == "HEARTBEAT" and m.autopilot == mavlink.MAV_AUTOPILOT_PX4]
     assert len(heartbeats) > 3, "PX4 was not heard"
     assert not any(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED for m in heartbeats), "PX4 armed"
