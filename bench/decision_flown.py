@@ -49,7 +49,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -130,7 +130,6 @@ class Flight:
     max_alt_after_warning_m: float | None = None
     wall_s: float = 0.0
     error: str = ""
-    notes: list[str] = field(default_factory=list)
 
 
 async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout_s: float,
@@ -168,7 +167,7 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     out.reserve_power_w = float(decision.decision.usable.power_w) if decision.decision is not None \
         else float(decision.planner.power_w)
     out.ticks = len(decision.ticks)
-    if driver is not None and driver._returning_home is not None:
+    if driver is not None and out.outcome.startswith("returned home"):
         uploaded = any(m.startswith("flying home around the obstacles") for m in driver.messages)
         out.returned_by = "way home" if uploaded else "RTL"
     for t, item, st in decision.ticks:
