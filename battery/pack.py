@@ -225,6 +225,16 @@ class Pack:
         self.energy_drawn_j = 0.0
         self.current_a = 0.0
 
+    @classmethod
+    def with_weak_cell(cls, spec: PackSpec, seed: int | None, initial_soc: float,
+                       weak_cell: tuple[int, float, float] | None) -> Pack:
+        """The built-in vehicle's pack at boot (`--seed`, `--initial-soc`, `--weak-cell`): the
+        one construction, so a bench that rebuilds it from the truth gets the same pack."""
+        pack = cls(spec, seed=seed, initial_soc=initial_soc)
+        if weak_cell is not None:
+            pack.weaken_cell(*weak_cell)
+        return pack
+
     def weaken_cell(self, index: int, capacity_factor: float = 1.0, resistance_factor: float = 1.0) -> None:
         """Make one cell weaker (or stronger); its SOC and RC voltages are kept."""
         if not 0 <= index < self.spec.ns:

@@ -187,10 +187,7 @@ def _read_truth(path: Path) -> dict[str, np.ndarray]:
 
 def _plant(case: Case, spec: PackSpec) -> Pack:
     """The vehicle's pack at boot, built as sitl/powertrain.py builds it."""
-    pack = Pack(spec, seed=case.seed, initial_soc=case.soc0)
-    if case.weak is not None:
-        pack.weaken_cell(*case.weak)
-    return pack
+    return Pack.with_weak_cell(spec, case.seed, case.soc0, case.weak)
 
 
 def _replay(case: Case, spec: PackSpec, truth: dict[str, np.ndarray], on_row: Any = None) -> tuple[Pack, float, int]:

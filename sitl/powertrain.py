@@ -85,9 +85,7 @@ class PowerTrain:
                  initial_soc: float, model: str, noise: SensorNoise,
                  weak_cell: tuple[int, float, float] | None, report_period_s: float) -> None:
         self.power_model = PowerModel(airframe)
-        self.pack = Pack(spec, seed=seed, initial_soc=initial_soc)
-        if weak_cell is not None:
-            self.pack.weaken_cell(*weak_cell)
+        self.pack = Pack.with_weak_cell(spec, seed, initial_soc, weak_cell)
         self.spec = spec
         self.params = params
         self.model = model
