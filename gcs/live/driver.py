@@ -52,6 +52,9 @@ HOLD_SETTLE_S = 0.5
 # (PX4's MPC_ACC_HOR); slower than STOPPED_MPS counts as stopped
 HOLD_STOP_S = 8.0
 STOPPED_MPS = 0.5
+# the way home not flown as planned: the vehicle's RTL climbs to its RTL_RETURN_ALT (PX4's
+# default 60 m) where the point of no return priced the mission's cruise altitude
+RTL_INSTEAD = "RTL instead (it climbs to RTL_RETURN_ALT first: not priced)"
 # PX4 judges a new mission (its feasibility check: geofence, first waypoint, takeoff and
 # landing items) a moment after the upload's ACK: it says why it refuses (STATUSTEXT) and
 # reports MISSION_CURRENT's state NO_MISSION for a refused mission, NOT_STARTED for a good
@@ -791,7 +794,7 @@ class FlightDriver:
                 self.outcome = "the vehicle disarmed before taking off"
                 self._say(self.outcome)
                 return
-            if s.mission_finished and not self.interrupts and not s.on_ground:
+            if self._mission_over_in_the_air() and not self.interrupts:
                 if not asked_to_land and mode_is(s.mode, "LOITER"):
                     asked_to_land = True  # a mission without a landing item ends hovering
                     self._say("mission finished: landing")
@@ -898,19 +901,36 @@ class FlightDriver:
             self._say("point of no return: returning home (auto-return)")
             await self.return_home("at the point of no return (auto-return)")
 
-    async def return_home(self, why: str = "on the operator's command") -> None:
-        """Home along the decision's re-planned collision-free route when it goes around
-        obstacles (uploaded in flight and started), else the vehicle's RTL, which flies
-        straight; `why` ends the flight's outcome ("returned home <why>")."""
+    def _mission_over_in_the_air(self) -> bool:
+        """The mission's last item reached, the vehicle still flying: a mission without a
+        landing ends hovering, and the driver lands it. Not on the way home: it ends with its
+        own landing, and the vehicle's MISSION_ITEM_REACHED of the mission before it (seq 2
+        of 5, say) reads as the 2-item way home's last one (seen: PX4 SITL and the built-in
+        vehicle told to land where they were, 88 m from home, just after its upload)."""
         s = self.state
+        return s.mission_finished and not s.on_ground and self._returning_home is None
+
+    async def return_home(self, why: str = "on the operator's command") -> None:
+        """Home along the decision's re-planned collision-free route, straight or around
+        obstacles: uploaded in flight and started, so that the vehicle flies the way home the
+        point of no return priced (at the mission's cruise altitude, landing at home). The
+        vehicle's RTL only without a decision or when the vehicle does not take the upload
+        or the start (said): RTL climbs to RTL_RETURN_ALT first, which is not priced.
+        `why` ends the flight's outcome ("returned home <why>")."""
         self._returning_home = why
         self._phase("returning")
-        if self.decision is not None and s.lat_deg is not None and s.lon_deg is not None:
-            await self._stop_to_plan_home()
-            back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
-            if len(back.items) > 2 and await self._fly_home_around_obstacles(back):
-                return
+        if await self._fly_the_planned_way_home():
+            return
         await self._safely("rtl")
+
+    async def _fly_the_planned_way_home(self) -> bool:
+        """Stop, re-plan home from where the vehicle stopped and fly it (False: not flown, RTL)."""
+        s = self.state
+        if self.decision is None or s.lat_deg is None or s.lon_deg is None:
+            return False
+        await self._stop_to_plan_home()
+        back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
+        return await self._fly_home_around_obstacles(back)
 
     async def _stop_to_plan_home(self) -> None:
         """Hold, and wait (bounded) until the vehicle has stopped, so that the way home starts
@@ -926,24 +946,24 @@ class FlightDriver:
     async def _fly_home_around_obstacles(self, back: Mission) -> bool:
         """Upload the re-planned way home in flight and start it: PX4 SITL and the built-in
         vehicle both fly a mission uploaded in the air from its first item (tried on both:
-        to the waypoint, then to the landing at home). False, said, when the vehicle does not
-        take it (then RTL, which flies straight)."""
+        to the waypoint, then to the landing at home; the straight way, one waypoint at home
+        and the landing, too). False, said, when the vehicle does not take it (then RTL)."""
         link = self._require_link()
         turns = len(back.items) - 2  # the corners before home, then home, then the landing
         texts_before = self.state.status_total
         try:
             report = await link.upload(back)
         except UserError as exc:
-            self._say(f"the way home could not be uploaded ({exc}): RTL instead, which flies straight")
+            self._say(f"the way home could not be uploaded ({exc}): " + RTL_INSTEAD)
             return False
         if not report.verified:
-            self._say("the way home was not read back as sent: RTL instead, which flies straight")
+            self._say("the way home was not read back as sent: " + RTL_INSTEAD)
             return False
         # PX4 says a refusal with the upload's ACK (see MISSION_VERDICT_SETTLE_S): in the air
         # that is not waited for longer, as the start's Mission mode shows whether it took it
         refused = self._mission_refusal_since(texts_before)
         if refused is not None:
-            self._say(f"the vehicle refused the way home ({refused}): RTL instead, which flies straight")
+            self._say(f"the vehicle refused the way home ({refused}): " + RTL_INSTEAD)
             return False
         self.mission = back
         if self.estimator is not None:
@@ -952,10 +972,14 @@ class FlightDriver:
         if not await self._safely("start"):
             said = self._warnings_since(texts_before)
             self._say("the vehicle did not start the way home" + (f" ({said[0]})" if said else "")
-                      + ": RTL instead, which flies straight")
+                      + ": " + RTL_INSTEAD)
             return False
-        self._say(f"flying home around the obstacles ({turns} turn{'s' if turns != 1 else ''}, "
-                  "then the landing at home)")
+        if turns:
+            self._say(f"flying home around the obstacles ({turns} turn{'s' if turns != 1 else ''}, "
+                      "then the landing at home)")
+        else:
+            self._say("flying home along the planned way (straight, at the mission's altitude, "
+                      "then the landing at home)")
         return True
 
     def _usable_estimate_j(self, pack: Any) -> float:
