@@ -41,7 +41,9 @@ from planner.freespace import FreeSpace
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap
 from planner.mission import (
+    DO_CHANGE_SPEED,
     FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_MISSION,
     NAV_LAND,
     NAV_WAYPOINT,
     Mission,
@@ -171,16 +173,20 @@ class FlightDecision:
         return self.status
 
     def return_mission(self, position: tuple[float, float, float]) -> Mission:
-        """Home from `position` along the re-planned collision-free path, at cruise
-        altitude, and land there (what `--auto-return` uploads instead of a straight RTL)."""
+        """Home from `position` along the re-planned collision-free path (straight where
+        nothing is in the way), at the mission's cruise altitude and speed, and land there:
+        the way home the point of no return priced, which `FlightDriver.return_home`
+        uploads. The speed is set first: a vehicle starting a new mission flies its own
+        cruise speed (PX4's MPC_XY_CRUISE, 5 m/s by default), not the old mission's."""
         pl = self.planner
         xy = np.array(pl.frame.to_local(position[0], position[1]), float)
         path = pl.home_path(xy)
         ll = pl.frame.xy_to_latlon(path)
         alt = pl.cruise_alt_m
-        r_acc = self.profile.flight.acceptance_radius_m
-        items = [MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0.0, r_acc, 0.0, float("nan")),
-                             float(lat), float(lon), alt) for lat, lon in ll[1:]]
+        f = pl.profile.flight  # the mission's (its DO_CHANGE_SPEED, its acceptance radius)
+        items = [MissionItem(DO_CHANGE_SPEED, FRAME_MISSION, (1.0, f.v_max_mps, -1.0, 0.0))]
+        items += [MissionItem(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0.0, f.acceptance_radius_m, 0.0, float("nan")),
+                              float(lat), float(lon), alt) for lat, lon in ll[1:]]
         items.append(MissionItem(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, float("nan")),
                                  self.mission.home_lat, self.mission.home_lon, 0.0))
         return Mission(self.mission.home_lat, self.mission.home_lon, self.mission.home_alt_m, items,

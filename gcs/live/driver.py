@@ -37,6 +37,7 @@ from gcs.link import CommandRefused, LinkError, VehicleLink
 from gcs.link import events as ev
 from gcs.live.state import ENERGY_NOT_MEASURED, FlightState, mode_is
 from planner.errors import PlanError
+from planner.mission import NAV_WAYPOINT
 
 if TYPE_CHECKING:
     from planner.mission import Mission
@@ -949,7 +950,7 @@ class FlightDriver:
         to the waypoint, then to the landing at home; the straight way, one waypoint at home
         and the landing, too). False, said, when the vehicle does not take it (then RTL)."""
         link = self._require_link()
-        turns = len(back.items) - 2  # the corners before home, then home, then the landing
+        turns = sum(it.command == NAV_WAYPOINT for it in back.items) - 1  # the corners before home
         texts_before = self.state.status_total
         try:
             report = await link.upload(back)

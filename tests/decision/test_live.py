@@ -10,7 +10,7 @@ from battery.estimator import PackEstimator
 from gcs.decision.live import FlightDecision
 from gcs.errors import UserError
 from planner.geo import LocalFrame
-from planner.mission import NAV_LAND
+from planner.mission import DO_CHANGE_SPEED, NAV_LAND, NAV_WAYPOINT
 from tests.decision.sim import start_flight
 
 
@@ -42,8 +42,9 @@ def test_return_mission_follows_the_replanned_path(long_plan):
     assert back.items[-1].command == NAV_LAND
     assert (back.items[-1].lat, back.items[-1].lon) == pytest.approx((mission.home_lat, mission.home_lon))
     frame = LocalFrame(mission.home_lat, mission.home_lon)
-    xy = np.array([pl.samples_xy[k]] + [frame.to_local(it.lat, it.lon) for it in back.items])
+    xy = np.array([pl.samples_xy[k]] + [frame.to_local(it.lat, it.lon) for it in back.items if it.has_position])
     assert result.free.polyline_ok(xy) or d.free.polyline_ok(xy)
-    # without a map the way home is straight: one waypoint (home) and the landing
+    # without a map the way home is straight: the speed, one waypoint (home) and the landing
     open_d = FlightDecision(mission, profile, spec, None)
-    assert len(open_d.return_mission((lat, lon, 30.0)).items) == 2
+    assert [it.command for it in open_d.return_mission((lat, lon, 30.0)).items] == [DO_CHANGE_SPEED, NAV_WAYPOINT,
+                                                                                     NAV_LAND]
