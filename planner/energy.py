@@ -30,6 +30,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from planner.compiled import physics_route_costs
 from planner.errors import PlanError
 from planner.power import G, PowerModel
 from planner.profile import VehicleProfile
@@ -45,9 +46,6 @@ from planner.speed import (
 
 Cost = tuple[float, float]  # (time_s, energy_j)
 MODELS = ("physics", "paper")
-# From this many vertices on, a route is priced faster by numpy on whole arrays (when the
-# model can) than term by term: a numpy call costs about as much as a few scalar terms.
-VECTOR_FROM_VERTICES = 28
 
 
 class EnergyModel(ABC):
@@ -77,9 +75,6 @@ class EnergyModel(ABC):
         xy = np.asarray(xy, dtype=float)
         if len(xy) < 2:
             return 0.0, 0.0
-        if len(xy) > VECTOR_FROM_VERTICES and self.vectorised():
-            t_all, e_all = self.route_costs(xy[None])
-            return float(t_all[0]), float(e_all[0])
         d = np.diff(xy, axis=0)
         # Python floats from here: the same IEEE arithmetic as numpy's scalars, many times faster
         lengths = np.hypot(d[:, 0], d[:, 1]).tolist()
@@ -93,36 +88,14 @@ class EnergyModel(ABC):
 
     def route_costs(self, xys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`route_cost` of m polylines of n >= 2 vertices each (shape (m, n, 2)) at once:
-        (times, energies), each of shape (m,), equal bit for bit to `route_cost` of each (the
-        same terms, added up in the same order: a cumulative sum is sequential)."""
-        xys = np.asarray(xys, dtype=float)
-        d = np.diff(xys, axis=1)
-        lengths = np.hypot(d[..., 0], d[..., 1])
-        # heading_change's arithmetic on whole arrays; math.atan2 as it uses (np.arctan2 may
-        # differ from it in the last bit)
-        cross = d[:, :-1, 0] * d[:, 1:, 1] - d[:, :-1, 1] * d[:, 1:, 0]
-        dot = d[:, :-1, 0] * d[:, 1:, 0] + d[:, :-1, 1] * d[:, 1:, 1]
-        turns = np.array([abs(math.atan2(c, q)) for c, q in zip(cross.ravel().tolist(), dot.ravel().tolist(),
-                                                                  strict=True)]).reshape(cross.shape)
-        t, e = self.term_arrays(lengths, turns)
-        return np.cumsum(t, axis=1)[:, -1], np.cumsum(e, axis=1)[:, -1]
+        (times, energies), each of shape (m,), equal bit for bit to `route_cost` of each."""
+        costs = [self.route_cost(xy) for xy in np.asarray(xys, dtype=float)]
+        return np.array([c[0] for c in costs]), np.array([c[1] for c in costs])
 
     def vectorised(self) -> bool:
-        """Does `term_arrays` price the terms with numpy (rather than calling the scalar ones)?"""
+        """Does the model price whole routes with compiled code (rather than calling the
+        scalar terms)?"""
         return False
-
-    def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(time, energy) of every term of m routes, shape (m, n): start, corners, end, given
-        their leg lengths (m, n - 1) and turns (m, n - 2). This one calls the scalar terms;
-        a model may price them with numpy instead (the same arithmetic, so the same bits)."""
-        m, legs = lengths.shape
-        t, e = np.zeros((m, legs + 1)), np.zeros((m, legs + 1))
-        for r in range(m):
-            t[r, 0], e[r, 0] = self.start(lengths[r, 0])
-            for k in range(1, legs):
-                t[r, k], e[r, k] = self.corner(lengths[r, k - 1], turns[r, k - 1], lengths[r, k])
-            t[r, legs], e[r, legs] = self.end(lengths[r, -1])
-        return t, e
 
 
 def make_model(name: str, profile: VehicleProfile, **options: str) -> EnergyModel:
@@ -154,6 +127,8 @@ class PhysicsModel(EnergyModel):
         self._cruise_list = self._p_cruise.tolist()
         self._hover_w = self.power.hover_power_w()
         self._yaw_rate = math.radians(f.yaw_rate_dps)
+        self._limits = np.array([self._a, f.v_max_mps, f.v_min_mps, f.corner_accel, f.acceptance_radius_m,
+                                 self._yaw_rate, self._hover_w, self._du])
 
     def _half(self, length: float, v: float, table: list[float]) -> Cost:
         """Half a segment between a vertex passed at `v` and the segment's midpoint (not px4).
@@ -206,67 +181,22 @@ class PhysicsModel(EnergyModel):
     def vectorised(self) -> bool:
         return not is_px4(self.flight)
 
-    def term_arrays(self, lengths: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The terms of `start`, `corner` and `end` (not px4) computed on whole arrays with the
-        scalar code's operations in its order, so each term is the same float. Every leg has
-        an accelerating half (from the vertex before it) and a braking one (into the next):
-        the start owns the first leg's accelerating half, the end the last leg's braking one."""
+    def route_cost(self, xy: np.ndarray) -> Cost:
         if not self.vectorised():
-            return super().term_arrays(lengths, turns)
-        m, legs = lengths.shape
-        f = self.flight
-        plateau = np.minimum(f.v_max_mps, np.sqrt(self._a * np.maximum(lengths, 0.0)))  # plateau_speed
-        v = np.zeros((m, legs + 1))
-        if legs > 1:
-            v[:, 1:-1] = np.minimum(np.minimum(self._corner_speeds(turns), plateau[:, :-1]), plateau[:, 1:])
-        moving = plateau > 0.0
-        still = not moving.all()
-        p = np.where(moving, plateau, 1.0) if still else plateau  # no 0/0 on a leg of no length
-        a = self._a
-        # _half's look-ups at the plateau speed (the same row for both tables) and at the
-        # vertices; the products it forms once per half are shared by the leg's two halves
-        x = p / self._du
-        i = np.minimum(x.astype(np.int64), self.TABLE_POINTS - 2)
-        w = x - i
-        w_ = 1.0 - w
-        cruise = self._p_cruise[i] * w_ + self._p_cruise[i + 1] * w
-        xv = v / self._du
-        iv = np.minimum(xv.astype(np.int64), self.TABLE_POINTS - 2)
-        wv = xv - iv
-        wv_ = 1.0 - wv
-        half_len, pp = 0.5 * lengths, p * p
+            return super().route_cost(xy)
+        xy = np.asarray(xy, dtype=float)
+        if len(xy) < 2:
+            return 0.0, 0.0
+        t, e = self.route_costs(xy[None])
+        return float(t[0]), float(e[0])
 
-        def half(side: slice, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            v_vertex, j, wj, wj_ = v[:, side], iv[:, side], wv[:, side], wv_[:, side]
-            at_p = table[i] * w_ + table[i + 1] * w
-            at_v = table[j] * wj_ + table[j + 1] * wj
-            t_ramp = (p - v_vertex) / a
-            t_cruise = np.maximum(half_len - (pp - v_vertex * v_vertex) / (2 * a), 0.0) / p
-            t_half, e_half = t_ramp + t_cruise, (at_p - at_v) + cruise * t_cruise
-            if still:
-                return np.where(moving, t_half, 0.0), np.where(moving, e_half, 0.0)
-            return t_half, e_half
-
-        acc_t, acc_e = half(slice(None, -1), self._f_acc)
-        dec_t, dec_e = half(slice(1, None), self._f_dec)
-        t, e = np.empty((m, legs + 1)), np.empty((m, legs + 1))
-        t[:, 0], e[:, 0] = acc_t[:, 0], acc_e[:, 0]
-        t[:, -1], e[:, -1] = dec_t[:, -1], dec_e[:, -1]
-        if legs > 1:
-            t_stop = np.where(v[:, 1:-1] <= 1e-9, turns / self._yaw_rate, 0.0)  # stop_turn_s
-            t[:, 1:-1] = dec_t[:, :-1] + acc_t[:, 1:] + t_stop
-            e[:, 1:-1] = dec_e[:, :-1] + acc_e[:, 1:] + t_stop * self._hover_w
-        return t, e
-
-    def _corner_speeds(self, turn: np.ndarray) -> np.ndarray:
-        """corner_speed of an array of turns (math.tan as it uses: np.tan may differ in the last bit)."""
-        f = self.flight
-        if f.corner_speed_rule == "stop":
-            return np.full(turn.shape, f.v_min_mps)
-        half = np.array([math.tan(min(max(x, 0.0), math.pi) / 2.0) for x in turn.ravel().tolist()]).reshape(turn.shape)
-        turning = half > 1e-12
-        v = np.sqrt(f.corner_accel * f.acceptance_radius_m / np.where(turning, half, 1.0))
-        return np.where(turning, np.minimum(np.maximum(v, f.v_min_mps), f.v_max_mps), f.v_max_mps)
+    def route_costs(self, xys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The scalar terms' arithmetic compiled (planner.compiled.physics_route_costs), so
+        the same floats as `start` + `corner`s + `end` added up in order."""
+        if not self.vectorised():
+            return super().route_costs(xys)
+        return physics_route_costs(np.ascontiguousarray(xys, dtype=float), self._f_acc, self._f_dec,
+                                   self._p_cruise, self._limits, self.flight.corner_speed_rule == "stop")
 
     def power_trace(self, xy: np.ndarray, dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
         s = speed_profile(xy, self.flight).sample(dt_s)

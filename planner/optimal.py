@@ -45,6 +45,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from planner.compiled import clearance_status
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
@@ -58,9 +59,10 @@ MAX_SWEEPS_PER_STEP = 4
 DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
+# A compiled distance this close to the clearance (or the boundary) is left to GEOS: far
+# above its rounding (1e-12 m at 10 km), far below anything that matters.
+MARGIN_M = 1e-6
 POLISH_TOP = 3
-# Fewer polylines of one length than this are priced one by one (`_answer`).
-VECTOR_FROM_ROWS = 4
 
 
 def corner_allowance_m(flight: FlightLimits) -> float:
@@ -129,6 +131,10 @@ class _Checker:
         shapely.prepare(self._area)
         self._tree = shapely.STRtree(user_fs.raw) if user_fs.raw else None
         self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
+        # the compiled distances answer where they are sure; GEOS the rest (and a map
+        # without a safety radius, where "clear" is "does not touch")
+        self._compiled = _ClearanceIndex(user_fs.raw, user_fs.boundary, self._clear) if self._clear > 1e3 * MARGIN_M \
+            else None
 
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -136,6 +142,17 @@ class _Checker:
         # this thousands of times, and broadcast_arrays + stack cost more than the query
         ends = np.empty((max(a.size, b.size) // 2, 2, 2))
         ends[:, 0], ends[:, 1] = a.reshape(-1, 2), b.reshape(-1, 2)
+        if self._compiled is None:
+            return self.geos_ok(ends)
+        status = self._compiled.status(ends, TOLERANCE_M)
+        ok = status == 1
+        unsure = np.flatnonzero(status < 0)
+        if len(unsure):
+            ok[unsure] = self.geos_ok(ends[unsure])
+        return ok
+
+    def geos_ok(self, ends: np.ndarray) -> np.ndarray:
+        """`segments_ok` of the segments ends[i, 0] -> ends[i, 1] asked of GEOS alone."""
         lines = shapely.linestrings(ends)
         ok = shapely.covers(self._area, lines)
         if self._tree is not None:
@@ -176,6 +193,67 @@ class _Checker:
             return xy[:-1], xy[1:]
         ca, cb = self.chord_ends(xy[:-2], xy[1:-1], xy[2:])
         return np.concatenate([xy[:-1], ca]), np.concatenate([xy[1:], cb])
+
+
+class _ClearanceIndex:
+    """The polygons' ring edges and a grid of their boxes (grown by the clearance) for
+    planner.compiled.clearance_status, which answers a segment in microseconds where a GEOS
+    query costs tens: exactly, or "unsure" within MARGIN_M of the answer's edge."""
+
+    def __init__(self, polygons: list[Polygon], boundary: Polygon, clear_m: float) -> None:
+        self.clear_m = clear_m
+        self.edges, self.first_edge = _ring_edges(polygons)
+        self.boundary_edges, _ = _ring_edges([boundary])
+        reach = clear_m + MARGIN_M
+        boxes = shapely.bounds(np.array(polygons, dtype=object)).reshape(-1, 4) + np.array([-reach, -reach, reach, reach])
+        self.boxes = np.ascontiguousarray(boxes)
+        self.grid, self.cell_first, self.cell_items = _box_grid(self.boxes)
+
+    def status(self, ends: np.ndarray, tolerance_m: float) -> np.ndarray:
+        """planner.compiled.clearance_status of the segments ends[i, 0] -> ends[i, 1]."""
+        return clearance_status(np.ascontiguousarray(ends, dtype=float), self.edges, self.first_edge,
+                                self.boxes, self.grid, self.cell_first, self.cell_items, self.boundary_edges,
+                                self.clear_m, tolerance_m, MARGIN_M)
+
+
+def _ring_edges(polygons: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (E, 4) as x0, y0, x1, y1 of every ring of every polygon, first edge of each
+    polygon (P + 1,))."""
+    edges, first = [], [0]
+    for poly in polygons:
+        count = 0
+        for part in getattr(poly, "geoms", [poly]):
+            for ring in (part.exterior, *part.interiors):
+                c = np.asarray(ring.coords, dtype=float)[:, :2]
+                edges.append(np.concatenate([c[:-1], c[1:]], axis=1))
+                count += len(c) - 1
+        first.append(first[-1] + count)
+    out = np.concatenate(edges) if edges else np.zeros((0, 4))
+    return np.ascontiguousarray(out), np.array(first, dtype=np.int64)
+
+
+def _box_grid(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A grid over the boxes, of cells about twice a typical box (at most about four cells
+    per box): (x0, y0, cell, nx, ny), and for each cell the boxes that meet it (CSR)."""
+    if len(boxes) == 0:
+        return np.array([0.0, 0.0, 1.0, 1.0, 1.0]), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    lo, hi = boxes[:, :2].min(axis=0), boxes[:, 2:].max(axis=0)
+    size = float(np.median(np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])))
+    extent = np.maximum(hi - lo, 1e-9)
+    cell = max(2.0 * size, math.sqrt(extent[0] * extent[1] / (4.0 * len(boxes))), 1e-6)
+    nx, ny = (int(v) for v in np.floor(extent / cell) + 1)
+    i0 = np.floor((boxes[:, 0] - lo[0]) / cell).astype(np.int64)
+    i1 = np.minimum(np.floor((boxes[:, 2] - lo[0]) / cell).astype(np.int64), nx - 1)
+    j0 = np.floor((boxes[:, 1] - lo[1]) / cell).astype(np.int64)
+    j1 = np.minimum(np.floor((boxes[:, 3] - lo[1]) / cell).astype(np.int64), ny - 1)
+    # every (box, cell) pair: box p spans w[p] x h[p] cells from (i0[p], j0[p])
+    w, h = i1 - i0 + 1, j1 - j0 + 1
+    item = np.repeat(np.arange(len(boxes)), w * h)
+    at = np.arange(len(item)) - np.repeat(np.cumsum(w * h) - w * h, w * h)
+    cell_of = (j0[item] + at // w[item]) * nx + i0[item] + at % w[item]
+    order = np.argsort(cell_of, kind="stable")
+    first = np.searchsorted(cell_of[order], np.arange(nx * ny + 1)).astype(np.int64)
+    return np.array([lo[0], lo[1], cell, nx, ny], dtype=float), first, item[order]
 
 
 # The searches below (simplify, optimise) are written as generators: each yields what it
@@ -241,9 +319,7 @@ def _answer(requests: list[Request], check: _Checker, model: EnergyModel,
             by_length.setdefault(xys.shape[1], []).append((i, xys))
     for group in by_length.values():
         rows = np.concatenate([x for _, x in group])
-        # a few polylines are priced faster one by one than by the vectorised call
-        energies = model.route_costs(rows)[1] if len(rows) >= VECTOR_FROM_ROWS else \
-            np.array([model.route_cost(xy)[1] for xy in rows])
+        energies = model.route_costs(rows)[1]
         at = 0
         for i, xys in group:
             out[i] = energies[at:at + len(xys)]
@@ -379,16 +455,16 @@ def _window(xy: np.ndarray, k: int) -> tuple[int, int]:
 
 
 def _try_remove(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Request], list[np.ndarray], bool]:
-    (ok,) = yield [_segments(xy[k - 1][None], xy[k + 1][None])]
-    if not ok[0]:
-        return False
+    """Is the route cheaper and still safe without vertex k? Priced first: pricing is cheap,
+    the safety query is not, and most removals do not pay."""
     trial = np.delete(xy, k, axis=0)
     lo, hi = max(0, k - 2), min(len(trial), k + 2)
-    if len(trial) > 2 and not (yield from _route_ok_steps(check, trial[lo:hi])):
-        return False
     new, old = yield [("energies", trial[max(0, lo - 1):hi + 1][None]),
                       ("energies", xy[max(0, lo - 1):min(len(xy), hi + 2)][None])]
-    return bool(new[0] < old[0] - 1e-9)
+    if not new[0] < old[0] - 1e-9:
+        return False
+    # the new leg xy[k-1] -> xy[k+1] is one of the window's legs
+    return (yield from _route_ok_steps(check, trial[lo:hi]))
 
 
 def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker) -> Generator[list[Request], list[np.ndarray], int]:
@@ -406,30 +482,31 @@ def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker) -> Generator[li
     better = np.flatnonzero(costs < base - 1e-9)
     if len(better) == 0:
         return -1
+    # legs and the three nearby chords of every move that helps, in one query; the cheapest
+    # of the safe ones is taken (the order a one-by-one check would have tried them in)
     n = len(better)
-    (legs,) = yield [_segments(np.concatenate([np.repeat(xy[k - 1][None], n, 0), cand[better]]),
-                               np.concatenate([cand[better], np.repeat(xy[k + 1][None], n, 0)]))]
-    safe = better[legs[:n] & legs[n:]]
-    trial = xy.copy()
-    for i in safe[np.argsort(costs[safe], kind="stable")]:
-        trial[k] = cand[i]
-        if (yield from _chords_near_steps(trial, k, check)):
-            xy[k] = cand[i]
-            return int(i)
-    return -1
+    trials = np.repeat(xy[None], n, axis=0)
+    trials[:, k] = cand[better]
+    a, b = [np.repeat(xy[k - 1][None], n, 0), cand[better]], [cand[better], np.repeat(xy[k + 1][None], n, 0)]
+    if check.r_acc > 0:
+        idx = _near(xy, k)
+        ca, cb = check.chord_ends(trials[:, idx - 1], trials[:, idx], trials[:, idx + 1])
+        a.append(ca)
+        b.append(cb)
+    (ok,) = yield [_segments(np.concatenate(a), np.concatenate(b))]
+    safe = ok[:n] & ok[n:2 * n]
+    if check.r_acc > 0:
+        safe &= ok[2 * n:].reshape(n, len(idx)).all(axis=1)
+    if not safe.any():
+        return -1
+    i = int(better[safe][np.argmin(costs[better[safe]])])  # argmin: the first of equal costs
+    xy[k] = cand[i]
+    return i
 
 
 def _near(xy: np.ndarray, k: int) -> np.ndarray:
     """The vertices whose corner chords a move of k changes: k-1, k, k+1 (interior ones)."""
     return np.array([j for j in (k - 1, k, k + 1) if 1 <= j <= len(xy) - 2])
-
-
-def _chords_near_steps(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Request], list[np.ndarray], bool]:
-    if check.r_acc <= 0:
-        return True
-    idx = _near(xy, k)
-    (ok,) = yield [_segments(*check.chord_ends(xy[idx - 1], xy[idx], xy[idx + 1]))]
-    return bool(np.all(ok))
 
 
 def _chords_near_ok(xy: np.ndarray, k: int, check: _Checker) -> bool:

@@ -222,3 +222,62 @@ def test_searches_run_together_take_the_steps_each_takes_alone():
     runs = [(xy, run) for xy in routes for run in (12, 2)]
     for (xy, run), line in zip(runs, optimal.simplify_all(runs, check, result.model), strict=True):
         np.testing.assert_array_equal(line, _reference_simplify(xy, check, result.model, run))
+
+
+def _near_misses(check, rng, n):
+    """Segments along the obstacles at about the clearance: each obstacle edge moved out by
+    the clearance times (1 +- a few 1e-9 .. 1e-3), where rounding and the margin matter."""
+    edges = check._compiled.edges
+    pick = edges[rng.integers(0, len(edges), n)]
+    d = pick[:, 2:] - pick[:, :2]
+    normal = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)[:, None]
+    normal *= rng.choice([-1.0, 1.0], n)[:, None]
+    scale = 1.0 + rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-9, -3, n)
+    shift = normal * (check._clear * scale)[:, None]
+    return np.stack([pick[:, :2] + shift, pick[:, 2:] + shift], axis=1)
+
+
+@pytest.mark.parametrize("label,om", list(_maps()), ids=lambda v: v if isinstance(v, str) else "")
+def test_compiled_clearance_answers_as_geos(label, om):
+    """The optimiser's safety check answers from compiled distances where they are sure and
+    asks GEOS the rest: every answer is GEOS's, and GEOS is asked about few segments."""
+    result = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
+    assert check._compiled is not None
+    rng = np.random.default_rng(len(label))
+    x0, y0, x1, y1 = result.free.boundary.bounds
+    a = rng.uniform((x0 - 20, y0 - 20), (x1 + 20, y1 + 20), (3000, 2))
+    random_ends = np.stack([a, a + rng.normal(0.0, 25.0, (3000, 2))], axis=1)
+    near = _near_misses(check, rng, 3000)
+    route = np.stack([result.eepp.xy[:-1], result.eepp.xy[1:]], axis=1)
+    for ends in (random_ends, near, route):
+        ok = check.segments_ok(ends[:, 0], ends[:, 1])
+        np.testing.assert_array_equal(ok, check.geos_ok(ends))
+    status = check._compiled.status(random_ends, optimal.TOLERANCE_M)
+    assert np.mean(status < 0) < 0.02, label
+    assert 0.05 < np.mean(status == 1) < 0.95, label  # both answers given without GEOS
+    # near misses within the margin are GEOS's to answer, the others are the compiled code's
+    unsure = check._compiled.status(near, optimal.TOLERANCE_M) < 0
+    assert 0.0 < np.mean(unsure) < 0.5, label
+
+
+def test_compiled_clearance_with_holes_and_multipolygons():
+    """Obstacles with holes (a courtyard) and of several parts, a boundary with a hole."""
+    from types import SimpleNamespace
+
+    from shapely.geometry import MultiPolygon, Polygon
+
+    courtyard = Polygon([(20, 20), (80, 20), (80, 80), (20, 80)], [[(35, 35), (65, 35), (65, 65), (35, 65)]])
+    pair = MultiPolygon([Polygon([(120, 10), (140, 10), (130, 40)]), Polygon([(150, 60), (170, 60), (160, 90)])])
+    boundary = Polygon([(0, 0), (200, 0), (200, 120), (0, 120)], [[(100, 95), (110, 95), (110, 105), (100, 105)]])
+    space = SimpleNamespace(boundary=boundary, raw=[courtyard, pair], safety_radius_m=3.0)
+    check = optimal._Checker(space, 2.0)
+    rng = np.random.default_rng(3)
+    a = rng.uniform((-10, -10), (210, 130), (5000, 2))
+    ends = np.stack([a, a + rng.normal(0.0, 8.0, (5000, 2))], axis=1)
+    ends = np.concatenate([ends, _near_misses(check, rng, 2000)])
+    ok = check.segments_ok(ends[:, 0], ends[:, 1])
+    np.testing.assert_array_equal(ok, check.geos_ok(ends))
+    assert ok[:5000].any() and not ok[:5000].all()
+    inside_yard = np.array([[[45.0, 45.0], [55.0, 55.0]]])  # in the courtyard, clear of its walls
+    assert check.segments_ok(inside_yard[:, 0], inside_yard[:, 1])[0]

@@ -1,0 +1,210 @@
+"""The planner's compiled hot loops (numba) and how they are compiled.
+
+`compiled` is numba.njit as battery.compiled uses it (planner may not import battery): IEEE
+arithmetic as in Python and numpy (no fastmath: no reassociation, no fused multiply-add),
+a division by zero gives inf/NaN as numpy does (error_model="numpy"), the machine code
+cached on disk beside the source when that can be written (numba refuses to cache where it
+cannot: then every process compiles afresh, about a second on first use).
+
+`physics_route_costs` prices polylines with `PhysicsModel`'s terms (not px4): the scalar
+code's operations in its order, so every route's time and energy are the same floats as
+`EnergyModel.route_cost`'s loop gives (tests/planner/test_optimal_fast.py holds them to the
+bit). The optimiser prices thousands of short windows: one call each is what it costs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+from numba import njit
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _probe() -> None:  # a function of this folder, for numba to find its cache location
+    pass
+
+
+def _cache_found() -> bool:
+    try:
+        njit(cache=True)(_probe)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return False
+    return True
+
+
+CACHE = _cache_found()
+
+
+def compiled(function: _F) -> _F:
+    """numba.njit with the options above (compiled on first call)."""
+    return cast(_F, njit(cache=CACHE, error_model="numpy")(function))
+
+
+@compiled
+def _lookup(table: np.ndarray, i: int, w: float) -> float:
+    return table[i] * (1.0 - w) + table[i + 1] * w
+
+
+@compiled
+def _half(length: float, v: float, table: np.ndarray, cruise: np.ndarray, a: float, vmax: float,
+          du: float, last: int) -> tuple[float, float]:
+    """PhysicsModel._half: half a segment between a vertex passed at v and its midpoint."""
+    p = min(vmax, math.sqrt(a * max(length, 0.0)))
+    if p <= 0.0:
+        return 0.0, 0.0
+    x = p / du
+    i = min(int(x), last)
+    w = x - i
+    at_p = _lookup(table, i, w)
+    cruise_w = _lookup(cruise, i, w)
+    x = v / du
+    i = min(int(x), last)
+    w = x - i
+    at_v = _lookup(table, i, w)
+    t_ramp = (p - v) / a
+    rest = max(0.5 * length - (p * p - v * v) / (2 * a), 0.0)
+    t_cruise = rest / p
+    return t_ramp + t_cruise, (at_p - at_v) + cruise_w * t_cruise
+
+
+@compiled
+def physics_route_costs(xys: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
+                        limits: np.ndarray, stop_rule: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(times, energies) of m polylines of n >= 2 vertices, shape (m, n, 2). `limits`:
+    a_max, v_max, v_min, corner_accel, acceptance radius, yaw rate (rad/s), hover power,
+    table step du (planner.energy.PhysicsModel builds it)."""
+    a, vmax, vmin, corner_acc, r_acc, yaw_rate, hover_w, du = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6], limits[7])
+    last = len(cruise) - 2
+    m, n = xys.shape[0], xys.shape[1]
+    times, energies = np.empty(m), np.empty(m)
+    for r in range(m):
+        dx0, dy0 = xys[r, 1, 0] - xys[r, 0, 0], xys[r, 1, 1] - xys[r, 0, 1]
+        len_in = math.hypot(dx0, dy0)
+        t, e = _half(len_in, 0.0, f_acc, cruise, a, vmax, du, last)
+        for k in range(1, n - 1):
+            dx1, dy1 = xys[r, k + 1, 0] - xys[r, k, 0], xys[r, k + 1, 1] - xys[r, k, 1]
+            len_out = math.hypot(dx1, dy1)
+            turn = abs(math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1))
+            # planner.speed.node_speed: the corner speed capped by both plateaus
+            if stop_rule:
+                v = vmin
+            else:
+                half_turn = math.tan(min(max(turn, 0.0), math.pi) / 2.0)
+                if half_turn <= 1e-12:
+                    v = vmax
+                else:
+                    v = min(max(math.sqrt(corner_acc * r_acc / half_turn), vmin), vmax)
+            v = min(v, min(vmax, math.sqrt(a * max(len_in, 0.0))), min(vmax, math.sqrt(a * max(len_out, 0.0))))
+            t1, e1 = _half(len_in, v, f_dec, cruise, a, vmax, du, last)
+            t2, e2 = _half(len_out, v, f_acc, cruise, a, vmax, du, last)
+            t_stop = turn / yaw_rate if v <= 1e-9 else 0.0
+            t, e = t + (t1 + t2 + t_stop), e + (e1 + e2 + t_stop * hover_w)
+            dx0, dy0, len_in = dx1, dy1, len_out
+        ct, ce = _half(len_in, 0.0, f_dec, cruise, a, vmax, du, last)
+        times[r], energies[r] = t + ct, e + ce
+    return times, energies
+
+
+@compiled
+def _point_segment_d2(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    dx, dy = bx - ax, by - ay
+    den = dx * dx + dy * dy
+    t = 0.0 if den <= 0.0 else min(max(((px - ax) * dx + (py - ay) * dy) / den, 0.0), 1.0)
+    ex, ey = ax + t * dx - px, ay + t * dy - py
+    return ex * ex + ey * ey
+
+
+@compiled
+def _segments_d2(ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float,
+                 dy: float) -> float:
+    """Squared distance between segments ab and cd (0 where they cross)."""
+    o1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    o2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+    o3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+    o4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+    if ((o1 > 0.0 and o2 < 0.0) or (o1 < 0.0 and o2 > 0.0)) and ((o3 > 0.0 and o4 < 0.0) or (o3 < 0.0 and o4 > 0.0)):
+        return 0.0
+    return min(_point_segment_d2(ax, ay, cx, cy, dx, dy), _point_segment_d2(bx, by, cx, cy, dx, dy),
+               _point_segment_d2(cx, cy, ax, ay, bx, by), _point_segment_d2(dx, dy, ax, ay, bx, by))
+
+
+@compiled
+def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, lo: int,
+                    hi: int) -> tuple[float, bool]:
+    """(distance from segment ab to the edges lo:hi of a polygon's rings, is a inside the
+    polygon by the even-odd rule)."""
+    d2 = math.inf
+    inside = False
+    for j in range(lo, hi):
+        x0, y0, x1, y1 = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
+        d2 = min(d2, _segments_d2(ax, ay, bx, by, x0, y0, x1, y1))
+        if (y0 > ay) != (y1 > ay) and ax < x0 + (ay - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return math.sqrt(d2), inside
+
+
+@compiled
+def clearance_status(ends: np.ndarray, edges: np.ndarray, first_edge: np.ndarray,
+                     boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
+                     boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float) -> np.ndarray:
+    """For each segment ends[i, 0] -> ends[i, 1]: 1 when it surely stays inside the boundary grown by
+    `tolerance` and more than `clear` from every polygon, 0 when it surely does not, -1 when
+    a computed distance lies within `margin` of where the answer changes (rounding could
+    decide it: the caller asks GEOS). Polygon p's ring edges (x0, y0, x1, y1) are
+    edges[first_edge[p]:first_edge[p + 1]], its box boxes[p] (x0, y0, x1, y1) grown by
+    clear + margin; `grid` (x0, y0, cell, nx, ny) holds, in cell_items[cell_first[c]:
+    cell_first[c + 1]], the polygons whose grown box meets cell c (row-major, x fastest)."""
+    n = ends.shape[0]
+    out = np.empty(n, dtype=np.int8)
+    stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
+    gx, gy, cell = grid[0], grid[1], grid[2]
+    nx, ny = int(grid[3]), int(grid[4])
+    reach = clear + margin
+    for i in range(n):
+        ax, ay, bx, by = ends[i, 0, 0], ends[i, 0, 1], ends[i, 1, 0], ends[i, 1, 1]
+        status = 1
+        d, inside = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0])
+        if d <= margin or not inside:
+            # it meets the boundary: surely out only where an end lies beyond the tolerance
+            status = -1
+            for px, py in ((ax, ay), (bx, by)):
+                d, inside = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0])
+                if not inside and d > tolerance + margin:
+                    status = 0
+        if status == 0:
+            out[i] = 0
+            continue
+        lx, hx, ly, hy = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
+        i0 = max(int(math.floor((lx - gx) / cell)), 0)
+        i1 = min(int(math.floor((hx - gx) / cell)), nx - 1)
+        j0 = max(int(math.floor((ly - gy) / cell)), 0)
+        j1 = min(int(math.floor((hy - gy) / cell)), ny - 1)
+        half_diagonal = 0.7072 * cell
+        for cj in range(j0, j1 + 1):
+            for ci in range(i0, i1 + 1):
+                if status == 0:
+                    break
+                cx, cy = gx + (ci + 0.5) * cell, gy + (cj + 0.5) * cell
+                if _point_segment_d2(cx, cy, ax, ay, bx, by) > (half_diagonal + 1e-6) ** 2:
+                    continue  # the cell's boxes are all grown boxes: only cells the segment crosses
+                c = cj * nx + ci
+                for k in range(cell_first[c], cell_first[c + 1]):
+                    p = cell_items[k]
+                    if stamp[p] == i:
+                        continue
+                    stamp[p] = i
+                    if boxes[p, 0] > hx or boxes[p, 2] < lx or boxes[p, 1] > hy or boxes[p, 3] < ly:
+                        continue
+                    d, inside = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1])
+                    if inside or d < clear - margin:
+                        status = 0
+                        break
+                    if d <= reach:
+                        status = -1
+        out[i] = status
+    return out
