@@ -72,41 +72,49 @@ def _half(length: float, v: float, table: np.ndarray, cruise: np.ndarray, a: flo
 
 
 @compiled
+def _polyline_cost(xy: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
+                   limits: np.ndarray, stop_rule: bool) -> tuple[float, float]:
+    """(time, energy) of one polyline (n >= 2 vertices), as `route_cost` adds its terms."""
+    a, vmax, vmin, corner_acc, r_acc, yaw_rate, hover_w, du = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6], limits[7])
+    last = len(cruise) - 2
+    n = xy.shape[0]
+    dx0, dy0 = xy[1, 0] - xy[0, 0], xy[1, 1] - xy[0, 1]
+    len_in = math.hypot(dx0, dy0)
+    t, e = _half(len_in, 0.0, f_acc, cruise, a, vmax, du, last)
+    for k in range(1, n - 1):
+        dx1, dy1 = xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1]
+        len_out = math.hypot(dx1, dy1)
+        turn = abs(math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1))
+        # planner.speed.node_speed: the corner speed capped by both plateaus
+        if stop_rule:
+            v = vmin
+        else:
+            half_turn = math.tan(min(max(turn, 0.0), math.pi) / 2.0)
+            if half_turn <= 1e-12:
+                v = vmax
+            else:
+                v = min(max(math.sqrt(corner_acc * r_acc / half_turn), vmin), vmax)
+        v = min(v, min(vmax, math.sqrt(a * max(len_in, 0.0))), min(vmax, math.sqrt(a * max(len_out, 0.0))))
+        t1, e1 = _half(len_in, v, f_dec, cruise, a, vmax, du, last)
+        t2, e2 = _half(len_out, v, f_acc, cruise, a, vmax, du, last)
+        t_stop = turn / yaw_rate if v <= 1e-9 else 0.0
+        t, e = t + (t1 + t2 + t_stop), e + (e1 + e2 + t_stop * hover_w)
+        dx0, dy0, len_in = dx1, dy1, len_out
+    ct, ce = _half(len_in, 0.0, f_dec, cruise, a, vmax, du, last)
+    return t + ct, e + ce
+
+
+@compiled
 def physics_route_costs(xys: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
                         limits: np.ndarray, stop_rule: bool) -> tuple[np.ndarray, np.ndarray]:
     """(times, energies) of m polylines of n >= 2 vertices, shape (m, n, 2). `limits`:
     a_max, v_max, v_min, corner_accel, acceptance radius, yaw rate (rad/s), hover power,
     table step du (planner.energy.PhysicsModel builds it)."""
-    a, vmax, vmin, corner_acc, r_acc, yaw_rate, hover_w, du = (
-        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6], limits[7])
-    last = len(cruise) - 2
-    m, n = xys.shape[0], xys.shape[1]
+    m = xys.shape[0]
     times, energies = np.empty(m), np.empty(m)
     for r in range(m):
-        dx0, dy0 = xys[r, 1, 0] - xys[r, 0, 0], xys[r, 1, 1] - xys[r, 0, 1]
-        len_in = math.hypot(dx0, dy0)
-        t, e = _half(len_in, 0.0, f_acc, cruise, a, vmax, du, last)
-        for k in range(1, n - 1):
-            dx1, dy1 = xys[r, k + 1, 0] - xys[r, k, 0], xys[r, k + 1, 1] - xys[r, k, 1]
-            len_out = math.hypot(dx1, dy1)
-            turn = abs(math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1))
-            # planner.speed.node_speed: the corner speed capped by both plateaus
-            if stop_rule:
-                v = vmin
-            else:
-                half_turn = math.tan(min(max(turn, 0.0), math.pi) / 2.0)
-                if half_turn <= 1e-12:
-                    v = vmax
-                else:
-                    v = min(max(math.sqrt(corner_acc * r_acc / half_turn), vmin), vmax)
-            v = min(v, min(vmax, math.sqrt(a * max(len_in, 0.0))), min(vmax, math.sqrt(a * max(len_out, 0.0))))
-            t1, e1 = _half(len_in, v, f_dec, cruise, a, vmax, du, last)
-            t2, e2 = _half(len_out, v, f_acc, cruise, a, vmax, du, last)
-            t_stop = turn / yaw_rate if v <= 1e-9 else 0.0
-            t, e = t + (t1 + t2 + t_stop), e + (e1 + e2 + t_stop * hover_w)
-            dx0, dy0, len_in = dx1, dy1, len_out
-        ct, ce = _half(len_in, 0.0, f_dec, cruise, a, vmax, du, last)
-        times[r], energies[r] = t + ct, e + ce
+        times[r], energies[r] = _polyline_cost(xys[r], f_acc, f_dec, cruise, limits, stop_rule)
     return times, energies
 
 
@@ -149,62 +157,190 @@ def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
 
 
 @compiled
-def clearance_status(ends: np.ndarray, edges: np.ndarray, first_edge: np.ndarray,
-                     boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
+def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, first_edge: np.ndarray,
+                    boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
+                    boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float,
+                    stamp: np.ndarray, tag: int) -> int:
+    """`clearance_status` of one segment; `stamp` marks the polygons already looked at for
+    this `tag` (a polygon is listed in every cell its box meets)."""
+    status = 1
+    d, inside = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0])
+    if d <= margin or not inside:
+        # it meets the boundary: surely out only where an end lies beyond the tolerance
+        status = -1
+        for px, py in ((ax, ay), (bx, by)):
+            d, inside = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0])
+            if not inside and d > tolerance + margin:
+                return 0
+    gx, gy, cell = grid[0], grid[1], grid[2]
+    nx, ny = int(grid[3]), int(grid[4])
+    lx, hx, ly, hy = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
+    i0 = max(int(math.floor((lx - gx) / cell)), 0)
+    i1 = min(int(math.floor((hx - gx) / cell)), nx - 1)
+    j0 = max(int(math.floor((ly - gy) / cell)), 0)
+    j1 = min(int(math.floor((hy - gy) / cell)), ny - 1)
+    reach_cell = (0.7072 * cell + 1e-6) ** 2  # half the cell's diagonal
+    for cj in range(j0, j1 + 1):
+        for ci in range(i0, i1 + 1):
+            cx, cy = gx + (ci + 0.5) * cell, gy + (cj + 0.5) * cell
+            if _point_segment_d2(cx, cy, ax, ay, bx, by) > reach_cell:
+                continue  # the cell's boxes are all grown boxes: only cells the segment crosses
+            c = cj * nx + ci
+            for k in range(cell_first[c], cell_first[c + 1]):
+                p = cell_items[k]
+                if stamp[p] == tag:
+                    continue
+                stamp[p] = tag
+                if boxes[p, 0] > hx or boxes[p, 2] < lx or boxes[p, 1] > hy or boxes[p, 3] < ly:
+                    continue
+                d, inside = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1])
+                if inside or d < clear - margin:
+                    return 0
+                if d <= clear + margin:
+                    status = -1
+    return status
+
+
+@compiled
+def clearance_status(ends: np.ndarray, edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray,
+                     grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
                      boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float) -> np.ndarray:
-    """For each segment ends[i, 0] -> ends[i, 1]: 1 when it surely stays inside the boundary grown by
-    `tolerance` and more than `clear` from every polygon, 0 when it surely does not, -1 when
-    a computed distance lies within `margin` of where the answer changes (rounding could
-    decide it: the caller asks GEOS). Polygon p's ring edges (x0, y0, x1, y1) are
+    """For each segment ends[i, 0] -> ends[i, 1]: 1 when it surely stays inside the boundary
+    grown by `tolerance` and more than `clear` from every polygon, 0 when it surely does not,
+    -1 when a computed distance lies within `margin` of where the answer changes (rounding
+    could decide it: the caller asks GEOS). Polygon p's ring edges (x0, y0, x1, y1) are
     edges[first_edge[p]:first_edge[p + 1]], its box boxes[p] (x0, y0, x1, y1) grown by
     clear + margin; `grid` (x0, y0, cell, nx, ny) holds, in cell_items[cell_first[c]:
     cell_first[c + 1]], the polygons whose grown box meets cell c (row-major, x fastest)."""
     n = ends.shape[0]
     out = np.empty(n, dtype=np.int8)
     stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
-    gx, gy, cell = grid[0], grid[1], grid[2]
-    nx, ny = int(grid[3]), int(grid[4])
-    reach = clear + margin
     for i in range(n):
-        ax, ay, bx, by = ends[i, 0, 0], ends[i, 0, 1], ends[i, 1, 0], ends[i, 1, 1]
-        status = 1
-        d, inside = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0])
-        if d <= margin or not inside:
-            # it meets the boundary: surely out only where an end lies beyond the tolerance
-            status = -1
-            for px, py in ((ax, ay), (bx, by)):
-                d, inside = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0])
-                if not inside and d > tolerance + margin:
-                    status = 0
-        if status == 0:
-            out[i] = 0
-            continue
-        lx, hx, ly, hy = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
-        i0 = max(int(math.floor((lx - gx) / cell)), 0)
-        i1 = min(int(math.floor((hx - gx) / cell)), nx - 1)
-        j0 = max(int(math.floor((ly - gy) / cell)), 0)
-        j1 = min(int(math.floor((hy - gy) / cell)), ny - 1)
-        half_diagonal = 0.7072 * cell
-        for cj in range(j0, j1 + 1):
-            for ci in range(i0, i1 + 1):
-                if status == 0:
-                    break
-                cx, cy = gx + (ci + 0.5) * cell, gy + (cj + 0.5) * cell
-                if _point_segment_d2(cx, cy, ax, ay, bx, by) > (half_diagonal + 1e-6) ** 2:
-                    continue  # the cell's boxes are all grown boxes: only cells the segment crosses
-                c = cj * nx + ci
-                for k in range(cell_first[c], cell_first[c + 1]):
-                    p = cell_items[k]
-                    if stamp[p] == i:
-                        continue
-                    stamp[p] = i
-                    if boxes[p, 0] > hx or boxes[p, 2] < lx or boxes[p, 1] > hy or boxes[p, 3] < ly:
-                        continue
-                    d, inside = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1])
-                    if inside or d < clear - margin:
-                        status = 0
-                        break
-                    if d <= reach:
-                        status = -1
-        out[i] = status
+        out[i] = _segment_status(ends[i, 0, 0], ends[i, 0, 1], ends[i, 1, 0], ends[i, 1, 1], edges, first_edge,
+                                 boxes, grid, cell_first, cell_items, boundary_edges, clear, tolerance, margin,
+                                 stamp, i)
     return out
+
+
+@compiled
+def _chord_end(vx: float, vy: float, px: float, py: float, r_acc: float, sign: float) -> tuple[float, float]:
+    """planner.optimal._Checker.chord_ends for one side: the point r_acc (at most half the
+    leg) from vertex v towards p (sign -1: the leg arriving from p, +1: leaving to p)."""
+    dx, dy = (vx - px, vy - py) if sign < 0 else (px - vx, py - vy)
+    length = math.hypot(dx, dy)
+    scale = min(r_acc, 0.5 * length)
+    den = max(length, 1e-12)
+    if sign < 0:
+        return vx - dx / den * scale, vy - dy / den * scale
+    return vx + dx / den * scale, vy + dy / den * scale
+
+
+@compiled
+def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_sweeps: int,
+                   directions: np.ndarray, r_acc: float, f_acc: np.ndarray, f_dec: np.ndarray,
+                   cruise: np.ndarray, limits: np.ndarray, stop_rule: bool, edges: np.ndarray,
+                   first_edge: np.ndarray, boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray,
+                   cell_items: np.ndarray, boundary_edges: np.ndarray, clear: float, tolerance: float,
+                   margin: float) -> tuple[np.ndarray, bool]:
+    """planner.optimal's pattern search (`_optimise_steps`, `_try_remove`, `_try_move`) in one
+    compiled loop, priced by `_polyline_cost` and checked by `_segment_status`: the same
+    steps, so the same route. Returns (route, sure); sure is False when a safety answer fell
+    within the margin (GEOS must decide it: the caller runs the search with GEOS instead)."""
+    xy = xy0.copy()
+    n = xy.shape[0]
+    stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
+    tag = 0
+    seg = np.empty((8, 4))  # the segments one change asks about (legs, chords)
+    win = np.empty((5, 2))
+    costs = np.empty(len(directions))
+    h = first_step
+    while h >= last_step:
+        for _ in range(max_sweeps):
+            moved = False
+            k = 1
+            while k < n - 1:
+                # remove k: priced first, then the window's legs and chords
+                trial = np.empty((n - 1, 2))
+                trial[:k] = xy[:k]
+                trial[k:] = xy[k + 1:]
+                lo, hi = max(0, k - 2), min(n - 1, k + 2)
+                _, new = _polyline_cost(trial[max(0, lo - 1):hi + 1], f_acc, f_dec, cruise, limits, stop_rule)
+                _, old = _polyline_cost(xy[max(0, lo - 1):min(n, hi + 2)], f_acc, f_dec, cruise, limits, stop_rule)
+                if new < old - 1e-9:
+                    w = trial[lo:hi]
+                    m = 0
+                    for j in range(len(w) - 1):
+                        seg[m] = (w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1])
+                        m += 1
+                    if r_acc > 0:
+                        for j in range(1, len(w) - 1):
+                            a0, a1 = _chord_end(w[j, 0], w[j, 1], w[j - 1, 0], w[j - 1, 1], r_acc, -1.0)
+                            b0, b1 = _chord_end(w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1], r_acc, 1.0)
+                            seg[m] = (a0, a1, b0, b1)
+                            m += 1
+                    status = 1
+                    for j in range(m):
+                        tag += 1
+                        s = _segment_status(seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3], edges, first_edge, boxes, grid,
+                                            cell_first, cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+                        if s == 0:
+                            status = 0
+                            break
+                        if s < 0:
+                            status = -1
+                    if status < 0:
+                        return xy, False
+                    if status == 1:
+                        xy = trial
+                        n -= 1
+                        moved = True
+                        continue
+                # move k by h in each direction: priced, then the cheapest safe one that helps
+                lo, hi = max(0, k - 2), min(n, k + 3)
+                size = hi - lo
+                win[:size] = xy[lo:hi]
+                _, base = _polyline_cost(win[:size], f_acc, f_dec, cruise, limits, stop_rule)
+                for i in range(len(directions)):
+                    win[k - lo, 0] = xy[k, 0] + h * directions[i, 0]
+                    win[k - lo, 1] = xy[k, 1] + h * directions[i, 1]
+                    _, costs[i] = _polyline_cost(win[:size], f_acc, f_dec, cruise, limits, stop_rule)
+                best, best_cost = -1, math.inf
+                for i in range(len(directions)):
+                    if not costs[i] < base - 1e-9 or not costs[i] < best_cost:
+                        continue
+                    cx, cy = xy[k, 0] + h * directions[i, 0], xy[k, 1] + h * directions[i, 1]
+                    seg[0] = (xy[k - 1, 0], xy[k - 1, 1], cx, cy)
+                    seg[1] = (cx, cy, xy[k + 1, 0], xy[k + 1, 1])
+                    m = 2
+                    if r_acc > 0:
+                        px, py = xy[k, 0], xy[k, 1]
+                        xy[k, 0], xy[k, 1] = cx, cy
+                        for j in range(max(k - 1, 1), min(k + 1, n - 2) + 1):
+                            a0, a1 = _chord_end(xy[j, 0], xy[j, 1], xy[j - 1, 0], xy[j - 1, 1], r_acc, -1.0)
+                            b0, b1 = _chord_end(xy[j, 0], xy[j, 1], xy[j + 1, 0], xy[j + 1, 1], r_acc, 1.0)
+                            seg[m] = (a0, a1, b0, b1)
+                            m += 1
+                        xy[k, 0], xy[k, 1] = px, py
+                    status = 1
+                    for j in range(m):
+                        tag += 1
+                        s = _segment_status(seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3], edges, first_edge, boxes, grid,
+                                            cell_first, cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+                        if s == 0:
+                            status = 0
+                            break
+                        if s < 0:
+                            status = -1
+                    if status < 0:
+                        return xy, False
+                    if status == 1:
+                        best, best_cost = i, costs[i]
+                if best >= 0:
+                    xy[k, 0] = xy[k, 0] + h * directions[best, 0]
+                    xy[k, 1] = xy[k, 1] + h * directions[best, 1]
+                    moved = True
+                k += 1
+            if not moved:
+                break
+        h /= 2.0
+    return xy, True

@@ -195,8 +195,12 @@ class PhysicsModel(EnergyModel):
         the same floats as `start` + `corner`s + `end` added up in order."""
         if not self.vectorised():
             return super().route_costs(xys)
-        return physics_route_costs(np.ascontiguousarray(xys, dtype=float), self._f_acc, self._f_dec,
-                                   self._p_cruise, self._limits, self.flight.corner_speed_rule == "stop")
+        return physics_route_costs(np.ascontiguousarray(xys, dtype=float), *self.pricing_tables())
+
+    def pricing_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """What planner.compiled prices routes with: the accelerating and braking integrals,
+        cruise power, the limits and whether the vehicle stops at every corner."""
+        return self._f_acc, self._f_dec, self._p_cruise, self._limits, self.flight.corner_speed_rule == "stop"
 
     def power_trace(self, xy: np.ndarray, dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
         s = speed_profile(xy, self.flight).sample(dt_s)

@@ -45,7 +45,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.compiled import clearance_status
+from planner.compiled import clearance_status, optimise_route
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
@@ -209,11 +209,14 @@ class _ClearanceIndex:
         self.boxes = np.ascontiguousarray(boxes)
         self.grid, self.cell_first, self.cell_items = _box_grid(self.boxes)
 
+    def arrays(self) -> tuple[Any, ...]:
+        """What planner.compiled's clearance functions take, up to the clearance."""
+        return (self.edges, self.first_edge, self.boxes, self.grid, self.cell_first, self.cell_items,
+                self.boundary_edges, self.clear_m)
+
     def status(self, ends: np.ndarray, tolerance_m: float) -> np.ndarray:
         """planner.compiled.clearance_status of the segments ends[i, 0] -> ends[i, 1]."""
-        return clearance_status(np.ascontiguousarray(ends, dtype=float), self.edges, self.first_edge,
-                                self.boxes, self.grid, self.cell_first, self.cell_items, self.boundary_edges,
-                                self.clear_m, tolerance_m, MARGIN_M)
+        return clearance_status(np.ascontiguousarray(ends, dtype=float), *self.arrays(), tolerance_m, MARGIN_M)
 
 
 def _ring_edges(polygons: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
@@ -403,18 +406,45 @@ def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: 
     """Local optimisation of the waypoints: remove a vertex or move it by the current step
     in one of 8 directions when that is cheaper and every affected leg and chord stays
     safe; halve the step when no move helps."""
-    return _run_together([_optimise_steps(xy, check, first_step_m)], check, model)[0]
+    return optimise_all([xy], check, model, first_step_m)[0]
 
 
-def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel) -> list[np.ndarray]:
-    """`optimise` of each route, run together."""
-    return _run_together([_optimise_steps(xy, check, None) for xy in routes], check, model)
+def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel,
+                 first_step_m: float | None = None) -> list[np.ndarray]:
+    """`optimise` of each route: compiled (planner.compiled.optimise_route) where the model
+    and the checker can be, else (and for a route where a safety answer needs GEOS) the
+    searches below, run together."""
+    out: list[np.ndarray | None] = [None] * len(routes)
+    if isinstance(model, PhysicsModel) and model.vectorised() and check._compiled is not None:
+        for i, xy in enumerate(routes):
+            out[i] = _optimise_compiled(np.array(xy, dtype=float), check, model, first_step_m)
+    rest = [i for i, line in enumerate(out) if line is None]
+    for i, line in zip(rest, _run_together([_optimise_steps(routes[i], check, first_step_m) for i in rest],
+                                           check, model), strict=True):
+        out[i] = line
+    return [line for line in out if line is not None]
+
+
+def _first_step_m(xy: np.ndarray, first_step_m: float | None) -> float:
+    if first_step_m is not None:
+        return first_step_m
+    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+    return max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
+
+
+def _optimise_compiled(xy: np.ndarray, check: _Checker, model: PhysicsModel,
+                       first_step_m: float | None) -> np.ndarray | None:
+    """The pattern search compiled; None when it met a safety answer only GEOS can give."""
+    index = check._compiled
+    assert index is not None
+    line, sure = optimise_route(xy, _first_step_m(xy, first_step_m), LAST_STEP_M, MAX_SWEEPS_PER_STEP, DIRECTIONS,
+                                check.r_acc, *model.pricing_tables(), *index.arrays(), TOLERANCE_M, MARGIN_M)
+    return line if sure else None
 
 
 def _optimise_steps(xy: np.ndarray, check: _Checker, first_step_m: float | None) -> Steps:
     xy = np.array(xy, dtype=float)
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
-    h = first_step_m if first_step_m is not None else max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
+    h = _first_step_m(xy, first_step_m)
     # A removal of vertex k looks only at the vertices up to 3 away from it, a move at those
     # up to 2 away (legs, chords, cost window; where the slice is cut short, its length says
     # how near the route's end is), so one that failed fails again while those have not

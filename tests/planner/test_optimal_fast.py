@@ -216,9 +216,35 @@ def test_searches_run_together_take_the_steps_each_takes_alone():
     check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
     routes = [result.spp.xy, result.paper["paper_eepp"].xy, result.paper["paper_spp"].xy]
     together = optimal.optimise_all(routes, check, result.model)
-    for xy, line in zip(routes, together, strict=True):
+    # the compiled search, and the generator one it falls back to where GEOS must answer
+    with_geos = optimal._run_together([optimal._optimise_steps(xy, check, None) for xy in routes], check,
+                                      result.model)
+    for xy, line, line_geos in zip(routes, together, with_geos, strict=True):
         np.testing.assert_array_equal(line, optimal.optimise(xy, check, result.model))
         np.testing.assert_array_equal(line, _reference_optimise(xy, check, result.model))
+        np.testing.assert_array_equal(line, line_geos)
+
+
+def test_compiled_search_hands_a_route_over_when_geos_must_answer(monkeypatch):
+    """A route whose compiled search meets an unsure safety answer is optimised again by
+    the generator search (with GEOS), the others are kept."""
+    om = to_obstacle_map(random_map(7))
+    result = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
+    routes = [result.spp.xy, result.paper["paper_eepp"].xy]
+    expected = [_reference_optimise(xy, check, result.model) for xy in routes]
+    compiled = optimal.optimise_route
+    calls = []
+
+    def unsure_first(xy, *args):
+        calls.append(len(xy))
+        line, sure = compiled(xy, *args)
+        return line, sure and len(calls) > 1
+
+    monkeypatch.setattr(optimal, "optimise_route", unsure_first)
+    for line, want in zip(optimal.optimise_all(routes, check, result.model), expected, strict=True):
+        np.testing.assert_array_equal(line, want)
+    assert len(calls) == 2
     runs = [(xy, run) for xy in routes for run in (12, 2)]
     for (xy, run), line in zip(runs, optimal.simplify_all(runs, check, result.model), strict=True):
         np.testing.assert_array_equal(line, _reference_simplify(xy, check, result.model, run))
