@@ -17,6 +17,7 @@ import argparse
 import asyncio
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -272,6 +273,11 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    # In the air Ctrl-C is always ours (hold, then return): the wait for a vehicle takes it
+    # too, even from a parent that started us with SIGINT ignored (a background job, a test
+    # runner's worker), where asyncio would leave it ignored and the wait ran to its timeout
+    if threading.current_thread() is threading.main_thread():  # signals are the main thread's
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     summary, code = asyncio.run(fly(args))
     if args.json:
         print_json(summary)

@@ -81,7 +81,9 @@ def test_sessions_aborted_before_a_vehicle_leave_no_recording(tmp_path):
     time.sleep(1.0)
     assert p.poll() is None  # still waiting for a vehicle
     p.send_signal(signal.SIGINT)
-    _out, err = p.communicate(timeout=60)
-    assert p.returncode != 0 and "Traceback" not in err, err
+    # at once, not at the 60 s timeout: a test runner's worker (as a background job) passes
+    # SIGINT on ignored, and the wait for a vehicle must take it all the same
+    _out, err = p.communicate(timeout=20)
+    assert p.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
     for folder in (bad, waiting):
         assert not folder.exists() or list(folder.iterdir()) == [], list(folder.iterdir())
