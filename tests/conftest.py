@@ -35,3 +35,41 @@ def sample_ulog_dir() -> Path:
     # a missing folder is a broken checkout: fail, do not skip
     assert any(SAMPLE_ULOG.glob("*.ulg")), f"the real PX4 sample logs are missing from {SAMPLE_ULOG}"
     return SAMPLE_ULOG
+
+
+
+# The longest test files first (tests/module_seconds.json: seconds per file, from a CI run's
+# junit via bench/suite_cpu.py --write-order): with `--dist loadfile` (./dev test) each file
+# runs whole on one worker, and longest-first leaves no long file alone at the end of the run
+# while the other core idles. A file missing there runs after the listed ones.
+_MODULE_SECONDS = REPO / "tests" / "module_seconds.json"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    import json
+
+    try:
+        seconds = json.loads(_MODULE_SECONDS.read_text())
+    except (OSError, ValueError):
+        return
+    items.sort(key=lambda item: -float(seconds.get(item.nodeid.split("::")[0], 0.0)))  # stable
+
+# EEPP_TEST_CPU=FILE: each test's CPU seconds (the worker's own and its finished children's:
+# vehicles, PX4, `eepp` subprocesses) and wall seconds appended to FILE, one JSON line a test,
+# to see where the suite's 20 minutes go (bench/suite_cpu.py sums it)
+if os.environ.get("EEPP_TEST_CPU"):
+    import json
+    import resource
+    import time
+
+    def _cpu_s() -> float:
+        own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+        cpu, wall = _cpu_s(), time.monotonic()
+        yield
+        with open(os.environ["EEPP_TEST_CPU"], "a") as f:
+            f.write(json.dumps({"test": item.nodeid, "cpu_s": round(_cpu_s() - cpu, 2),
+                                "wall_s": round(time.monotonic() - wall, 2)}) + "\n")

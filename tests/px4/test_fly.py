@@ -16,12 +16,14 @@ from pathlib import Path
 
 import pytest
 
+from tests.gcs.helpers import mission_file
 from tests.px4_sitl import Px4Sitl, udp_receive_errors
 
-pytestmark = [pytest.mark.px4, pytest.mark.slow]
+pytestmark = [pytest.mark.px4, pytest.mark.slow, pytest.mark.timeout(420)]
 
 REPO = Path(__file__).resolve().parents[2]
-FLY_TIMEOUT_S = 900.0  # a demo mission at 2x takes one or two minutes; a loaded machine more
+FLY_TIMEOUT_S = 300.0  # a demo mission at 2x takes one or two minutes; under the module's
+#   pytest timeout (420 s) so that a stuck flight prints what `eepp fly` said
 EXIT_INTERRUPTED = 130
 # `eepp analyze` of our .tlog and of PX4's .ulg of the same flight must agree within:
 FLIGHT_TIME_TOL_S = 8.0  # airborne time comes from altitude phases; the tlog's altitude is
@@ -156,9 +158,14 @@ def test_ctrl_c_holds_then_returns_and_lands(px4: Px4Sitl, demo_missions: Path, 
     assert "Traceback" not in fly.stderr
 
 
+# a short mission of its own (200 m, ~25 s at 8 m/s): long enough to be in the air through the
+# 5 s of silence and after it, without flying the whole demo route again
+LINK_LOSS_LEGS_M = [(0.0, 120.0), (80.0, 120.0)]
+
+
 def test_link_loss_is_detected_marked_as_a_gap_and_the_flight_goes_on(
-        px4: Px4Sitl, demo_missions: Path, tmp_path: Path) -> None:
-    fly = Fly(px4, demo_missions / "demo-eepp.plan", tmp_path)
+        px4: Px4Sitl, tmp_path: Path) -> None:
+    fly = Fly(px4, mission_file(tmp_path, LINK_LOSS_LEGS_M, home=px4.home), tmp_path)
     fly.wait_for("Takeoff detected", 300)
     time.sleep(2.0)  # in the air
     px4.pause()  # nothing at all comes from the vehicle
