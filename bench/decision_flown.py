@@ -168,7 +168,7 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
         else float(decision.planner.power_w)
     out.ticks = len(decision.ticks)
     if driver is not None and out.outcome.startswith("returned home"):
-        uploaded = any(m.startswith("flying home around the obstacles") for m in driver.messages)
+        uploaded = any(m.startswith("flying home ") for m in driver.messages)  # around, or straight
         out.returned_by = "way home" if uploaded else "RTL"
     for t, item, st in decision.ticks:
         if st.should_return or st.crossed:

@@ -7,7 +7,10 @@ every sample the way home is re-planned around the obstacles with the planner's 
 collision-free path (`planner.visibility.visibility_path` in the map's free space, the path
 `eepp plan` takes as SPP; the mission's own path flown back when that finds none) and priced
 like a route (`gcs.decision.needed.needed_for_path`: model, wind, margin; the landing at home
-included). The energy and time along the mission are priced the same way, leg by leg.
+included), after a hover of TURNAROUND_S (the vehicle stops and takes the way home): what
+`FlightDriver.return_home` has it fly, uploaded as a mission at the mission's altitude and
+speed, straight or not (not the vehicle's RTL, which climbs to RTL_RETURN_ALT first). The
+energy and time along the mission are priced the same way, leg by leg.
 
 Once a second (`update`): the position is projected onto the leg the vehicle flies
 (MISSION_CURRENT), and with the usable energy's lower bound U (from the EKF) and the reserve
@@ -42,9 +45,16 @@ from planner.freespace import FreeSpace
 from planner.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Mission
 from planner.predict import mission_profile
 from planner.profile import VehicleProfile
+from planner.route import vertical_cost
 from planner.visibility import visibility_path
 
 SAMPLE_M = 15.0  # sample spacing along the mission (m); a leg shorter than this: its ends
+# Before the way home starts the vehicle hovers: FlightDriver.return_home holds until it has
+# stopped (braking from cruise, a few seconds), then uploads the way home, reads it back and
+# starts it. Priced as this long a hover at every sample. Measured from the return command
+# to the start (vehicle time): 9.4 s on the built-in vehicle at 10x, where the upload's wall
+# time counts ten times; unpriced, it was the 0.4 Wh by which a flown return missed the reserve.
+TURNAROUND_S = 10.0
 MAX_SAMPLES = 400  # a longer mission is sampled more coarsely (set-up time grows with samples)
 
 
@@ -97,12 +107,14 @@ class PnrPlanner:
     """The point-of-no-return tables of one mission, and the per-second update."""
 
     def __init__(self, mission: Mission, profile: VehicleProfile, free: FreeSpace, wind: Wind = CALM,
-                 margin: float = MODEL_MARGIN, sample_m: float = SAMPLE_M, lead_s: float = 2.0) -> None:
+                 margin: float = MODEL_MARGIN, sample_m: float = SAMPLE_M, lead_s: float = 2.0,
+                 turnaround_s: float = TURNAROUND_S) -> None:
         self.profile = mission_profile(mission, profile)
         model = make_model("physics", self.profile)
         assert isinstance(model, PhysicsModel)
         self.model, self.free, self.frame, self.wind, self.margin = model, free, free.frame, wind, margin
         self.lead_s = lead_s  # --auto-return commands the return this long before the point
+        self.turnaround_legs = [(turnaround_s, 0.0)]  # the hover before the way home (see TURNAROUND_S)
         self.home_xy = np.array(self.frame.to_local(mission.home_lat, mission.home_lon), float)
         self._path_from_mission(mission)
         self._sample_path(sample_m)
@@ -179,6 +191,7 @@ class PnrPlanner:
         self._home = [still_air_path(m, path, alt, alt, True) for path in self.home_paths]
         self._home_model_j = np.array([h.model_j for h in self._home])
         self._home_legs = PathLegs(m, self.home_paths)
+        self._turnaround_model_j = vertical_cost(m, self.turnaround_legs)[1]
         self.vertex_t = np.concatenate([[0.0], np.cumsum(self._t_leg)])
         self.samples_t = np.interp(self.samples_s, self.vertex_s, self.vertex_t)
 
@@ -202,7 +215,8 @@ class PnrPlanner:
             if key not in by_legs:
                 by_legs[key] = vertical_wind_j(m, h.vertical_legs, wind)
         vertical = np.array([by_legs[tuple(h.vertical_legs)] for h in self._home])
-        self.home_j = (self._home_model_j + self._home_legs.wind_j(m, wind) + vertical) * k
+        self.turnaround_j = (self._turnaround_model_j + vertical_wind_j(m, self.turnaround_legs, wind)) * k
+        self.home_j = (self._home_model_j + self._home_legs.wind_j(m, wind) + vertical) * k + self.turnaround_j
 
     def _at(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(s, self.vertex_s, values[:, j]) for j in range(values.shape[1])])

@@ -1,7 +1,7 @@
 """The way home the vehicle is sent on is the one the point of no return priced.
 
-`FlightDriver.return_home` uploads `FlightDecision.return_mission` (straight, or around the
-obstacles) instead of the vehicle's RTL, which climbs to RTL_RETURN_ALT first (60 m by
+`FlightDriver.return_home` stops the vehicle, then uploads `FlightDecision.return_mission`
+(straight, or around the obstacles) instead of commanding the vehicle's RTL, which climbs to RTL_RETURN_ALT first (60 m by
 PX4's default, where the tables price the mission's 30 m: 5 of 15 flown returns missed the
 reserve that way). These check, without flying, that the uploaded mission costs what the
 tables say, and that the driver does not land the vehicle on its way home when the
@@ -15,7 +15,8 @@ import pytest
 
 from battery.pack import PackSpec
 from gcs.decision.live import FlightDecision
-from gcs.decision.needed import CALM, Wind, needed_remaining
+from gcs.decision.needed import CALM, MODEL_MARGIN, Wind, needed_remaining
+from gcs.decision.pnr import TURNAROUND_S
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
 from planner.mission import DO_CHANGE_SPEED, NAV_LAND, NAV_WAYPOINT
@@ -37,9 +38,12 @@ def test_the_uploaded_way_home_costs_what_the_point_of_no_return_priced(wind: Wi
         here = (lat, lon, pl.cruise_alt_m)
         priced = pl.update(here, pl.item_at(float(pl.samples_s[k])), 1e9, 0.0).home_j
         back = d.return_mission(here)
-        # priced as any mission is, from its own items: the way home at 5 m/s costs 20-26 % more
+        # priced as any mission is, from its own items (at 5 m/s it would cost 20-26 % more),
+        # after the hover while the vehicle stops and takes it
         flown = needed_remaining(back, 0, here, profile, wind).upper_j
-        assert flown == pytest.approx(priced, rel=1e-6), f"sample {k}"
+        # in the wind's airspeed, never below still air's (translational lift is not counted)
+        hover_w = max(float(pl.model.power.flight_power_w(v, climb_mps=0.0)) for v in (0.0, wind.speed_mps))
+        assert flown + TURNAROUND_S * hover_w * (1 + MODEL_MARGIN) == pytest.approx(priced, rel=1e-6), f"sample {k}"
 
 
 def test_the_straight_way_home_is_a_mission_at_the_missions_speed_and_altitude() -> None:
