@@ -19,9 +19,14 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numpy as np
+import shapely
 from numba import njit
+from shapely.geometry import Polygon
 
 _F = TypeVar("_F", bound=Callable[..., Any])
+# A computed distance this close to where an answer changes is left to GEOS: far above its
+# rounding (1e-12 m at 10 km), far below anything that matters.
+MARGIN_M = 1e-6
 
 
 def _probe() -> None:  # a function of this folder, for numba to find its cache location
@@ -142,18 +147,35 @@ def _segments_d2(ax: float, ay: float, bx: float, by: float, cx: float, cy: floa
 
 
 @compiled
-def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, lo: int,
-                    hi: int) -> tuple[float, bool]:
+def _crosses_surely(ax: float, ay: float, bx: float, by: float, cx: float, cy: float, dx: float, dy: float,
+                    margin: float) -> bool:
+    """Do segments ab and cd cross with each one's ends more than `margin` either side of
+    the other's line (so that rounding cannot have decided it)?"""
+    ux, uy, vx, vy = bx - ax, by - ay, dx - cx, dy - cy
+    o1 = ux * (cy - ay) - uy * (cx - ax)
+    o2 = ux * (dy - ay) - uy * (dx - ax)
+    o3 = vx * (ay - cy) - vy * (ax - cx)
+    o4 = vx * (by - cy) - vy * (bx - cx)
+    ab, cd = margin * math.hypot(ux, uy), margin * math.hypot(vx, vy)
+    return ((o1 > ab and o2 < -ab) or (o1 < -ab and o2 > ab)) and ((o3 > cd and o4 < -cd) or (o3 < -cd and o4 > cd))
+
+
+@compiled
+def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, lo: int, hi: int,
+                    margin: float) -> tuple[float, bool, bool]:
     """(distance from segment ab to the edges lo:hi of a polygon's rings, is a inside the
-    polygon by the even-odd rule)."""
+    polygon by the even-odd rule, does ab surely cross one of the edges)."""
     d2 = math.inf
-    inside = False
+    inside = crossed = False
     for j in range(lo, hi):
         x0, y0, x1, y1 = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
-        d2 = min(d2, _segments_d2(ax, ay, bx, by, x0, y0, x1, y1))
+        e2 = _segments_d2(ax, ay, bx, by, x0, y0, x1, y1)
+        if e2 == 0.0 and not crossed:
+            crossed = _crosses_surely(ax, ay, bx, by, x0, y0, x1, y1, margin)
+        d2 = min(d2, e2)
         if (y0 > ay) != (y1 > ay) and ax < x0 + (ay - y0) * (x1 - x0) / (y1 - y0):
             inside = not inside
-    return math.sqrt(d2), inside
+    return math.sqrt(d2), inside, crossed
 
 
 @compiled
@@ -164,12 +186,12 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
     """`clearance_status` of one segment; `stamp` marks the polygons already looked at for
     this `tag` (a polygon is listed in every cell its box meets)."""
     status = 1
-    d, inside = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0])
+    d, inside, _ = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0], margin)
     if d <= margin or not inside:
         # it meets the boundary: surely out only where an end lies beyond the tolerance
         status = -1
         for px, py in ((ax, ay), (bx, by)):
-            d, inside = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0])
+            d, inside, _ = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0], margin)
             if not inside and d > tolerance + margin:
                 return 0
     gx, gy, cell = grid[0], grid[1], grid[2]
@@ -193,8 +215,9 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
                 stamp[p] = tag
                 if boxes[p, 0] > hx or boxes[p, 2] < lx or boxes[p, 1] > hy or boxes[p, 3] < ly:
                     continue
-                d, inside = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1])
-                if inside or d < clear - margin:
+                d, inside, crossed = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1], margin)
+                # inside is trusted only away from the rings (with no clearance, touching is allowed)
+                if crossed or (inside and d > margin) or d < clear - margin:
                     return 0
                 if d <= clear + margin:
                     status = -1
@@ -206,7 +229,8 @@ def clearance_status(ends: np.ndarray, edges: np.ndarray, first_edge: np.ndarray
                      grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
                      boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float) -> np.ndarray:
     """For each segment ends[i, 0] -> ends[i, 1]: 1 when it surely stays inside the boundary
-    grown by `tolerance` and more than `clear` from every polygon, 0 when it surely does not,
+    grown by `tolerance` and more than `clear` from every polygon (clear = 0: does not
+    touch any), 0 when it surely does not,
     -1 when a computed distance lies within `margin` of where the answer changes (rounding
     could decide it: the caller asks GEOS). Polygon p's ring edges (x0, y0, x1, y1) are
     edges[first_edge[p]:first_edge[p + 1]], its box boxes[p] (x0, y0, x1, y1) grown by
@@ -344,3 +368,67 @@ def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_swe
                 break
         h /= 2.0
     return xy, True
+
+
+class ClearanceIndex:
+    """The polygons' ring edges and a grid of their boxes (grown by the clearance) for
+    clearance_status, which answers a segment in microseconds where a GEOS
+    query costs tens: exactly, or "unsure" within MARGIN_M of the answer's edge."""
+
+    def __init__(self, polygons: list[Polygon], boundary: Polygon, clear_m: float) -> None:
+        self.clear_m = clear_m
+        self.edges, self.first_edge = _ring_edges(polygons)
+        self.boundary_edges, _ = _ring_edges([boundary])
+        reach = clear_m + MARGIN_M
+        boxes = shapely.bounds(np.array(polygons, dtype=object)).reshape(-1, 4) + np.array([-reach, -reach, reach, reach])
+        self.boxes = np.ascontiguousarray(boxes)
+        self.grid, self.cell_first, self.cell_items = _box_grid(self.boxes)
+
+    def arrays(self) -> tuple[Any, ...]:
+        """What planner.compiled's clearance functions take, up to the clearance."""
+        return (self.edges, self.first_edge, self.boxes, self.grid, self.cell_first, self.cell_items,
+                self.boundary_edges, self.clear_m)
+
+    def status(self, ends: np.ndarray, tolerance_m: float) -> np.ndarray:
+        """clearance_status of the segments ends[i, 0] -> ends[i, 1]."""
+        return clearance_status(np.ascontiguousarray(ends, dtype=float), *self.arrays(), tolerance_m, MARGIN_M)
+
+
+def _ring_edges(polygons: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (E, 4) as x0, y0, x1, y1 of every ring of every polygon, first edge of each
+    polygon (P + 1,))."""
+    edges, first = [], [0]
+    for poly in polygons:
+        count = 0
+        for part in getattr(poly, "geoms", [poly]):
+            for ring in (part.exterior, *part.interiors):
+                c = np.asarray(ring.coords, dtype=float)[:, :2]
+                edges.append(np.concatenate([c[:-1], c[1:]], axis=1))
+                count += len(c) - 1
+        first.append(first[-1] + count)
+    out = np.concatenate(edges) if edges else np.zeros((0, 4))
+    return np.ascontiguousarray(out), np.array(first, dtype=np.int64)
+
+
+def _box_grid(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A grid over the boxes, of cells about twice a typical box (at most about four cells
+    per box): (x0, y0, cell, nx, ny), and for each cell the boxes that meet it (CSR)."""
+    if len(boxes) == 0:
+        return np.array([0.0, 0.0, 1.0, 1.0, 1.0]), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    lo, hi = boxes[:, :2].min(axis=0), boxes[:, 2:].max(axis=0)
+    size = float(np.median(np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])))
+    extent = np.maximum(hi - lo, 1e-9)
+    cell = max(2.0 * size, math.sqrt(extent[0] * extent[1] / (4.0 * len(boxes))), 1e-6)
+    nx, ny = (int(v) for v in np.floor(extent / cell) + 1)
+    i0 = np.floor((boxes[:, 0] - lo[0]) / cell).astype(np.int64)
+    i1 = np.minimum(np.floor((boxes[:, 2] - lo[0]) / cell).astype(np.int64), nx - 1)
+    j0 = np.floor((boxes[:, 1] - lo[1]) / cell).astype(np.int64)
+    j1 = np.minimum(np.floor((boxes[:, 3] - lo[1]) / cell).astype(np.int64), ny - 1)
+    # every (box, cell) pair: box p spans w[p] x h[p] cells from (i0[p], j0[p])
+    w, h = i1 - i0 + 1, j1 - j0 + 1
+    item = np.repeat(np.arange(len(boxes)), w * h)
+    at = np.arange(len(item)) - np.repeat(np.cumsum(w * h) - w * h, w * h)
+    cell_of = (j0[item] + at // w[item]) * nx + i0[item] + at % w[item]
+    order = np.argsort(cell_of, kind="stable")
+    first = np.searchsorted(cell_of[order], np.arange(nx * ny + 1)).astype(np.int64)
+    return np.array([lo[0], lo[1], cell, nx, ny], dtype=float), first, item[order]

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from planner.compiled import ClearanceIndex
 from planner.errors import PlanError
 from planner.geo import LocalFrame
 from planner.maps import ObstacleMap
@@ -97,6 +98,34 @@ class FreeSpace:
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Vectorised: is each segment a[i] -> b[i] collision-free?
 
+        Answered from compiled distances (planner.compiled.ClearanceIndex) where they are
+        sure; a segment within MARGIN_M of the answer's edge (touching a buffer, grazing a
+        vertex) is asked of GEOS (`_geos_segments_ok`): the answers are GEOS's.
+        """
+        a, b = _rows(a), _rows(b)
+        n = max(len(a), len(b)) if min(len(a), len(b)) else 0
+        if n == 0:
+            return np.zeros(0, dtype=bool)
+        ends = np.empty((n, 2, 2))
+        ends[:, 0], ends[:, 1] = a, b
+        status = self._clearance().status(ends, TOUCH_M)
+        ok = status == 1
+        unsure = np.flatnonzero(status < 0)
+        if len(unsure):
+            ok[unsure] = self._geos_segments_ok(ends[unsure, 0], ends[unsure, 1])
+        return ok
+
+    def _clearance(self) -> ClearanceIndex:
+        """The shrunk buffer zones (`_inner`) and the boundary for the compiled test, built once."""
+        if "_index" not in self.__dict__:
+            parts = list(shapely.get_parts(self._inner)) if self._has_inner else []
+            self.__dict__["_index"] = ClearanceIndex(parts, self.boundary, 0.0)
+        index: ClearanceIndex = self.__dict__["_index"]
+        return index
+
+    def _geos_segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`segments_ok` asked of GEOS alone.
+
         Long segments are tested piece by piece from their start (25 m, then pieces twice
         as long each round), and a blocked one is dropped at its first blocked piece: a
         long sight line across a map of many obstacles is usually blocked near its start,
@@ -104,9 +133,7 @@ class FreeSpace:
         the segment, so the answer is the one the whole segment would give.
         """
         a, b = _rows(a), _rows(b)
-        n = max(len(a), len(b)) if min(len(a), len(b)) else 0
-        if n == 0:
-            return np.zeros(0, dtype=bool)
+        n = max(len(a), len(b))
         if len(a) != n:
             a = np.broadcast_to(a, (n, 2))
         if len(b) != n:
@@ -240,7 +267,11 @@ class FreeSpace:
     def segment_ok(self, a: np.ndarray, b: np.ndarray) -> bool:
         """One segment a -> b, as `segments_ok` but without its array handling (the
         visibility search tests one edge at a time, tens of thousands of them)."""
-        line = shapely.linestrings(np.array([a, b], dtype=float))
+        ends = np.array([[a, b]], dtype=float)
+        status = self._clearance().status(ends, TOUCH_M)[0]
+        if status >= 0:
+            return bool(status)
+        line = shapely.linestrings(ends[0])
         if not shapely.covers(self._outer, line):
             return False
         return self._inner.is_empty or not shapely.intersects(self._inner, line)

@@ -45,7 +45,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.compiled import clearance_status, optimise_route
+from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
@@ -59,9 +59,6 @@ MAX_SWEEPS_PER_STEP = 4
 DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
-# A compiled distance this close to the clearance (or the boundary) is left to GEOS: far
-# above its rounding (1e-12 m at 10 km), far below anything that matters.
-MARGIN_M = 1e-6
 POLISH_TOP = 3
 
 
@@ -133,7 +130,7 @@ class _Checker:
         self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
         # the compiled distances answer where they are sure; GEOS the rest (and a map
         # without a safety radius, where "clear" is "does not touch")
-        self._compiled = _ClearanceIndex(user_fs.raw, user_fs.boundary, self._clear) if self._clear > 1e3 * MARGIN_M \
+        self._compiled = ClearanceIndex(user_fs.raw, user_fs.boundary, self._clear) if self._clear > 1e3 * MARGIN_M \
             else None
 
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -193,70 +190,6 @@ class _Checker:
             return xy[:-1], xy[1:]
         ca, cb = self.chord_ends(xy[:-2], xy[1:-1], xy[2:])
         return np.concatenate([xy[:-1], ca]), np.concatenate([xy[1:], cb])
-
-
-class _ClearanceIndex:
-    """The polygons' ring edges and a grid of their boxes (grown by the clearance) for
-    planner.compiled.clearance_status, which answers a segment in microseconds where a GEOS
-    query costs tens: exactly, or "unsure" within MARGIN_M of the answer's edge."""
-
-    def __init__(self, polygons: list[Polygon], boundary: Polygon, clear_m: float) -> None:
-        self.clear_m = clear_m
-        self.edges, self.first_edge = _ring_edges(polygons)
-        self.boundary_edges, _ = _ring_edges([boundary])
-        reach = clear_m + MARGIN_M
-        boxes = shapely.bounds(np.array(polygons, dtype=object)).reshape(-1, 4) + np.array([-reach, -reach, reach, reach])
-        self.boxes = np.ascontiguousarray(boxes)
-        self.grid, self.cell_first, self.cell_items = _box_grid(self.boxes)
-
-    def arrays(self) -> tuple[Any, ...]:
-        """What planner.compiled's clearance functions take, up to the clearance."""
-        return (self.edges, self.first_edge, self.boxes, self.grid, self.cell_first, self.cell_items,
-                self.boundary_edges, self.clear_m)
-
-    def status(self, ends: np.ndarray, tolerance_m: float) -> np.ndarray:
-        """planner.compiled.clearance_status of the segments ends[i, 0] -> ends[i, 1]."""
-        return clearance_status(np.ascontiguousarray(ends, dtype=float), *self.arrays(), tolerance_m, MARGIN_M)
-
-
-def _ring_edges(polygons: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
-    """(edges (E, 4) as x0, y0, x1, y1 of every ring of every polygon, first edge of each
-    polygon (P + 1,))."""
-    edges, first = [], [0]
-    for poly in polygons:
-        count = 0
-        for part in getattr(poly, "geoms", [poly]):
-            for ring in (part.exterior, *part.interiors):
-                c = np.asarray(ring.coords, dtype=float)[:, :2]
-                edges.append(np.concatenate([c[:-1], c[1:]], axis=1))
-                count += len(c) - 1
-        first.append(first[-1] + count)
-    out = np.concatenate(edges) if edges else np.zeros((0, 4))
-    return np.ascontiguousarray(out), np.array(first, dtype=np.int64)
-
-
-def _box_grid(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A grid over the boxes, of cells about twice a typical box (at most about four cells
-    per box): (x0, y0, cell, nx, ny), and for each cell the boxes that meet it (CSR)."""
-    if len(boxes) == 0:
-        return np.array([0.0, 0.0, 1.0, 1.0, 1.0]), np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    lo, hi = boxes[:, :2].min(axis=0), boxes[:, 2:].max(axis=0)
-    size = float(np.median(np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])))
-    extent = np.maximum(hi - lo, 1e-9)
-    cell = max(2.0 * size, math.sqrt(extent[0] * extent[1] / (4.0 * len(boxes))), 1e-6)
-    nx, ny = (int(v) for v in np.floor(extent / cell) + 1)
-    i0 = np.floor((boxes[:, 0] - lo[0]) / cell).astype(np.int64)
-    i1 = np.minimum(np.floor((boxes[:, 2] - lo[0]) / cell).astype(np.int64), nx - 1)
-    j0 = np.floor((boxes[:, 1] - lo[1]) / cell).astype(np.int64)
-    j1 = np.minimum(np.floor((boxes[:, 3] - lo[1]) / cell).astype(np.int64), ny - 1)
-    # every (box, cell) pair: box p spans w[p] x h[p] cells from (i0[p], j0[p])
-    w, h = i1 - i0 + 1, j1 - j0 + 1
-    item = np.repeat(np.arange(len(boxes)), w * h)
-    at = np.arange(len(item)) - np.repeat(np.cumsum(w * h) - w * h, w * h)
-    cell_of = (j0[item] + at // w[item]) * nx + i0[item] + at % w[item]
-    order = np.argsort(cell_of, kind="stable")
-    first = np.searchsorted(cell_of[order], np.arange(nx * ny + 1)).astype(np.int64)
-    return np.array([lo[0], lo[1], cell, nx, ny], dtype=float), first, item[order]
 
 
 # The searches below (simplify, optimise) are written as generators: each yields what it

@@ -307,3 +307,22 @@ def test_compiled_clearance_with_holes_and_multipolygons():
     assert ok[:5000].any() and not ok[:5000].all()
     inside_yard = np.array([[[45.0, 45.0], [55.0, 55.0]]])  # in the courtyard, clear of its walls
     assert check.segments_ok(inside_yard[:, 0], inside_yard[:, 1])[0]
+
+
+@pytest.mark.parametrize("label,om", list(_maps())[:4], ids=lambda v: v if isinstance(v, str) else "")
+def test_free_space_segments_answer_as_geos(label, om):
+    """FreeSpace.segments_ok (every roadmap edge, sight line and shortcut) from compiled
+    distances gives GEOS's answers, on the buffers and on the corner space grown from them,
+    for random segments and for the planned routes' own legs, which run along the buffers."""
+    result = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    rng = np.random.default_rng(len(label) + 1)
+    for fs in (result.free, result.corner_free):
+        x0, y0, x1, y1 = fs.boundary.bounds
+        a = rng.uniform((x0 - 20, y0 - 20), (x1 + 20, y1 + 20), (4000, 2))
+        b = a + rng.normal(0.0, 30.0, (4000, 2))
+        np.testing.assert_array_equal(fs.segments_ok(a, b), fs._geos_segments_ok(a, b))
+        for route in (result.spp, result.visibility, result.eepp):
+            xy = route.xy
+            np.testing.assert_array_equal(fs.segments_ok(xy[:-1], xy[1:]), fs._geos_segments_ok(xy[:-1], xy[1:]))
+            assert [fs.segment_ok(p, q) for p, q in zip(xy[:-1], xy[1:], strict=True)] == \
+                fs._geos_segments_ok(xy[:-1], xy[1:]).tolist()
