@@ -25,15 +25,17 @@ m a_max (v_p - v_min)); `short_edges="literal"` refuses such an edge with a Plan
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
 from planner.compiled import physics_route_costs
 from planner.errors import PlanError
 from planner.power import G, PowerModel
-from planner.profile import VehicleProfile
+from planner.profile import Airframe, VehicleProfile
 from planner.speed import (
     heading_change,
     is_px4,
@@ -116,16 +118,13 @@ class PhysicsModel(EnergyModel):
         f = self.flight
         self._a = f.a_max_mps2
         self._du = f.v_max_mps / (self.TABLE_POINTS - 1)
-        u = np.linspace(0.0, f.v_max_mps, self.TABLE_POINTS)
-        p_acc = self.power.flight_power_w(u, self._a)
-        p_dec = self.power.flight_power_w(u, -self._a)
-        self._p_cruise = self.power.flight_power_w(u)
-        self._f_acc = _cumtrapz(p_acc, self._du) / self._a
-        self._f_dec = _cumtrapz(p_dec, self._du) / self._a
+        tables = _power_tables(profile.airframe, f.v_max_mps, self._a, self.TABLE_POINTS)
+        # power at the table's speeds (0 .. v_max): accelerating, braking, cruising
+        self.table_power_w = tables[:3]
+        self._p_cruise = tables[2]
+        self._f_acc, self._f_dec = tables[3], tables[4]
         # the scalar terms look up Python floats (indexing a numpy array gives slow scalars)
-        self._acc_list, self._dec_list = self._f_acc.tolist(), self._f_dec.tolist()
-        self._cruise_list = self._p_cruise.tolist()
-        self._hover_w = self.power.hover_power_w()
+        self._acc_list, self._dec_list, self._cruise_list, self._hover_w = tables[5:]
         self._yaw_rate = math.radians(f.yaw_rate_dps)
         self._limits = np.array([self._a, f.v_max_mps, f.v_min_mps, f.corner_accel, f.acceptance_radius_m,
                                  self._yaw_rate, self._hover_w, self._du])
@@ -281,6 +280,23 @@ class PaperModel(EnergyModel):
         ts.append(np.array([t0]))
         ps.append(ps[-1][-1:] if ps else np.array([self.b_h]))
         return np.concatenate(ts), np.concatenate(ps)
+
+
+@functools.lru_cache(maxsize=32)
+def _power_tables(airframe: Airframe, v_max: float, a_max: float, points: int) -> tuple[Any, ...]:
+    """PhysicsModel's tables, computed once per airframe and limits (every plan makes a
+    model): power accelerating, braking and cruising at `points` speeds from 0 to v_max, the
+    integrals of the first two, those integrals and the cruise power as lists, hover power.
+    The arrays are read-only: every model of this airframe shares them."""
+    power = PowerModel(airframe)
+    u = np.linspace(0.0, v_max, points)
+    du = v_max / (points - 1)
+    p_acc, p_dec, p_cruise = power.flight_power_w(u, a_max), power.flight_power_w(u, -a_max), power.flight_power_w(u)
+    f_acc, f_dec = _cumtrapz(p_acc, du) / a_max, _cumtrapz(p_dec, du) / a_max
+    for table in (p_acc, p_dec, p_cruise, f_acc, f_dec):
+        table.flags.writeable = False
+    return (p_acc, p_dec, p_cruise, f_acc, f_dec, f_acc.tolist(), f_dec.tolist(), p_cruise.tolist(),
+            power.hover_power_w())
 
 
 def _cumtrapz(y: np.ndarray, dx: float) -> np.ndarray:

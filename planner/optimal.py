@@ -536,7 +536,11 @@ def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = 2001)
     f = model.flight
     a, vmax = f.a_max_mps2, f.v_max_mps
     v = np.linspace(0.0, vmax, points)[1:]
-    power = np.minimum.reduce([model.power.flight_power_w(v, acc) for acc in (0.0, a, -a)])
+    if points == model.TABLE_POINTS:  # the model's own tables: the same speeds
+        p_acc, p_dec, p_cruise = (p[1:] for p in model.table_power_w)
+        power = np.minimum.reduce([p_cruise, p_acc, p_dec])
+    else:
+        power = np.minimum.reduce([model.power.flight_power_w(v, acc) for acc in (0.0, a, -a)])
     per_m = np.minimum.accumulate(power / v)  # least J/m at any speed up to v
     # At the cap speed v the least energy per metre is per_m(v). Along the ramps
     # (s = v^2 / 2a, ds = v/a dv) the integral of per_m(v) ds is the integral of

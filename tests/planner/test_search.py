@@ -106,9 +106,10 @@ def test_enumeration_is_bounded_by_its_time_limit():
 
     m = load_map("demo")
     r = plan_routes(m, m.takeoff, m.landing, PROFILE, spacing_m=1.0)
-    enum = enumerate_routes(r.roadmap, r.edges, make_model("physics", PROFILE), time_limit_s=0.2)
-    # a dense roadmap has far too many simple paths for 0.2 s: cut, saying so, with the best
-    # found so far (never better than the exact search). How long it takes: bench/planner.py
+    enum = enumerate_routes(r.roadmap, r.edges, make_model("physics", PROFILE), time_limit_s=0.0)
+    # cut after the first path (the demo's 3024 simple paths are priced in about 0.15 s, so
+    # any positive limit here would be a timed test): cut, saying so, with the best found so
+    # far (never better than the exact search). How long it takes: bench/planner.py
     assert not enum.complete
     assert enum.candidates >= 1 and enum.best is not None
     assert enum.best_energy_j >= r.eepp.energy_j * (1 - 1e-9)
