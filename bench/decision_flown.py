@@ -128,6 +128,7 @@ class Flight:
     point_flown_out_m: float | None = None
     returned_by: str = "-"  # "way home" (the re-planned path uploaded) or "RTL" (the vehicle's own)
     max_alt_after_warning_m: float | None = None
+    turnaround_s: float | None = None  # vehicle s from the return command to the way home's start
     wall_s: float = 0.0
     error: str = ""
 
@@ -170,6 +171,9 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     if driver is not None and out.outcome.startswith("returned home"):
         uploaded = any(m.startswith("flying home ") for m in driver.messages)  # around, or straight
         out.returned_by = "way home" if uploaded else "RTL"
+        took = [m for m in driver.messages if m.startswith("stopping and taking the way home took ")]
+        if took:
+            out.turnaround_s = float(took[0].split(" took ")[1].split(" s ")[0])
     for t, item, st in decision.ticks:
         if st.should_return or st.crossed:
             out.warned_at_m, out.warned_item, out.warned_t_s = float(st.along_m), item, float(t)
@@ -311,7 +315,7 @@ def main() -> int:
             "wind_from_deg": c.wind.from_deg, "weak_cell": None if c.weak is None else list(c.weak),
             "go_before_arming": acted.go, "warned_at_m": acted.warned_at_m, "warned_item": acted.warned_item,
             "warned_t_s": acted.warned_t_s, "point_flown_out_m": point, "warning_before_point": before,
-            "outcome": acted.outcome, "returned_by": acted.returned_by,
+            "outcome": acted.outcome, "returned_by": acted.returned_by, "turnaround_s": acted.turnaround_s,
             "max_alt_after_warning_m": acted.max_alt_after_warning_m, "reserve_wh": acted.reserve_j / 3600, "landed_left_wh": acted.landed_left_j / 3600,
             "landed_from_home_m": acted.landed_from_home_m, "reserve_kept": kept, "ok": ok,
             "unacted_outcome": unacted.outcome, "unacted_warned_at_m": unacted.warned_at_m,
@@ -330,7 +334,9 @@ def main() -> int:
                      _fmt(acted.reserve_j / 3600, 2), _fmt(acted.landed_left_j / 3600, 2),
                      acted.error or acted.outcome.replace("returned home at the point of no return (auto-return)",
                                                           f"returned by {acted.returned_by}, up to "
-                                                          f"{_fmt(acted.max_alt_after_warning_m)} m"),
+                                                          f"{_fmt(acted.max_alt_after_warning_m)} m"
+                                                          + ("" if acted.turnaround_s is None else
+                                                             f", {acted.turnaround_s:.1f} s to start")),
                      _fmt(unacted.landed_left_j / 3600, 2), unacted.error or ("yes" if below else "no"),
                      "yes" if ok else "NO"))
     print(format_table(["set", "case", "seed", "SOC0", "weak cell (i: Q, R)", "pre-arm", "warned at (m)",

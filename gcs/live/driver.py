@@ -929,9 +929,15 @@ class FlightDriver:
         s = self.state
         if self.decision is None or s.lat_deg is None or s.lon_deg is None:
             return False
+        asked_at = s.vehicle_s
         await self._stop_to_plan_home()
         back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
-        return await self._fly_home_around_obstacles(back)
+        if not await self._fly_home_around_obstacles(back):
+            return False
+        if asked_at is not None and s.vehicle_s is not None:  # priced as TURNAROUND_S of hover
+            self.note("way_home_turnaround_s", round(s.vehicle_s - asked_at, 2))
+            self._say(f"stopping and taking the way home took {s.vehicle_s - asked_at:.1f} s (vehicle time)")
+        return True
 
     async def _stop_to_plan_home(self) -> None:
         """Hold, and wait (bounded) until the vehicle has stopped, so that the way home starts
