@@ -260,6 +260,35 @@ def _chord_end(vx: float, vy: float, px: float, py: float, r_acc: float, sign: f
 
 
 @compiled
+def _polyline_status(w: np.ndarray, r_acc: float, edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray,
+                     grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray, boundary_edges: np.ndarray,
+                     clear: float, tolerance: float, margin: float, stamp: np.ndarray, tag: int) -> tuple[int, int]:
+    """planner.optimal._Checker.route_ok of a polyline (its legs, then the corner chords):
+    (1 safe, 0 not, -1 GEOS must say; the last stamp tag used)."""
+    status = 1
+    for j in range(len(w) - 1):
+        tag += 1
+        s = _segment_status(w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1], edges, first_edge, boxes, grid,
+                            cell_first, cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+        if s == 0:
+            return 0, tag
+        if s < 0:
+            status = -1
+    if r_acc > 0:
+        for j in range(1, len(w) - 1):
+            a0, a1 = _chord_end(w[j, 0], w[j, 1], w[j - 1, 0], w[j - 1, 1], r_acc, -1.0)
+            b0, b1 = _chord_end(w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1], r_acc, 1.0)
+            tag += 1
+            s = _segment_status(a0, a1, b0, b1, edges, first_edge, boxes, grid, cell_first, cell_items,
+                                boundary_edges, clear, tolerance, margin, stamp, tag)
+            if s == 0:
+                return 0, tag
+            if s < 0:
+                status = -1
+    return status, tag
+
+
+@compiled
 def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_sweeps: int,
                    directions: np.ndarray, r_acc: float, f_acc: np.ndarray, f_dec: np.ndarray,
                    cruise: np.ndarray, limits: np.ndarray, stop_rule: bool, edges: np.ndarray,
@@ -291,27 +320,8 @@ def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_swe
                 _, new = _polyline_cost(trial[max(0, lo - 1):hi + 1], f_acc, f_dec, cruise, limits, stop_rule)
                 _, old = _polyline_cost(xy[max(0, lo - 1):min(n, hi + 2)], f_acc, f_dec, cruise, limits, stop_rule)
                 if new < old - 1e-9:
-                    w = trial[lo:hi]
-                    m = 0
-                    for j in range(len(w) - 1):
-                        seg[m] = (w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1])
-                        m += 1
-                    if r_acc > 0:
-                        for j in range(1, len(w) - 1):
-                            a0, a1 = _chord_end(w[j, 0], w[j, 1], w[j - 1, 0], w[j - 1, 1], r_acc, -1.0)
-                            b0, b1 = _chord_end(w[j, 0], w[j, 1], w[j + 1, 0], w[j + 1, 1], r_acc, 1.0)
-                            seg[m] = (a0, a1, b0, b1)
-                            m += 1
-                    status = 1
-                    for j in range(m):
-                        tag += 1
-                        s = _segment_status(seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3], edges, first_edge, boxes, grid,
-                                            cell_first, cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
-                        if s == 0:
-                            status = 0
-                            break
-                        if s < 0:
-                            status = -1
+                    status, tag = _polyline_status(trial[lo:hi], r_acc, edges, first_edge, boxes, grid, cell_first,
+                                                   cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
                     if status < 0:
                         return xy, False
                     if status == 1:
@@ -432,3 +442,86 @@ def _box_grid(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     order = np.argsort(cell_of, kind="stable")
     first = np.searchsorted(cell_of[order], np.arange(nx * ny + 1)).astype(np.int64)
     return np.array([lo[0], lo[1], cell, nx, ny], dtype=float), first, item[order]
+
+
+@compiled
+def _meet(p0x: float, p0y: float, p1x: float, p1y: float, q0x: float, q0y: float, q1x: float,
+          q1y: float) -> tuple[bool, float, float]:
+    """planner.optimal._meet: where the ray p0 -> p1 (beyond p1) meets the ray q1 -> q0
+    (beyond q0), if it does."""
+    d1x, d1y, d2x, d2y = p1x - p0x, p1y - p0y, q0x - q1x, q0y - q1y
+    den = d1x * d2y - d1y * d2x
+    if abs(den) < 1e-12 * (math.hypot(d1x, d1y) * math.hypot(d2x, d2y) + 1e-12):
+        return False, 0.0, 0.0
+    wx, wy = q1x - p0x, q1y - p0y
+    t = (wx * d2y - wy * d2x) / den
+    s = (wx * d1y - wy * d1x) / den
+    if t < 1.0 or s < 1.0:
+        return False, 0.0, 0.0
+    return True, p0x + t * d1x, p0y + t * d1y
+
+
+@compiled
+def simplify_route(xy: np.ndarray, max_run: int, r_acc: float, f_acc: np.ndarray, f_dec: np.ndarray,
+                   cruise: np.ndarray, limits: np.ndarray, stop_rule: bool, edges: np.ndarray,
+                   first_edge: np.ndarray, boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray,
+                   cell_items: np.ndarray, boundary_edges: np.ndarray, clear: float, tolerance: float,
+                   margin: float) -> tuple[np.ndarray, bool]:
+    """planner.optimal's `_simplify_steps` compiled: the same runs tried in the same order,
+    so the same route. Returns (route, sure) as `optimise_route` does."""
+    n = xy.shape[0]
+    out = np.empty((n, 2))
+    out[0] = xy[0]
+    m = 1
+    stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
+    tag = 0
+    i = 1
+    while i < n - 1:
+        p0x, p0y, p1x, p1y = out[m - 1, 0], out[m - 1, 1], xy[i, 0], xy[i, 1]
+        best_j, bx, by = -1, 0.0, 0.0
+        # the longest run whose meeting point both legs reach safely
+        for j in range(min(n - 2, i + max_run - 1), i, -1):
+            found, x, y = _meet(p0x, p0y, p1x, p1y, xy[j, 0], xy[j, 1], xy[j + 1, 0], xy[j + 1, 1])
+            if not found:
+                continue
+            tag += 1
+            s1 = _segment_status(p0x, p0y, x, y, edges, first_edge, boxes, grid, cell_first, cell_items,
+                                 boundary_edges, clear, tolerance, margin, stamp, tag)
+            if s1 == 0:
+                continue
+            tag += 1
+            s2 = _segment_status(x, y, xy[j + 1, 0], xy[j + 1, 1], edges, first_edge, boxes, grid, cell_first,
+                                 cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+            if s2 == 0:
+                continue
+            if s1 < 0 or s2 < 0:
+                return xy, False
+            best_j, bx, by = j, x, y
+            break
+        if best_j >= 0:
+            rest = n - (best_j + 1)
+            cand = np.empty((m + 1 + rest, 2))
+            cand[:m] = out[:m]
+            cand[m, 0], cand[m, 1] = bx, by
+            cand[m + 1:] = xy[best_j + 1:]
+            status, tag = _polyline_status(cand[max(0, m - 2):m + 3], r_acc, edges, first_edge, boxes, grid,
+                                           cell_first, cell_items, boundary_edges, clear, tolerance, margin,
+                                           stamp, tag)
+            if status < 0:
+                return xy, False
+            if status == 1:
+                old = np.empty((m + n - i, 2))
+                old[:m] = out[:m]
+                old[m:] = xy[i:]
+                _, e_new = _polyline_cost(cand, f_acc, f_dec, cruise, limits, stop_rule)
+                _, e_old = _polyline_cost(old, f_acc, f_dec, cruise, limits, stop_rule)
+                if e_new < e_old:
+                    out[m, 0], out[m, 1] = bx, by
+                    m += 1
+                    i = best_j + 1
+                    continue
+        out[m] = xy[i]
+        m += 1
+        i += 1
+    out[m] = xy[n - 1]
+    return out[:m + 1].copy(), True

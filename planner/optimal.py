@@ -45,7 +45,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route
+from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route, simplify_route
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
@@ -282,8 +282,26 @@ def simplify(xy: np.ndarray, check: _Checker, model: EnergyModel, max_run: int =
 
 
 def simplify_all(routes: list[tuple[np.ndarray, int]], check: _Checker, model: EnergyModel) -> list[np.ndarray]:
-    """`simplify` of each (route, max_run), run together."""
-    return _run_together([_simplify_steps(xy, check, run) for xy, run in routes], check, model)
+    """`simplify` of each (route, max_run): compiled (planner.compiled.simplify_route) where
+    the model and the checker can be, else (and for a route where a safety answer needs
+    GEOS) the searches below, run together."""
+    out: list[np.ndarray | None] = [None] * len(routes)
+    if _compilable(check, model):
+        assert isinstance(model, PhysicsModel) and check._compiled is not None
+        for i, (xy, run) in enumerate(routes):
+            line, sure = simplify_route(np.ascontiguousarray(xy, dtype=float), run, check.r_acc, *model.pricing_tables(),
+                                        *check._compiled.arrays(), TOLERANCE_M, MARGIN_M)
+            out[i] = line if sure else None
+    rest = [i for i, line in enumerate(out) if line is None]
+    for i, line in zip(rest, _run_together([_simplify_steps(routes[i][0], check, routes[i][1]) for i in rest],
+                                           check, model), strict=True):
+        out[i] = line
+    return [line for line in out if line is not None]
+
+
+def _compilable(check: _Checker, model: EnergyModel) -> bool:
+    """Can the searches run compiled (the physics model's pricing, the compiled safety check)?"""
+    return isinstance(model, PhysicsModel) and model.vectorised() and check._compiled is not None
 
 
 def _simplify_steps(xy: np.ndarray, check: _Checker, max_run: int) -> Generator[list[Request], list[np.ndarray], np.ndarray]:
@@ -348,7 +366,7 @@ def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel,
     and the checker can be, else (and for a route where a safety answer needs GEOS) the
     searches below, run together."""
     out: list[np.ndarray | None] = [None] * len(routes)
-    if isinstance(model, PhysicsModel) and model.vectorised() and check._compiled is not None:
+    if _compilable(check, model):
         for i, xy in enumerate(routes):
             out[i] = _optimise_compiled(np.array(xy, dtype=float), check, model, first_step_m)
     rest = [i for i, line in enumerate(out) if line is None]

@@ -326,3 +326,23 @@ def test_free_space_segments_answer_as_geos(label, om):
             np.testing.assert_array_equal(fs.segments_ok(xy[:-1], xy[1:]), fs._geos_segments_ok(xy[:-1], xy[1:]))
             assert [fs.segment_ok(p, q) for p, q in zip(xy[:-1], xy[1:], strict=True)] == \
                 fs._geos_segments_ok(xy[:-1], xy[1:]).tolist()
+
+
+def test_compiled_simplify_hands_a_route_over_when_geos_must_answer(monkeypatch):
+    om = to_obstacle_map(random_map(13))
+    result = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
+    runs = [(result.paper["paper_eepp"].xy, 12), (result.paper["paper_spp"].xy, 2)]
+    expected = [_reference_simplify(xy, check, result.model, run) for xy, run in runs]
+    compiled = optimal.simplify_route
+    calls = []
+
+    def unsure_first(xy, *args):
+        calls.append(len(xy))
+        line, sure = compiled(xy, *args)
+        return line, sure and len(calls) > 1
+
+    monkeypatch.setattr(optimal, "simplify_route", unsure_first)
+    for line, want in zip(optimal.simplify_all(runs, check, result.model), expected, strict=True):
+        np.testing.assert_array_equal(line, want)
+    assert len(calls) == 2
