@@ -48,11 +48,29 @@ _MODULE_SECONDS = REPO / "tests" / "module_seconds.json"
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     import json
 
+    _leave_out_known_gaps(config, items)
     try:
         seconds = json.loads(_MODULE_SECONDS.read_text())
     except (OSError, ValueError):
         return
     items.sort(key=lambda item: -float(seconds.get(item.nodeid.split("::")[0], 0.0)))  # stable
+
+
+def _is_known_gap(item: pytest.Item) -> bool:
+    return any(str(m.kwargs.get("reason", "")).startswith("known gap") and m.kwargs.get("strict")
+               for m in item.iter_markers("xfail"))
+
+
+def _leave_out_known_gaps(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The known gaps (strict xfails whose reason starts "known gap") are measurements of what
+    does not meet its target yet, two minutes of PyBaMM on 2 cores: run on demand with
+    EEPP_KNOWN_GAPS=1 (a gap that closes then fails as XPASS), left out of the default run."""
+    if os.environ.get("EEPP_KNOWN_GAPS"):
+        return
+    gaps = [item for item in items if _is_known_gap(item)]
+    if gaps:
+        config.hook.pytest_deselected(items=gaps)
+        items[:] = [item for item in items if not _is_known_gap(item)]
 
 # EEPP_TEST_CPU=FILE: each test's CPU seconds (the worker's own and its finished children's:
 # vehicles, PX4, `eepp` subprocesses) and wall seconds appended to FILE, one JSON line a test,
