@@ -14,6 +14,7 @@ bit). The optimiser prices thousands of short windows: one call each is what it 
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
@@ -525,3 +526,129 @@ def simplify_route(xy: np.ndarray, max_run: int, r_acc: float, f_acc: np.ndarray
         i += 1
     out[m] = xy[n - 1]
     return out[:m + 1].copy(), True
+
+
+@compiled
+def _tangent_at(dx: float, dy: float, ax: float, ay: float, bx: float, by: float) -> bool:
+    """planner.visibility._tangent of one line."""
+    ca = dx * ay - dy * ax
+    cb = dx * by - dy * bx
+    return ca * cb >= -1e-9 * (abs(ca) + abs(cb) + 1e-12)
+
+
+@compiled
+def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray, rel_after: np.ndarray,
+                      bound: float, weight: float, cells: np.ndarray, cell_start: np.ndarray,
+                      cell_stop: np.ndarray, column: np.ndarray, cell_centre: np.ndarray, cell_to_goal: np.ndarray,
+                      cell_geometry: np.ndarray, edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray,
+                      grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
+                      boundary_edges: np.ndarray, clear: float, tolerance: float,
+                      margin: float) -> tuple[np.ndarray, int]:
+    """planner.visibility._search's A* compiled: the same candidates, tests and heap order,
+    so the same path. `cells` False: every node is a candidate (no grid); else the grid's
+    occupied cells (start, stop, column, centre, to_goal; cell_geometry = radius, size,
+    lo x, goal x, goal y). Returns (path as node indices, 1 found / 0 no path / -1 a sight
+    line GEOS must decide: the caller runs the search with GEOS)."""
+    n = nodes.shape[0]
+    best = np.full(n, math.inf)
+    best[0] = 0.0
+    prev = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
+    tag = 0
+    heap = [(to_goal[0], 0.0, 0)]
+    cand = np.empty(n, dtype=np.int64)
+    use_grid = cells.shape[0] > 0
+    radius, size, lo_x, goal_x, goal_y = (cell_geometry[0], cell_geometry[1], cell_geometry[2], cell_geometry[3],
+                                          cell_geometry[4])
+    while len(heap) > 0:
+        _, gj, j = heapq.heappop(heap)
+        if closed[j] or gj > best[j]:
+            continue
+        closed[j] = True
+        if j == 1:
+            break
+        hx, hy = nodes[j, 0], nodes[j, 1]
+        ax = ay = bx = by = 0.0
+        inx = iny = 0.0
+        wrap = 0.0
+        if j >= 2:
+            inx, iny = hx - nodes[prev[j], 0], hy - nodes[prev[j], 1]
+            ax, ay, bx, by = rel_before[j, 0], rel_before[j, 1], rel_after[j, 0], rel_after[j, 1]
+            wrap = 1.0 if inx * (ay + by) - iny * (ax + bx) >= 0 else -1.0
+        # the candidates, in the order planner.visibility._Grid.candidates lists them
+        m = 0
+        if not use_grid:
+            for k in range(1, n):
+                cand[m] = k
+                m += 1
+        else:
+            cand[0] = 1
+            m = 1
+            budget = bound - gj
+            first_cell, last_cell = 0, len(cell_start)
+            if math.isfinite(budget):
+                half_a = 0.5 * budget + radius
+                mid_x = 0.5 * (hx + goal_x)
+                dy = hy - goal_y
+                half = math.sqrt(max(half_a * half_a - 0.25 * dy * dy, 0.0)) + size
+                first = math.floor((mid_x - half - lo_x) / size)
+                last = math.floor((mid_x + half - lo_x) / size)
+                first_cell = np.searchsorted(column, first, side="left")
+                last_cell = np.searchsorted(column, last, side="right")
+            for c in range(first_cell, last_cell):
+                rx, ry = cell_centre[c, 0] - hx, cell_centre[c, 1] - hy
+                if not max(math.hypot(rx, ry) - radius, 0.0) + cell_to_goal[c] <= budget:
+                    continue
+                if j >= 2:
+                    if not rx * (wrap * ay) - ry * (wrap * ax) >= -radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) - 1e-9:
+                        continue
+                    if not rx * (wrap * by) - ry * (wrap * bx) >= -radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) - 1e-9:
+                        continue
+                for k in range(cell_start[c], cell_stop[c]):
+                    cand[m] = k
+                    m += 1
+        scale_in = 0.0
+        if j >= 2:
+            scale_in = math.hypot(inx, iny)
+            side_in = (inx * ay - iny * ax) + (inx * by - iny * bx)
+            ab2 = (math.hypot(ax, ay) + math.hypot(bx, by)) ** 2
+        for q in range(m):
+            k = cand[q]
+            if closed[k]:
+                continue
+            dx, dy = nodes[k, 0] - hx, nodes[k, 1] - hy
+            if j >= 2:
+                if not _tangent_at(dx, dy, ax, ay, bx, by):
+                    continue
+                side_out = (dx * ay - dy * ax) + (dx * by - dy * bx)
+                if not side_in * side_out >= -1e-9 * (scale_in * math.hypot(dx, dy) * ab2):
+                    continue
+            gk = gj + math.hypot(dx, dy)
+            if not (gk + to_goal[k] <= bound and gk < best[k]):
+                continue
+            if not _tangent_at(dx, dy, rel_before[k, 0], rel_before[k, 1], rel_after[k, 0], rel_after[k, 1]):
+                continue
+            tag += 1
+            s = _segment_status(hx, hy, nodes[k, 0], nodes[k, 1], edges, first_edge, boxes, grid, cell_first,
+                                cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+            if s < 0:
+                return np.zeros(0, dtype=np.int64), -1
+            if s == 0:
+                continue
+            best[k] = gk
+            prev[k] = j
+            heapq.heappush(heap, (gk + weight * to_goal[k], gk, k))
+    if not closed[1]:
+        return np.zeros(0, dtype=np.int64), 0
+    count = 1
+    k = 1
+    while k != 0:
+        k = prev[k]
+        count += 1
+    path = np.empty(count, dtype=np.int64)
+    k = 1
+    for i in range(count - 1, -1, -1):
+        path[i] = k
+        k = prev[k] if k != 0 else 0
+    return path, 1

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from planner.compiled import MARGIN_M, visibility_search
 from planner.errors import PlanError
-from planner.freespace import FreeSpace
+from planner.freespace import TOUCH_M, FreeSpace
 
 # Searches limited to the ellipse |start p| + |p goal| <= (1 + slack) |start goal|, the
 # slack growing by this factor after each search that finds nothing, from FIRST_SLACK.
@@ -132,6 +133,12 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
     order = np.concatenate([[0, 1], 2 + grid.order])
     nodes, to_goal, before, after = nodes[order], to_goal[order], before[order], after[order]
     rel_before, rel_after = before - nodes, after - nodes
+    path, found = _compiled_search(fs, grid, nodes, to_goal, rel_before, rel_after, bound, weight)
+    if found == 0:
+        raise PlanError("no route: the goal cannot be reached in the free space")
+    if found == 1:
+        return nodes[path]
+    # a sight line within MARGIN_M of a buffer: the same search, every line asked of GEOS
     best = np.full(len(nodes), math.inf)
     best[0] = 0.0
     prev = np.full(len(nodes), -1)
@@ -174,6 +181,20 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
     while path[-1] != 0:
         path.append(int(prev[path[-1]]))
     return nodes[path[::-1]]
+
+
+def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray,
+                     rel_after: np.ndarray, bound: float, weight: float) -> tuple[np.ndarray, int]:
+    """planner.compiled.visibility_search on this search's arrays: (path, 1 found / 0 no
+    path / -1 GEOS must decide a sight line)."""
+    if grid.everything is not None:
+        empty = np.zeros(0, dtype=np.int64)
+        cells = (empty, empty, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros(5))
+    else:
+        geometry = np.array([grid.radius, grid.size, grid.lo[0], grid.goal[0], grid.goal[1]], dtype=float)
+        cells = (np.arange(len(grid.start)), grid.start, grid.stop, grid.column, grid.centre, grid.to_goal, geometry)
+    return visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, *cells,
+                             *fs._clearance().arrays(), TOUCH_M, MARGIN_M)
 
 
 class _Grid:

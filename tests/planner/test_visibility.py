@@ -140,3 +140,25 @@ def test_sight_lines_blocked_by_a_shadow_are_blocked_and_the_fan_answers_as_whol
             assert np.array_equal(space.fan_ok(here, targets), whole)
             shadowed, blocked = shadowed + int(shadow.sum()), blocked + int((~whole).sum())
         assert shadowed > 0.5 * blocked
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("grid_from", [visibility.GRID_MIN_NODES, 1])  # 1: the grid of cells on a small map
+def test_compiled_search_is_the_geos_search(seed, grid_from, monkeypatch):
+    """The compiled A* (planner.compiled.visibility_search) finds the path the search it
+    falls back to finds (every sight line asked of GEOS): the same vertices, to the bit."""
+    fs, start, goal = _random_map(seed)
+    monkeypatch.setattr(visibility, "GRID_MIN_NODES", grid_from)
+    fast = visibility_path(fs, start, goal)
+    bounded = visibility_path(fs, start, goal, first_bound_m=float(np.hypot(*(goal - start))) * 1.05)
+    calls = []
+
+    def geos_must_say(*args):
+        calls.append(1)
+        return np.zeros(0, dtype=np.int64), -1
+
+    monkeypatch.setattr(visibility, "_compiled_search", geos_must_say)
+    np.testing.assert_array_equal(fast, visibility_path(fs, start, goal))
+    np.testing.assert_array_equal(bounded, visibility_path(fs, start, goal,
+                                                           first_bound_m=float(np.hypot(*(goal - start))) * 1.05))
+    assert calls
