@@ -89,6 +89,8 @@ def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
     driver, summary = asyncio.run(_auto_return(tmp_path, mission))
     assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
     assert any("point of no return" in m for m in driver.messages)
+    # nothing in the way: the straight way home the PNR priced is uploaded, not the vehicle's RTL
+    assert any(m.startswith("flying home along the planned way") for m in driver.messages), driver.messages
     s = driver.state
     x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
     assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
