@@ -395,7 +395,8 @@ class ClearanceIndex:
         self.boxes = np.ascontiguousarray(boxes)
         self.grid, self.cell_first, self.cell_items = _box_grid(self.boxes)
 
-    def arrays(self) -> tuple[Any, ...]:
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                              float]:
         """What planner.compiled's clearance functions take, up to the clearance."""
         return (self.edges, self.first_edge, self.boxes, self.grid, self.cell_first, self.cell_items,
                 self.boundary_edges, self.clear_m)

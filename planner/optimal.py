@@ -288,9 +288,12 @@ def simplify_all(routes: list[tuple[np.ndarray, int]], check: _Checker, model: E
     out: list[np.ndarray | None] = [None] * len(routes)
     if _compilable(check, model):
         assert isinstance(model, PhysicsModel) and check._compiled is not None
+        f_acc, f_dec, cruise, limits, stop_rule = model.pricing_tables()
+        edges, first_edge, boxes, grid, cell_first, cell_items, boundary_edges, clear = check._compiled.arrays()
         for i, (xy, run) in enumerate(routes):
-            line, sure = simplify_route(np.ascontiguousarray(xy, dtype=float), run, check.r_acc, *model.pricing_tables(),
-                                        *check._compiled.arrays(), TOLERANCE_M, MARGIN_M)
+            line, sure = simplify_route(np.ascontiguousarray(xy, dtype=float), run, check.r_acc, f_acc, f_dec, cruise,
+                                        limits, stop_rule, edges, first_edge, boxes, grid, cell_first, cell_items,
+                                        boundary_edges, clear, TOLERANCE_M, MARGIN_M)
             out[i] = line if sure else None
     rest = [i for i, line in enumerate(out) if line is None]
     for i, line in zip(rest, _run_together([_simplify_steps(routes[i][0], check, routes[i][1]) for i in rest],
@@ -367,6 +370,7 @@ def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel,
     searches below, run together."""
     out: list[np.ndarray | None] = [None] * len(routes)
     if _compilable(check, model):
+        assert isinstance(model, PhysicsModel)
         for i, xy in enumerate(routes):
             out[i] = _optimise_compiled(np.array(xy, dtype=float), check, model, first_step_m)
     rest = [i for i, line in enumerate(out) if line is None]
@@ -388,8 +392,11 @@ def _optimise_compiled(xy: np.ndarray, check: _Checker, model: PhysicsModel,
     """The pattern search compiled; None when it met a safety answer only GEOS can give."""
     index = check._compiled
     assert index is not None
+    f_acc, f_dec, cruise, limits, stop_rule = model.pricing_tables()
+    edges, first_edge, boxes, grid, cell_first, cell_items, boundary_edges, clear = index.arrays()
     line, sure = optimise_route(xy, _first_step_m(xy, first_step_m), LAST_STEP_M, MAX_SWEEPS_PER_STEP, DIRECTIONS,
-                                check.r_acc, *model.pricing_tables(), *index.arrays(), TOLERANCE_M, MARGIN_M)
+                                check.r_acc, f_acc, f_dec, cruise, limits, stop_rule, edges, first_edge, boxes, grid,
+                                cell_first, cell_items, boundary_edges, clear, TOLERANCE_M, MARGIN_M)
     return line if sure else None
 
 

@@ -177,10 +177,10 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
             heapq.heappush(heap, (g + weight * float(to_goal[k]), g, k))
     if not closed[1]:
         raise PlanError("no route: the goal cannot be reached in the free space")
-    path = [1]
-    while path[-1] != 0:
-        path.append(int(prev[path[-1]]))
-    return nodes[path[::-1]]
+    walk = [1]
+    while walk[-1] != 0:
+        walk.append(int(prev[walk[-1]]))
+    return nodes[walk[::-1]]
 
 
 def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray,
@@ -193,8 +193,11 @@ def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.
     else:
         geometry = np.array([grid.radius, grid.size, grid.lo[0], grid.goal[0], grid.goal[1]], dtype=float)
         cells = (np.arange(len(grid.start)), grid.start, grid.stop, grid.column, grid.centre, grid.to_goal, geometry)
-    return visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, *cells,
-                             *fs._clearance().arrays(), TOUCH_M, MARGIN_M)
+    index, start, stop, column, centre, cell_to_goal, geometry = cells
+    edges, first_edge, boxes, boxes_grid, cell_first, cell_items, boundary_edges, clear = fs._clearance().arrays()
+    return visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, index, start, stop, column, centre,
+                             cell_to_goal, geometry, edges, first_edge, boxes, boxes_grid, cell_first, cell_items,
+                             boundary_edges, clear, TOUCH_M, MARGIN_M)
 
 
 class _Grid:
