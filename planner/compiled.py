@@ -653,3 +653,19 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
         path[i] = k
         k = prev[k] if k != 0 else 0
     return path, 1
+
+
+def warm_up() -> None:
+    """Compile every kernel (or load it from the cache) by planning the demo map once. On a
+    fresh cache compiling takes tens of seconds of CPU: a setup step (`python -m
+    planner.compiled`) keeps that out of a user's first plan."""
+    from planner.maps import load_map
+    from planner.plan import plan_routes
+    from planner.profile import load_profile
+
+    demo = load_map("demo")
+    plan_routes(demo, demo.takeoff, demo.landing, load_profile())
+
+
+if __name__ == "__main__":
+    warm_up()
