@@ -264,6 +264,11 @@ class TelemetryDecoder:
         state = getattr(msg, "mission_state", 0) or None  # 0: MISSION_STATE_UNKNOWN, or not sent
         if msg.seq == self._mission_current and total == self._mission_total and state == self._mission_state:
             return []
+        if self._mission_reached is not None and (total != self._mission_total or msg.seq < self._mission_reached):
+            # a new mission (another count, or the current item back before the last one
+            # reached): the vehicle's last MISSION_ITEM_REACHED was of the mission before, and
+            # kept, it read as the end of a new 2-item mission (a way home uploaded in flight)
+            self._mission_reached = None
         self._mission_current, self._mission_total, self._mission_state = msg.seq, total, state
         return self._mission_event(wall_s, vt)
 

@@ -279,3 +279,21 @@ def test_the_flight_state_keeps_the_last_wind_estimate():
     for e in d.decode(wind_cov(0.0, 2.0), 101.0) + d.decode(wind_cov(0.0, 3.0), 102.0):
         s.fold(e)
     assert s.wind is not None and s.wind.speed_mps == 3.0 and s.vehicle_s == s.wind.vehicle_s
+
+
+def _progress(d: TelemetryDecoder, msg) -> ev.MissionProgress:
+    (event,) = [e for e in d.decode(frame(msg), 100.0) if isinstance(e, ev.MissionProgress)]
+    return event
+
+
+def test_a_new_mission_forgets_the_item_reached_in_the_one_before():
+    d = decoder_with_vehicle()
+    assert _progress(d, mavlink.MAVLink_mission_current_message(2, 5)).reached is None
+    assert _progress(d, mavlink.MAVLink_mission_item_reached_message(2)).reached == 2
+    # a 2-item way home uploaded in flight: item 2 of the 5 is not its end
+    assert _progress(d, mavlink.MAVLink_mission_current_message(0, 2)).reached is None
+    assert _progress(d, mavlink.MAVLink_mission_item_reached_message(0)).reached == 0
+    assert _progress(d, mavlink.MAVLink_mission_current_message(1, 2)).reached == 0
+    # the same count uploaded again: the current item goes back before the one reached
+    assert _progress(d, mavlink.MAVLink_mission_item_reached_message(1)).reached == 1
+    assert _progress(d, mavlink.MAVLink_mission_current_message(0, 2)).reached is None
