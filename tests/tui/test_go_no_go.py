@@ -146,6 +146,17 @@ def test_a_point_of_no_return_ahead_warns_with_its_time_and_item(demo_plan) -> N
     assert decision_alerts(replace(st, time_to_pnr_s=300.0)) == []  # far ahead: the panel says it
 
 
+def test_past_the_point_with_a_mission_that_ends_with_the_reserve_is_no_alert(demo_plan) -> None:
+    from dataclasses import replace
+
+    st = _flight(demo_plan, 0.9).pnr
+    assert st is not None and st.can_finish
+    # a route that ends away from home: home is past the budget, finishing keeps the reserve
+    assert decision_alerts(replace(st, crossed=True)) == []
+    (alert,) = decision_alerts(replace(st, crossed=True, can_finish=False))
+    assert alert.level == "error"
+
+
 async def test_auto_return_is_turned_on_only_once_confirmed(demo_plan) -> None:
     flight = _flight(demo_plan, 0.9)
     app = EeppApp(Session(map_path="demo", plan=demo_plan), live=False, flight=flight)

@@ -42,6 +42,15 @@ def pnr_text(st: PnrStatus) -> str:
     return f"in {_mmss(st.time_to_pnr_s)} at item {st.pnr_item}"
 
 
+def pnr_style(st: PnrStatus) -> str:
+    """Red only when the reserve is at stake: past the point with a mission that cannot end
+    with the reserve; yellow past it (home no longer, the mission's end still) or before it
+    on a mission that cannot be finished; green otherwise."""
+    if not st.can_finish:
+        return "bold red" if st.crossed else "yellow"
+    return "yellow" if st.crossed else "green"
+
+
 def render_compact(flight: FlightDriver) -> Text:
     """Two lines for a narrow terminal: the verdict and the point of no return, the action."""
     decision, st = flight.decision, flight.pnr
@@ -57,7 +66,7 @@ def render_compact(flight: FlightDriver) -> Text:
         text.append(f" {pre.margin_j / 3600.0:+.2f} Wh")
     if st is None:
         return text
-    style = "bold red" if st.crossed else ("yellow" if not st.can_finish else "green")
+    style = pnr_style(st)
     text.append("; PNR ")
     text.append(pnr_text(st).split(":")[0] if st.crossed else pnr_text(st), style=style)
     text.append("\n")
@@ -94,16 +103,19 @@ def render_decision(flight: FlightDriver) -> Text:
     lower = "-" if not math.isfinite(st.usable_lower_j) else f"{st.usable_lower_j / 3600.0:.2f}"
     rows.add("usable", f"{_wh(flight.pnr_usable_j)}, ≥{lower} (3σ)")
     rows.add("reserve", _wh(st.reserve_j))
-    pnr_style = "bold red" if st.crossed else ("yellow" if not st.can_finish else "green")
-    rows.add("PNR", (pnr_text(st), pnr_style))
-    rows.add("action", (st.action, pnr_style))
+    style = pnr_style(st)
+    rows.add("PNR", (pnr_text(st), style))
+    rows.add("action", (st.action, style))
     return rows.text
 
 
 def decision_alerts(st: PnrStatus | None) -> list[Alert]:
     """The point of no return as warnings: crossed (an error), or near with a mission that
-    cannot be finished with the reserve (a warning), each with the recommended action."""
-    if st is None:
+    cannot be finished with the reserve (a warning), each with the recommended action. Past
+    it with a mission that ends with the reserve kept is no alert: on a route that ends away
+    from home the way home grows past the budget while finishing stays the right action
+    (seen on PX4 SITL: "PAST the point of no return: continue", as an error, mid-flight)."""
+    if st is None or st.can_finish:
         return []
     if st.crossed:
         return [Alert("pnr-crossed", "error", f"PAST the point of no return: {st.action}")]
