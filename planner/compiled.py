@@ -165,18 +165,19 @@ def _crosses_surely(ax: float, ay: float, bx: float, by: float, cx: float, cy: f
 def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, lo: int, hi: int,
                     margin: float) -> tuple[float, bool, bool]:
     """(distance from segment ab to the edges lo:hi of a polygon's rings, is a inside the
-    polygon by the even-odd rule, does ab surely cross one of the edges)."""
+    polygon by the even-odd rule, does ab surely cross one of the edges); at the first sure
+    crossing (0, False, True) without looking further."""
     d2 = math.inf
-    inside = crossed = False
+    inside = False
     for j in range(lo, hi):
         x0, y0, x1, y1 = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
         e2 = _segments_d2(ax, ay, bx, by, x0, y0, x1, y1)
-        if e2 == 0.0 and not crossed:
-            crossed = _crosses_surely(ax, ay, bx, by, x0, y0, x1, y1, margin)
+        if e2 == 0.0 and _crosses_surely(ax, ay, bx, by, x0, y0, x1, y1, margin):
+            return 0.0, False, True  # blocked, whatever the rest (a blocked line usually is)
         d2 = min(d2, e2)
         if (y0 > ay) != (y1 > ay) and ax < x0 + (ay - y0) * (x1 - x0) / (y1 - y0):
             inside = not inside
-    return math.sqrt(d2), inside, crossed
+    return math.sqrt(d2), inside, False
 
 
 @compiled
@@ -203,8 +204,13 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
     j0 = max(int(math.floor((ly - gy) / cell)), 0)
     j1 = min(int(math.floor((hy - gy) / cell)), ny - 1)
     reach_cell = (0.7072 * cell + 1e-6) ** 2  # half the cell's diagonal
-    for cj in range(j0, j1 + 1):
-        for ci in range(i0, i1 + 1):
+    # from a's corner of the box: a blocked line is usually blocked near its start (the
+    # answer does not depend on the order)
+    step_i, step_j = (1 if bx >= ax else -1), (1 if by >= ay else -1)
+    for nj in range(j1 - j0 + 1):
+        cj = j0 + nj if step_j > 0 else j1 - nj
+        for ni in range(i1 - i0 + 1):
+            ci = i0 + ni if step_i > 0 else i1 - ni
             cx, cy = gx + (ci + 0.5) * cell, gy + (cj + 0.5) * cell
             if _point_segment_d2(cx, cy, ax, ay, bx, by) > reach_cell:
                 continue  # the cell's boxes are all grown boxes: only cells the segment crosses
