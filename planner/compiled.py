@@ -4,7 +4,7 @@
 arithmetic as in Python and numpy (no fastmath: no reassociation, no fused multiply-add),
 a division by zero gives inf/NaN as numpy does (error_model="numpy"), the machine code
 cached on disk beside the source when that can be written (numba refuses to cache where it
-cannot: then every process compiles afresh, about a second on first use).
+cannot: see _choose_cache).
 
 `physics_route_costs` prices polylines with `PhysicsModel`'s terms (not px4): the scalar
 code's operations in its order, so every route's time and energy are the same floats as
@@ -15,10 +15,14 @@ bit). The optimiser prices thousands of short windows: one call each is what it 
 from __future__ import annotations
 
 import heapq
+import logging
 import math
+import os
+import tempfile
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
+import numba
 import numpy as np
 import shapely
 from numba import njit
@@ -42,7 +46,24 @@ def _cache_found() -> bool:
     return True
 
 
-CACHE = _cache_found()
+def _choose_cache() -> bool:
+    """Beside the source, else the user's cache directory (numba's own choice), else a folder
+    of this user's in the temporary directory: on a read-only installation without it every
+    process compiled the planner afresh (tens of seconds of CPU before the first plan). The
+    same choice as battery/compiled.py's, written twice because neither package may import
+    the other (docs/interfaces.md); both pick the same folder."""
+    if _cache_found():
+        return True
+    numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(), f"eepp-numba-cache-{os.getuid()}")  # type: ignore[attr-defined]
+    if _cache_found():
+        return True
+    logging.getLogger(__name__).warning(
+        "planner: no writable cache directory for compiled code (set NUMBA_CACHE_DIR): it is "
+        "compiled again in every process")
+    return False
+
+
+CACHE = _choose_cache()
 
 
 def compiled(function: _F) -> _F:

@@ -88,15 +88,15 @@ def _can_mount_read_only() -> bool:
 
 
 @pytest.mark.skipif(not _can_mount_read_only(), reason="needs a mount namespace (unshare -m)")
-def test_a_read_only_install_with_a_read_only_home_still_caches(tmp_path):
+@pytest.mark.parametrize("package", ["battery", "planner"])  # planner/compiled.py makes the same choice
+def test_a_read_only_install_with_a_read_only_home_still_caches(tmp_path, package):
     """numba caches beside the source or in the user's cache directory and raises
     RuntimeError at import when neither can be written (the app would not start):
     battery.compiled then caches in the user's folder in the temporary directory. The
     package is copied into a folder mounted read-only (root ignores file modes), which is
     also HOME."""
     ro = tmp_path / "ro"
-    shutil.copytree(ROOT / "battery", ro / "battery",
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / package, ro / package, ignore=shutil.ignore_patterns("__pycache__"))
     (ro / "home").mkdir()
     tmp = tmp_path / "tmp"
     tmp.mkdir()
@@ -105,7 +105,7 @@ def test_a_read_only_install_with_a_read_only_home_still_caches(tmp_path):
         "import errno, sys\n"
         "sys.path.insert(0, sys.argv[1])\n"
         "import numba\n"
-        "import battery.compiled as c\n"
+        f"import {package}.compiled as c\n"
         "try:\n"
         "    open(sys.argv[1] + '/w', 'w')\n"
         "    read_only = False\n"
