@@ -37,7 +37,7 @@ def register(subparsers: Any) -> None:
         "fly it with a live status line, land, and print a summary. Every MAVLink frame is "
         "recorded as a .tlog (+ sidecar .json) and the flight goes into the logbook. Without "
         "--connect the built-in simulated vehicle is started at the mission's home. Ctrl-C "
-        "asks the vehicle to hold, then to return to launch.",
+        "asks the vehicle to hold, then flies it home by the planned way (its RTL if it refuses).",
     )
     p.add_argument("mission", nargs="?", help="mission file: QGC WPL 110 (.txt/.waypoints) or .plan")
     p.add_argument("--map", help="obstacle map (GeoJSON, KML, image) to plan a route on")

@@ -779,8 +779,7 @@ class FlightDriver:
                 if handled >= 2:
                     self.outcome = "left returning to launch"
                     return
-                await self._hold_then_return()
-                self.outcome = "interrupted: returning to launch"
+                self.outcome = await self._hold_then_return()
             if s.on_ground and not s.armed and (s.flew or self.interrupts):
                 self._phase("landed")
                 if self._returning_home and not self.interrupts:
@@ -997,17 +996,25 @@ class FlightDriver:
         power = self.decision.planner.power_w
         return float(discharge_energy(self.decision.spec, CellStates.from_estimator(pack), power).energy_j)
 
-    async def _hold_then_return(self) -> None:
+    async def _hold_then_return(self) -> str:
+        """Ctrl-C: hold, then home by the way the point of no return priced (collision-free,
+        at the mission's altitude), the vehicle's RTL only if it does not take that; returns
+        the flight's outcome. A second Ctrl-C is acted on once the return is commanded."""
         self._say("interrupted: asking the vehicle to hold")
         self._phase("holding")
         await self._safely("hold")
         await asyncio.sleep(HOLD_SETTLE_S)
-        self._say("asking the vehicle to return to launch (Ctrl-C again to leave it so)")
+        self._say("returning home (Ctrl-C again to leave it so)")
+        self._returning_home = "on Ctrl-C"
         self._phase("returning")
+        if await self._fly_the_planned_way_home():
+            return "interrupted: returning home"
+        self._say("asking the vehicle to return to launch")
         if not await self._safely("rtl"):
             self._say("return refused: asking the vehicle to land here")
             self._phase("landing")
             await self._safely("land")
+        return "interrupted: returning to launch"
 
     # -- the operator leaves -----------------------------------------------------------------
 

@@ -65,10 +65,12 @@ def experiment(tmp_path_factory):
     # the vehicle at other places), which a single-flight 10 % check cannot absorb; the
     # windy study with its spreads is docs/results.md.
     # 30x, not 100x: the built-in vehicle now sends PX4's streams (~90 frames per vehicle
-    # second), and two flights at 100x outran the ground station's relay on 2 busy cores
+    # second), and two flights at 100x outran the ground station's relay on 2 busy cores.
+    # One flight at a time: two at once, beside the suite's other worker flying PX4 SITL at
+    # 2x, starved PX4 (link lost for 5 s, its app test failed in CI)
     with contextlib.redirect_stdout(buf):  # module scope: capsys is per test
         code = main(["experiment", "--map", "demo", "--method", "paper", "--repeat", "1", "--speed", "30",
-                     "--jobs", "2", "--wind", "0", "--out", str(out), "--json"])
+                     "--jobs", "1", "--wind", "0", "--out", str(out), "--json"])
     summary = json.loads(buf.getvalue().strip().splitlines()[-1])
     return code, summary, out
 

@@ -116,9 +116,10 @@ def test_ctrl_c_asks_to_hold_then_to_return(tmp_path):
     reader.join(5)
     text = "".join(lines)
     assert proc.returncode == 130, text
-    assert "asking the vehicle to hold" in text and "return to launch" in text
+    # home by the way the point of no return priced, uploaded in flight, not the vehicle's RTL
+    assert "asking the vehicle to hold" in text and "flying home" in text, text
     summary = json.loads(out.strip().splitlines()[-1])
-    assert summary["outcome"].startswith("interrupted")
+    assert summary["outcome"] == "interrupted: returning home", summary
     modes = [
         px4_mode_name(f.base_mode, f.custom_mode)
         for f in tlog_frames(summary["recording"])
@@ -127,7 +128,7 @@ def test_ctrl_c_asks_to_hold_then_to_return(tmp_path):
     assert "AUTO.MISSION" in modes
     after = modes[modes.index("AUTO.MISSION") :]
     assert "AUTO.LOITER" in after, text
-    assert "AUTO.RTL" in after[after.index("AUTO.LOITER") :], text
+    assert "AUTO.MISSION" in after[after.index("AUTO.LOITER") :] and "AUTO.RTL" not in after, text
 
 
 @pytest.mark.slow

@@ -149,11 +149,13 @@ def test_ctrl_c_holds_then_returns_and_lands(px4: Px4Sitl, demo_missions: Path, 
     fly.proc.send_signal(signal.SIGINT)
     code, summary = fly.finish()
     assert code == EXIT_INTERRUPTED, fly.stderr
-    assert summary["outcome"] == "interrupted: returning to launch", summary
-    assert "hold" in fly.stderr and "return to launch" in fly.stderr, fly.stderr
+    # home by the way the point of no return priced (uploaded in flight, around the demo's
+    # obstacles where they are in the way), not PX4's RTL, which flies straight at 60 m
+    assert summary["outcome"] == "interrupted: returning home", summary
+    assert "hold" in fly.stderr and "flying home" in fly.stderr, fly.stderr
     modes = _vehicle_modes(Path(summary["recording"]))
-    hold, rtl = modes.index("AUTO.LOITER", modes.index("AUTO.MISSION")), modes.index("AUTO.RTL")
-    assert modes.index("AUTO.MISSION") < hold < rtl, modes
+    hold = modes.index("AUTO.LOITER", modes.index("AUTO.MISSION"))
+    assert "AUTO.MISSION" in modes[hold:] and "AUTO.RTL" not in modes, modes
     # it came back: landed at home and disarmed (driver waits for both before it returns)
     assert "Traceback" not in fly.stderr
 
