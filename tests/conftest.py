@@ -70,7 +70,8 @@ def _leave_out_known_gaps(config: pytest.Config, items: list[pytest.Item]) -> No
     gaps = [item for item in items if _is_known_gap(item)]
     if gaps:
         config.hook.pytest_deselected(items=gaps)
-        items[:] = [item for item in items if not _is_known_gap(item)]
+        left_out = set(gaps)
+        items[:] = [item for item in items if item not in left_out]
 
 # EEPP_TEST_CPU=FILE: each test's CPU seconds (the worker's own and its finished children's:
 # vehicles, PX4, `eepp` subprocesses) and wall seconds appended to FILE, one JSON line a test,

@@ -931,7 +931,7 @@ class FlightDriver:
         asked_at = s.vehicle_s
         await self._stop_to_plan_home()
         back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
-        if not await self._fly_home_around_obstacles(back):
+        if not await self._upload_and_start_way_home(back):
             return False
         if asked_at is not None and s.vehicle_s is not None:  # priced as TURNAROUND_S of hover
             self.note("way_home_turnaround_s", round(s.vehicle_s - asked_at, 2))
@@ -944,12 +944,15 @@ class FlightDriver:
         upload taking seconds (a slow radio; PX4 SITL under load) its first leg, flown from
         where the vehicle had got to by then, cut through the obstacle it was planned around."""
         s = self.state
-        if s.on_ground or not await self._safely("hold"):
+        if s.on_ground:
+            return
+        # Ctrl-C has commanded the hold already (_hold_then_return): not asked twice
+        if not mode_is(s.mode, "LOITER") and not await self._safely("hold"):
             return
         await self._within(lambda: s.groundspeed_mps is not None and s.groundspeed_mps < STOPPED_MPS,
                            HOLD_STOP_S)
 
-    async def _fly_home_around_obstacles(self, back: Mission) -> bool:
+    async def _upload_and_start_way_home(self, back: Mission) -> bool:
         """Upload the re-planned way home in flight and start it: PX4 SITL and the built-in
         vehicle both fly a mission uploaded in the air from its first item (tried on both:
         to the waypoint, then to the landing at home; the straight way, one waypoint at home

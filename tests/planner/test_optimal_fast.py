@@ -225,6 +225,21 @@ def test_searches_run_together_take_the_steps_each_takes_alone():
         np.testing.assert_array_equal(line, line_geos)
 
 
+def _first_call_unsure(monkeypatch, name: str) -> list[int]:
+    """optimal.`name` (a compiled search) made to report its first route's answer unsure, as
+    when a safety check lands within MARGIN_M of its edge; the calls' route lengths."""
+    compiled = getattr(optimal, name)
+    calls: list[int] = []
+
+    def unsure_first(xy, *args):
+        calls.append(len(xy))
+        line, sure = compiled(xy, *args)
+        return line, sure and len(calls) > 1
+
+    monkeypatch.setattr(optimal, name, unsure_first)
+    return calls
+
+
 def test_compiled_search_hands_a_route_over_when_geos_must_answer(monkeypatch):
     """A route whose compiled search meets an unsure safety answer is optimised again by
     the generator search (with GEOS), the others are kept."""
@@ -233,15 +248,7 @@ def test_compiled_search_hands_a_route_over_when_geos_must_answer(monkeypatch):
     check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
     routes = [result.spp.xy, result.paper["paper_eepp"].xy]
     expected = [_reference_optimise(xy, check, result.model) for xy in routes]
-    compiled = optimal.optimise_route
-    calls = []
-
-    def unsure_first(xy, *args):
-        calls.append(len(xy))
-        line, sure = compiled(xy, *args)
-        return line, sure and len(calls) > 1
-
-    monkeypatch.setattr(optimal, "optimise_route", unsure_first)
+    calls = _first_call_unsure(monkeypatch, "optimise_route")
     for line, want in zip(optimal.optimise_all(routes, check, result.model), expected, strict=True):
         np.testing.assert_array_equal(line, want)
     assert len(calls) == 2
@@ -334,15 +341,7 @@ def test_compiled_simplify_hands_a_route_over_when_geos_must_answer(monkeypatch)
     check = optimal._Checker(result.free, PROFILE.flight.acceptance_radius_m)
     runs = [(result.paper["paper_eepp"].xy, 12), (result.paper["paper_spp"].xy, 2)]
     expected = [_reference_simplify(xy, check, result.model, run) for xy, run in runs]
-    compiled = optimal.simplify_route
-    calls = []
-
-    def unsure_first(xy, *args):
-        calls.append(len(xy))
-        line, sure = compiled(xy, *args)
-        return line, sure and len(calls) > 1
-
-    monkeypatch.setattr(optimal, "simplify_route", unsure_first)
+    calls = _first_call_unsure(monkeypatch, "simplify_route")
     for line, want in zip(optimal.simplify_all(runs, check, result.model), expected, strict=True):
         np.testing.assert_array_equal(line, want)
     assert len(calls) == 2
