@@ -14,7 +14,6 @@ bit). The optimiser prices thousands of short windows: one call each is what it 
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 import os
@@ -184,21 +183,45 @@ def _crosses_surely(ax: float, ay: float, bx: float, by: float, cx: float, cy: f
 
 @compiled
 def _rings_distance(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, lo: int, hi: int,
-                    margin: float) -> tuple[float, bool, bool]:
+                    margin: float, far: float) -> tuple[float, bool, bool]:
     """(distance from segment ab to the edges lo:hi of a polygon's rings, is a inside the
     polygon by the even-odd rule, does ab surely cross one of the edges); at the first sure
-    crossing (0, False, True) without looking further."""
+    crossing (0, False, True) without looking further. An edge with both ends more than
+    `far` (> 0) to one side of ab's line is farther than that from ab and cannot cross it:
+    its distance is not worked out (counted as inf; the callers only compare the distance
+    with thresholds below `far`)."""
     d2 = math.inf
     inside = False
+    ux, uy = bx - ax, by - ay
+    reach = far * math.hypot(ux, uy) if far > 0.0 else math.inf  # a cross product's scale
     for j in range(lo, hi):
         x0, y0, x1, y1 = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
+        if (y0 > ay) != (y1 > ay) and ax < x0 + (ay - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+        c0 = ux * (y0 - ay) - uy * (x0 - ax)
+        c1 = ux * (y1 - ay) - uy * (x1 - ax)
+        if (c0 > reach and c1 > reach) or (c0 < -reach and c1 < -reach):
+            continue
         e2 = _segments_d2(ax, ay, bx, by, x0, y0, x1, y1)
         if e2 == 0.0 and _crosses_surely(ax, ay, bx, by, x0, y0, x1, y1, margin):
             return 0.0, False, True  # blocked, whatever the rest (a blocked line usually is)
         d2 = min(d2, e2)
-        if (y0 > ay) != (y1 > ay) and ax < x0 + (ay - y0) * (x1 - x0) / (y1 - y0):
-            inside = not inside
     return math.sqrt(d2), inside, False
+
+
+@compiled
+def _box_aside(ax: float, ay: float, bx: float, by: float, x0: float, y0: float, x1: float, y1: float,
+               reach: float) -> bool:
+    """Are the box's four corners all to one side of the line through a and b, each with a
+    cross product (b - a) x (corner - a) beyond `reach`?"""
+    ux, uy = bx - ax, by - ay
+    c00 = ux * (y0 - ay) - uy * (x0 - ax)
+    c01 = ux * (y1 - ay) - uy * (x0 - ax)
+    c10 = ux * (y0 - ay) - uy * (x1 - ax)
+    c11 = ux * (y1 - ay) - uy * (x1 - ax)
+    if c00 > reach and c01 > reach and c10 > reach and c11 > reach:
+        return True
+    return c00 < -reach and c01 < -reach and c10 < -reach and c11 < -reach
 
 
 @compiled
@@ -209,12 +232,15 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
     """`clearance_status` of one segment; `stamp` marks the polygons already looked at for
     this `tag` (a polygon is listed in every cell its box meets)."""
     status = 1
-    d, inside, _ = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0], margin)
+    # distances beyond this are as good as infinite: every threshold is at most clear + margin
+    far = 2.0 * (clear + 2.0 * margin)
+    reach = far * math.hypot(bx - ax, by - ay)  # as a cross product with ab
+    d, inside, _ = _rings_distance(ax, ay, bx, by, boundary_edges, 0, boundary_edges.shape[0], margin, far)
     if d <= margin or not inside:
         # it meets the boundary: surely out only where an end lies beyond the tolerance
         status = -1
         for px, py in ((ax, ay), (bx, by)):
-            d, inside, _ = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0], margin)
+            d, inside, _ = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0], margin, 0.0)
             if not inside and d > tolerance + margin:
                 return 0
     gx, gy, cell = grid[0], grid[1], grid[2]
@@ -243,7 +269,10 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
                 stamp[p] = tag
                 if boxes[p, 0] > hx or boxes[p, 2] < lx or boxes[p, 1] > hy or boxes[p, 3] < ly:
                     continue
-                d, inside, crossed = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1], margin)
+                if _box_aside(ax, ay, bx, by, boxes[p, 0], boxes[p, 1], boxes[p, 2], boxes[p, 3], reach):
+                    continue  # the polygon lies to one side of the line, farther than any threshold
+                d, inside, crossed = _rings_distance(ax, ay, bx, by, edges, first_edge[p], first_edge[p + 1], margin,
+                                                     far)
                 # inside is trusted only away from the rings (with no clearance, touching is allowed)
                 if crossed or (inside and d > margin) or d < clear - margin:
                     return 0
@@ -565,32 +594,184 @@ def _tangent_at(dx: float, dy: float, ax: float, ay: float, bx: float, by: float
 
 
 @compiled
+def _heap_less(hf: np.ndarray, hg: np.ndarray, hk: np.ndarray, i: int, j: int) -> bool:
+    """Entry i before entry j: (f, g, node) compared as heapq compares its tuples."""
+    if hf[i] != hf[j]:
+        return hf[i] < hf[j]
+    if hg[i] != hg[j]:
+        return hg[i] < hg[j]
+    return hk[i] < hk[j]
+
+
+@compiled
+def _heap_push(hf: np.ndarray, hg: np.ndarray, hk: np.ndarray, size: int, f: float, g: float, k: int) -> int:
+    i = size
+    hf[i], hg[i], hk[i] = f, g, k
+    while i > 0:
+        parent = (i - 1) // 2
+        if not _heap_less(hf, hg, hk, i, parent):
+            break
+        hf[i], hf[parent] = hf[parent], hf[i]
+        hg[i], hg[parent] = hg[parent], hg[i]
+        hk[i], hk[parent] = hk[parent], hk[i]
+        i = parent
+    return size + 1
+
+
+@compiled
+def _heap_pop(hf: np.ndarray, hg: np.ndarray, hk: np.ndarray, size: int) -> tuple[float, int, int]:
+    """(g, node) of the first entry, removed; and the new size."""
+    g, k = hg[0], hk[0]
+    size -= 1
+    hf[0], hg[0], hk[0] = hf[size], hg[size], hk[size]
+    i = 0
+    while True:
+        first, left, right = i, 2 * i + 1, 2 * i + 2
+        if left < size and _heap_less(hf, hg, hk, left, first):
+            first = left
+        if right < size and _heap_less(hf, hg, hk, right, first):
+            first = right
+        if first == i:
+            break
+        hf[i], hf[first] = hf[first], hf[i]
+        hg[i], hg[first] = hg[first], hg[i]
+        hk[i], hk[first] = hk[first], hk[i]
+        i = first
+    return g, k, size
+
+
+@compiled
+def _near_shadows(hx: float, hy: float, xs: np.ndarray, verts: np.ndarray, centres: np.ndarray, boxes: np.ndarray,
+                  half: float, reach: float, out: np.ndarray) -> int:
+    """planner.freespace.FreeSpace._shadowed's first half for the point (hx, hy): for each
+    convex shadow piece whose box comes within `reach`, its extreme vertices seen from the
+    point and its farthest vertex's distance, as rows (lo x, lo y, hi x, hi y, far) of
+    `out` (relative to the point); the number of rows."""
+    first = np.searchsorted(xs, hx - reach - half, side="left")
+    last = np.searchsorted(xs, hx + reach + half, side="right")
+    m = 0
+    for p in range(first, last):
+        if boxes[p, 0] > hx + reach or boxes[p, 2] < hx - reach or boxes[p, 1] > hy + reach or boxes[p, 3] < hy - reach:
+            continue
+        cx, cy = centres[p, 0] - hx, centres[p, 1] - hy
+        lo_a, hi_a = math.inf, -math.inf
+        lo, hi = 0, 0
+        far = 0.0
+        for v in range(verts.shape[1]):
+            vx, vy = verts[p, v, 0] - hx, verts[p, v, 1] - hy
+            a = math.atan2(cx * vy - cy * vx, cx * vx + cy * vy)
+            if a < lo_a:
+                lo_a, lo = a, v
+            if a > hi_a:
+                hi_a, hi = a, v
+            far = max(far, math.hypot(vx, vy))
+        out[m, 0], out[m, 1] = verts[p, lo, 0] - hx, verts[p, lo, 1] - hy
+        out[m, 2], out[m, 3] = verts[p, hi, 0] - hx, verts[p, hi, 1] - hy
+        out[m, 4] = far * (1.0 + 1e-9) + 1e-9
+        m += 1
+    return m
+
+
+@compiled
+def _in_shadow(dx: float, dy: float, shadows: np.ndarray, m: int, shadow_margin: float) -> bool:
+    """Does the segment from the point along (dx, dy) pass right through one of the m
+    shadows `_near_shadows` listed (FreeSpace._shadowed's second half: surely blocked)?"""
+    length = math.hypot(dx, dy)
+    for q in range(m):
+        far = shadows[q, 4]
+        if length <= far:
+            continue
+        tol = shadow_margin * length * far
+        if dy * shadows[q, 0] - dx * shadows[q, 1] > tol and dx * shadows[q, 3] - dy * shadows[q, 2] > tol:
+            return True
+    return False
+
+
+@compiled
+def _take_cell(c: int, hx: float, hy: float, wedge: bool, wrap: float, ax: float, ay: float, bx: float, by: float,
+               budget: float, radius: float, cell_centre: np.ndarray, cell_to_goal: np.ndarray,
+               cell_start: np.ndarray, cell_stop: np.ndarray, cand: np.ndarray, m: int) -> int:
+    """planner.visibility._Grid.candidates' tests of cell c: its nodes appended to cand[m:]
+    when it may hold a point within the budget's ellipse (and, `wedge`, on the side a taut
+    path leaves the node by); the new count."""
+    rx, ry = cell_centre[c, 0] - hx, cell_centre[c, 1] - hy
+    if not max(math.hypot(rx, ry) - radius, 0.0) + cell_to_goal[c] <= budget:
+        return m
+    if wedge:
+        if not rx * (wrap * ay) - ry * (wrap * ax) >= -radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) - 1e-9:
+            return m
+        if not rx * (wrap * by) - ry * (wrap * bx) >= -radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) - 1e-9:
+            return m
+    for k in range(cell_start[c], cell_stop[c]):
+        cand[m] = k
+        m += 1
+    return m
+
+
+@compiled
+def _wedge_rows(rx: float, hy: float, vx: float, vy: float, slack: float, y0: float, y1: float) -> tuple[float, float]:
+    """The y range [y0, y1] of points (hx + rx, y) narrowed to those with
+    cross((rx, y - hy), (vx, vy)) >= -slack (empty: y0 > y1)."""
+    bound = slack + rx * vy  # (y - hy) vx <= bound
+    if vx > 0.0:
+        y1 = min(y1, hy + bound / vx)
+    elif vx < 0.0:
+        y0 = max(y0, hy + bound / vx)
+    elif bound < 0.0:
+        y0 = math.inf
+    return y0, y1
+
+
+@compiled
 def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray, rel_after: np.ndarray,
                       bound: float, weight: float, cells: np.ndarray, cell_start: np.ndarray,
-                      cell_stop: np.ndarray, column: np.ndarray, cell_centre: np.ndarray, cell_to_goal: np.ndarray,
-                      cell_geometry: np.ndarray, edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray,
-                      grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
-                      boundary_edges: np.ndarray, clear: float, tolerance: float,
-                      margin: float) -> tuple[np.ndarray, int]:
+                      cell_stop: np.ndarray, column_first: np.ndarray, cell_row: np.ndarray,
+                      cell_centre: np.ndarray, cell_to_goal: np.ndarray, cell_geometry: np.ndarray,
+                      edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray, grid: np.ndarray,
+                      cell_first: np.ndarray, cell_items: np.ndarray, boundary_edges: np.ndarray, clear: float,
+                      tolerance: float, margin: float, shadow_xs: np.ndarray, shadow_verts: np.ndarray, shadow_centres: np.ndarray,
+                      shadow_boxes: np.ndarray, shadow_geometry: np.ndarray, best: np.ndarray, prev: np.ndarray,
+                      closed: np.ndarray, heap_f: np.ndarray, heap_g: np.ndarray, heap_k: np.ndarray,
+                      pending: np.ndarray, pending_g: np.ndarray, answers: np.ndarray,
+                      state: np.ndarray) -> tuple[np.ndarray, int]:
     """planner.visibility._search's A* compiled: the same candidates, tests and heap order,
-    so the same path. `cells` False: every node is a candidate (no grid); else the grid's
-    occupied cells (start, stop, column, centre, to_goal; cell_geometry = radius, size,
-    lo x, goal x, goal y). Returns (path as node indices, 1 found / 0 no path / -1 a sight
-    line GEOS must decide: the caller runs the search with GEOS)."""
+    so the same path. `cells` empty: every node is a candidate (no grid); else the grid's
+    occupied cells (start, stop, the first of each column (one more), row, centre, to_goal;
+    cell_geometry = radius, size, lo x, goal x, goal y, lo y). A sight line that passes right through a shadow
+    (FreeSpace._shadow_pieces; shadow_geometry = largest half width, reach, margin, on) of
+    a convex buffer near its start is blocked without the clearance test.
+
+    The search's state lives in the caller's arrays (best, prev, closed, the heap of
+    (f, g, node) entries, `state` = heap size, pending count, pending expansion), so that it
+    can stop and be called again: returns (path as node indices, 1 found / 0 no path /
+    2 the sight lines to pending[:state[1]] from node state[2] are within the margin of
+    their answer: the caller asks GEOS, puts 1 (clear) or 0 in answers[:state[1]] and calls
+    again / 3 the heap arrays are full: the caller makes them longer and calls again)."""
     n = nodes.shape[0]
-    best = np.full(n, math.inf)
-    best[0] = 0.0
-    prev = np.full(n, -1, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
+    # answers to the last call's pending sight lines, as that expansion would have used them
+    if state[1] > 0:
+        j = state[2]
+        for q in range(state[1]):
+            if answers[q] == 1:
+                k = pending[q]
+                best[k] = pending_g[q]
+                prev[k] = j
+                state[0] = _heap_push(heap_f, heap_g, heap_k, state[0], pending_g[q] + weight * to_goal[k],
+                                      pending_g[q], k)
+        state[1] = 0
     stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
     tag = 0
-    heap = [(to_goal[0], 0.0, 0)]
     cand = np.empty(n, dtype=np.int64)
+    near = np.empty((max(shadow_xs.shape[0], 1), 5))
     use_grid = cells.shape[0] > 0
-    radius, size, lo_x, goal_x, goal_y = (cell_geometry[0], cell_geometry[1], cell_geometry[2], cell_geometry[3],
-                                          cell_geometry[4])
-    while len(heap) > 0:
-        _, gj, j = heapq.heappop(heap)
+    radius, size, lo_x, goal_x, goal_y, lo_y = (cell_geometry[0], cell_geometry[1], cell_geometry[2],
+                                                cell_geometry[3], cell_geometry[4], cell_geometry[5])
+    half_width, reach, shadow_margin = shadow_geometry[0], shadow_geometry[1], shadow_geometry[2]
+    use_shadows = shadow_geometry[3] > 0 and shadow_xs.shape[0] > 0
+    while state[0] > 0:
+        if state[0] + n > heap_f.shape[0]:
+            return np.zeros(0, dtype=np.int64), 3
+        gj, j, state[0] = _heap_pop(heap_f, heap_g, heap_k, state[0])
         if closed[j] or gj > best[j]:
             continue
         closed[j] = True
@@ -614,33 +795,48 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
             cand[0] = 1
             m = 1
             budget = bound - gj
-            first_cell, last_cell = 0, len(cell_start)
-            if math.isfinite(budget):
+            if not math.isfinite(budget):
+                for c in range(len(cell_start)):
+                    m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, budget, radius, cell_centre,
+                                   cell_to_goal, cell_start, cell_stop, cand, m)
+            else:
+                # only the cells of the columns and rows a cell passing _take_cell's tests can be
+                # in: its centre lies within the bounding box of the ellipse of foci here and goal
+                # whose axis is budget + 2 radius, and (j >= 2) in the wedge the path leaves here
+                # by, each side moved out by the test's slack; a cell more of slack for rounding
                 half_a = 0.5 * budget + radius
-                mid_x = 0.5 * (hx + goal_x)
-                dy = hy - goal_y
-                half = math.sqrt(max(half_a * half_a - 0.25 * dy * dy, 0.0)) + size
-                first = math.floor((mid_x - half - lo_x) / size)
-                last = math.floor((mid_x + half - lo_x) / size)
-                first_cell = np.searchsorted(column, first, side="left")
-                last_cell = np.searchsorted(column, last, side="right")
-            for c in range(first_cell, last_cell):
-                rx, ry = cell_centre[c, 0] - hx, cell_centre[c, 1] - hy
-                if not max(math.hypot(rx, ry) - radius, 0.0) + cell_to_goal[c] <= budget:
-                    continue
-                if j >= 2:
-                    if not rx * (wrap * ay) - ry * (wrap * ax) >= -radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) - 1e-9:
+                mid_x, mid_y = 0.5 * (hx + goal_x), 0.5 * (hy + goal_y)
+                half_x = math.sqrt(max(half_a * half_a - 0.25 * (hy - goal_y) ** 2, 0.0)) + size
+                half_y = math.sqrt(max(half_a * half_a - 0.25 * (hx - goal_x) ** 2, 0.0)) + size
+                first = max(math.floor((mid_x - half_x - lo_x) / size), 0)
+                last = min(math.floor((mid_x + half_x - lo_x) / size), len(column_first) - 2)
+                slack_a = radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) + 1e-9
+                slack_b = radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) + 1e-9
+                for i in range(first, last + 1):
+                    c0, c1 = column_first[i], column_first[i + 1]
+                    if c0 == c1:
                         continue
-                    if not rx * (wrap * by) - ry * (wrap * bx) >= -radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) - 1e-9:
+                    y0, y1 = mid_y - half_y, mid_y + half_y
+                    if j >= 2:
+                        rx = cell_centre[c0, 0] - hx  # every cell of the column has this centre x
+                        y0, y1 = _wedge_rows(rx, hy, wrap * ax, wrap * ay, slack_a, y0, y1)
+                        y0, y1 = _wedge_rows(rx, hy, wrap * bx, wrap * by, slack_b, y0, y1)
+                    if y0 > y1:
                         continue
-                for k in range(cell_start[c], cell_stop[c]):
-                    cand[m] = k
-                    m += 1
+                    row0 = math.floor((y0 - size - lo_y) / size)
+                    row1 = math.floor((y1 + size - lo_y) / size)
+                    s = c0 + np.searchsorted(cell_row[c0:c1], row0, side="left")
+                    e = c0 + np.searchsorted(cell_row[c0:c1], row1, side="right")
+                    for c in range(s, e):
+                        m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, budget, radius, cell_centre,
+                                       cell_to_goal, cell_start, cell_stop, cand, m)
         scale_in = 0.0
         if j >= 2:
             scale_in = math.hypot(inx, iny)
             side_in = (inx * ay - iny * ax) + (inx * by - iny * bx)
             ab2 = (math.hypot(ax, ay) + math.hypot(bx, by)) ** 2
+        shadows = -1  # the shadows near this node, listed when a first sight line needs them
+        unsure = 0
         for q in range(m):
             k = cand[q]
             if closed[k]:
@@ -657,16 +853,27 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                 continue
             if not _tangent_at(dx, dy, rel_before[k, 0], rel_before[k, 1], rel_after[k, 0], rel_after[k, 1]):
                 continue
+            if use_shadows:
+                if shadows < 0:
+                    shadows = _near_shadows(hx, hy, shadow_xs, shadow_verts, shadow_centres, shadow_boxes,
+                                            half_width, reach, near)
+                if _in_shadow(dx, dy, near, shadows, shadow_margin):
+                    continue
             tag += 1
             s = _segment_status(hx, hy, nodes[k, 0], nodes[k, 1], edges, first_edge, boxes, grid, cell_first,
                                 cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
-            if s < 0:
-                return np.zeros(0, dtype=np.int64), -1
+            if s < 0:  # GEOS must say: after this expansion's other lines
+                pending[unsure], pending_g[unsure] = k, gk
+                unsure += 1
+                continue
             if s == 0:
                 continue
             best[k] = gk
             prev[k] = j
-            heapq.heappush(heap, (gk + weight * to_goal[k], gk, k))
+            state[0] = _heap_push(heap_f, heap_g, heap_k, state[0], gk + weight * to_goal[k], gk, k)
+        if unsure > 0:
+            state[1], state[2] = unsure, j
+            return np.zeros(0, dtype=np.int64), 2
     if not closed[1]:
         return np.zeros(0, dtype=np.int64), 0
     count = 1

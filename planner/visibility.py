@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from planner import freespace
 from planner.compiled import MARGIN_M, visibility_search
 from planner.errors import PlanError
 from planner.freespace import TOUCH_M, FreeSpace
@@ -136,9 +137,13 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
     path, found = _compiled_search(fs, grid, nodes, to_goal, rel_before, rel_after, bound, weight)
     if found == 0:
         raise PlanError("no route: the goal cannot be reached in the free space")
-    if found == 1:
-        return nodes[path]
-    # a sight line within MARGIN_M of a buffer: the same search, every line asked of GEOS
+    return nodes[path]
+
+
+def _search_with_geos(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray,
+                      rel_after: np.ndarray, bound: float, weight: float) -> tuple[np.ndarray, int]:
+    """`_compiled_search` written with numpy, every sight line asked of `FreeSpace.fan_ok`:
+    the reference the compiled search is tested against (tests/planner/test_visibility.py)."""
     best = np.full(len(nodes), math.inf)
     best[0] = 0.0
     prev = np.full(len(nodes), -1)
@@ -176,28 +181,62 @@ def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_
         for k, g in zip(cand.tolist(), gk.tolist(), strict=True):
             heapq.heappush(heap, (g + weight * float(to_goal[k]), g, k))
     if not closed[1]:
-        raise PlanError("no route: the goal cannot be reached in the free space")
+        return np.zeros(0, dtype=np.int64), 0
     walk = [1]
     while walk[-1] != 0:
         walk.append(int(prev[walk[-1]]))
-    return nodes[walk[::-1]]
+    return np.array(walk[::-1], dtype=np.int64), 1
 
 
 def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray,
                      rel_after: np.ndarray, bound: float, weight: float) -> tuple[np.ndarray, int]:
-    """planner.compiled.visibility_search on this search's arrays: (path, 1 found / 0 no
-    path / -1 GEOS must decide a sight line)."""
+    """planner.compiled.visibility_search on this search's arrays: (path as node indices,
+    1 found / 0 no path). The sight lines it cannot answer within MARGIN_M are asked of GEOS
+    here, and the search goes on where it stopped."""
     if grid.everything is not None:
         empty = np.zeros(0, dtype=np.int64)
-        cells = (empty, empty, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros(5))
+        cells = (empty, empty, empty, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros(6))
     else:
-        geometry = np.array([grid.radius, grid.size, grid.lo[0], grid.goal[0], grid.goal[1]], dtype=float)
-        cells = (np.arange(len(grid.start)), grid.start, grid.stop, grid.column, grid.centre, grid.to_goal, geometry)
-    index, start, stop, column, centre, cell_to_goal, geometry = cells
-    edges, first_edge, boxes, boxes_grid, cell_first, cell_items, boundary_edges, clear = fs._clearance().arrays()
-    return visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, index, start, stop, column, centre,
-                             cell_to_goal, geometry, edges, first_edge, boxes, boxes_grid, cell_first, cell_items,
-                             boundary_edges, clear, TOUCH_M, MARGIN_M)
+        geometry = np.array([grid.radius, grid.size, grid.lo[0], grid.goal[0], grid.goal[1], grid.lo[1]], dtype=float)
+        cells = (np.arange(len(grid.start)), grid.start, grid.stop, grid.column_first, grid.row, grid.centre,
+                 grid.to_goal, geometry)
+    clearance = fs._clearance().arrays()
+    n = len(nodes)
+    best = np.full(n, math.inf)
+    best[0] = 0.0
+    prev = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=bool)
+    # room for one expansion's pushes; made longer when the search asks (every search but the smallest)
+    heap_f, heap_g, heap_k = np.empty(n + 16), np.empty(n + 16), np.empty(n + 16, dtype=np.int64)
+    heap_f[0], heap_g[0], heap_k[0] = to_goal[0], 0.0, 0
+    state = np.array([1, 0, 0], dtype=np.int64)  # heap size, pending sight lines, their node
+    pending, pending_g, answers = np.empty(n, dtype=np.int64), np.empty(n), np.zeros(n, dtype=np.int8)
+    shadows = _shadow_arrays(fs)
+    while True:
+        path, found = visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, *cells, *clearance,
+                                        TOUCH_M, MARGIN_M, *shadows, best, prev, closed, heap_f, heap_g, heap_k,
+                                        pending, pending_g, answers, state)
+        if found == 2:
+            count, here = int(state[1]), nodes[state[2]]
+            answers[:count] = fs._geos_segments_ok(here, nodes[pending[:count]])
+        elif found == 3:
+            more = len(heap_f)
+            heap_f, heap_g = np.concatenate([heap_f, np.empty(more)]), np.concatenate([heap_g, np.empty(more)])
+            heap_k = np.concatenate([heap_k, np.empty(more, dtype=np.int64)])
+        else:
+            return path, found
+
+
+def _shadow_arrays(fs: FreeSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """FreeSpace._shadow_pieces as planner.compiled.visibility_search takes them (the last,
+    its geometry: largest half width, reach, margin, and 1 where shadows are used: on maps of
+    SHADOW_FROM_PIECES buffer zones or more)."""
+    pieces = fs._shadow_pieces() if len(fs.pieces) >= freespace.SHADOW_FROM_PIECES else None
+    if pieces is None:
+        return np.zeros(0), np.zeros((0, 1, 2)), np.zeros((0, 2)), np.zeros((0, 4)), np.zeros(4)
+    xs, verts, centres, (boxes, half) = pieces
+    geometry = np.array([half, freespace.SHADOW_REACH_M, freespace.SHADOW_MARGIN, 1.0])
+    return xs, verts, centres, boxes, geometry
 
 
 class _Grid:
@@ -230,6 +269,8 @@ class _Grid:
         self.start, self.stop = self.first[:-1][occupied], self.first[1:][occupied]
         # the occupied cells are in order of their column i: a band of columns is a slice
         self.column, self.lo, self.size, self.goal = ci[occupied], lo, size, nodes[1]
+        self.row = cj[occupied]
+        self.column_first = np.searchsorted(self.column, np.arange(shape[0] + 1)).astype(np.int64)
 
     def candidates(self, here: np.ndarray, budget: float, a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray:
         """Nodes (and the goal, 1) of every cell that may hold a point p with

@@ -145,20 +145,45 @@ def test_sight_lines_blocked_by_a_shadow_are_blocked_and_the_fan_answers_as_whol
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("grid_from", [visibility.GRID_MIN_NODES, 1])  # 1: the grid of cells on a small map
 def test_compiled_search_is_the_geos_search(seed, grid_from, monkeypatch):
-    """The compiled A* (planner.compiled.visibility_search) finds the path the search it
-    falls back to finds (every sight line asked of GEOS): the same vertices, to the bit."""
+    """The compiled A* (planner.compiled.visibility_search) finds the path the numpy search
+    finds (every sight line asked of FreeSpace.fan_ok): the same vertices, to the bit."""
     fs, start, goal = _random_map(seed)
     monkeypatch.setattr(visibility, "GRID_MIN_NODES", grid_from)
     fast = visibility_path(fs, start, goal)
     bounded = visibility_path(fs, start, goal, first_bound_m=float(np.hypot(*(goal - start))) * 1.05)
     calls = []
 
-    def geos_must_say(*args):
+    def with_geos(*args):
         calls.append(1)
-        return np.zeros(0, dtype=np.int64), -1
+        return visibility._search_with_geos(*args)
 
-    monkeypatch.setattr(visibility, "_compiled_search", geos_must_say)
+    monkeypatch.setattr(visibility, "_compiled_search", with_geos)
     np.testing.assert_array_equal(fast, visibility_path(fs, start, goal))
     np.testing.assert_array_equal(bounded, visibility_path(fs, start, goal,
                                                            first_bound_m=float(np.hypot(*(goal - start))) * 1.05))
     assert calls
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sight_lines_the_compiled_search_cannot_answer_are_asked_of_geos_and_the_search_goes_on(seed, monkeypatch):
+    """With a margin of half a metre many sight lines are "unsure" to the compiled test: each
+    expansion's unsure lines are answered by GEOS and the compiled search resumes where it
+    stopped (its heap grown as it asks), finding the plain visibility graph's path."""
+    monkeypatch.setattr(visibility, "GRID_MIN_NODES", 0)
+    monkeypatch.setattr(visibility, "CELL_NODES", 3)
+    monkeypatch.setattr(freespace, "SHADOW_FROM_PIECES", 0)
+    monkeypatch.setattr(visibility, "MARGIN_M", 0.5)
+    fs, start, goal = _random_map(seed)
+    asked = []
+    geos = FreeSpace._geos_segments_ok
+
+    def counted(self, a, b):
+        asked.append(len(np.atleast_2d(b)))
+        return geos(self, a, b)
+
+    monkeypatch.setattr(FreeSpace, "_geos_segments_ok", counted)
+    for space in (fs, fs.grown(0.52)):
+        length, path = _plain_shortest_path(space, start, goal)
+        fast = visibility_path(space, start, goal)
+        assert fast.shape == path.shape and np.allclose(fast, path, atol=1e-9)
+    assert len(asked) > 10
