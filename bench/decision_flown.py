@@ -62,6 +62,7 @@ from bench.decision import STUDY, UNSEEN  # noqa: E402
 from gcs.decision.live import FlightDecision  # noqa: E402
 from gcs.decision.needed import Wind  # noqa: E402
 from gcs.decision.pnr import PnrPlanner, PnrStatus  # noqa: E402
+from gcs.decision.usable import CellStates  # noqa: E402
 from gcs.output import format_table, print_json  # noqa: E402
 from tests.decision.sim import fly, long_mission, path_legs, truth_usable_j  # noqa: E402
 
@@ -95,12 +96,17 @@ class WatchedDecision(FlightDecision):
     """The decision `eepp fly` builds, keeping each per-second verdict with its vehicle time."""
 
     ticks: list[tuple[float, int | None, PnrStatus]]
+    priced_at_w: list[float]  # the power each tick's usable energy was taken at (the wind's mission mean)
+    worn_at_s: float | None  # vehicle time of the first tick with a worn cell (its whole doubt in the bound)
 
     def tick(self, t_s: float, position: tuple[float, float, float], mission_current: int | None,
              estimator: Any, wind_estimate: Any = None) -> PnrStatus | None:
         st = super().tick(t_s, position, mission_current, estimator, wind_estimate)
         if st is not None:
             self.ticks.append((t_s, mission_current, st))
+            self.priced_at_w.append(float(self.planner.power_w))
+            if self.worn_at_s is None and any(c is not None for c in CellStates.from_estimator(estimator).doubt):
+                self.worn_at_s = t_s
         return st
 
 
@@ -118,6 +124,7 @@ class Flight:
     warned_at_m: float | None = None
     warned_item: int | None = None
     warned_t_s: float | None = None  # vehicle time from take-off
+    warned_tick: int | None = None  # its index in the decision's ticks
     ticks: int = 0
     airborne_s: float = 0.0
     reserve_j: float = float("nan")
@@ -131,6 +138,9 @@ class Flight:
     turnaround_s: float | None = None  # vehicle s from the return command to the way home's start
     wall_s: float = 0.0
     error: str = ""
+    # where a return's shortfall comes from, at the warning acted on (J): the decision's
+    # figures against the vehicle's truth (see `_warning_budget`)
+    budget: dict[str, float] | None = None
 
 
 async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout_s: float,
@@ -140,7 +150,7 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
 
     result, mission, profile, spec = _mission()
     decision = WatchedDecision(mission, profile, spec, result.map, case.wind, RESERVE_PCT)
-    decision.ticks = []
+    decision.ticks, decision.priced_at_w, decision.worn_at_s = [], [], None
     out = Flight(case, auto_return)
     vehicle = BuiltinVehicle((mission.home_lat, mission.home_lon, mission.home_alt_m), speed=speed,
                              extra_args=case.sitl_args(truth) + [a for p in params for a in ("--param", p)]).start()
@@ -177,8 +187,45 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     for t, item, st in decision.ticks:
         if st.should_return or st.crossed:
             out.warned_at_m, out.warned_item, out.warned_t_s = float(st.along_m), item, float(t)
+            out.warned_tick = decision.ticks.index((t, item, st))
             break
     return out, decision
+
+
+def _warning_budget(case: Case, spec: PackSpec, truth: dict[str, np.ndarray], decision: WatchedDecision,
+                    k: int, reserve_power_w: float) -> dict[str, float]:
+    """Where the energy at landing went, from the warning acted on (J). The decision
+    returned because usable_lower - reserve - home_priced was about 0; the truth lands
+    with truth_left - reserve = bound_slack + margin_at_warning + home_slack + carry, where
+      bound_slack = the truth's usable at the warning - the decision's lower bound (both at
+                    the power the decision took it at),
+      home_slack  = the way home priced - the energy the vehicle drew from the warning to
+                    the disarm (the truth's power rows),
+      carry       = that energy - what it took off the truth's usable energy (drawn at
+                    other powers than the one usable energy is priced at: the hover and the
+                    landing), plus the change of pricing power to the reserve's."""
+    warned_vehicle_t_s, _, st = decision.ticks[k]
+    power_w = decision.priced_at_w[k]
+    t = truth["t_s"]
+    w = int(np.searchsorted(t, warned_vehicle_t_s))
+    snap: dict[str, Any] = {}
+
+    def on_row(i: int, pack: Pack) -> None:
+        if i == w:
+            snap["pack"] = copy.deepcopy(pack)
+
+    pack, _, last = _replay(case, spec, truth, on_row)
+    at_warning = snap["pack"]
+    drawn = float(np.sum(truth["power_w"][w + 1:last + 1] * np.diff(t[w:last + 1])))
+    true_at_warning = truth_usable_j(at_warning, power_w)
+    left = truth_usable_j(pack, reserve_power_w)
+    return {"usable_lower_j": st.usable_lower_j, "true_usable_j": true_at_warning,
+            "bound_slack_j": true_at_warning - st.usable_lower_j,
+            "margin_at_warning_j": st.home_margin_j, "home_priced_j": st.home_j, "home_drawn_j": drawn,
+            "home_slack_j": st.home_j - drawn, "carry_j": drawn - (true_at_warning - left),
+            "left_minus_reserve_j": left - st.reserve_j, "priced_at_w": power_w,
+            "worn_cell_found_s": np.nan if decision.worn_at_s is None else decision.worn_at_s - float(t[truth["z_m"] > 0.5][0]),
+            "reserve_power_w": reserve_power_w}
 
 
 def _read_truth(path: Path) -> dict[str, np.ndarray]:
@@ -261,6 +308,8 @@ def fly_case(case: Case, auto_return: bool, speed: float, timeout_s: float, para
                 after = truth["t_s"] >= out.warned_t_s
                 out.max_alt_after_warning_m = float(truth["z_m"][after].max()) if after.any() else None
                 out.warned_t_s -= float(truth["t_s"][flying][0])
+            if auto_return and out.warned_tick is not None:
+                out.budget = _warning_budget(case, spec, truth, decision, out.warned_tick, out.reserve_power_w)
             if not auto_return:
                 out.point_flown_out_m = _point_flown_out(case, spec, truth, decision.planner,
                                                          out.reserve_power_w, out.reserve_j)
@@ -326,6 +375,9 @@ def main() -> int:
             "airborne_s": acted.airborne_s,
             "unacted_airborne_s": unacted.airborne_s,
             "soc_replay_err": max(acted.soc_replay_err, unacted.soc_replay_err),
+            "warning_budget_wh": None if acted.budget is None else
+            {(k.removesuffix("_j") + "_wh" if k.endswith("_j") else k): (v / 3600 if k.endswith("_j") else v)
+             for k, v in acted.budget.items()},
             "wall_s": acted.wall_s + unacted.wall_s, "errors": [e for e in (acted.error, unacted.error) if e]})
         rows.append((c.set, c.name, c.seed, c.soc0, "-" if c.weak is None else f"{c.weak[0]}: {c.weak[1]:.2f}, {c.weak[2]:.2f}x",
                      "-" if acted.go is None else ("GO" if acted.go else "NO-GO"),
@@ -342,6 +394,16 @@ def main() -> int:
     print(format_table(["set", "case", "seed", "SOC0", "weak cell (i: Q, R)", "pre-arm", "warned at (m)",
                         "point, flown out (m)", "reserve (Wh)", "landed with (Wh)", "outcome (auto-return)",
                         "not acting (Wh)", "not acting below reserve", "ok"], rows))
+    budget_rows = [(c["seed"], *(_fmt(b[k], 2) for k in ("usable_lower_wh", "true_usable_wh", "bound_slack_wh",
+                                                           "margin_at_warning_wh", "home_priced_wh", "home_drawn_wh",
+                                                           "home_slack_wh", "carry_wh", "left_minus_reserve_wh")),
+                    _fmt(b["worn_cell_found_s"]))
+                   for c in out_cases if (b := c["warning_budget_wh"]) is not None]
+    print()
+    print("where the energy at landing went, from the warning acted on (Wh; left - reserve = bound slack + "
+          "margin at the warning + home slack + carry):")
+    print(format_table(["seed", "usable lower", "true usable", "bound slack", "margin at warning", "home priced",
+                        "home drawn", "home slack", "carry", "left - reserve", "worn cell from (s)"], budget_rows))
     n_ok = sum(c["ok"] for c in out_cases)
     n_below = sum(c["unacted_below_reserve"] for c in out_cases)
     print(f"auto-return landed with the reserve: {n_ok} of {len(out_cases)}; without acting, below the "

@@ -7,7 +7,10 @@ equivalent circuit (`battery.cell.CellModel`, the same model as the plant and th
 integrated until a cell's terminal voltage falls below its `v_min_v`, a cell's SOC reaches
 the pack's `z_min`, or the pack cannot give the power any more. Cells in series carry one
 current, so the weakest series group ends the discharge for the whole pack. The lower bound
-starts every cell at SOC - 3 sigma (the filter's own doubt).
+starts every cell at SOC - 3 sigma (the filter's own doubt); for a worn cell, which the table does
+not describe (found unlike its siblings, `PackEstimator.unlike_siblings`, or its resistance
+read outside its prior's 3 sigma) it is also the filter's whole doubt about that cell at 3 sigma (SOC, capacity,
+resistance, OCV bias and their correlations, propagated to the energy: `whole_doubt_lower_j`).
 
 With only a `PackEstimate` (no filter at hand: a recording, a plan before flight) the RC
 voltages are taken as zero (a rested pack) and the resistances as the table's.
@@ -16,7 +19,7 @@ voltages are taken as zero (a rested pack) and the resistances as the table's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +53,9 @@ class CellStates:
     source: str  # "filter" (full EKF state) or "estimate" (SOC and sigma only)
     ocv_bias_v: np.ndarray | None = None  # the filter's OCV error estimate (OCV = table + this)
     basis: str = ""  # what the telemetry lacked, said with every figure ("" = per cell, with current)
+    # per cell, the filter's covariance of (SOC, capacity factor, resistance factor, OCV bias)
+    # where its whole doubt counts in the lower bound (cells found unlike their siblings), else None
+    doubt: tuple[np.ndarray | None, ...] = ()
 
     @classmethod
     def from_estimator(cls, est: PackEstimator) -> CellStates:
@@ -73,7 +79,7 @@ class CellStates:
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
                    per_cell(f.v_c1), per_cell(f.v_c2), per_cell(f.resistance_factor),
-                   cap_factor, "filter", bias, telemetry_basis(e))
+                   cap_factor, "filter", bias, telemetry_basis(e), _worn_cells_doubt(est, cap_factor))
 
     @classmethod
     def from_estimate(cls, e: PackEstimate) -> CellStates:
@@ -87,6 +93,42 @@ class CellStates:
         n = spec.ns
         return cls(np.full(n, float(soc)), np.full(n, float(sigma)), np.zeros(n), np.zeros(n),
                    np.ones(n), np.ones(n), "rested")
+
+
+# the parameters whose doubt counts for a worn cell, in CellStates' terms, and the filter's
+# states they come from
+DOUBTED = ("soc", "capacity_factor", "resistance_factor", "ocv_bias_v")
+_FILTER_STATES = ("z", "capacity", "resistance", "ocv_bias")
+
+
+def _worn_cells_doubt(est: PackEstimator, cap_factor: np.ndarray) -> tuple[np.ndarray | None, ...]:
+    """Per cell, the covariance of DOUBTED for the worn cells (None for the others): those
+    the filter found unlike their siblings, or whose resistance it reads outside 3 sigma of
+    its prior for a cell as the table (1 +- 3 x EkfNoise.initial_resistance_sigma; flown,
+    a cell with twice its resistance read 1.7-1.8 from its first seconds in the air without
+    being found unlike). Why only those: a cell within its prior is the table's cell, whose
+    capacity the pack file states; a worn one has more resistance and less capacity than
+    the table, and its capacity is then barely observable in a flight (the filter's capacity
+    sigma stays at 16-19 % of its 20 % prior for minutes), so the SOC's sigma alone says
+    nothing about its energy: flown, a cell with 0.66 of its capacity and twice its
+    resistance had 0.46 Wh less than that bound said (bench/decision_flown.py)."""
+    f = est.filter
+    if not isinstance(f, CellEkf) or not all(n in f.state_names for n in _FILTER_STATES):
+        return ()
+    worn = est.unlike_siblings | (np.abs(f.resistance_factor - 1.0) > SIGMAS * est.noise.initial_resistance_sigma)
+    if not worn.any():
+        return ()
+    idx = [f.state_names.index(n) for n in _FILTER_STATES]
+    kappa = f.x[:, f.state_names.index("capacity")]
+    out: list[np.ndarray | None] = []
+    for k in range(len(worn)):
+        if not worn[k]:
+            out.append(None)
+            continue
+        # capacity factor = Q / (1 + kappa) / Q_group: d/d kappa = -factor / (1 + kappa)
+        jac = np.diag([1.0, -float(cap_factor[k]) / (1.0 + float(kappa[k])), 1.0, 1.0])
+        out.append(jac @ f.p[k][np.ix_(idx, idx)] @ jac.T)
+    return tuple(out)
 
 
 def telemetry_basis(e: PackEstimate) -> str:
@@ -188,17 +230,63 @@ def discharge_energy(spec: PackSpec, cells: CellStates, power_w: float, soc_offs
     return Discharge(energy, t, "time bound")
 
 
+# the parameters moved towards less energy by one sigma to take the energy's slope
+_HARMFUL_SIGN = {"soc": -1.0, "capacity_factor": -1.0, "resistance_factor": 1.0, "ocv_bias_v": -1.0}
+
+
+def whole_doubt_lower_j(spec: PackSpec, cells: CellStates, power_w: float, mean_j: float,
+                        sigmas: float = SIGMAS, step_s: float = STEP_S) -> float:
+    """Mean - `sigmas` x the energy's sigma, with the doubt of the cells in `cells.doubt`
+    propagated to the energy: its slope along each parameter (a secant over one sigma
+    towards less energy, so a cell that would end the discharge only when worse than
+    estimated counts too) and their covariance, energy sigma^2 = g' C g. Inf without doubt."""
+    var = 0.0
+    for k, cov in enumerate(cells.doubt):
+        if cov is None:
+            continue
+        slope = np.zeros(len(DOUBTED))
+        for j, name in enumerate(DOUBTED):
+            h = math.sqrt(max(float(cov[j, j]), 0.0))
+            if h <= 0.0:
+                continue
+            if name == "ocv_bias_v" and cells.ocv_bias_v is None:
+                continue
+            values = np.array(getattr(cells, name), float, copy=True)
+            values[k] += _HARMFUL_SIGN[name] * h
+            moved = replace(cells, **{name: values})
+            slope[j] = _HARMFUL_SIGN[name] * (discharge_energy(spec, moved, power_w, 0.0, step_s).energy_j - mean_j) / h
+        var += float(slope @ cov @ slope)
+    if var <= 0.0:
+        return math.inf
+    return max(mean_j - sigmas * math.sqrt(var), 0.0)
+
+
+def lower_bound_j(spec: PackSpec, cells: CellStates, power_w: float, sigmas: float = SIGMAS,
+                  step_s: float = STEP_S, mean_j: float | None = None) -> Discharge:
+    """The usable energy's lower bound: every cell at SOC - `sigmas` x sigma, or, lower, the
+    worn cells' whole doubt (`whole_doubt_lower_j`)."""
+    low = discharge_energy(spec, cells, power_w, -sigmas, step_s)
+    if not any(c is not None for c in cells.doubt):
+        return low
+    if mean_j is None:
+        mean_j = discharge_energy(spec, cells, power_w, 0.0, step_s).energy_j
+    whole = whole_doubt_lower_j(spec, cells, power_w, mean_j, sigmas, step_s)
+    if whole < low.energy_j:  # the time at that energy, at the constant power
+        return Discharge(whole, whole / power_w, f"{low.ended_by} (worn cell's whole doubt)")
+    return low
+
+
 def usable_lower_j(spec: PackSpec, cells: CellStates, power_w: float) -> float:
     """The usable energy's lower bound at `power_w` (J): what the point of no return and the
     reserve fixed at take-off are priced with, once a second in flight."""
-    return discharge_energy(spec, cells, power_w, -SIGMAS).energy_j
+    return lower_bound_j(spec, cells, power_w).energy_j
 
 
 def usable_energy(spec: PackSpec, cells: CellStates, power_w: float, sigmas: float = SIGMAS,
                   step_s: float = STEP_S) -> UsableEnergy:
     """Usable energy at `power_w` now, and its lower bound at SOC - `sigmas` x sigma."""
     mean = discharge_energy(spec, cells, power_w, 0.0, step_s)
-    low = discharge_energy(spec, cells, power_w, -sigmas, step_s)
+    low = lower_bound_j(spec, cells, power_w, sigmas, step_s, mean.energy_j)
     weakest = int(np.argmin(cells.soc))
     cap_ah = spec.group_capacity_ah * float(cells.capacity_factor[weakest])
     soc_cap = float(cells.soc[weakest]) * cap_ah * spec.nominal_voltage_v * 3600.0

@@ -81,3 +81,55 @@ def test_empty_pack_and_bad_power(spec):
     assert usable_energy(spec, low, 200.0).energy_j == 0.0
     with pytest.raises(BatteryInputError, match="power"):
         usable_energy(spec, low, float("nan"))
+
+
+def _fly_steps(pack: Pack, est: PackEstimator, seconds: int, t0: int = 0):
+    """A take-off (the climb's current step), then cruise; the filter reads the plant each
+    second. Yields the second after each sample."""
+    for k in range(t0 + 1, t0 + seconds + 1):
+        st = pack.step_power(0.0 if k < 3 else 260.0 if k < 15 else 160.0, 1.0)
+        est.update(Measurement(float(k), st.current_a, [float(v) for v in st.cell_voltages_v], st.pack_voltage_v))
+        yield k
+
+
+def _started(spec, seed, soc0, weak=None) -> tuple[Pack, PackEstimator]:
+    pack = Pack.with_weak_cell(spec, seed, soc0, weak)
+    est = PackEstimator(spec)
+    st = pack.step_power(0.0, 0.1)
+    est.update(Measurement(0.0, 0.0, [float(v) for v in st.cell_voltages_v], st.pack_voltage_v))
+    return pack, est
+
+
+def test_a_worn_cell_is_bounded_by_its_whole_doubt(spec):
+    """A cell with 0.66 of its capacity and twice its resistance (bench/decision.py's
+    unseen seed 25): the filter finds it unlike its siblings within the first seconds, but
+    its capacity stays barely known, so SOC - 3 sigma alone promises more than the plant has
+    (flown: 0.46 Wh more at the warning); with the cell's whole doubt the bound holds at
+    every second after it is found."""
+    pack, est = _started(spec, 25, 0.87, (3, 0.66, 1.97))
+    soc_only_over, found_at = [], None
+    for k in _fly_steps(pack, est, 60):
+        cells = CellStates.from_estimator(est)
+        if not est.unlike_siblings[3]:
+            continue
+        found_at = found_at or k
+        assert cells.doubt[3] is not None and all(c is None for c in cells.doubt[:3])
+        truth = truth_usable_j(pack, 160.0)
+        u = usable_energy(spec, cells, 160.0)
+        assert u.lower_j < truth, k
+        assert "whole doubt" in u.lower_ended_by
+        soc_only_over.append(discharge_energy(spec, cells, 160.0, -3.0).energy_j > truth)
+    assert found_at is not None and found_at <= 30
+    assert any(soc_only_over)  # what the bound was before: above the plant's energy
+
+
+def test_cells_like_their_siblings_keep_the_soc_bound(spec):
+    """A matched pack (seeded spread only): no cell found unlike, no extra doubt, the
+    lower bound is SOC - 3 sigma as before (the go / no-go and the reserve are unchanged)."""
+    pack, est = _started(spec, 2, 0.72)
+    for _ in _fly_steps(pack, est, 60):
+        pass
+    cells = CellStates.from_estimator(est)
+    assert not est.unlike_siblings.any() and cells.doubt == ()
+    u = usable_energy(spec, cells, 160.0)
+    assert u.lower_j == discharge_energy(spec, cells, 160.0, -3.0).energy_j
