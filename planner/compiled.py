@@ -31,6 +31,9 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 # A computed distance this close to where an answer changes is left to GEOS: far above its
 # rounding (1e-12 m at 10 km), far below anything that matters.
 MARGIN_M = 1e-6
+# The visibility search keeps the shadows of up to this many polygons that blocked one of an
+# expansion's sight lines, for its other lines.
+BLOCKER_SHADOWS = 32
 
 
 def _probe() -> None:  # a function of this folder, for numba to find its cache location
@@ -225,12 +228,13 @@ def _box_aside(ax: float, ay: float, bx: float, by: float, x0: float, y0: float,
 
 
 @compiled
-def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, first_edge: np.ndarray,
+def _segment_blocker(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, first_edge: np.ndarray,
                     boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
                     boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float,
-                    stamp: np.ndarray, tag: int) -> int:
-    """`clearance_status` of one segment; `stamp` marks the polygons already looked at for
-    this `tag` (a polygon is listed in every cell its box meets)."""
+                    stamp: np.ndarray, tag: int) -> tuple[int, int]:
+    """(`clearance_status` of one segment, the polygon that surely blocks it or -1); `stamp`
+    marks the polygons already looked at for this `tag` (a polygon is listed in every cell
+    its box meets)."""
     status = 1
     # distances beyond this are as good as infinite: every threshold is at most clear + margin
     far = 2.0 * (clear + 2.0 * margin)
@@ -242,7 +246,7 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
         for px, py in ((ax, ay), (bx, by)):
             d, inside, _ = _rings_distance(px, py, px, py, boundary_edges, 0, boundary_edges.shape[0], margin, 0.0)
             if not inside and d > tolerance + margin:
-                return 0
+                return 0, -1
     gx, gy, cell = grid[0], grid[1], grid[2]
     nx, ny = int(grid[3]), int(grid[4])
     lx, hx, ly, hy = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
@@ -275,10 +279,20 @@ def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarra
                                                      far)
                 # inside is trusted only away from the rings (with no clearance, touching is allowed)
                 if crossed or (inside and d > margin) or d < clear - margin:
-                    return 0
+                    return 0, p
                 if d <= clear + margin:
                     status = -1
-    return status
+    return status, -1
+
+
+@compiled
+def _segment_status(ax: float, ay: float, bx: float, by: float, edges: np.ndarray, first_edge: np.ndarray,
+                    boxes: np.ndarray, grid: np.ndarray, cell_first: np.ndarray, cell_items: np.ndarray,
+                    boundary_edges: np.ndarray, clear: float, tolerance: float, margin: float,
+                    stamp: np.ndarray, tag: int) -> int:
+    """`clearance_status` of one segment (`_segment_blocker`'s status)."""
+    return _segment_blocker(ax, ay, bx, by, edges, first_edge, boxes, grid, cell_first, cell_items, boundary_edges,
+                            clear, tolerance, margin, stamp, tag)[0]
 
 
 @compiled
@@ -723,6 +737,36 @@ def _wedge_rows(rx: float, hy: float, vx: float, vy: float, slack: float, y0: fl
 
 
 @compiled
+def _polygon_shadow(hx: float, hy: float, edges: np.ndarray, lo: int, hi: int, out: np.ndarray, row: int) -> bool:
+    """The shadow, seen from (hx, hy), of the polygon whose exterior ring's edges are
+    edges[lo:hi] (the polygon a sight line was found to cross), as a row of `out` in
+    `_near_shadows`' form: its extreme vertices and its farthest vertex's distance. A
+    polygon's interior is connected, so seen from a point outside it covers every angle
+    strictly between its extreme vertices (holes or dents do not matter), and a segment
+    longer than its farthest vertex at such an angle crosses its interior. False (no
+    shadow) when it spans half a turn or more, or winds round the point."""
+    turned, least, most = 0.0, 0.0, 0.0
+    lo_v, hi_v = lo, lo  # edge whose start vertex is the extreme one
+    far = 0.0
+    for e in range(lo, hi):
+        px, py = edges[e, 0] - hx, edges[e, 1] - hy
+        qx, qy = edges[e, 2] - hx, edges[e, 3] - hy
+        far = max(far, math.hypot(px, py))
+        turned += math.atan2(px * qy - py * qx, px * qx + py * qy)
+        if e + 1 < hi:
+            if turned < least:
+                least, lo_v = turned, e + 1
+            if turned > most:
+                most, hi_v = turned, e + 1
+    if abs(turned) > 1.0 or most - least >= math.pi - 1e-6:
+        return False
+    out[row, 0], out[row, 1] = edges[lo_v, 0] - hx, edges[lo_v, 1] - hy
+    out[row, 2], out[row, 3] = edges[hi_v, 0] - hx, edges[hi_v, 1] - hy
+    out[row, 4] = far * (1.0 + 1e-9) + 1e-9
+    return True
+
+
+@compiled
 def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.ndarray, rel_after: np.ndarray,
                       bound: float, weight: float, cells: np.ndarray, cell_start: np.ndarray,
                       cell_stop: np.ndarray, column_first: np.ndarray, cell_row: np.ndarray,
@@ -730,7 +774,8 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                       edges: np.ndarray, first_edge: np.ndarray, boxes: np.ndarray, grid: np.ndarray,
                       cell_first: np.ndarray, cell_items: np.ndarray, boundary_edges: np.ndarray, clear: float,
                       tolerance: float, margin: float, shadow_xs: np.ndarray, shadow_verts: np.ndarray, shadow_centres: np.ndarray,
-                      shadow_boxes: np.ndarray, shadow_geometry: np.ndarray, best: np.ndarray, prev: np.ndarray,
+                      shadow_boxes: np.ndarray, shadow_geometry: np.ndarray, exterior_end: np.ndarray,
+                      best: np.ndarray, prev: np.ndarray,
                       closed: np.ndarray, heap_f: np.ndarray, heap_g: np.ndarray, heap_k: np.ndarray,
                       pending: np.ndarray, pending_g: np.ndarray, answers: np.ndarray,
                       state: np.ndarray) -> tuple[np.ndarray, int]:
@@ -739,7 +784,9 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
     occupied cells (start, stop, the first of each column (one more), row, centre, to_goal;
     cell_geometry = radius, size, lo x, goal x, goal y, lo y). A sight line that passes right through a shadow
     (FreeSpace._shadow_pieces; shadow_geometry = largest half width, reach, margin, on) of
-    a convex buffer near its start is blocked without the clearance test.
+    a convex buffer near its start, or through the shadow of a polygon that blocked an
+    earlier line of the same expansion (`_polygon_shadow`; exterior_end[p]: the end of
+    polygon p's exterior ring edges), is blocked without the clearance test.
 
     The search's state lives in the caller's arrays (best, prev, closed, the heap of
     (f, g, node) entries, `state` = heap size, pending count, pending expansion), so that it
@@ -763,6 +810,8 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
     tag = 0
     cand = np.empty(n, dtype=np.int64)
     near = np.empty((max(shadow_xs.shape[0], 1), 5))
+    cast = np.empty((BLOCKER_SHADOWS, 5))
+    caster = np.empty(BLOCKER_SHADOWS, dtype=np.int64)
     use_grid = cells.shape[0] > 0
     radius, size, lo_x, goal_x, goal_y, lo_y = (cell_geometry[0], cell_geometry[1], cell_geometry[2],
                                                 cell_geometry[3], cell_geometry[4], cell_geometry[5])
@@ -836,22 +885,26 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
             side_in = (inx * ay - iny * ax) + (inx * by - iny * bx)
             ab2 = (math.hypot(ax, ay) + math.hypot(bx, by)) ** 2
         shadows = -1  # the shadows near this node, listed when a first sight line needs them
+        casts = casters = 0  # the shadows of the polygons that blocked this expansion's lines
         unsure = 0
         for q in range(m):
             k = cand[q]
             if closed[k]:
                 continue
             dx, dy = nodes[k, 0] - hx, nodes[k, 1] - hy
-            if j >= 2:
-                if not _tangent_at(dx, dy, ax, ay, bx, by):
-                    continue
-                side_out = (dx * ay - dy * ax) + (dx * by - dy * bx)
-                if not side_in * side_out >= -1e-9 * (scale_in * math.hypot(dx, dy) * ab2):
-                    continue
-            gk = gj + math.hypot(dx, dy)
-            if not (gk + to_goal[k] <= bound and gk < best[k]):
-                continue
+            # the tests without a square root first (each only drops candidates: any order
+            # keeps the same ones)
             if not _tangent_at(dx, dy, rel_before[k, 0], rel_before[k, 1], rel_after[k, 0], rel_after[k, 1]):
+                continue
+            if j >= 2 and not _tangent_at(dx, dy, ax, ay, bx, by):
+                continue
+            length = math.hypot(dx, dy)
+            if j >= 2:
+                side_out = (dx * ay - dy * ax) + (dx * by - dy * bx)
+                if not side_in * side_out >= -1e-9 * (scale_in * length * ab2):
+                    continue
+            gk = gj + length
+            if not (gk + to_goal[k] <= bound and gk < best[k]):
                 continue
             if use_shadows:
                 if shadows < 0:
@@ -859,9 +912,20 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                                             half_width, reach, near)
                 if _in_shadow(dx, dy, near, shadows, shadow_margin):
                     continue
+                if _in_shadow(dx, dy, cast, casts, shadow_margin):
+                    continue
             tag += 1
-            s = _segment_status(hx, hy, nodes[k, 0], nodes[k, 1], edges, first_edge, boxes, grid, cell_first,
-                                cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+            s, p = _segment_blocker(hx, hy, nodes[k, 0], nodes[k, 1], edges, first_edge, boxes, grid, cell_first,
+                                    cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
+            if use_shadows and p >= 0 and casts < cast.shape[0]:
+                known = False
+                for q2 in range(casters):
+                    known = known or caster[q2] == p
+                if not known and casters < caster.shape[0]:
+                    caster[casters] = p
+                    casters += 1
+                    if _polygon_shadow(hx, hy, edges, first_edge[p], exterior_end[p], cast, casts):
+                        casts += 1
             if s < 0:  # GEOS must say: after this expansion's other lines
                 pending[unsure], pending_g[unsure] = k, gk
                 unsure += 1

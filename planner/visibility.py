@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from numpy.typing import ArrayLike
 
 from planner import freespace
@@ -212,9 +213,10 @@ def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.
     state = np.array([1, 0, 0], dtype=np.int64)  # heap size, pending sight lines, their node
     pending, pending_g, answers = np.empty(n, dtype=np.int64), np.empty(n), np.zeros(n, dtype=np.int8)
     shadows = _shadow_arrays(fs)
+    exterior_end = _exterior_ends(fs)
     while True:
         path, found = visibility_search(nodes, to_goal, rel_before, rel_after, bound, weight, *cells, *clearance,
-                                        TOUCH_M, MARGIN_M, *shadows, best, prev, closed, heap_f, heap_g, heap_k,
+                                        TOUCH_M, MARGIN_M, *shadows, exterior_end, best, prev, closed, heap_f, heap_g, heap_k,
                                         pending, pending_g, answers, state)
         if found == 2:
             count, here = int(state[1]), nodes[state[2]]
@@ -225,6 +227,19 @@ def _compiled_search(fs: FreeSpace, grid: _Grid, nodes: np.ndarray, to_goal: np.
             heap_k = np.concatenate([heap_k, np.empty(more, dtype=np.int64)])
         else:
             return path, found
+
+
+def _exterior_ends(fs: FreeSpace) -> np.ndarray:
+    """For each polygon of the compiled clearance index (FreeSpace._clearance: the parts of
+    the shrunk buffers, in that order), where its exterior ring's edges end in the index's
+    edge list (they come first, then its holes')."""
+    if "_exterior_ends" not in fs.__dict__:
+        first = fs._clearance().first_edge
+        parts = shapely.get_parts(fs._inner) if fs._has_inner else np.zeros(0, dtype=object)
+        count = shapely.get_num_coordinates(shapely.get_exterior_ring(parts)) - 1
+        fs.__dict__["_exterior_ends"] = (first[:-1] + count).astype(np.int64)
+    ends: np.ndarray = fs.__dict__["_exterior_ends"]
+    return ends
 
 
 def _shadow_arrays(fs: FreeSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -383,8 +398,6 @@ def _convex_corners(v: np.ndarray, obstacle_inside: bool) -> tuple[np.ndarray, n
 
 def _on_edge(fs: FreeSpace, xy: np.ndarray) -> np.ndarray:
     """Vertices on a buffer's or the boundary's edge count as free (paths touch them)."""
-    import shapely
-
     inside_boundary = shapely.contains_xy(fs._outer, xy[:, 0], xy[:, 1])
     if fs._inner.is_empty:
         return inside_boundary

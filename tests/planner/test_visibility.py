@@ -9,7 +9,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from planner import freespace, visibility
+from planner import compiled, freespace, visibility
 from planner.freespace import CIRCUMSCRIBE, FreeSpace
 from planner.geo import LocalFrame
 from planner.visibility import corner_vertices, visibility_path
@@ -187,3 +187,32 @@ def test_sight_lines_the_compiled_search_cannot_answer_are_asked_of_geos_and_the
         fast = visibility_path(space, start, goal)
         assert fast.shape == path.shape and np.allclose(fast, path, atol=1e-9)
     assert len(asked) > 10
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_blocking_polygons_shadow_only_blocks_lines_that_cross_it(seed):
+    """planner.compiled._polygon_shadow (the shadow of a polygon that blocked a sight line,
+    for the expansion's other lines) on the shrunk buffers of random maps, concave merged ones
+    and the courtyard's ring among them: every line it blocks crosses the polygon (GEOS), and
+    it blocks most of the long lines that do."""
+    fs, _, _ = _random_map(seed)
+    rng = np.random.default_rng(seed)
+    index = fs._clearance()
+    ends = visibility._exterior_ends(fs)
+    parts = shapely.get_parts(fs._inner)
+    out = np.empty((1, 5))
+    blocked = crossing = 0
+    for here in rng.uniform(0, SIDE, (60, 2)):
+        if shapely.contains_xy(fs._inner, *here):
+            continue
+        targets = here + rng.uniform(-SIDE, SIDE, (200, 2))
+        for p, part in enumerate(parts):
+            if not compiled._polygon_shadow(here[0], here[1], index.edges, index.first_edge[p], ends[p], out, 0):
+                continue
+            lines = shapely.linestrings(np.stack([np.repeat(here[None], len(targets), 0), targets], axis=1))
+            crosses = shapely.intersects(part, lines)
+            far = np.hypot(*(targets - here).T) > out[0, 4]
+            shadow = np.array([compiled._in_shadow(dx, dy, out, 1, freespace.SHADOW_MARGIN) for dx, dy in targets - here])
+            assert not np.any(shadow & ~crosses)
+            blocked, crossing = blocked + int(shadow.sum()), crossing + int((crosses & far).sum())
+    assert blocked > 0.5 * crossing > 0
