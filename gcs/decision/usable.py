@@ -253,7 +253,8 @@ def whole_doubt_lower_j(spec: PackSpec, cells: CellStates, power_w: float, mean_
                 continue
             values = np.array(getattr(cells, name), float, copy=True)
             values[k] += _HARMFUL_SIGN[name] * h
-            moved = replace(cells, **{name: values})
+            changed: dict[str, Any] = {name: values}
+            moved = replace(cells, **changed)
             slope[j] = _HARMFUL_SIGN[name] * (discharge_energy(spec, moved, power_w, 0.0, step_s).energy_j - mean_j) / h
         var += float(slope @ cov @ slope)
     if var <= 0.0:

@@ -56,6 +56,9 @@ STOPPED_MPS = 0.5
 # the way home not flown as planned: the vehicle's RTL climbs to its RTL_RETURN_ALT (PX4's
 # default 60 m) where the point of no return priced the mission's cruise altitude
 RTL_INSTEAD = "RTL instead (it climbs to RTL_RETURN_ALT first: not priced)"
+# which return the vehicle flies (`FlightDriver.returning_by`, shown by the Fly screen)
+PRICED_WAY_HOME = "the priced way home"
+VEHICLE_RTL = "the vehicle's RTL (not priced)"
 # PX4 judges a new mission (its feasibility check: geofence, first waypoint, takeoff and
 # landing items) a moment after the upload's ACK: it says why it refuses (STATUSTEXT) and
 # reports MISSION_CURRENT's state NO_MISSION for a refused mission, NOT_STARTED for a good
@@ -208,7 +211,7 @@ class FlightDriver:
         self.preflight_report: dict[str, Any] | None = None
         # gcs.decision.live.FlightDecision, set by the caller: go / no-go before arming (NO-GO
         # refuses unless override_no_go), the point of no return once a second in flight
-        # (auto_return: return home (RTL) when it says so)
+        # (auto_return: return home by the priced way home when it says so)
         self.decision: Any = None
         self.override_no_go = False
         self.override_hint = "--override-no-go to fly anyway"  # how the caller overrides
@@ -222,6 +225,7 @@ class FlightDriver:
         self.pnr_usable_j: float | None = None  # usable energy (the estimate) at that update
         self._pnr_said: tuple[bool, int] | None = None
         self._returning_home: str | None = None  # why it was sent home (the outcome says it)
+        self.returning_by: str | None = None  # PRICED_WAY_HOME or VEHICLE_RTL once commanded
         self.upload_report: Any = None
         self.outcome = "not started"
         self.messages: list[str] = []  # everything said to the operator
@@ -588,6 +592,8 @@ class FlightDriver:
         link = self._require_link()
         if name not in COMMAND_EFFECTS:
             raise UserError(f"unknown vehicle command {name!r}")
+        if name == "rtl":  # whoever asks (the operator, a fallback), it is the unpriced return
+            self.returning_by = VEHICLE_RTL
         for attempt in range(1, COMMAND_ATTEMPTS + 1):
             try:
                 await getattr(link, name)()
@@ -653,6 +659,7 @@ class FlightDriver:
         self._require_link()
         if self.upload_report is None:
             raise UserError("nothing to fly: upload a mission first")
+        self._returning_home = self.returning_by = None  # a flight after a return
         try:
             await self.preflight()
             self.outcome = "arming"
@@ -923,6 +930,19 @@ class FlightDriver:
             return
         await self._safely("rtl")
 
+    async def home(self) -> str:
+        """The operator's Home: in the air, `return_home` (the priced way home, the
+        vehicle's RTL only as its fallback); returns which flies (`returning_by`). Raises
+        UserError on the ground or when it flies home already."""
+        s = self.state
+        self._require_link()
+        if s.on_ground or not s.armed:
+            raise UserError("home: the vehicle is not in the air")
+        if self.returning_by == PRICED_WAY_HOME and self._returning_home is not None and mode_is(s.mode, "MISSION"):
+            raise UserError("home: it is flying the priced way home already")
+        await self.return_home("on the operator's command")
+        return self.returning_by or VEHICLE_RTL
+
     async def _fly_the_planned_way_home(self) -> bool:
         """Stop, re-plan home from where the vehicle stopped and fly it (False: not flown, RTL)."""
         s = self.state
@@ -933,6 +953,7 @@ class FlightDriver:
         back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
         if not await self._upload_and_start_way_home(back):
             return False
+        self.returning_by = PRICED_WAY_HOME
         if asked_at is not None and s.vehicle_s is not None:  # priced as TURNAROUND_S of hover
             self.note("way_home_turnaround_s", round(s.vehicle_s - asked_at, 2))
             self._say(f"stopping and taking the way home took {s.vehicle_s - asked_at:.1f} s (vehicle time)")
@@ -1023,28 +1044,38 @@ class FlightDriver:
 
     def needs_instruction(self) -> str | None:
         """What the vehicle will be told if the operator leaves now (the app quits), for
-        the question to ask first: "return to launch" in the air (or with its landed
-        state unknown), "disarm" armed on the ground, None when there is nothing to say
-        (not connected, disarmed, or already returning or landing)."""
+        the question to ask first: in the air (or with its landed state unknown) "return
+        home by the priced way home" with a decision, else "return to launch"; "disarm"
+        armed on the ground; None when there is nothing to say (not connected, disarmed,
+        or already returning or landing)."""
         s = self.state
         if self.link is None or not s.armed:
             return None
         if s.on_ground:
             return "disarm"
-        if mode_is(s.mode, "RTL") or mode_is(s.mode, "LAND"):
+        if mode_is(s.mode, "RTL") or mode_is(s.mode, "LAND") or self.returning_by == PRICED_WAY_HOME:
             return None
-        return "return to launch"
+        return "return home by the priced way home" if self.decision is not None else "return to launch"
 
     async def leave(self) -> str | None:
-        """Before the link is closed under a vehicle that is still armed: tell it to return
-        to launch (to land here if it refuses), or to disarm on the ground, so it is never
-        left flying without an instruction; returns what it was told (None: nothing)."""
+        """Before the link is closed under a vehicle that is still armed: send it home (with
+        a decision the priced way home, as Ctrl-C and auto-return do; else, or when the
+        vehicle does not take that, its RTL; to land here if it refuses that too), or disarm
+        it on the ground, so it is never left flying without an instruction; returns what it
+        was told (None: nothing)."""
         what = self.needs_instruction()
         if what is None:
             return None
         if what == "disarm":
             await self._safely("disarm")
             return what
+        if self.decision is not None:  # the way home the point of no return priced, as Ctrl-C
+            self._say("the operator is leaving: the vehicle flies the priced way home")
+            self._returning_home = "as the operator left"
+            self._phase("returning")
+            if await self._fly_the_planned_way_home():
+                self.outcome = "operator left: returning home by the priced way home"
+                return what
         self._say("the operator is leaving: asking the vehicle to return to launch")
         self.outcome = "operator left: returning to launch"
         self._phase("returning")

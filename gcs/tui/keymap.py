@@ -35,7 +35,10 @@ FLY_COMMANDS: dict[str, Command] = {
     "fly.start": Command("s", "vehicle('start')", "Start"),
     "fly.hold": Command("h", "vehicle('hold')", "Hold"),
     "fly.resume": Command("r", "vehicle('resume')", "Resume"),
-    "fly.return": Command("t", "vehicle('rtl')", "RTL"),
+    # the default return is the priced way home (FlightDriver.home: re-planned, uploaded,
+    # the vehicle's RTL only as its fallback); the vehicle's own RTL keeps its name
+    "fly.return": Command("t", "vehicle('home')", "Home"),
+    "fly.rtl": Command("T", "vehicle('rtl')", "RTL"),
     "fly.land": Command("l", "vehicle('land')", "Land"),
 }
 # Textual's key names: "a", "A", "f8", "ctrl+a", "shift+f5", "question_mark", "space"...

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from textual import events, on
+from textual import events, on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
@@ -36,7 +36,7 @@ PLOT_EVERY = 5  # plots redraw on every 5th refresh (1 Hz): plotext is the costl
 NARROW_COLUMNS = 110  # below this the plots give way and the map shrinks under the battery
 ACTIONS = [
     ("upload", "Upload"), ("arm", "Arm"), ("start", "Start"), ("hold", "Hold"),
-    ("resume", "Resume"), ("rtl", "RTL"), ("land", "Land"), ("disarm", "Disarm"),
+    ("resume", "Resume"), ("home", "Home"), ("rtl", "RTL"), ("land", "Land"), ("disarm", "Disarm"),
 ]
 CONFIRM = {
     "arm": "Arm the motors?",
@@ -240,6 +240,9 @@ class FlyScreen(EeppScreen):
         if name == "upload":
             self.app.upload_chosen_route()
             return
+        if name == "home":
+            self._fly_home()
+            return
         question = CONFIRM.get(name)
         if question is None:
             self.app.vehicle_command(name)
@@ -250,3 +253,24 @@ class FlyScreen(EeppScreen):
                 self.app.vehicle_command(name)
 
         self.app.push_screen(ConfirmScreen(question), answered)
+
+    @work(exclusive=True, group="home")
+    async def _fly_home(self) -> None:
+        """Home: the priced way home the point of no return promised (re-planned around the
+        obstacles, uploaded in flight), as auto-return and `eepp fly`'s Ctrl-C fly it; the
+        vehicle's RTL only when the vehicle does not take it, and then said so."""
+        from gcs.errors import UserError
+        from gcs.live.driver import PRICED_WAY_HOME
+
+        self.notify("home: stopping, then the priced way home", title="home", timeout=3)
+        try:
+            flying = await self.app.flight.home()
+        except UserError as exc:
+            self.notify(str(exc), title="home", severity="error", timeout=10)
+            return
+        if flying == PRICED_WAY_HOME:
+            self.notify(f"home: flying {flying}", title="home", timeout=5)
+        else:
+            self.notify(f"home: the way home was not taken, flying {flying}: "
+                        "its climb to RTL_RETURN_ALT is not in the point of no return",
+                        title="home", severity="warning", timeout=10)

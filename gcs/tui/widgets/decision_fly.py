@@ -51,6 +51,14 @@ def pnr_style(st: PnrStatus) -> str:
     return "yellow" if st.crossed else "green"
 
 
+def returning_text(returning_by: str) -> tuple[str, str]:
+    """Which return flies: the priced way home (green), or the vehicle's RTL (yellow: its
+    climb is not priced)."""
+    from gcs.live.driver import PRICED_WAY_HOME
+
+    return (f"flying {returning_by}", "green" if returning_by == PRICED_WAY_HOME else "yellow")
+
+
 def render_compact(flight: FlightDriver) -> Text:
     """Two lines for a narrow terminal: the verdict and the point of no return, the action."""
     decision, st = flight.decision, flight.pnr
@@ -64,6 +72,9 @@ def render_compact(flight: FlightDriver) -> Text:
     else:
         text.append(pre.verdict, style="bold green" if pre.go else "bold red")
         text.append(f" {pre.margin_j / 3600.0:+.2f} Wh")
+    if flight.returning_by is not None:
+        what, style = returning_text(flight.returning_by)
+        text.append(f"; {what}", style=style)
     if st is None:
         return text
     style = pnr_style(st)
@@ -91,6 +102,8 @@ def render_decision(flight: FlightDriver) -> Text:
         overridden = " (overridden)" if not pre.go and (flight.state.armed or flight.state.flew) else ""
         rows.add("go/no-go", (pre.verdict, style), f" {after}{overridden}")
     rows.add("wind", (decision.wind_used.short(), "dim"))
+    if flight.returning_by is not None:
+        rows.add("return", returning_text(flight.returning_by))
     st = flight.pnr
     if st is None:
         rows.add("PNR", ("in flight, once a second", "dim"))
@@ -146,7 +159,7 @@ class DecisionPanel(Vertical):
 
     def show(self, flight: FlightDriver) -> None:
         key = (id(flight.decision), (flight.decision.decision if flight.decision is not None else None), flight.pnr,
-               flight.pnr_usable_j, flight.state.armed, flight.state.flew, self.compact)
+               flight.pnr_usable_j, flight.state.armed, flight.state.flew, flight.returning_by, self.compact)
         if key != self._shown:  # redrawn when the decision moved, not 5 times a second
             self._shown = key
             render = render_compact if self.compact else render_decision
