@@ -121,6 +121,30 @@ def per_second_cost(result, mission, profile, spec) -> dict:
             "whole_fit_from_deg": whole[-1].from_deg, "whole_fit_direction_known": whole[-1].direction_known}
 
 
+def bound_cost(result, mission, profile, spec, weak) -> dict:
+    """CPU time of the usable energy's lower bound alone, per second along the mission:
+    with a worn cell (its whole doubt: four more discharges of that cell) and without."""
+    pl = PnrPlanner(mission, profile, result.free, Wind(0.0))
+    pack, est = start_flight(spec, 0.87, 25, weak)
+    cpu: list[float] = []
+    worn: list[bool] = []
+
+    def each(t, xy, alt, item):
+        b = time.process_time()
+        cells = CellStates.from_estimator(est)
+        usable_lower_j(spec, cells, pl.power_w)
+        cpu.append(1000.0 * (time.process_time() - b))
+        worn.append(any(c is not None for c in cells.doubt))
+        return False
+
+    fly(pack, path_legs(pl, pl.vertices, Wind(0.0), pl.vertex_item, 0.0, True), est, on_second=each)
+    c, w = np.array(cpu), np.array(worn)
+    return {"bound_cpu_p50_ms": float(np.percentile(c[~w], 50)) if (~w).any() else None,
+            "bound_worn_cpu_p50_ms": float(np.percentile(c[w], 50)) if w.any() else None,
+            "bound_worn_cpu_p99_ms": float(np.percentile(c[w], 99)) if w.any() else None,
+            "bound_worn_updates": int(w.sum())}
+
+
 def six_leg_window(curve: PowerCurve) -> PowerSamples:
     """Two minutes of a six-leg loop (six headings, 8 and 5 m/s) in 7 m/s from 270 deg with
     gusts of 1 m/s: a window the residual fit runs whole on."""
@@ -159,6 +183,7 @@ def main() -> int:
     args = ap.parse_args()
     result, mission, profile, spec = long_mission()
     cost = per_second_cost(result, mission, profile, spec)
+    cost.update(bound_cost(result, mission, profile, spec, UNSEEN[5][4]))
     print(format_table(["per-second update", "value"], [
         ("set-up, home re-planned from every sample (s)", cost["setup_s"]),
         ("samples along the mission", cost["samples"]), ("updates timed", cost["updates"]),
@@ -172,7 +197,10 @@ def main() -> int:
         ("  (why not, at the end)", cost["residual_last_reason"] or "-"),
         ("update with the fit run whole (six-leg window), p50 (ms)", cost["update_whole_fit_p50_ms"]),
         ("update with the fit run whole (six-leg window), p99 (ms)", cost["update_whole_fit_p99_ms"]),
-        ("  the same, CPU time of this process, p99 (ms)", cost["update_whole_fit_cpu_p99_ms"])]))
+        ("  the same, CPU time of this process, p99 (ms)", cost["update_whole_fit_cpu_p99_ms"]),
+        ("usable lower bound alone, healthy cells, CPU p50 (ms)", cost["bound_cpu_p50_ms"]),
+        ("  with a worn cell's whole doubt (seed 25's cell), CPU p50 / p99 (ms)",
+         f"{cost['bound_worn_cpu_p50_ms']:.2f} / {cost['bound_worn_cpu_p99_ms']:.2f}")]))
     rows, cases = [], []
     study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
     for which, (name, wind, soc0, seed, weak) in study:
