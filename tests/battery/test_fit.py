@@ -95,8 +95,9 @@ def test_fitted_pack_file_is_a_pack(fitted_pack):
 @pytest.mark.parametrize("seed, soc0, minutes", [
     (22, 0.9, 15.0), (23, 0.7, 15.0),
     pytest.param(21, 1.0, 20.0, marks=[pytest.mark.slow, pytest.mark.xfail(
-        strict=True, reason="known gap: 20 min at 1.2-2.6C from full, the SPMe's slow "
-        "diffusion is read as a current offset (3.4 % RMSE, 17 % inside 3 sigma)")]),
+        strict=True, reason="known gap: 20 min at 1.2-2.6C from full (3.4 % RMSE, 17 % "
+        "inside 3 sigma): the resistance state reads the SPMe's small-signal resistance "
+        "(0.62x), and the current offset takes the drop it misses (+1.0 A)")]),
 ])
 def test_ekf_on_a_different_flight_with_the_fitted_pack(fitted_pack, seed, soc0, minutes):
     run = pybamm_truth.flight(seed, minutes, soc0)

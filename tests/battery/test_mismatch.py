@@ -62,7 +62,9 @@ def test_another_chemistry_from_full_meets_the_targets():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [2, 3, 5])
 @pytest.mark.xfail(strict=True, reason="known gap: on these flights the capacity and offset "
-                   "states absorb the OCV table's shape error (4-8 % RMSE, 54-90 % inside 3 sigma)")
+                   "states absorb the OCV table's shape error (4-8 % RMSE, 54-90 % inside 3 "
+                   "sigma); a shape doubt large enough to pass them fails 'capacity -20 %' "
+                   "(docs/battery.md)")
 def test_another_chemistry_from_full_known_failures(seed):
     _assert_targets(_chemistry_case(seed, 25.0 if seed == 5 else 20.0))
 

@@ -66,9 +66,11 @@ def _gap(figure, why):
 
 
 CLIFF = ("the true SOP current is 4-5C after a flight; within the 10 s the SPMe's voltage "
-         "falls off a cliff that a pulse resistance measured from rest does not show (the "
-         "ECM's resistance alone: +16 to +50 %)")
-CONSERVATIVE = "conservative, SOC 0.3-0.4 after 6-15 min at ~1.2C"
+         "falls off a cliff that a pulse resistance measured from rest does not show: the "
+         "electrolyte runs out (311-441 mol/m3 at the flight's end, 0 at 10 s; from rest "
+         "339-441 left), which no linear ECM state holds (docs/battery.md)")
+CONSERVATIVE = ("conservative, SOC 0.3-0.4 after 6-15 min at ~1.2C: 15-56 mV of margin, the "
+                "filter's voltage 11-18 mV low there, the step from rest 12 % short")
 
 
 # (seed, minutes, soc0, v_min); in the comments the measured error of this SOP and of the
@@ -81,7 +83,7 @@ CONSERVATIVE = "conservative, SOC 0.3-0.4 after 6-15 min at ~1.2C"
     pytest.param(23, 15.0, 0.7, 3.4, marks=_gap("-6.7 % / +83 %", CONSERVATIVE)),
     pytest.param(30, 6.0, 0.45, 3.3, marks=_gap("-6.8 % / +57 %", CONSERVATIVE)),
     pytest.param(24, 8.0, 0.5, 3.4, marks=_gap("+9.9 % / +120 %", "a 0.6C SOP current "
-                 "(3.3 A): a few mV of the filter's voltage model are 10 % of it")),
+                 "(3.3 A): the 5.5 mV the filter's voltage is low are 10 % of it")),
     pytest.param(29, 3.0, 0.95, 3.4, marks=_gap("+44 % / +14 %", CLIFF)),
     pytest.param(26, 10.0, 1.0, 3.2, marks=_gap("+61 % / +39 %", CLIFF)),
     pytest.param(27, 5.0, 0.8, 3.0, marks=_gap("+51 % / +54 %", CLIFF)),
