@@ -338,9 +338,41 @@ def _hold(sim: pybamm.Simulation, current_a: float, horizon_s: float,
 
 def _hold_voltage(sim: pybamm.Simulation, current_a: float, horizon_s: float,
                   soc: float | None = None) -> np.ndarray:
-    s = sim.solve(t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201),
-                  initial_soc=soc, inputs={"Current function [A]": current_a})
-    return np.asarray(s["Voltage [V]"].entries)
+    return np.asarray(_hold_solution(sim, current_a, horizon_s, soc)["Voltage [V]"].entries)
+
+
+def _hold_solution(sim: pybamm.Simulation, current_a: float, horizon_s: float,
+                   soc: float | None = None) -> pybamm.Solution:
+    return sim.solve(t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201),
+                     initial_soc=soc, inputs={"Current function [A]": current_a})
+
+
+@dataclass(frozen=True)
+class HoldRun:
+    """A constant current held from a state: per output time (201 over the horizon)."""
+
+    t_s: np.ndarray
+    voltage_v: np.ndarray
+    electrolyte_min_mol_m3: np.ndarray  # the lowest electrolyte concentration across the cell
+
+
+def _hold_run(sim: pybamm.Simulation, current_a: float, horizon_s: float,
+              soc: float | None = None) -> HoldRun:
+    s = _hold_solution(sim, current_a, horizon_s, soc)
+    c_e = np.asarray(s["Electrolyte concentration [mol.m-3]"].entries)  # (x, t)
+    return HoldRun(np.asarray(s["Time [s]"].entries), np.asarray(s["Voltage [V]"].entries),
+                   c_e.min(axis=0))
+
+
+def hold_after_flight(seed: int, minutes: float, soc0: float, current_a: float,
+                      horizon_s: float) -> HoldRun:
+    """`current_a` held for `horizon_s` from the final state of `flight(seed, minutes, soc0)`."""
+    return _hold_run(_hold_after_flight(seed, minutes, soc0), current_a, horizon_s)
+
+
+def hold_from_rest(soc: float, current_a: float, horizon_s: float) -> HoldRun:
+    """`current_a` held for `horizon_s` from rest at `soc`."""
+    return _hold_run(_hold_from_rest(soc), current_a, horizon_s, soc)
 
 
 def _largest_current(hold: Callable[[float], tuple[float, float]], v_min: float,

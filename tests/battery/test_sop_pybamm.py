@@ -96,6 +96,33 @@ def test_sop_of_the_filters_model_is_within_5_percent(fitted_pack, seed, minutes
 
 
 @pytest.mark.slow
+def test_the_cliff_after_a_flight_is_the_electrolyte_running_out(fitted_pack):
+    """Why the SOP misses at 4-5C after a flight (CLIFF): at the true SOP current the
+    SPMe's electrolyte runs out at the end of the horizon, after a flight and not from
+    rest at the same SOC, while the voltage falls off a cliff in the last half second.
+    A linear ECM has no such limit; no pulse from rest measures the state it depends on."""
+    seed, minutes, soc0, v_min = 29, 3.0, 0.95, 3.4
+    horizon = fitted_pack.sop_horizon_s
+    i_true, _ = pybamm_truth.max_current_for(seed, minutes, soc0, horizon, v_min, 100.0)
+    after = pybamm_truth.hold_after_flight(seed, minutes, soc0, i_true, horizon)
+    rest = pybamm_truth.hold_from_rest(float(pybamm_truth.flight(seed, minutes, soc0).soc[-1]),
+                                       i_true, horizon)
+
+    def speed_up(run):
+        """How much faster the voltage falls in the last 5 % of the horizon than from
+        the middle to there (V/s over V/s)."""
+        mid, last = (int(np.searchsorted(run.t_s, f * horizon)) for f in (0.5, 0.95))
+        v, t = run.voltage_v, run.t_s
+        return ((v[last] - v[-1]) / (t[-1] - t[last])) / ((v[mid] - v[last]) / (t[last] - t[mid]))
+
+    assert after.electrolyte_min_mol_m3[0] < 500.0  # of 1000 at rest: the flight's
+    assert after.electrolyte_min_mol_m3[-1] < 50.0
+    assert speed_up(after) > 2.0
+    assert rest.electrolyte_min_mol_m3[-1] > 300.0
+    assert speed_up(rest) < 1.5
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("soc, v_min", [
     (0.85, 3.4), (0.6, 3.5), (0.35, 3.3),  # -0.2 %, -0.7 %, +0.8 % (the ECM: -28, -17, -17 %)
     pytest.param(0.23, 3.2, marks=pytest.mark.xfail(strict=True, reason=(
