@@ -136,6 +136,7 @@ class Flight:
     returned_by: str = "-"  # "way home" (the re-planned path uploaded) or "RTL" (the vehicle's own)
     max_alt_after_warning_m: float | None = None
     turnaround_s: float | None = None  # vehicle s from the return command to the way home's start
+    turnaround_priced_s: tuple[float, float] | None = None  # learnt from the link (min, max over samples)
     wall_s: float = 0.0
     error: str = ""
     # where a return's shortfall comes from, at the warning acted on (J): the decision's
@@ -178,6 +179,8 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
     out.reserve_power_w = float(decision.decision.usable.power_w) if decision.decision is not None \
         else float(decision.planner.power_w)
     out.ticks = len(decision.ticks)
+    if decision.link is not None:
+        out.turnaround_priced_s = decision.planner.turnaround_range()
     if driver is not None and out.outcome.startswith("returned home"):
         uploaded = any(m.startswith("flying home ") for m in driver.messages)  # around, or straight
         out.returned_by = "way home" if uploaded else "RTL"
@@ -365,6 +368,7 @@ def main() -> int:
             "go_before_arming": acted.go, "warned_at_m": acted.warned_at_m, "warned_item": acted.warned_item,
             "warned_t_s": acted.warned_t_s, "point_flown_out_m": point, "warning_before_point": before,
             "outcome": acted.outcome, "returned_by": acted.returned_by, "turnaround_s": acted.turnaround_s,
+            "turnaround_priced_s": acted.turnaround_priced_s,
             "max_alt_after_warning_m": acted.max_alt_after_warning_m, "reserve_wh": acted.reserve_j / 3600, "landed_left_wh": acted.landed_left_j / 3600,
             "landed_from_home_m": acted.landed_from_home_m, "reserve_kept": kept, "ok": ok,
             "unacted_outcome": unacted.outcome, "unacted_warned_at_m": unacted.warned_at_m,
@@ -388,7 +392,10 @@ def main() -> int:
                                                           f"returned by {acted.returned_by}, up to "
                                                           f"{_fmt(acted.max_alt_after_warning_m)} m"
                                                           + ("" if acted.turnaround_s is None else
-                                                             f", {acted.turnaround_s:.1f} s to start")),
+                                                             f", {acted.turnaround_s:.1f} s to start")
+                                                          + ("" if acted.turnaround_priced_s is None else
+                                                             f" (priced {acted.turnaround_priced_s[0]:.1f}-"
+                                                             f"{acted.turnaround_priced_s[1]:.1f})")),
                      _fmt(unacted.landed_left_j / 3600, 2), unacted.error or ("yes" if below else "no"),
                      "yes" if ok else "NO"))
     print(format_table(["set", "case", "seed", "SOC0", "weak cell (i: Q, R)", "pre-arm", "warned at (m)",

@@ -31,7 +31,7 @@ from battery.estimator import PackEstimator
 from battery.pack import PackSpec
 from gcs.decision.go import DEFAULT_RESERVE_PCT, GoDecision, decide
 from gcs.decision.needed import CALM, Wind, needed_remaining
-from gcs.decision.pnr import PnrPlanner, PnrStatus
+from gcs.decision.pnr import LinkTiming, PnrPlanner, PnrStatus
 from gcs.decision.usable import CellStates, usable_lower_j
 from gcs.decision.wind import VEHICLE, WindInUse, differs, wind_in_use
 from gcs.decision.wind_residual import PowerCurve, PowerSamples, ResidualWind, fit_residual_wind
@@ -92,6 +92,7 @@ class FlightDecision:
         self.map_known = obstacle_map is not None
         self.free = mission_free_space(mission, profile, obstacle_map)
         self._planner: PnrPlanner | None = None  # set up on first use (the home re-plans)
+        self.link: LinkTiming | None = None  # this flight's link, measured (learn_link)
         self.reserve_j: float | None = None  # fixed by pre_arm (or the first tick)
         self.decision: GoDecision | None = None
         self.status: PnrStatus | None = None
@@ -106,7 +107,16 @@ class FlightDecision:
     def planner(self) -> PnrPlanner:
         if self._planner is None:
             self._planner = PnrPlanner(self.mission, self.profile, self.free, self.wind)
+            if self.link is not None:
+                self._planner.learn_link(self.link)
         return self._planner
+
+    def learn_link(self, link: LinkTiming) -> None:
+        """Price the way home's turn-around from this flight's link (the pre-flight upload
+        and start, `FlightDriver`), not the TURNAROUND_S constant."""
+        self.link = link
+        if self._planner is not None:
+            self._planner.learn_link(link)
 
     def follow(self, flight_state: Callable[[], FlightState | None]) -> None:
         """Read the vehicle's wind estimate from the `gcs.live.state.FlightState` this returns
@@ -196,6 +206,10 @@ class FlightDecision:
         out: dict[str, Any] = {"map_known": self.map_known, "wind_mps": self.wind.speed_mps,
                                "wind_from_deg": self.wind.from_deg, "wind": self.wind_used.as_dict(),
                                "wind_reprices": self.reprices}
+        if self._planner is not None:  # the turn-around: learnt from this link, or the constant
+            lo, hi = self._planner.turnaround_range()
+            out["turnaround_s"] = [lo, hi]
+            out["turnaround_from"] = "this link" if self.link is not None else "TURNAROUND_S"
         if self.decision is not None:
             out.update({f"preflight_{k}": v for k, v in self.decision.as_dict().items()
                         if k in ("go", "verdict", "reason", "needed_upper_wh", "usable_lower_wh",

@@ -51,10 +51,36 @@ from planner.visibility import visibility_path
 SAMPLE_M = 15.0  # sample spacing along the mission (m); a leg shorter than this: its ends
 # Before the way home starts the vehicle hovers: FlightDriver.return_home holds until it has
 # stopped (braking from cruise, a few seconds), then uploads the way home, reads it back and
-# starts it. Priced as this long a hover at every sample. Measured from the return command
-# to the start (vehicle time): 9.4 s on the built-in vehicle at 10x, where the upload's wall
-# time counts ten times; unpriced, it was the 0.4 Wh by which a flown return missed the reserve.
+# starts it. Priced as a hover of this long at every sample until the flight's own link has
+# been measured (`LinkTiming`, from the pre-flight upload and start). Measured from the return
+# command to the start (vehicle time): 9.4 s on the built-in vehicle at 10x, where the
+# upload's wall time counts ten times; unpriced, it was the 0.4 Wh by which a flown return
+# missed the reserve.
 TURNAROUND_S = 10.0
+
+
+@dataclass(frozen=True)
+class LinkTiming:
+    """This flight's link, measured on the ground (vehicle seconds): the pre-flight mission
+    upload with its read-back, for `items` items, and the start command's acknowledgement."""
+
+    upload_s: float
+    items: int
+    start_s: float
+
+    def upload_for(self, items: np.ndarray) -> np.ndarray:
+        """An upload of `items` items on this link: the mission protocol sends and reads back
+        one item per request, plus the count and the ACK (about one item's worth), so its
+        time scales with items + 1."""
+        return self.upload_s * (np.asarray(items, float) + 1.0) / (self.items + 1.0)
+
+
+def braking_s(profile: VehicleProfile) -> float:
+    """Hold from cruise to a stop: the cruise speed at the profile's deceleration, and the
+    jerk-limited ramp into and out of it (PX4's MPC_JERK_AUTO) when the profile has one."""
+    f = profile.flight
+    ramp = f.a_max_mps2 / f.jerk_mps3 if f.jerk_mps3 > 0 else 0.0
+    return f.v_max_mps / max(f.a_max_mps2, 1e-6) + ramp
 MAX_SAMPLES = 400  # a longer mission is sampled more coarsely (set-up time grows with samples)
 
 
@@ -114,7 +140,8 @@ class PnrPlanner:
         assert isinstance(model, PhysicsModel)
         self.model, self.free, self.frame, self.wind, self.margin = model, free, free.frame, wind, margin
         self.lead_s = lead_s  # --auto-return commands the return this long before the point
-        self.turnaround_legs = [(turnaround_s, 0.0)]  # the hover before the way home (see TURNAROUND_S)
+        self.turnaround_s: float | np.ndarray = turnaround_s  # the hover before each way home (s)
+        self.link: LinkTiming | None = None  # set by learn_link: the turn-around from this link
         self.home_xy = np.array(self.frame.to_local(mission.home_lat, mission.home_lon), float)
         self._path_from_mission(mission)
         self._sample_path(sample_m)
@@ -191,7 +218,10 @@ class PnrPlanner:
         self._home = [still_air_path(m, path, alt, alt, True) for path in self.home_paths]
         self._home_model_j = np.array([h.model_j for h in self._home])
         self._home_legs = PathLegs(m, self.home_paths)
-        self._turnaround_model_j = vertical_cost(m, self.turnaround_legs)[1]
+        self._hover_model_w = vertical_cost(m, [(1.0, 0.0)])[1]  # a hover's energy is linear in its time
+        # the items of each way home as uploaded (FlightDecision.return_mission): the speed,
+        # a waypoint per vertex after the start, the landing
+        self.home_items = np.array([len(path) + 1 for path in self.home_paths])
         self.vertex_t = np.concatenate([[0.0], np.cumsum(self._t_leg)])
         self.samples_t = np.interp(self.samples_s, self.vertex_s, self.vertex_t)
 
@@ -215,8 +245,23 @@ class PnrPlanner:
             if key not in by_legs:
                 by_legs[key] = vertical_wind_j(m, h.vertical_legs, wind)
         vertical = np.array([by_legs[tuple(h.vertical_legs)] for h in self._home])
-        self.turnaround_j = (self._turnaround_model_j + vertical_wind_j(m, self.turnaround_legs, wind)) * k
+        hover_w = (self._hover_model_w + vertical_wind_j(m, [(1.0, 0.0)], wind)) * k
+        self.turnaround_j = hover_w * np.asarray(self.turnaround_s, float)  # per sample once learnt
         self.home_j = (self._home_model_j + self._home_legs.wind_j(m, wind) + vertical) * k + self.turnaround_j
+
+    def turnaround_range(self) -> tuple[float, float]:
+        """The shortest and longest turn-around priced over the samples (s)."""
+        t = np.atleast_1d(np.asarray(self.turnaround_s, float))
+        return float(t.min()), float(t.max())
+
+    def learn_link(self, link: LinkTiming) -> None:
+        """Price the turn-around from this flight's link instead of TURNAROUND_S: at every
+        sample the braking (`braking_s`), that sample's way home uploaded on this link
+        (`LinkTiming.upload_for` its items) and the start, as a hover; the tables priced
+        again (a few ms)."""
+        self.link = link
+        self.turnaround_s = braking_s(self.profile) + link.upload_for(self.home_items) + link.start_s
+        self.set_wind(self.wind)
 
     def _at(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(s, self.vertex_s, values[:, j]) for j in range(values.shape[1])])

@@ -226,6 +226,7 @@ class FlightDriver:
         self._pnr_said: tuple[bool, int] | None = None
         self._returning_home: str | None = None  # why it was sent home (the outcome says it)
         self.returning_by: str | None = None  # PRICED_WAY_HOME or VEHICLE_RTL once commanded
+        self._link_upload: tuple[float, int] | None = None  # the last mission upload: vehicle s, items
         self.upload_report: Any = None
         self.outcome = "not started"
         self.messages: list[str] = []  # everything said to the operator
@@ -427,7 +428,10 @@ class FlightDriver:
             texts_before = state.status_total
             if self.fence is not None:  # first: the vehicle checks the mission against it
                 await self._upload_fence(link)
+            sent_at = state.vehicle_s
             report = await link.upload(mission, moved)
+            if sent_at is not None and state.vehicle_s is not None and self._returning_home is None:
+                self._link_upload = (state.vehicle_s - sent_at, int(report.items))  # the turn-around's
             state.upload_fraction = None
             refusal = await self._mission_verdict(texts_before)
         finally:
@@ -691,10 +695,13 @@ class FlightDriver:
         s = self.state
         texts_before = s.status_total
         result, reason = "ACCEPTED", None
+        asked_at = s.vehicle_s
         try:
             await self._acknowledged("start")
         except CommandRefused as exc:
             result, reason = exc.result, exc.status_text
+        else:
+            self._learn_link(asked_at)
 
         def in_mission() -> bool:
             return mode_is(s.mode, "MISSION")
@@ -729,6 +736,24 @@ class FlightDriver:
             if await self._safely("disarm") and not await self._shows(lambda st: not st.armed):
                 self._say("disarm: the vehicle acknowledged it but still reports armed")
         raise StartRefused(result, reason)
+
+    def _learn_link(self, start_asked_at: float | None) -> None:
+        """The way home's turn-around priced from this link (gcs.decision.pnr.LinkTiming):
+        the pre-flight upload and the start just acknowledged, in vehicle seconds, as the
+        way home will be uploaded and started in flight."""
+        s = self.state
+        if self.decision is None or self._link_upload is None or start_asked_at is None or s.vehicle_s is None:
+            return
+        from gcs.decision.pnr import LinkTiming
+
+        upload_s, items = self._link_upload
+        link = LinkTiming(upload_s, items, s.vehicle_s - start_asked_at)
+        self.decision.learn_link(link)
+        lo, hi = self.decision.planner.turnaround_range()
+        self.note("link_timing", {"upload_s": round(upload_s, 2), "items": items, "start_s": round(link.start_s, 2),
+                                  "turnaround_s": [round(lo, 2), round(hi, 2)]})
+        self._say(f"the way home's turn-around priced from this link: {lo:.1f}-{hi:.1f} s (upload of "
+                  f"{items} items {upload_s:.1f} s, start {link.start_s:.1f} s, vehicle time)")
 
     async def _acknowledged(self, name: str) -> None:
         try:
@@ -954,7 +979,7 @@ class FlightDriver:
         if not await self._upload_and_start_way_home(back):
             return False
         self.returning_by = PRICED_WAY_HOME
-        if asked_at is not None and s.vehicle_s is not None:  # priced as TURNAROUND_S of hover
+        if asked_at is not None and s.vehicle_s is not None:  # priced as the turn-around's hover
             self.note("way_home_turnaround_s", round(s.vehicle_s - asked_at, 2))
             self._say(f"stopping and taking the way home took {s.vehicle_s - asked_at:.1f} s (vehicle time)")
         return True

@@ -91,6 +91,10 @@ def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
     assert any("point of no return" in m for m in driver.messages)
     # nothing in the way: the straight way home the PNR priced is uploaded, not the vehicle's RTL
     assert any(m.startswith("flying home along the planned way") for m in driver.messages), driver.messages
+    # the turn-around priced from this link (its pre-flight upload and start), not the constant
+    link = driver.decision.link
+    assert link is not None and link.upload_s > 0 and link.items == len(mission.items), driver.messages
+    assert any(m.startswith("the way home's turn-around priced from this link") for m in driver.messages)
     s = driver.state
     x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
     assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
