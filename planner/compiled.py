@@ -687,18 +687,54 @@ def _near_shadows(hx: float, hy: float, xs: np.ndarray, verts: np.ndarray, centr
 
 
 @compiled
-def _in_shadow(dx: float, dy: float, shadows: np.ndarray, m: int, shadow_margin: float) -> bool:
-    """Does the segment from the point along (dx, dy) pass right through one of the m
-    shadows `_near_shadows` listed (FreeSpace._shadowed's second half: surely blocked)?"""
-    length = math.hypot(dx, dy)
+def _shadow_blocks(dx: float, dy: float, length: float, shadows: np.ndarray, q: int, shadow_margin: float) -> bool:
+    """Does the segment of this length from the point along (dx, dy) pass right through
+    shadow q of a `_near_shadows` list (FreeSpace._shadowed's second half: surely blocked)?"""
+    far = shadows[q, 4]
+    if length <= far:
+        return False
+    tol = shadow_margin * length * far
+    return dy * shadows[q, 0] - dx * shadows[q, 1] > tol and dx * shadows[q, 3] - dy * shadows[q, 2] > tol
+
+
+@compiled
+def _shadow_hit(dx: float, dy: float, length: float, shadows: np.ndarray, m: int, shadow_margin: float,
+                first: int) -> int:
+    """Which of the m shadows blocks the segment (`_shadow_blocks`; -1: none), shadow `first`
+    looked at first (the last one that blocked: neighbouring lines are mostly blocked by the
+    same)."""
+    if 0 <= first < m and _shadow_blocks(dx, dy, length, shadows, first, shadow_margin):
+        return first
     for q in range(m):
-        far = shadows[q, 4]
-        if length <= far:
+        if q != first and _shadow_blocks(dx, dy, length, shadows, q, shadow_margin):
+            return q
+    return -1
+
+
+@compiled
+def _cell_shadow(cx: float, cy: float, radius: float, shadows: np.ndarray, m: int, shadow_margin: float,
+                 first: int) -> int:
+    """Which of the m shadows (a `_near_shadows` list) holds the whole disc of this radius
+    round (cx, cy) (relative to the point), so that `_shadow_blocks` blocks the segment to
+    every point in it (-1: none; shadow `first` looked at first). A point p of the disc is
+    at most `radius` from its centre c: cross(lo, p) >= cross(lo, c) - |lo| radius, and its
+    tolerance is at most that of the disc's farthest point. Twice the tolerance, a grown
+    radius and a micrometre more than the farthest vertex leave room for rounding."""
+    length = math.hypot(cx, cy)
+    radius = radius * (1.0 + 1e-9) + 1e-6
+    for n in range(-1, m):
+        q = first if n < 0 else n
+        if q < 0 or q >= m or (n >= 0 and q == first):
             continue
-        tol = shadow_margin * length * far
-        if dy * shadows[q, 0] - dx * shadows[q, 1] > tol and dx * shadows[q, 3] - dy * shadows[q, 2] > tol:
-            return True
-    return False
+        far = shadows[q, 4]
+        if length - radius <= far + 1e-6:
+            continue
+        tol = 2.0 * shadow_margin * (length + radius) * far
+        lo_x, lo_y, hi_x, hi_y = shadows[q, 0], shadows[q, 1], shadows[q, 2], shadows[q, 3]
+        if (cy * lo_x - cx * lo_y > tol + radius * math.hypot(lo_x, lo_y)
+                and cx * hi_y - cy * hi_x > tol + radius * math.hypot(hi_x, hi_y)):
+            return q
+    return -1
 
 
 @compiled
@@ -834,7 +870,11 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
             inx, iny = hx - nodes[prev[j], 0], hy - nodes[prev[j], 1]
             ax, ay, bx, by = rel_before[j, 0], rel_before[j, 1], rel_after[j, 0], rel_after[j, 1]
             wrap = 1.0 if inx * (ay + by) - iny * (ax + bx) >= 0 else -1.0
-        # the candidates, in the order planner.visibility._Grid.candidates lists them
+        shadows = -1  # the shadows near this node, listed when a first cell or line needs them
+        casts = casters = 0  # the shadows of the polygons that blocked this expansion's lines
+        last_near = last_cast = -1
+        # the candidates, in the order planner.visibility._Grid.candidates lists them (but for
+        # cells wholly in a shadow near the node)
         m = 0
         if not use_grid:
             for k in range(1, n):
@@ -877,6 +917,15 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                     s = c0 + np.searchsorted(cell_row[c0:c1], row0, side="left")
                     e = c0 + np.searchsorted(cell_row[c0:c1], row1, side="right")
                     for c in range(s, e):
+                        if use_shadows:
+                            if shadows < 0:
+                                shadows = _near_shadows(hx, hy, shadow_xs, shadow_verts, shadow_centres,
+                                                        shadow_boxes, half_width, reach, near)
+                            hit = _cell_shadow(cell_centre[c, 0] - hx, cell_centre[c, 1] - hy, radius, near, shadows,
+                                               shadow_margin, last_near)
+                            if hit >= 0:  # each of its nodes would be found in that shadow
+                                last_near = hit
+                                continue
                         m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, budget, radius, cell_centre,
                                        cell_to_goal, cell_start, cell_stop, cand, m)
         scale_in = 0.0
@@ -884,8 +933,6 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
             scale_in = math.hypot(inx, iny)
             side_in = (inx * ay - iny * ax) + (inx * by - iny * bx)
             ab2 = (math.hypot(ax, ay) + math.hypot(bx, by)) ** 2
-        shadows = -1  # the shadows near this node, listed when a first sight line needs them
-        casts = casters = 0  # the shadows of the polygons that blocked this expansion's lines
         unsure = 0
         for q in range(m):
             k = cand[q]
@@ -910,9 +957,13 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                 if shadows < 0:
                     shadows = _near_shadows(hx, hy, shadow_xs, shadow_verts, shadow_centres, shadow_boxes,
                                             half_width, reach, near)
-                if _in_shadow(dx, dy, near, shadows, shadow_margin):
+                hit = _shadow_hit(dx, dy, length, near, shadows, shadow_margin, last_near)
+                if hit >= 0:
+                    last_near = hit
                     continue
-                if _in_shadow(dx, dy, cast, casts, shadow_margin):
+                hit = _shadow_hit(dx, dy, length, cast, casts, shadow_margin, last_cast)
+                if hit >= 0:
+                    last_cast = hit
                     continue
             tag += 1
             s, p = _segment_blocker(hx, hy, nodes[k, 0], nodes[k, 1], edges, first_edge, boxes, grid, cell_first,

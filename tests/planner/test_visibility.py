@@ -212,7 +212,8 @@ def test_a_blocking_polygons_shadow_only_blocks_lines_that_cross_it(seed):
             lines = shapely.linestrings(np.stack([np.repeat(here[None], len(targets), 0), targets], axis=1))
             crosses = shapely.intersects(part, lines)
             far = np.hypot(*(targets - here).T) > out[0, 4]
-            shadow = np.array([compiled._in_shadow(dx, dy, out, 1, freespace.SHADOW_MARGIN) for dx, dy in targets - here])
+            shadow = np.array([compiled._shadow_hit(dx, dy, float(np.hypot(dx, dy)), out, 1, freespace.SHADOW_MARGIN, -1) >= 0
+                               for dx, dy in targets - here])
             assert not np.any(shadow & ~crosses)
             blocked, crossing = blocked + int(shadow.sum()), crossing + int((crosses & far).sum())
     assert blocked > 0.5 * crossing > 0
