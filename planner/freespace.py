@@ -91,9 +91,18 @@ class FreeSpace:
         self._inner = self.obstacles.buffer(-TOUCH_M) if not self.obstacles.is_empty else self.obstacles
         self._outer = self.boundary.buffer(TOUCH_M)
         self._has_inner = not self._inner.is_empty
-        self.free = self.boundary.difference(self.obstacles)
-        for g in (self._inner, self._outer, self.free):
+        for g in (self._inner, self._outer):
             shapely.prepare(g)
+
+    @property
+    def free(self) -> BaseGeometry:
+        """The free space (boundary minus buffers), prepared; made when first asked for (on a
+        city map the difference costs a fraction of a second, and most plans never ask)."""
+        if "_free" not in self.__dict__:
+            self.__dict__["_free"] = self.boundary.difference(self.obstacles)
+            shapely.prepare(self.__dict__["_free"])
+        free: BaseGeometry = self.__dict__["_free"]
+        return free
 
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Vectorised: is each segment a[i] -> b[i] collision-free?

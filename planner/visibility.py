@@ -370,27 +370,41 @@ def corner_vertices(fs: FreeSpace) -> Corners:
     cached = fs.__dict__.get("_corners")
     if cached is not None:
         return cached
-    # (ring, is the obstacle inside it?)
-    rings = [(fs.boundary.exterior, False), *((r, True) for r in fs.boundary.interiors)]
+    # the rings, and whether the obstacle is inside each one
+    rings = [fs.boundary.exterior, *fs.boundary.interiors]
+    inside = [False] * len(rings)
     for piece in fs.pieces:
-        rings.extend([(piece.exterior, True), *((r, False) for r in piece.interiors)])
-    parts = [_convex_corners(np.asarray(ring.coords)[:-1], inside) for ring, inside in rings]
-    xy, before, after = (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, 2)) for k in range(3))
+        rings.extend([piece.exterior, *piece.interiors])
+        inside.extend([True] + [False] * len(piece.interiors))
+    xy, before, after = _convex_corners(rings, np.array(inside))
     keep = _on_edge(fs, xy)
     corners = Corners(xy[keep], before[keep], after[keep])
     fs.__dict__["_corners"] = corners
     return corners
 
 
-def _convex_corners(v: np.ndarray, obstacle_inside: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(vertices, previous, next) of one ring, only where the obstacle's angle is at most
-    180 degrees (straight vertices are kept: a path may run along them)."""
-    before, after = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+def _convex_corners(rings: list, obstacle_inside: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, previous, next) of every ring in turn, only where the obstacle's angle is at
+    most 180 degrees (straight vertices are kept: a path may run along them). All rings in
+    one set of numpy calls (a city has thousands)."""
+    coords, ring = shapely.get_coordinates(np.array(rings, dtype=object), return_index=True)
+    count = np.bincount(ring, minlength=len(rings))
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    pos = np.arange(len(coords)) - first[ring]
+    is_open = pos < count[ring] - 1  # each ring without its closing point
+    v, ring, pos = coords[is_open], ring[is_open], pos[is_open]
+    n = count - 1
+    start = np.concatenate([[0], np.cumsum(n)[:-1]])
+    at = np.arange(len(v))
+    before = v[np.where(pos == 0, start[ring] + n[ring] - 1, at - 1)]
+    after = v[np.where(pos == n[ring] - 1, start[ring], at + 1)]
     e_in, e_out = v - before, after - v
-    orientation = np.sign(np.sum(_cross(v, after)))  # +1: counter-clockwise ring
-    turn = _cross(e_in, e_out) * orientation  # > 0: the ring's own polygon is convex here
-    if not obstacle_inside:
-        turn = -turn
+    area = _cross(v, after)
+    # +1: counter-clockwise ring (each ring's own sum, as np.sum adds it)
+    orientation = np.array([np.sign(np.sum(area[s:s + k])) for s, k in zip(start.tolist(), n.tolist(), strict=True)])
+    side = np.where(obstacle_inside, 1.0, -1.0)
+    turn = _cross(e_in, e_out) * orientation[ring]  # > 0: the ring's own polygon is convex here
+    turn = np.where(side[ring] > 0, turn, -turn)
     scale = np.hypot(e_in[:, 0], e_in[:, 1]) * np.hypot(e_out[:, 0], e_out[:, 1])
     keep = turn >= -1e-9 * scale
     return v[keep], before[keep], after[keep]
