@@ -11,8 +11,9 @@ wherever enumeration finishes (each enumeration is cut at a time limit).
 
 Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only [--compare-old | --compare-rev REV]] [--json]
 (--compare-old: the speed targets also with the visibility search as it was before issue 13's
-shadows and column bands, `old_search`, side by side; --compare-rev REV: the demo and 1000
-obstacles also planned by the planner package of git revision REV, in a child process.)
+shadows and column bands, `old_search`, side by side; --compare-rev REV: the demo, 1000
+obstacles and the city also planned by the planner package of git revision REV, in a child
+process.)
 Prints tables, then as its last line one JSON object of the figures (--json: only that).
 """
 
@@ -298,11 +299,12 @@ def _demo_and_largest(profile) -> tuple[dict, dict]:
     return demo, largest
 
 
-def revision_child(rev: str, timeout_s: float = 900.0) -> dict | None:
-    """The demo (best of 7) and 1000 random obstacles (best of 2) planned in a child process
-    by the `planner` package as it was at git revision `rev` (extracted with `git archive`
-    into a temporary folder put first on the path; the maps and this script are today's).
-    None, with one line saying why, when the revision or the child fails."""
+def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.0) -> dict | None:
+    """The demo (best of 7) and 1000 random obstacles (best of 2), and the city of `city_n`
+    footprints once, planned in a child process by the `planner` package as it was at git
+    revision `rev` (extracted with `git archive` into a temporary folder put first on the
+    path; the maps and this script are today's). None, with one line saying why, when the
+    revision or the child fails."""
     repo = os.path.dirname(_HERE)
     archive = subprocess.run(["git", "-C", repo, "archive", rev, "planner"], capture_output=True, check=False)
     if archive.returncode != 0:
@@ -312,7 +314,8 @@ def revision_child(rev: str, timeout_s: float = 900.0) -> dict | None:
         subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
         env = {**os.environ, "PYTHONPATH": tmp + os.pathsep + os.environ.get("PYTHONPATH", "")}
         try:
-            child = subprocess.run([sys.executable, os.path.abspath(__file__), "--speed-child", tmp], env=env,
+            city = ["--speed-child-city", str(city_n)] if city_n else []
+            child = subprocess.run([sys.executable, os.path.abspath(__file__), "--speed-child", tmp, *city], env=env,
                                    capture_output=True, text=True, timeout=timeout_s, check=False)
         except subprocess.TimeoutExpired:
             print(f"--compare-rev {rev}: did not finish within {timeout_s:g} s")
@@ -323,14 +326,17 @@ def revision_child(rev: str, timeout_s: float = 900.0) -> dict | None:
     return json.loads(child.stdout.strip().splitlines()[-1])
 
 
-def _speed_child(folder: str) -> dict:
+def _speed_child(folder: str, city_n: int | None) -> dict:
     """`revision_child`'s side: refuses to measure a planner imported from anywhere else."""
     import planner
 
     if not os.path.abspath(planner.__file__).startswith(os.path.abspath(folder)):
         raise SystemExit(f"planner imported from {planner.__file__}, not from {folder}")
     demo, largest = _demo_and_largest(load_profile())
-    return {"demo": demo, "random_1000": largest}
+    out = {"demo": demo, "random_1000": largest}
+    if city_n:
+        out["city"] = city_run(city_n)
+    return out
 
 
 def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int | None, city_timeout_s: float | None,
@@ -338,18 +344,21 @@ def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int 
     """The issue's three speed targets side by side (default method, planner CPU time):
     the demo map (<= 50 ms), 1000 random obstacles (<= 2 s), the city (<= 10 s, <= 1 GB).
     Figures already measured are passed in; missing ones are measured here. `compare_old`:
-    each also with `old_search` (column `old CPU s`); `compare_rev`: the demo and 1000 obstacles
-    also planned by the planner package of that git revision (`revision_child`, same column)."""
+    each also with `old_search` (column `old CPU s`); `compare_rev`: the demo, 1000 obstacles
+    and the city also planned by the planner package of that git revision (`revision_child`,
+    same column)."""
     if demo is None or largest is None:
         demo, largest = _demo_and_largest(profile)
     if city is None and city_n:
         city = city_child(city_n, city_timeout_s or 600.0)
     old: dict[str, float | None] = {}
     if compare_rev:
-        before_rev = revision_child(compare_rev)
+        before_rev = revision_child(compare_rev, city_n)
         if before_rev is not None:
             old = {"demo": before_rev["demo"]["cpu_eepp_time_s"],
                    "random_1000": before_rev["random_1000"]["cpu_eepp_time_s"]}
+            if "city" in before_rev:
+                old[f"city_{city_n}"] = before_rev["city"]["cpu_total_s"]
     if compare_old:
         with old_search():
             old_demo, old_largest = _demo_and_largest(profile)
@@ -399,9 +408,11 @@ def main() -> None:
     ap.add_argument("--compare-old", action="store_true",
                     help="with --speed-only: also with the visibility search before issue 13's speed work")
     ap.add_argument("--compare-rev", metavar="REV",
-                    help="with --speed-only: also the demo and 1000 obstacles planned by the planner of git revision REV")
+                    help="with --speed-only: also the demo, 1000 obstacles and the city planned by the planner of "
+                         "git revision REV")
     ap.add_argument("--json", action="store_true", help="print only the one JSON object, no tables")
     ap.add_argument("--speed-child", metavar="DIR", help=argparse.SUPPRESS)  # revision_child's process
+    ap.add_argument("--speed-child-city", type=int, metavar="N", help=argparse.SUPPRESS)  # ... and its city
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     ap.add_argument("--old-search", action="store_true", help=argparse.SUPPRESS)  # ... with old_search
     args = ap.parse_args()
@@ -410,7 +421,7 @@ def main() -> None:
     if args.compare_old and args.compare_rev:
         ap.error("--compare-old or --compare-rev, not both (they share a column)")
     if args.speed_child:
-        print(json.dumps(_speed_child(args.speed_child), default=_plain))
+        print(json.dumps(_speed_child(args.speed_child, args.speed_child_city), default=_plain))
         return
     if args.city_only:
         print(json.dumps(city_run(args.city_only, old=args.old_search)))
