@@ -4,6 +4,10 @@ From one of our recordings (`gcs.logs.read_flight`: the .tlog and its sidecar, w
 the mission, the profile's pack and the map), the pack estimator is run over the battery
 samples and, once a second of vehicle time, the same update as in flight
 (`gcs.decision.live.FlightDecision.tick`) with the recorded position and MISSION_CURRENT.
+The wind is priced as in flight: the vehicle's recorded WIND_COV where it sent one, else the
+wind fitted to the power residual (`gcs.decision.wind_residual`) over the recorded V x I and
+the ground velocity (differenced from the recorded positions: the series keeps no velocity),
+kept as the flight state keeps them (`FlightState.power_window`), else the given wind.
 """
 
 from __future__ import annotations
@@ -22,9 +26,12 @@ from battery.measurement import Measurement
 from battery.pack import PackSpec
 from gcs.decision.live import FlightDecision
 from gcs.decision.needed import CALM, Wind
+from gcs.decision.wind import RESIDUAL
+from gcs.decision.wind_residual import ResidualWind
 from gcs.errors import UserError
 from gcs.link.decode import wind_estimate
 from gcs.link.events import WindEstimate
+from gcs.live.state import FlightState
 from gcs.logs.frames import FrameWalk
 from gcs.logs.series import FlightSeries
 from gcs.logs.sidecar import map_rings, pack_section
@@ -51,6 +58,8 @@ class PnrTrack:
     map_known: bool = False
     wind: dict[str, Any] | None = None  # the wind in use at the last update (gcs.decision.wind.WindInUse)
     wind_reprices: int = 0
+    wind_source: list[str] = field(default_factory=list)  # per update: vehicle, power residual, user, none
+    last_residual: ResidualWind | None = None  # the last power-residual fit priced with
     battery_data: str = "cells and current"  # what the pack was judged from
 
     @property
@@ -131,7 +140,8 @@ def recorded_winds(series: FlightSeries) -> list[WindEstimate]:
 def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind: Wind = CALM,
               reserve_pct: float = 20.0) -> PnrTrack:
     """The point of no return over a recorded flight (`gcs.logs.FlightSeries` with our sidecar),
-    priced as in flight: with the vehicle's recorded wind estimate where it sent one, else `wind`."""
+    priced as in flight: with the vehicle's recorded wind estimate where it sent one, else
+    the power residual's wind where it is observable, else `wind`."""
     profile = profile or load_profile()
     section = pack_section(series.sidecar) or profile.pack
     spec = PackSpec.from_profile_section(section)
@@ -147,6 +157,10 @@ def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind:
     cells = b.cell_voltages_v
     winds = recorded_winds(series)
     wind_t = np.array([w.vehicle_s for w in winds], float)
+    state = FlightState()  # what the decision reads in flight: the wind and the power window
+    decision.follow(lambda: state)
+    velocities = _ground_velocities(pos)
+    fed = 0
     for k in range(len(b)):
         t = float(b.t_s[k])
         current = float(b.current_a[k])
@@ -154,6 +168,13 @@ def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind:
                         None if cells is None else [None if math.isnan(v) else float(v) for v in cells[k]],
                         float(b.pack_voltage_v[k]))
         est.update(m)
+        while fed < len(velocities) and velocities[fed][0] <= t:
+            state.power_window.velocity(*velocities[fed])
+            fed += 1
+        if not math.isnan(current) and armed_from is not None and t >= armed_from:
+            i = min(int(np.searchsorted(pos.t_s, t)), len(pos) - 1)
+            # in the air: the recording has no landed state per sample; above 1 m from take-off
+            state.power_window.power(t, float(b.pack_voltage_v[k]) * current, float(pos.z_m[i]) > 1.0)
         if armed_from is None or t < armed_from:
             continue
         if decision.reserve_j is None:
@@ -166,10 +187,14 @@ def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind:
             item = int(ms.seq[j]) if j >= 0 else None
         where = (float(pos.lat_deg[i]), float(pos.lon_deg[i]), float(pos.z_m[i]))
         w = int(np.searchsorted(wind_t, t, side="right")) - 1
-        st = decision.tick(t, where, item, est, winds[w] if w >= 0 else None)
+        state.wind, state.vehicle_s = (winds[w] if w >= 0 else None), t
+        st = decision.tick(t, where, item, est)
         if st is None:
             continue
         track.t_s.append(t)
+        track.wind_source.append(decision.wind_used.source)
+        if decision.wind_used.residual is not None and decision.wind_used.source == RESIDUAL:
+            track.last_residual = decision.wind_used.residual
         track.time_to_pnr_s.append(st.time_to_pnr_s)
         track.crossed.append(st.crossed)
         track.home_wh.append(st.home_j / 3600.0)
@@ -188,6 +213,27 @@ def pnr_track(series: FlightSeries, profile: VehicleProfile | None = None, wind:
     track.wind = decision.wind_used.as_dict()
     track.wind_reprices = decision.reprices
     return track
+
+
+VELOCITY_BASELINE_S = 0.2  # positions at least this far apart give a ground velocity
+
+
+def _ground_velocities(pos: Any) -> list[tuple[float, float, float, float]]:
+    """(t, east, north, up) m/s from the recorded local positions, each differenced from the
+    last position at least VELOCITY_BASELINE_S before it (stamped at the later one, as a
+    telemetry velocity arrives)."""
+    out: list[tuple[float, float, float, float]] = []
+    j = 0
+    for i in range(1, len(pos)):
+        t = float(pos.t_s[i])
+        while j + 1 < i and t - float(pos.t_s[j + 1]) >= VELOCITY_BASELINE_S:
+            j += 1
+        dt = t - float(pos.t_s[j])
+        if dt < VELOCITY_BASELINE_S:
+            continue
+        out.append((t, (float(pos.x_m[i]) - float(pos.x_m[j])) / dt, (float(pos.y_m[i]) - float(pos.y_m[j])) / dt,
+                    (float(pos.z_m[i]) - float(pos.z_m[j])) / dt))
+    return out
 
 
 def _battery_data(series: FlightSeries) -> str:

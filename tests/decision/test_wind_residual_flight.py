@@ -89,7 +89,7 @@ class RecordingDecision(FlightDecision):
         return status
 
 
-async def _fly(vehicle_profile: Path | None = None):
+async def _fly(vehicle_profile: Path | None = None, record_dir: Path | None = None):
     profile = load_profile()
     spec = PackSpec.from_profile_section(profile.pack)
     decision = RecordingDecision(loop_mission(), profile, spec, wind=USER_WIND)
@@ -101,7 +101,7 @@ async def _fly(vehicle_profile: Path | None = None):
 
     options = {"wind": SIMULATED, "param": ["EKF2_DRAG_CTRL=0", *PX4_SPEEDS]}
     driver = await fly_builtin(loop_mission(), profile, decision=decision, on_event=on_event,
-                               vehicle_profile=vehicle_profile, **options)
+                               vehicle_profile=vehicle_profile, record_dir=record_dir, **options)
     return decision, driver, winds
 
 
@@ -121,8 +121,8 @@ def _last_observable(decision: RecordingDecision) -> ResidualWind:
     return fits[-1]
 
 
-def test_the_power_residual_recovers_the_wind_the_vehicle_flies_in():
-    decision, driver, winds = asyncio.run(_fly())
+def test_the_power_residual_recovers_the_wind_the_vehicle_flies_in(tmp_path):
+    decision, driver, winds = asyncio.run(_fly(record_dir=tmp_path))
     assert winds == [] and driver.state.wind is None  # no WIND_COV: the residual is all there is
     assert len(driver.state.power_window) > 100
     # before the window holds several legs it says so and the user's wind stays
@@ -137,6 +137,20 @@ def test_the_power_residual_recovers_the_wind_the_vehicle_flies_in():
     assert decision.reprices >= 1
     assert any(source == RESIDUAL for source, _ in decision.seen)
     assert driver.pnr is not None and ("(power residual, sigma" in driver.pnr.line() or "(--wind)" in driver.pnr.line())
+    # the recording replayed (gcs.decision.replay, `eepp analyze`) prices the same wind the
+    # same way: from its V x I and the ground velocity differenced from its positions
+    from gcs.decision.replay import pnr_track
+    from gcs.logs import read_flight
+
+    track = pnr_track(read_flight(driver.recording_path), wind=USER_WIND)
+    assert RESIDUAL in track.wind_source and track.wind_reprices >= 1, track.wind
+    assert track.wind_source[0] == "user"  # before the window holds several legs, as in flight
+    replayed = track.last_residual
+    assert replayed is not None and replayed.observable
+    print(f"replayed: {replayed.describe()}; priced {residual_wind_bound(replayed).describe()}")
+    assert _one_minimum_is_the_truth(replayed, SPEED_TOLERANCE_MPS, SPEED_TOLERANCE_MPS)
+    assert residual_wind_bound(replayed).speed_mps >= TRUE_SPEED  # what is priced
+    assert replayed.scale is not None and abs(replayed.scale - fit.scale) < 0.05
 
 
 def test_on_a_vehicle_unlike_the_model_the_scale_takes_the_efficiency(tmp_path):
