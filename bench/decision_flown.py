@@ -137,6 +137,7 @@ class Flight:
     max_alt_after_warning_m: float | None = None
     turnaround_s: float | None = None  # vehicle s from the return command to the way home's start
     turnaround_priced_s: tuple[float, float] | None = None  # learnt from the link (min, max over samples)
+    stop_s: float | None = None  # of the turn-around: from the return command to stopped (or the driver's bound)
     wall_s: float = 0.0
     error: str = ""
     # where a return's shortfall comes from, at the warning acted on (J): the decision's
@@ -187,6 +188,8 @@ async def _fly(case: Case, auto_return: bool, speed: float, truth: Path, timeout
         took = [m for m in driver.messages if m.startswith("stopping and taking the way home took ")]
         if took:
             out.turnaround_s = float(took[0].split(" took ")[1].split(" s ")[0])
+            if "stopped in " in took[0]:
+                out.stop_s = float(took[0].split("stopped in ")[1].split(" s")[0])
     for t, item, st in decision.ticks:
         if st.should_return or st.crossed:
             out.warned_at_m, out.warned_item, out.warned_t_s = float(st.along_m), item, float(t)
@@ -368,7 +371,7 @@ def main() -> int:
             "go_before_arming": acted.go, "warned_at_m": acted.warned_at_m, "warned_item": acted.warned_item,
             "warned_t_s": acted.warned_t_s, "point_flown_out_m": point, "warning_before_point": before,
             "outcome": acted.outcome, "returned_by": acted.returned_by, "turnaround_s": acted.turnaround_s,
-            "turnaround_priced_s": acted.turnaround_priced_s,
+            "turnaround_priced_s": acted.turnaround_priced_s, "stop_s": acted.stop_s,
             "max_alt_after_warning_m": acted.max_alt_after_warning_m, "reserve_wh": acted.reserve_j / 3600, "landed_left_wh": acted.landed_left_j / 3600,
             "landed_from_home_m": acted.landed_from_home_m, "reserve_kept": kept, "ok": ok,
             "unacted_outcome": unacted.outcome, "unacted_warned_at_m": unacted.warned_at_m,
@@ -392,7 +395,9 @@ def main() -> int:
                                                           f"returned by {acted.returned_by}, up to "
                                                           f"{_fmt(acted.max_alt_after_warning_m)} m"
                                                           + ("" if acted.turnaround_s is None else
-                                                             f", {acted.turnaround_s:.1f} s to start")
+                                                             f", {acted.turnaround_s:.1f} s to start"
+                                                             + ("" if acted.stop_s is None else
+                                                                f" (stop {acted.stop_s:.1f})"))
                                                           + ("" if acted.turnaround_priced_s is None else
                                                              f" (priced {acted.turnaround_priced_s[0]:.1f}-"
                                                              f"{acted.turnaround_priced_s[1]:.1f})")),

@@ -67,6 +67,11 @@ class LinkTiming:
     upload_s: float
     items: int
     start_s: float
+    stop_within_s: float = math.inf  # the driver plans the way home by then, stopped or not
+
+    def braking(self, profile: VehicleProfile) -> float:
+        """The stop before the way home (`braking_s`), at most as long as the driver waits."""
+        return min(braking_s(profile), self.stop_within_s)
 
     def upload_for(self, items: np.ndarray) -> np.ndarray:
         """An upload of `items` items on this link: the mission protocol sends and reads back
@@ -256,11 +261,11 @@ class PnrPlanner:
 
     def learn_link(self, link: LinkTiming) -> None:
         """Price the turn-around from this flight's link instead of TURNAROUND_S: at every
-        sample the braking (`braking_s`), that sample's way home uploaded on this link
+        sample the braking (`LinkTiming.braking`), that sample's way home uploaded on this link
         (`LinkTiming.upload_for` its items) and the start, as a hover; the tables priced
         again (a few ms)."""
         self.link = link
-        self.turnaround_s = braking_s(self.profile) + link.upload_for(self.home_items) + link.start_s
+        self.turnaround_s = link.braking(self.profile) + link.upload_for(self.home_items) + link.start_s
         self.set_wind(self.wind)
 
     def _at(self, s: np.ndarray, values: np.ndarray) -> np.ndarray:

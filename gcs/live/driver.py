@@ -747,7 +747,7 @@ class FlightDriver:
         from gcs.decision.pnr import LinkTiming
 
         upload_s, items = self._link_upload
-        link = LinkTiming(upload_s, items, s.vehicle_s - start_asked_at)
+        link = LinkTiming(upload_s, items, s.vehicle_s - start_asked_at, stop_within_s=HOLD_STOP_S)
         self.decision.learn_link(link)
         lo, hi = self.decision.planner.turnaround_range()
         self.note("link_timing", {"upload_s": round(upload_s, 2), "items": items, "start_s": round(link.start_s, 2),
@@ -975,13 +975,17 @@ class FlightDriver:
             return False
         asked_at = s.vehicle_s
         await self._stop_to_plan_home()
+        stopped_at = s.vehicle_s
         back = self.decision.return_mission((s.lat_deg, s.lon_deg, s.alt_rel_m or 0.0))
         if not await self._upload_and_start_way_home(back):
             return False
         self.returning_by = PRICED_WAY_HOME
         if asked_at is not None and s.vehicle_s is not None:  # priced as the turn-around's hover
+            stop = None if stopped_at is None else round(stopped_at - asked_at, 2)
             self.note("way_home_turnaround_s", round(s.vehicle_s - asked_at, 2))
-            self._say(f"stopping and taking the way home took {s.vehicle_s - asked_at:.1f} s (vehicle time)")
+            self.note("way_home_stop_s", stop)
+            self._say(f"stopping and taking the way home took {s.vehicle_s - asked_at:.1f} s (vehicle time"
+                      + ("" if stop is None else f"; stopped in {stop:.1f} s") + ")")
         return True
 
     async def _stop_to_plan_home(self) -> None:

@@ -33,7 +33,7 @@ def test_a_slow_link_is_priced_slower_and_the_point_of_no_return_comes_earlier(l
     slow.learn_link(SLOW)
     pf, ps = fast.planner, slow.planner
     # priced on this link: braking + the upload of that sample's way home + the start
-    assert np.allclose(pf.turnaround_s, braking_s(pf.profile) + FAST.upload_for(pf.home_items) + FAST.start_s)
+    assert np.allclose(pf.turnaround_s, FAST.braking(pf.profile) + FAST.upload_for(pf.home_items) + FAST.start_s)
     assert np.all(ps.turnaround_s > pf.turnaround_s)
     assert np.all(ps.home_j > pf.home_j)
     # the same energy as a hover of that much longer, at every sample
@@ -70,3 +70,9 @@ def test_learnt_before_the_tables_are_set_up_applies_to_them(long_plan) -> None:
 @pytest.mark.parametrize("items", [1, 7, 40])
 def test_the_upload_scales_with_the_items_sent(items: int) -> None:
     assert SLOW.upload_for(np.array([items]))[0] == pytest.approx(SLOW.upload_s * (items + 1) / (SLOW.items + 1))
+
+
+def test_braking_is_priced_at_most_as_long_as_the_driver_waits_for_the_stop(long_plan) -> None:
+    profile = _decision(long_plan).planner.profile
+    assert braking_s(profile) == pytest.approx(profile.flight.v_max_mps / profile.flight.a_max_mps2)
+    assert LinkTiming(1.0, 5, 0.1, stop_within_s=3.0).braking(profile) == min(3.0, braking_s(profile))
