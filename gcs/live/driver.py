@@ -596,16 +596,16 @@ class FlightDriver:
         link = self._require_link()
         if name not in COMMAND_EFFECTS:
             raise UserError(f"unknown vehicle command {name!r}")
-        if name == "rtl":  # whoever asks (the operator, a fallback), it is the unpriced return
-            self.returning_by = VEHICLE_RTL
         for attempt in range(1, COMMAND_ATTEMPTS + 1):
             try:
                 await getattr(link, name)()
+                self._carried_out(name)
                 return
             except CommandRefused as exc:
                 if exc.result != "TIMEOUT":
                     raise
                 if await self._shows(COMMAND_EFFECTS[name]):
+                    self._carried_out(name)
                     raise Unacknowledged(
                         f"{name}: the vehicle did not acknowledge, but it did it") from None
                 if attempt == COMMAND_ATTEMPTS:
@@ -617,6 +617,10 @@ class FlightDriver:
                     raise
                 self._say(f"{COMMAND_NAMES[name]}: {exc} (attempt {attempt} of {COMMAND_ATTEMPTS})")
                 await asyncio.sleep(1.0)
+
+    def _carried_out(self, name: str) -> None:
+        if name == "rtl":  # whoever asked (the operator, a fallback), it is the unpriced return
+            self.returning_by = VEHICLE_RTL
 
     async def _safely(self, name: str) -> bool:
         """A command whose failure is shown, never raised (the flight goes on)."""
