@@ -659,8 +659,8 @@ def _near_shadows(hx: float, hy: float, xs: np.ndarray, verts: np.ndarray, centr
                   half: float, reach: float, out: np.ndarray) -> int:
     """planner.freespace.FreeSpace._shadowed's first half for the point (hx, hy): for each
     convex shadow piece whose box comes within `reach`, its extreme vertices seen from the
-    point and its farthest vertex's distance, as rows (lo x, lo y, hi x, hi y, far) of
-    `out` (relative to the point); the number of rows."""
+    point and its farthest vertex's distance, as rows (lo x, lo y, hi x, hi y, far, |lo|,
+    |hi|) of `out` (relative to the point); the number of rows."""
     first = np.searchsorted(xs, hx - reach - half, side="left")
     last = np.searchsorted(xs, hx + reach + half, side="right")
     m = 0
@@ -682,6 +682,7 @@ def _near_shadows(hx: float, hy: float, xs: np.ndarray, verts: np.ndarray, centr
         out[m, 0], out[m, 1] = verts[p, lo, 0] - hx, verts[p, lo, 1] - hy
         out[m, 2], out[m, 3] = verts[p, hi, 0] - hx, verts[p, hi, 1] - hy
         out[m, 4] = far * (1.0 + 1e-9) + 1e-9
+        out[m, 5], out[m, 6] = math.hypot(out[m, 0], out[m, 1]), math.hypot(out[m, 2], out[m, 3])
         m += 1
     return m
 
@@ -731,8 +732,8 @@ def _cell_shadow(cx: float, cy: float, radius: float, shadows: np.ndarray, m: in
             continue
         tol = 2.0 * shadow_margin * (length + radius) * far
         lo_x, lo_y, hi_x, hi_y = shadows[q, 0], shadows[q, 1], shadows[q, 2], shadows[q, 3]
-        if (cy * lo_x - cx * lo_y > tol + radius * math.hypot(lo_x, lo_y)
-                and cx * hi_y - cy * hi_x > tol + radius * math.hypot(hi_x, hi_y)):
+        if (cy * lo_x - cx * lo_y > tol + radius * shadows[q, 5]
+                and cx * hi_y - cy * hi_x > tol + radius * shadows[q, 6]):
             return q
     return -1
 
@@ -845,7 +846,7 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
     stamp = np.full(boxes.shape[0], -1, dtype=np.int64)
     tag = 0
     cand = np.empty(n, dtype=np.int64)
-    near = np.empty((max(shadow_xs.shape[0], 1), 5))
+    near = np.empty((max(shadow_xs.shape[0], 1), 7))
     cast = np.empty((BLOCKER_SHADOWS, 5))
     caster = np.empty(BLOCKER_SHADOWS, dtype=np.int64)
     use_grid = cells.shape[0] > 0

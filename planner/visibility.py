@@ -7,19 +7,23 @@ reduced visibility graph). The graph is never built: A* (straight-line heuristic
 a vertex's neighbours when it expands it, among the vertices where an obstacle is
 convex (`corner_vertices`), in the cells of a grid the path can still reach within the
 bound, on the side where the path wraps the vertex (taut), tangent at both ends and
-improving on their best distance; those few are tested for collision in one vectorised
-call (`FreeSpace.fan_ok`: a line through the round buffer of a convex obstacle near the
-vertex is blocked without asking GEOS). Tested against a plain visibility graph of every vertex
-and every pair (tests/planner/test_visibility.py): the same routes.
+improving on their best distance; those few are tested for collision. The search runs
+compiled (planner.compiled.visibility_search): a sight line through the shadow of a convex
+buffer near the vertex, or of a polygon that blocked one of the same expansion's lines, is
+blocked without the clearance test, a cell of the grid wholly in such a shadow is not
+looked at, and the lines the compiled test cannot answer within MARGIN_M are asked of GEOS
+before the search goes on. `_search_with_geos`, the same search in numpy with every line
+asked of `FreeSpace.fan_ok`, is what it is tested against, and both against a plain
+visibility graph of every vertex and every pair (tests/planner/test_visibility.py): the
+same routes.
 
 What it costs on a city: A* expands every vertex p with g(p) + |p goal| below the
 shortest length, and on a street grid that is a large share of the map. Across the
-bench's district of 2000 footprints (corner to far corner, the shortest path 9 % longer
-than the straight line) the ellipse of that length holds 58 % of the 25,000 corner
-vertices and A* expands 47 % of those; each expansion looks at about 1,300 vertices in the
-reachable cells and tests about 100 sight lines, of which 1 or 2 are clear (the shadows of
-the convex buffers within 60 m settle 93 % of them without GEOS). Only a better heuristic
-than the straight line (one that knows the streets) would expand fewer.
+bench's district of 10,000 footprints the exact search of the plain buffers expands
+38,700 of the 93,000 corner vertices in its ellipse and that of the corner space 72,000 of
+143,000; an expansion costs about 100 us (the cells of its wedge, about 700 candidates
+after the shadows, one or two clearance tests). Only a better heuristic than the straight
+line (one that knows the streets) would expand fewer.
 """
 
 from __future__ import annotations
