@@ -713,6 +713,25 @@ def _shadow_hit(dx: float, dy: float, length: float, shadows: np.ndarray, m: int
 
 
 @compiled
+def _wedge_shadows(shadows: np.ndarray, m: int, ax: float, ay: float, bx: float, by: float) -> int:
+    """Keeps (moved to the front) the m shadows that reach into the wedge of points p with
+    cross(p, a) >= 0 and cross(p, b) >= 0, where an expansion's candidates lie: a shadow with
+    both extreme vertices on the outer side of one of its lines lies wholly outside it (its
+    span is under half a turn). Dropping one only leaves its lines to the clearance test."""
+    kept = 0
+    for q in range(m):
+        lo_x, lo_y, hi_x, hi_y = shadows[q, 0], shadows[q, 1], shadows[q, 2], shadows[q, 3]
+        if lo_x * ay - lo_y * ax < 0.0 and hi_x * ay - hi_y * ax < 0.0:
+            continue
+        if lo_x * by - lo_y * bx < 0.0 and hi_x * by - hi_y * bx < 0.0:
+            continue
+        if kept != q:
+            shadows[kept] = shadows[q]
+        kept += 1
+    return kept
+
+
+@compiled
 def _cell_shadow(cx: float, cy: float, radius: float, shadows: np.ndarray, m: int, shadow_margin: float,
                  first: int) -> int:
     """Which of the m shadows (a `_near_shadows` list) holds the whole disc of this radius
@@ -922,6 +941,8 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                             if shadows < 0:
                                 shadows = _near_shadows(hx, hy, shadow_xs, shadow_verts, shadow_centres,
                                                         shadow_boxes, half_width, reach, near)
+                                if j >= 2:
+                                    shadows = _wedge_shadows(near, shadows, wrap * ax, wrap * ay, wrap * bx, wrap * by)
                             hit = _cell_shadow(cell_centre[c, 0] - hx, cell_centre[c, 1] - hy, radius, near, shadows,
                                                shadow_margin, last_near)
                             if hit >= 0:  # each of its nodes would be found in that shadow
@@ -958,6 +979,8 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                 if shadows < 0:
                     shadows = _near_shadows(hx, hy, shadow_xs, shadow_verts, shadow_centres, shadow_boxes,
                                             half_width, reach, near)
+                    if j >= 2:
+                        shadows = _wedge_shadows(near, shadows, wrap * ax, wrap * ay, wrap * bx, wrap * by)
                 hit = _shadow_hit(dx, dy, length, near, shadows, shadow_margin, last_near)
                 if hit >= 0:
                     last_near = hit
