@@ -67,11 +67,12 @@ class LinkTiming:
     upload_s: float
     items: int
     start_s: float
-    stop_within_s: float = math.inf  # the driver plans the way home by then, stopped or not
+    stopped_below_mps: float = 0.0  # the driver plans the way home once this slow
 
     def braking(self, profile: VehicleProfile) -> float:
-        """The stop before the way home (`braking_s`), at most as long as the driver waits."""
-        return min(braking_s(profile), self.stop_within_s)
+        """The stop before the way home: the hold command (a command like the start, so its
+        round trip) and the braking until stopped (`braking_s`)."""
+        return self.start_s + braking_s(profile, self.stopped_below_mps)
 
     def upload_for(self, items: np.ndarray) -> np.ndarray:
         """An upload of `items` items on this link: the mission protocol sends and reads back
@@ -80,12 +81,13 @@ class LinkTiming:
         return self.upload_s * (np.asarray(items, float) + 1.0) / (self.items + 1.0)
 
 
-def braking_s(profile: VehicleProfile) -> float:
-    """Hold from cruise to a stop: the cruise speed at the profile's deceleration, and the
-    jerk-limited ramp into and out of it (PX4's MPC_JERK_AUTO) when the profile has one."""
+def braking_s(profile: VehicleProfile, stopped_below_mps: float = 0.0) -> float:
+    """Hold from cruise until slower than `stopped_below_mps`: at the profile's deceleration,
+    with the jerk-limited ramp into and out of it (PX4's MPC_JERK_AUTO) when it has one
+    (the F450 profile's 0.5 m/s^2 from 5 m/s to 0.5: 9 s; flown, the stop took 9.0-9.6 s)."""
     f = profile.flight
     ramp = f.a_max_mps2 / f.jerk_mps3 if f.jerk_mps3 > 0 else 0.0
-    return f.v_max_mps / max(f.a_max_mps2, 1e-6) + ramp
+    return max(f.v_max_mps - stopped_below_mps, 0.0) / max(f.a_max_mps2, 1e-6) + ramp
 MAX_SAMPLES = 400  # a longer mission is sampled more coarsely (set-up time grows with samples)
 
 

@@ -751,7 +751,7 @@ class FlightDriver:
         from gcs.decision.pnr import LinkTiming
 
         upload_s, items = self._link_upload
-        link = LinkTiming(upload_s, items, s.vehicle_s - start_asked_at, stop_within_s=HOLD_STOP_S)
+        link = LinkTiming(upload_s, items, s.vehicle_s - start_asked_at, stopped_below_mps=STOPPED_MPS)
         self.decision.learn_link(link)
         lo, hi = self.decision.planner.turnaround_range()
         self.note("link_timing", {"upload_s": round(upload_s, 2), "items": items, "start_s": round(link.start_s, 2),

@@ -72,7 +72,11 @@ def test_the_upload_scales_with_the_items_sent(items: int) -> None:
     assert SLOW.upload_for(np.array([items]))[0] == pytest.approx(SLOW.upload_s * (items + 1) / (SLOW.items + 1))
 
 
-def test_braking_is_priced_at_most_as_long_as_the_driver_waits_for_the_stop(long_plan) -> None:
+def test_braking_is_the_hold_command_and_the_stop_to_the_drivers_threshold(long_plan) -> None:
     profile = _decision(long_plan).planner.profile
-    assert braking_s(profile) == pytest.approx(profile.flight.v_max_mps / profile.flight.a_max_mps2)
-    assert LinkTiming(1.0, 5, 0.1, stop_within_s=3.0).braking(profile) == min(3.0, braking_s(profile))
+    f = profile.flight
+    assert braking_s(profile) == pytest.approx(f.v_max_mps / f.a_max_mps2)
+    link = LinkTiming(1.0, 5, 0.3, stopped_below_mps=0.5)
+    assert link.braking(profile) == pytest.approx(0.3 + (f.v_max_mps - 0.5) / f.a_max_mps2)
+    slow = LinkTiming(1.0, 5, 3.0, stopped_below_mps=0.5)  # a slow link's hold is slow too
+    assert slow.braking(profile) > link.braking(profile)
