@@ -21,8 +21,8 @@ What it costs on a city: A* expands every vertex p with g(p) + |p goal| below th
 shortest length, and on a street grid that is a large share of the map. Across the
 bench's district of 10,000 footprints the exact search of the plain buffers expands
 38,700 of the 93,000 corner vertices in its ellipse and that of the corner space 72,000 of
-143,000; an expansion costs about 100 us (the cells of its wedge, about 700 candidates
-after the shadows, one or two clearance tests). Only a better heuristic than the straight
+143,000; an expansion costs 60-100 us (the cells of its wedge, 400-800 candidates left
+after the shadows, two or three clearance tests). Only a better heuristic than the straight
 line (one that knows the streets) would expand fewer.
 """
 
