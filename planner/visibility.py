@@ -415,8 +415,19 @@ def _convex_corners(rings: list, obstacle_inside: np.ndarray) -> tuple[np.ndarra
 
 
 def _on_edge(fs: FreeSpace, xy: np.ndarray) -> np.ndarray:
-    """Vertices on a buffer's or the boundary's edge count as free (paths touch them)."""
-    inside_boundary = shapely.contains_xy(fs._outer, xy[:, 0], xy[:, 1])
-    if fs._inner.is_empty:
-        return inside_boundary
-    return inside_boundary & ~shapely.contains_xy(fs._inner, xy[:, 0], xy[:, 1])
+    """Vertices on a buffer's or the boundary's edge count as free (paths touch them): inside
+    the boundary grown by TOUCH_M and not inside a buffer shrunk by it (GEOS's contains).
+    The compiled clearance test of each point as a segment of no length answers where it is
+    sure (more than MARGIN_M from every ring: inside or outside by the even-odd rule); the
+    others are asked of GEOS."""
+    ends = np.repeat(xy[:, None, :], 2, axis=1)
+    status = fs._clearance().status(ends, TOUCH_M)
+    free = status == 1
+    unsure = np.flatnonzero(status < 0)
+    if len(unsure):
+        p = xy[unsure]
+        inside = shapely.contains_xy(fs._outer, p[:, 0], p[:, 1])
+        if not fs._inner.is_empty:
+            inside &= ~shapely.contains_xy(fs._inner, p[:, 0], p[:, 1])
+        free[unsure] = inside
+    return free

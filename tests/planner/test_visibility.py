@@ -217,3 +217,21 @@ def test_a_blocking_polygons_shadow_only_blocks_lines_that_cross_it(seed):
             assert not np.any(shadow & ~crosses)
             blocked, crossing = blocked + int(shadow.sum()), crossing + int((crosses & far).sum())
     assert blocked > 0.5 * crossing > 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_vertices_on_the_free_spaces_edge_are_those_geos_finds(seed):
+    """`_on_edge` (the compiled clearance test of each point, GEOS where it is unsure) against
+    GEOS alone, on ring vertices (1 mm off the shrunk buffers), random points and points a
+    hair off the buffers' and the boundary's edges."""
+    fs, _, _ = _random_map(seed)
+    rng = np.random.default_rng(seed)
+    for space in (fs, fs.grown(0.52)):
+        rings = shapely.get_coordinates(shapely.get_exterior_ring(np.array([space.boundary, *space.pieces])))
+        edges = np.concatenate([shapely.get_coordinates(space._inner), shapely.get_coordinates(space._outer)])
+        near = edges + rng.normal(0.0, 1e-7, edges.shape)
+        pts = np.concatenate([rings, rng.uniform(-5, SIDE + 5, (3000, 2)), edges, near])
+        geos = shapely.contains_xy(space._outer, pts[:, 0], pts[:, 1]) & ~shapely.contains_xy(space._inner, pts[:, 0],
+                                                                                                 pts[:, 1])
+        assert 0 < geos.sum() < len(pts)
+        np.testing.assert_array_equal(visibility._on_edge(space, pts), geos)
