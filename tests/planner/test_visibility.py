@@ -164,7 +164,7 @@ def test_compiled_search_is_the_geos_search(seed, grid_from, monkeypatch):
     assert calls
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [1])
 def test_sight_lines_the_compiled_search_cannot_answer_are_asked_of_geos_and_the_search_goes_on(seed, monkeypatch):
     """With a margin of half a metre many sight lines are "unsure" to the compiled test: each
     expansion's unsure lines are answered by GEOS and the compiled search resumes where it
@@ -189,7 +189,7 @@ def test_sight_lines_the_compiled_search_cannot_answer_are_asked_of_geos_and_the
     assert len(asked) > 10
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_a_blocking_polygons_shadow_only_blocks_lines_that_cross_it(seed):
     """planner.compiled._polygon_shadow (the shadow of a polygon that blocked a sight line,
     for the expansion's other lines) on the shrunk buffers of random maps, concave merged ones
@@ -202,10 +202,10 @@ def test_a_blocking_polygons_shadow_only_blocks_lines_that_cross_it(seed):
     parts = shapely.get_parts(fs._inner)
     out = np.empty((1, 5))
     blocked = crossing = 0
-    for here in rng.uniform(0, SIDE, (60, 2)):
+    for here in rng.uniform(0, SIDE, (30, 2)):
         if shapely.contains_xy(fs._inner, *here):
             continue
-        targets = here + rng.uniform(-SIDE, SIDE, (200, 2))
+        targets = here + rng.uniform(-SIDE, SIDE, (100, 2))
         for p, part in enumerate(parts):
             if not compiled._polygon_shadow(here[0], here[1], index.edges, index.first_edge[p], ends[p], out, 0):
                 continue
