@@ -104,6 +104,24 @@ class FreeSpace:
         free: BaseGeometry = self.__dict__["_free"]
         return free
 
+    @property
+    def raw_tree(self) -> shapely.STRtree:
+        """An STRtree of the obstacles as drawn (`raw`), built once: the optimiser's safety
+        checks and the final check of the routes share it."""
+        if "_raw_tree" not in self.__dict__:
+            self.__dict__["_raw_tree"] = shapely.STRtree(self.raw)
+        tree: shapely.STRtree = self.__dict__["_raw_tree"]
+        return tree
+
+    def point_free(self, xy: ArrayLike) -> bool:
+        """`points_free` of one point, without making the free space (`free`): inside the
+        boundary and not in or on a buffer zone is inside their difference. The start and
+        goal checks ask this; on a city map the difference costs more than the rest of them."""
+        x, y = (float(v) for v in np.asarray(xy, dtype=float).reshape(2))
+        if not shapely.contains_xy(self.boundary, x, y):
+            return False
+        return self.obstacles.is_empty or not bool(shapely.intersects_xy(self.obstacles, x, y))
+
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Vectorised: is each segment a[i] -> b[i] collision-free?
 

@@ -108,8 +108,12 @@ def route_violations(xy: np.ndarray, free: FreeSpace, flight: FlightLimits) -> l
     if not free.boundary.buffer(TOLERANCE_M).covers(env):
         out.append("leaves the map boundary")
     if free.raw:
-        tree = shapely.STRtree(free.raw)
-        near = tree.query(env, predicate="dwithin", distance=free.safety_radius_m - TOLERANCE_M)
+        # asked part by part (each leg, each corner's triangle): the envelope of the whole
+        # route spans much of a city, so the tree hands the whole route's query most of the
+        # obstacles; a part is within the distance of an obstacle exactly when some part is
+        parts = shapely.get_parts(env)
+        near = np.unique(free.raw_tree.query(parts, predicate="dwithin",
+                                             distance=free.safety_radius_m - TOLERANCE_M)[1])
         for i in near.tolist():
             gap = env.distance(free.raw[i])
             out.append(f"comes {gap:.2f} m from obstacle '{free.names[i]}' "
@@ -126,7 +130,7 @@ class _Checker:
         self.fs, self.r_acc = user_fs, r_acc
         self._area = user_fs.boundary.buffer(TOLERANCE_M)
         shapely.prepare(self._area)
-        self._tree = shapely.STRtree(user_fs.raw) if user_fs.raw else None
+        self._tree = user_fs.raw_tree if user_fs.raw else None
         self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
         # the compiled distances answer where they are sure; GEOS the rest (and a map
         # without a safety radius, where "clear" is "does not touch")

@@ -188,7 +188,7 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
     r_acc = 0.0 if flight.corner_speed_rule == "stop" else flight.acceptance_radius_m
     corner_fs = fs.grown(optimal.corner_allowance_m(flight))
     for what, xy, latlon in (("start", start, ends_latlon[0]), ("goal", goal, ends_latlon[1])):
-        if not corner_fs.points_free(xy)[0] and fs.points_free(xy)[0]:
+        if not corner_fs.point_free(xy) and fs.point_free(xy):
             raise PlanError(
                 f"{what} {latlon[0]:.7f}, {latlon[1]:.7f} is within {corner_fs.safety_radius_m:.2f} m of an "
                 f"obstacle: the default method keeps {corner_fs.safety_radius_m - fs.safety_radius_m:.2f} m more "
