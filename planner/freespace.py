@@ -88,7 +88,7 @@ class FreeSpace:
         return fs
 
     def _prepare(self) -> None:
-        self._inner = self.obstacles.buffer(-TOUCH_M) if not self.obstacles.is_empty else self.obstacles
+        self._inner = _shrunk(self.pieces, TOUCH_M) if self.pieces else self.obstacles
         self._outer = self.boundary.buffer(TOUCH_M)
         self._has_inner = not self._inner.is_empty
         for g in (self._inner, self._outer):
@@ -106,8 +106,8 @@ class FreeSpace:
 
     @property
     def raw_tree(self) -> shapely.STRtree:
-        """An STRtree of the obstacles as drawn (`raw`), built once: the optimiser's safety
-        checks and the final check of the routes share it."""
+        """An STRtree of the obstacles as drawn (`raw`), built once (the final check of each
+        route asks it)."""
         if "_raw_tree" not in self.__dict__:
             self.__dict__["_raw_tree"] = shapely.STRtree(self.raw)
         tree: shapely.STRtree = self.__dict__["_raw_tree"]
@@ -325,6 +325,17 @@ class FreeSpace:
                 f"{where} is inside the {self.safety_radius_m:g} m buffer zone of obstacle '{name}' "
                 f"({dist:.1f} m away)"
             )
+
+
+def _shrunk(pieces: list[Polygon], by_m: float) -> BaseGeometry:
+    """The buffer zones each shrunk by `by_m`, as one geometry. Each zone on its own: GEOS
+    nodes the offset curves of a multipolygon's parts all together, about ten times the cost
+    on a city. The zones are disjoint, so this is the same shrunk area but for the round arcs
+    at their inner corners, drawn with fewer vertices (a few micrometres less deep than
+    TOUCH_M); no route uses these vertices (the zones' own are those of `pieces`)."""
+    parts = shapely.get_parts(shapely.buffer(np.array(pieces, dtype=object), -by_m))
+    parts = parts[~shapely.is_empty(parts)]
+    return shapely.multipolygons(parts) if len(parts) else Polygon()
 
 
 def _rows(xy: ArrayLike) -> np.ndarray:

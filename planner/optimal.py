@@ -130,7 +130,7 @@ class _Checker:
         self.fs, self.r_acc = user_fs, r_acc
         self._area = user_fs.boundary.buffer(TOLERANCE_M)
         shapely.prepare(self._area)
-        self._tree = user_fs.raw_tree if user_fs.raw else None
+        self._tree = shapely.STRtree(user_fs.raw) if user_fs.raw else None
         self._clear = max(user_fs.safety_radius_m - TOLERANCE_M, 0.0)
         # the compiled distances answer where they are sure; GEOS the rest (and a map
         # without a safety radius, where "clear" is "does not touch")

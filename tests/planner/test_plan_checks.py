@@ -5,6 +5,7 @@ GEOS forms they replace: the final check of a route asked leg by leg and corner 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import shapely
 
 from planner.freespace import FreeSpace
@@ -64,3 +65,21 @@ def test_point_free_is_points_free():
     expected = fs.points_free(points)
     assert expected.any() and not expected.all()
     assert [fs.point_free(p) for p in points] == expected.tolist()
+
+
+def test_buffer_zones_shrunk_one_by_one_are_the_zones_shrunk_together():
+    from planner.freespace import TOUCH_M, _shrunk
+
+    fs = _free_space(13, radius=6.0)  # large buffers: many merged zones with inner corners
+    assert len(fs.pieces) < len(fs.raw)
+    together = fs.obstacles.buffer(-TOUCH_M)
+    one_by_one = _shrunk(fs.pieces, TOUCH_M)
+    assert len(shapely.get_parts(one_by_one)) == len(shapely.get_parts(together))
+    assert one_by_one.hausdorff_distance(together) < 1e-5
+    assert together.symmetric_difference(one_by_one).area < 1e-6
+    # a hair inside every zone, as the zones shrunk together are (round arcs drawn inside
+    # the true offset, one by one with fewer vertices: a few micrometres less than TOUCH_M
+    # deep at the inner corners)
+    for piece in fs.pieces:
+        gaps = [piece.exterior.distance(g.intersection(piece)) for g in (one_by_one, together)]
+        assert gaps[0] == pytest.approx(gaps[1], abs=1e-5) and min(gaps) > 0.99 * TOUCH_M
