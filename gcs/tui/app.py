@@ -260,8 +260,9 @@ class EeppApp(App[int]):
             yes_label="Override and upload", danger=True), answered)
 
     def set_auto_return(self, on: bool) -> None:
-        """`--auto-return` in the app: at the point of no return the driver commands the
-        return home (RTL). Turning it on asks first; off is at once."""
+        """`--auto-return` in the app: at the point of no return the driver flies the priced
+        way home (re-planned around the obstacles, uploaded in flight), the vehicle's RTL only
+        if the vehicle does not take it. Turning it on asks first; off is at once."""
         if not on:
             self.flight.auto_return = False
             self.notify("auto-return off: the point of no return only warns", title="Auto-return")
@@ -270,13 +271,16 @@ class EeppApp(App[int]):
         def answered(yes: bool | None) -> None:
             self.flight.auto_return = bool(yes)
             if yes:
-                self.notify("auto-return on: the vehicle returns home (RTL) at the point of no "
-                            "return", title="Auto-return", severity="warning")
+                self.notify("auto-return on: at the point of no return the vehicle flies the "
+                            "priced way home (its RTL only if it refuses that way)",
+                            title="Auto-return", severity="warning")
 
         self.push_screen(ConfirmScreen(
-            "Return home automatically at the point of no return? The vehicle is commanded "
-            "to return to launch (RTL, straight home) when the rest of the mission can no "
-            "longer be flown with the reserve.", yes_label="Auto-return on"), answered)
+            "Return home automatically at the point of no return? When the rest of the mission "
+            "can no longer be flown with the reserve, the vehicle is sent home along the way "
+            "the point of no return priced (around the obstacles, at the mission's altitude); "
+            "its own RTL, which flies straight, only if it refuses that way.",
+            yes_label="Auto-return on"), answered)
 
     @work(exclusive=True, group="vehicle")
     async def vehicle_command(self, name: str) -> None:
