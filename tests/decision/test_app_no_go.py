@@ -19,7 +19,12 @@ from gcs.tui.session import Session
 from gcs.tui.widgets.decision_fly import DecisionPanel
 from gcs.tui.widgets.warnings_panel import WarningsPanel
 from planner.maps import load_map
-from tests.tui.helpers import messages, wait_for
+from tests.tui.helpers import (
+    describe_flight,
+    messages,
+    open_fly_screen_on_a_ready_vehicle,
+    wait_for,
+)
 from tests.vehicle import running_vehicle
 
 pytestmark = pytest.mark.slow
@@ -27,11 +32,6 @@ pytestmark = pytest.mark.slow
 SPEED = 5
 WEAK_SOC = 0.5  # armable (PX4's BAT_LOW_THR is 15 %), NO-GO for the demo mission (4.5 Wh short)
 
-
-def _describe(flight: FlightDriver) -> str:
-    s = flight.state
-    return (f"phase {s.phase}, {s.mode}, armed={s.armed}, {s.landed}, outcome {flight.outcome!r}, "
-            f"driver said {flight.messages[-3:]}")
 
 
 def _override_asked(app) -> bool:
@@ -55,11 +55,7 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
         session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
         app = EeppApp(session, flight=flight)
         async with app.run_test(size=(120, 40)) as pilot:
-            await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
-                           what="the plan, its go / no-go and the connection")
-            await pilot.press("f2")
-            await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
-                           and flight.state.estimate is not None, what="a ready vehicle")
+            await open_fly_screen_on_a_ready_vehicle(pilot, session, flight)
             await pilot.press("u")
             await wait_for(pilot, lambda: any("read-back" in m for m in messages(app))
                            or messages(app, "error"), what="the upload's outcome")
@@ -75,7 +71,7 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
             await pilot.press("y")
             await wait_for(pilot, lambda: _override_asked(app),
                            timeout_s=60, what="the refusal and the override question",
-                           state=lambda: _describe(flight))
+                           state=lambda: describe_flight(flight))
             refusals = [m for m in messages(app, "error") if m.startswith("Start refused")]
             assert len(refusals) == 1 and "NO-GO" in refusals[0] and "Wh short" in refusals[0], messages(app)
             assert flight.decision.decision is not None and not flight.decision.decision.go
@@ -87,12 +83,12 @@ async def test_a_no_go_start_is_refused_before_arming_and_the_override_flies(tmp
 
             await pilot.press("y")  # the explicit override: arm and fly anyway
             await wait_for(pilot, lambda: flight.state.armed and flight.state.flew, timeout_s=60,
-                           what="the override to arm and take off", state=lambda: _describe(flight))
+                           what="the override to arm and take off", state=lambda: describe_flight(flight))
             assert any("NO-GO overridden" in m for m in messages(app))
             # in flight: the point of no return, once a second, shown with its warning (a pack
             # this weak is past it soon after take-off)
             await wait_for(pilot, lambda: flight.pnr is not None and flight.pnr.crossed, timeout_s=90,
-                           what="the point of no return crossed", state=lambda: _describe(flight))
+                           what="the point of no return crossed", state=lambda: describe_flight(flight))
             await pilot.pause(0.5)  # the 5 Hz redraw
             rows = str(app.screen.query_one(DecisionPanel).query_one("#decision-rows").render())
             assert "PAST" in rows and "usable" in rows and "home" in rows and "finish" in rows
@@ -112,11 +108,7 @@ async def test_auto_return_confirmed_in_the_app_flies_home_at_the_point_of_no_re
         session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
         app = EeppApp(session, flight=flight)
         async with app.run_test(size=(120, 40)) as pilot:
-            await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
-                           what="the plan and the connection")
-            await pilot.press("f2")
-            await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
-                           and flight.state.estimate is not None, what="a ready vehicle")
+            await open_fly_screen_on_a_ready_vehicle(pilot, session, flight)
             await pilot.press("u")
             await wait_for(pilot, lambda: flight.decision is not None, what="the upload")
             await pilot.press("ctrl+g")  # the toggle asks first
@@ -127,11 +119,11 @@ async def test_auto_return_confirmed_in_the_app_flies_home_at_the_point_of_no_re
             await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
             await pilot.press("y")
             await wait_for(pilot, lambda: _override_asked(app),
-                           timeout_s=60, what="the NO-GO's override question", state=lambda: _describe(flight))
+                           timeout_s=60, what="the NO-GO's override question", state=lambda: describe_flight(flight))
             await pilot.press("y")
             await wait_for(pilot, lambda: flight.outcome.startswith("returned home at the point of no return"),
                            timeout_s=150, what="the return at the point of no return and the landing",
-                           state=lambda: _describe(flight))
+                           state=lambda: describe_flight(flight))
             assert any("returning home (auto-return)" in m for m in flight.messages)
             s = flight.state
             x, y = LocalFrame(lat, lon).to_local(s.lat_deg, s.lon_deg)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 from textual.pilot import Pilot
 
@@ -38,3 +39,20 @@ async def click_shown(pilot: Pilot, selector: str, attempts: int = 3) -> None:
 def messages(app: object, severity: str | None = None) -> list[str]:
     """What the app told the operator (notifications), optionally of one severity."""
     return [text for sev, text in app.message_log if severity is None or sev == severity]
+
+
+def describe_flight(flight: Any) -> str:
+    """A FlightDriver's state in one line, for a wait that timed out."""
+    s = flight.state
+    return (f"phase {s.phase}, {s.mode}, armed={s.armed}, {s.landed}, outcome {flight.outcome!r}, "
+            f"returning by {flight.returning_by!r}, driver said {flight.messages[-3:]}")
+
+
+async def open_fly_screen_on_a_ready_vehicle(pilot: Pilot, session: Any, flight: Any) -> None:
+    """As an operator starts: wait for the plan's go / no-go and the connection, open the Fly
+    screen (F2), and wait until the vehicle reports a GPS fix and its battery."""
+    await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
+                   what="the plan, its go / no-go and the connection")
+    await pilot.press("f2")
+    await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
+                   and flight.state.estimate is not None, what="a ready vehicle")

@@ -18,18 +18,18 @@ from gcs.tui.session import Session
 from gcs.tui.widgets.decision_fly import DecisionPanel
 from planner.geo import LocalFrame
 from planner.maps import load_map
-from tests.tui.helpers import messages, wait_for
+from tests.tui.helpers import (
+    describe_flight,
+    messages,
+    open_fly_screen_on_a_ready_vehicle,
+    wait_for,
+)
 from tests.vehicle import running_vehicle
 
 pytestmark = pytest.mark.slow
 
 SPEED = 5
 
-
-def _describe(flight: FlightDriver) -> str:
-    s = flight.state
-    return (f"phase {s.phase}, {s.mode}, armed={s.armed}, {s.landed}, outcome {flight.outcome!r}, "
-            f"returning by {flight.returning_by!r}, driver said {flight.messages[-3:]}")
 
 
 def test_home_is_the_default_return_and_rtl_keeps_its_name() -> None:
@@ -45,11 +45,7 @@ async def test_home_flies_the_priced_way_home_and_says_so(tmp_path: Path) -> Non
         session = Session(map_path="demo", auto_plan=True, connect_url=vehicle.url)
         app = EeppApp(session, flight=flight)
         async with app.run_test(size=(120, 40)) as pilot:
-            await wait_for(pilot, lambda: session.go_decisions and flight.link is not None,
-                           what="the plan and the connection")
-            await pilot.press("f2")
-            await wait_for(pilot, lambda: (flight.state.gps_fix or 0) >= 3
-                           and flight.state.estimate is not None, what="a ready vehicle")
+            await open_fly_screen_on_a_ready_vehicle(pilot, session, flight)
             await pilot.press("t")  # on the ground: nothing to return from, said
             await wait_for(pilot, lambda: any("not in the air" in m for m in messages(app, "error")),
                            what="home refused on the ground")
@@ -60,11 +56,11 @@ async def test_home_flies_the_priced_way_home_and_says_so(tmp_path: Path) -> Non
             await pilot.press("y")
             await wait_for(pilot, lambda: flight.pnr is not None and (flight.state.alt_rel_m or 0) > 20,
                            timeout_s=90, what="the vehicle in the air, the PNR updated",
-                           state=lambda: _describe(flight))
+                           state=lambda: describe_flight(flight))
             await pilot.press("t")
             await wait_for(pilot, lambda: flight.returning_by is not None and mode_is(flight.state.mode, "MISSION"),
-                           timeout_s=60, what="the way home started", state=lambda: _describe(flight))
-            assert flight.returning_by == PRICED_WAY_HOME, _describe(flight)
+                           timeout_s=60, what="the way home started", state=lambda: describe_flight(flight))
+            assert flight.returning_by == PRICED_WAY_HOME, describe_flight(flight)
             assert flight.mission.name.endswith("-return")  # the re-planned way home, uploaded
             assert any(m.startswith("flying home ") for m in flight.messages), flight.messages
             await wait_for(pilot, lambda: any(f"flying {PRICED_WAY_HOME}" in m for m in messages(app)),
@@ -74,7 +70,7 @@ async def test_home_flies_the_priced_way_home_and_says_so(tmp_path: Path) -> Non
             assert f"flying {PRICED_WAY_HOME}" in rows
             assert flight.needs_instruction() is None  # quitting now: it flies home already
             await wait_for(pilot, lambda: flight.outcome == "returned home on the operator's command",
-                           timeout_s=150, what="the landing at home", state=lambda: _describe(flight))
+                           timeout_s=150, what="the landing at home", state=lambda: describe_flight(flight))
             s = flight.state
             x, y = LocalFrame(lat, lon).to_local(s.lat_deg, s.lon_deg)
             assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
