@@ -11,7 +11,8 @@
    minutes of 5 Hz samples of the flight (the legs' ground velocity and power, 2 W of
    sensor noise), as a vehicle without WIND_COV would have it refitted every second; the
    mission's route has too few distinct legs for it to run whole, so each update is timed
-   again with the fit run whole on a six-leg window (the worst case).
+   again with the fit run whole on a six-leg window (the worst case). The whole update is
+   timed again with seed 25's worn cell, whose whole doubt the usable bound then carries.
 2. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
    cells drawn at random that the fix was not tuned on (UNSEEN); for each, where the warning
    came, where the real point was (the plant flown out and back from each sample), the energy
@@ -63,11 +64,13 @@ UNSEEN = [
 ]
 
 
-def per_second_cost(result, mission, profile, spec) -> dict:
+def per_second_cost(result, mission, profile, spec, soc0: float = 0.9, seed: int = 0, weak=None) -> dict:
+    """The whole update's cost per second along the mission; with `weak` (a worn cell) the
+    usable bound carries that cell's whole doubt from the moment the filter reads it worn."""
     t0 = time.perf_counter()
     pl = PnrPlanner(mission, profile, result.free, Wind(5.0, 270.0))
     setup_s = time.perf_counter() - t0
-    pack, est = start_flight(spec, 0.9, 0, None)
+    pack, est = start_flight(spec, soc0, seed, weak)
     reserve = 0.2 * usable_lower_j(spec, CellStates.from_estimator(est), pl.power_w)
     costs: list[float] = []
     cpu: list[float] = []
@@ -183,7 +186,11 @@ def main() -> int:
     args = ap.parse_args()
     result, mission, profile, spec = long_mission()
     cost = per_second_cost(result, mission, profile, spec)
-    cost.update(bound_cost(result, mission, profile, spec, UNSEEN[5][4]))
+    _, _, soc_worn, seed_worn, weak_worn = UNSEEN[5]
+    worn = per_second_cost(result, mission, profile, spec, soc_worn, seed_worn, weak_worn)
+    cost.update({f"worn_{k}": worn[k] for k in ("update_p99_ms", "update_cpu_p99_ms", "update_whole_fit_p99_ms",
+                                                "update_whole_fit_cpu_p99_ms")})
+    cost.update(bound_cost(result, mission, profile, spec, weak_worn))
     print(format_table(["per-second update", "value"], [
         ("set-up, home re-planned from every sample (s)", cost["setup_s"]),
         ("samples along the mission", cost["samples"]), ("updates timed", cost["updates"]),
@@ -200,7 +207,11 @@ def main() -> int:
         ("  the same, CPU time of this process, p99 (ms)", cost["update_whole_fit_cpu_p99_ms"]),
         ("usable lower bound alone, healthy cells, CPU p50 (ms)", cost["bound_cpu_p50_ms"]),
         ("  with a worn cell's whole doubt (seed 25's cell), CPU p50 / p99 (ms)",
-         f"{cost['bound_worn_cpu_p50_ms']:.2f} / {cost['bound_worn_cpu_p99_ms']:.2f}")]))
+         f"{cost['bound_worn_cpu_p50_ms']:.2f} / {cost['bound_worn_cpu_p99_ms']:.2f}"),
+        ("update with seed 25's worn cell, p99 wall / CPU (ms)",
+         f"{cost['worn_update_p99_ms']:.2f} / {cost['worn_update_cpu_p99_ms']:.2f}"),
+        ("  the same with the fit run whole, p99 wall / CPU (ms)",
+         f"{cost['worn_update_whole_fit_p99_ms']:.2f} / {cost['worn_update_whole_fit_cpu_p99_ms']:.2f}")]))
     rows, cases = [], []
     study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
     for which, (name, wind, soc0, seed, weak) in study:
