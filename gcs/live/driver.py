@@ -953,11 +953,15 @@ class FlightDriver:
         vehicle's RTL only without a decision or when the vehicle does not take the upload
         or the start (said): RTL climbs to RTL_RETURN_ALT first, which is not priced.
         `why` ends the flight's outcome ("returned home <why>")."""
+        if not await self._start_priced_return(why):
+            await self._safely("rtl")
+
+    async def _start_priced_return(self, why: str) -> bool:
+        """The returning phase, and the priced way home flown if it can be (False: not
+        flown, the caller's fallback follows); Home, auto-return, Ctrl-C and leaving share it."""
         self._returning_home = why
         self._phase("returning")
-        if await self._fly_the_planned_way_home():
-            return
-        await self._safely("rtl")
+        return await self._fly_the_planned_way_home()
 
     async def home(self) -> str:
         """The operator's Home: in the air, `return_home` (the priced way home, the
@@ -1062,9 +1066,7 @@ class FlightDriver:
         await self._safely("hold")
         await asyncio.sleep(HOLD_SETTLE_S)
         self._say("returning home (Ctrl-C again to leave it so)")
-        self._returning_home = "on Ctrl-C"
-        self._phase("returning")
-        if await self._fly_the_planned_way_home():
+        if await self._start_priced_return("on Ctrl-C"):
             return "interrupted: returning home"
         self._say("asking the vehicle to return to launch")
         if not await self._safely("rtl"):
@@ -1104,9 +1106,7 @@ class FlightDriver:
             return what
         if self.decision is not None:  # the way home the point of no return priced, as Ctrl-C
             self._say("the operator is leaving: the vehicle flies the priced way home")
-            self._returning_home = "as the operator left"
-            self._phase("returning")
-            if await self._fly_the_planned_way_home():
+            if await self._start_priced_return("as the operator left"):
                 self.outcome = "operator left: returning home by the priced way home"
                 return what
         self._say("the operator is leaving: asking the vehicle to return to launch")
