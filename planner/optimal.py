@@ -49,6 +49,7 @@ from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route, simplify_
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
+from planner.speed import is_px4
 
 # The largest turn a shortest path makes at one vertex of a buffer polygon (round joins).
 BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
@@ -68,6 +69,10 @@ def corner_allowance_m(flight: FlightLimits) -> float:
     if flight.corner_speed_rule == "stop":
         return 0.0
     return flight.acceptance_radius_m * math.sin(BUFFER_VERTEX_TURN_RAD / 2.0)
+
+
+def polyline_length_m(xy: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(np.asarray(xy, dtype=float), axis=0).T).sum())
 
 
 def corner_chords(xy: np.ndarray, r_acc: float) -> tuple[np.ndarray, np.ndarray]:
@@ -387,8 +392,7 @@ def optimise_all(routes: list[np.ndarray], check: _Checker, model: EnergyModel,
 def _first_step_m(xy: np.ndarray, first_step_m: float | None) -> float:
     if first_step_m is not None:
         return first_step_m
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
-    return max(FIRST_STEP_FRACTION * length, 4 * LAST_STEP_M)
+    return max(FIRST_STEP_FRACTION * polyline_length_m(xy), 4 * LAST_STEP_M)
 
 
 def _optimise_compiled(xy: np.ndarray, check: _Checker, model: PhysicsModel,
@@ -557,19 +561,66 @@ class _Energies:
         return self._known[key]
 
 
-def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = 2001) -> float | None:
-    """Least energy (J) of any route of at least `length_m` flown from rest to rest within
-    v_max and a_max, at cruise altitude (None for a model without a power model)."""
-    if not isinstance(model, PhysicsModel) or length_m <= 0:
-        return None if not isinstance(model, PhysicsModel) else 0.0
+def cruise_power_bounds(model: PhysicsModel) -> bool:
+    """Does cruise power alone bound what `route_cost` charges for every speed change?
+
+    True when the vehicle keeps its speed through each vertex (the paper's trajectory;
+    PX4's drops it to its projection on the next leg and is priced by quadrature) and, at
+    every speed of the model's tables, P(v, +a) + P(v, -a) >= 2 P(v, 0) (P convex in the
+    acceleration: thrust = |(m acc + drag, m g)|). Then each table cell's accelerating
+    and braking increments A, D of F - F_cruise add up to >= 0, so some step G lies
+    between -D and A; over a rest-to-rest route the ramps' G telescope to 0 (the speed
+    rises through a cell as often as it falls through it), so the ramps cost at least
+    what they would at cruise power: integral of P(v, 0) dt, i.e. of P(v, 0)/v per metre."""
+    if is_px4(model.flight):
+        return False
+    p_acc, p_dec, p_cruise = model.table_power_w
+    return bool(np.all(p_acc + p_dec >= 2.0 * p_cruise))
+
+
+def bound_space(fs: FreeSpace) -> FreeSpace:
+    """A free space holding every route the checks accept: the buffers' polygons inscribed
+    in (not circumscribing) the round buffers of the safety radius less the tolerance,
+    the boundary grown by the tolerance. Its visibility shortest path is no longer than
+    any safe route (`FreeSpace.from_map`'s polygons reach up to 3.5 % beyond the round
+    buffer, where a route the optimiser moves may pass)."""
+    radius = max(fs.safety_radius_m - TOLERANCE_M, 0.0)
+    raw = np.array(fs.raw, dtype=object)
+    buffers = list(shapely.buffer(raw, radius, quad_segs=QUAD_SEGS)) if radius > 0 and len(raw) else list(raw)
+    merged = shapely.union_all(buffers) if buffers else Polygon()
+    pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
+    out = FreeSpace(fs.frame, fs.boundary.buffer(TOLERANCE_M, quad_segs=QUAD_SEGS), merged, pieces, fs.raw,
+                    fs.names, radius)
+    out._prepare()
+    return out
+
+
+def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = PhysicsModel.TABLE_POINTS) -> float | None:
+    """Least energy (J) of any route of at least `length_m`, at cruise altitude (None for a
+    model without a power model, or flown PX4's way).
+
+    Flown the paper's way the route goes from rest to rest over a distance l >= L, its
+    speed at s at most vcap(s) = min(v_max, sqrt(2 a s), sqrt(2 a (l - s))) (it changes at
+    a_max at most). At speed v it spends at least per_m(v) = min over u <= v of P(u)/u per
+    metre, per_m falling with v, so at least per_m(vcap(s)) at s; the integral of that over
+    [0, l] grows with l, so L's is below every route's. P is the cruise power where
+    `cruise_power_bounds` proves the speed changes cost no less, else the least power over
+    accelerations 0, +a and -a (its ramps are at exactly a_max).
+    Flown PX4's way (planner.speed) a waypoint is switched at the acceptance radius, so a
+    route of legs shorter than that is priced over less than its length (three 1.2 m legs:
+    0.66 of the paper way's bound of 3.6 m): its length alone bounds nothing there."""
+    if not isinstance(model, PhysicsModel) or is_px4(model.flight):
+        return None
+    if length_m <= 0:
+        return 0.0
     f = model.flight
     a, vmax = f.a_max_mps2, f.v_max_mps
     v = np.linspace(0.0, vmax, points)[1:]
     if points == model.TABLE_POINTS:  # the model's own tables: the same speeds
         p_acc, p_dec, p_cruise = (p[1:] for p in model.table_power_w)
-        power = np.minimum.reduce([p_cruise, p_acc, p_dec])
     else:
-        power = np.minimum.reduce([model.power.flight_power_w(v, acc) for acc in (0.0, a, -a)])
+        p_acc, p_dec, p_cruise = (model.power.flight_power_w(v, acc) for acc in (a, -a, 0.0))
+    power = p_cruise if cruise_power_bounds(model) else np.minimum.reduce([p_cruise, p_acc, p_dec])
     per_m = np.minimum.accumulate(power / v)  # least J/m at any speed up to v
     # At the cap speed v the least energy per metre is per_m(v). Along the ramps
     # (s = v^2 / 2a, ds = v/a dv) the integral of per_m(v) ds is the integral of

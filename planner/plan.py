@@ -54,6 +54,7 @@ class PlanResult:
     candidates_j: dict[str, float] = field(default_factory=dict)
     corner_free: FreeSpace | None = None
     lower_bound_route_j: float | None = None
+    lower_bound_length_m: float | None = None  # no safe route is shorter (the bound's length)
     eepp_from: str = ""  # the candidate EEPP was optimised from
     notes: list[str] = field(default_factory=list)  # what the user should know about this plan
 
@@ -227,12 +228,20 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
         paper_eepp_s = Route("paper_eepp_smoothed", shortcut(paper_eepp.xy, fs), alt, frame, energy)
         paper = {"paper_spp": _renamed(paper_spp, "paper_spp"), "paper_eepp": _renamed(paper_eepp, "paper_eepp"),
                  "paper_eepp_smoothed": paper_eepp_s}
-    lower_bound_j = optimal.lower_bound_route_j(energy, vis.distance_m)
     clock.mark("smoothing")
+    # The bound's length: the shortest path round buffers no larger than the checks allow
+    # (planner.optimal.bound_space); the visibility path is one of its paths, so its length
+    # is the first ellipse searched and the search is almost always that one.
+    shortest = visibility_path(optimal.bound_space(fs), start, goal,
+                               first_bound_m=vis.distance_m * (1.0 + 1e-9) + 1e-6)
+    shortest_m = optimal.polyline_length_m(shortest)
+    lower_bound_j = optimal.lower_bound_route_j(energy, shortest_m)
+    clock.mark("lower_bound")
     timings = clock.timings(spp=("corner_space", "spp_search"), eepp=None)
     return PlanResult(spp, eepp, vis, None, None, basis.map, fs, basis.roadmap, basis.edges, energy, profile,
                       timings, method="optimal", paper=paper, candidates_j=priced, corner_free=corner_fs,
-                      lower_bound_route_j=lower_bound_j, eepp_from=name, notes=notes)
+                      lower_bound_route_j=lower_bound_j, lower_bound_length_m=shortest_m, eepp_from=name,
+                      notes=notes)
 
 
 def _renamed(route: Route, name: str) -> Route:
