@@ -478,18 +478,20 @@ class ClearanceIndex:
 
 def _ring_edges(polygons: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
     """(edges (E, 4) as x0, y0, x1, y1 of every ring of every polygon, first edge of each
-    polygon (P + 1,))."""
-    edges, first = [], [0]
-    for poly in polygons:
-        count = 0
-        for part in getattr(poly, "geoms", [poly]):
-            for ring in (part.exterior, *part.interiors):
-                c = np.asarray(ring.coords, dtype=float)[:, :2]
-                edges.append(np.concatenate([c[:-1], c[1:]], axis=1))
-                count += len(c) - 1
-        first.append(first[-1] + count)
-    out = np.concatenate(edges) if edges else np.zeros((0, 4))
-    return np.ascontiguousarray(out), np.array(first, dtype=np.int64)
+    polygon (P + 1,)). Each polygon's parts in turn, each part's exterior then its holes, in
+    one set of shapely calls (a city has thousands of rings)."""
+    if not polygons:
+        return np.zeros((0, 4)), np.zeros(1, dtype=np.int64)
+    parts, owner = shapely.get_parts(np.array(polygons, dtype=object), return_index=True)
+    rings, part = shapely.get_rings(parts, return_index=True)
+    coords, ring = shapely.get_coordinates(rings, return_index=True)
+    # an edge from every vertex but each ring's closing one
+    starts = np.flatnonzero(ring[:-1] == ring[1:])
+    out = np.empty((len(starts), 4))
+    out[:, :2], out[:, 2:] = coords[starts], coords[starts + 1]
+    per_polygon = np.bincount(owner[part[ring[starts]]], minlength=len(polygons))
+    first = np.concatenate([[0], np.cumsum(per_polygon)]).astype(np.int64)
+    return out, first
 
 
 def _box_grid(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

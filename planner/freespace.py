@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
@@ -64,8 +66,13 @@ class FreeSpace:
             buffers = list(shapely.buffer(np.array(raw, dtype=object), safety_radius_m * CIRCUMSCRIBE, quad_segs=QUAD_SEGS))
         else:
             buffers = list(raw)
-        merged = shapely.union_all(buffers) if buffers else Polygon()
-        pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
+        from planner.plan import ROADMAP_MAX_PIECES  # here: planner.plan imports this module
+
+        # The paper's roadmap samples its sites along each zone's ring from the ring's first
+        # vertex, and where union_all starts a ring depends on the whole map: a map that may
+        # get a roadmap keeps union_all's zones, so its paper routes stay the ones it had.
+        pieces = merged_zones(np.array(buffers, dtype=object), whole_union_up_to=ROADMAP_MAX_PIECES)
+        merged = _as_one(pieces)
         names = list(m.obstacle_names) + [f"obstacle {i}" for i in range(len(m.obstacle_names), len(raw))]
         fs = cls(frame, boundary, merged, pieces, raw, names, safety_radius_m)
         fs._prepare()
@@ -81,8 +88,10 @@ class FreeSpace:
         boundary = self.boundary.buffer(-grow, quad_segs=QUAD_SEGS)
         if boundary.geom_type != "Polygon":  # a narrow waist splits the area: keep its largest part
             boundary = max(getattr(boundary, "geoms", [boundary]), key=lambda g: g.area, default=Polygon())
-        merged = self.obstacles.buffer(grow, quad_segs=QUAD_SEGS) if not self.obstacles.is_empty else self.obstacles
-        pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
+        # zone by zone: GEOS nodes a multipolygon's offset curves all together (four times the
+        # cost on a city); the zones grown into each other are merged again
+        pieces = merged_zones(shapely.buffer(np.array(self.pieces, dtype=object), grow, quad_segs=QUAD_SEGS))
+        merged = _as_one(pieces) if pieces else self.obstacles
         fs = FreeSpace(self.frame, boundary, merged, pieces, self.raw, self.names, self.safety_radius_m + margin_m)
         fs._prepare()
         return fs
@@ -325,6 +334,44 @@ class FreeSpace:
                 f"{where} is inside the {self.safety_radius_m:g} m buffer zone of obstacle '{name}' "
                 f"({dist:.1f} m away)"
             )
+
+
+def merged_zones(zones: np.ndarray, whole_union_up_to: int = 0) -> list[Polygon]:
+    """The union of `zones` (polygons) as its disjoint polygons: the zones that meet, directly
+    or through others, united cluster by cluster (an STRtree finds the pairs that meet).
+    union_all of a whole city unites the disjoint clusters with each other too, about three
+    times the cost; the union of the clusters' unions is the same set (its vertices a
+    picometre apart where GEOS nodes in another order). A zone that meets no other is kept as
+    it is (when valid) rather than redrawn by the union: the same ring, started at another
+    vertex. Up to `whole_union_up_to` clusters, the parts of union_all of all of them."""
+    zones = zones[~shapely.is_empty(zones)] if len(zones) else zones
+    if len(zones) == 0:
+        return []
+    pairs = shapely.STRtree(zones).query(zones, predicate="intersects")
+    count, cluster = connected_components(
+        coo_matrix((np.ones(pairs.shape[1]), (pairs[0], pairs[1])), shape=(len(zones), len(zones))), directed=False)
+    if count <= whole_union_up_to:
+        return [g for g in shapely.get_parts(shapely.union_all(zones)) if not g.is_empty]
+    size = np.bincount(cluster, minlength=count)
+    alone = (size[cluster] == 1) & shapely.is_valid(zones) & (shapely.get_type_id(zones) == 3)
+    order = np.argsort(cluster, kind="stable")
+    bounds = np.searchsorted(cluster[order], np.arange(count + 1))
+    out: list[Polygon] = []
+    for c in range(count):
+        members = order[bounds[c]:bounds[c + 1]]
+        if len(members) == 1 and alone[members[0]]:
+            out.append(zones[members[0]])
+        else:
+            united = shapely.get_parts(shapely.union_all(zones[members]))
+            out.extend(g for g in united if g.geom_type == "Polygon" and not g.is_empty)
+    return out
+
+
+def _as_one(pieces: list[Polygon]) -> BaseGeometry:
+    """The zones as one geometry: nothing, the one polygon, or their multipolygon."""
+    if not pieces:
+        return Polygon()
+    return pieces[0] if len(pieces) == 1 else shapely.multipolygons(np.array(pieces, dtype=object))
 
 
 def _shrunk(pieces: list[Polygon], by_m: float) -> BaseGeometry:

@@ -374,24 +374,29 @@ def corner_vertices(fs: FreeSpace) -> Corners:
     cached = fs.__dict__.get("_corners")
     if cached is not None:
         return cached
-    # the rings, and whether the obstacle is inside each one
-    rings = [fs.boundary.exterior, *fs.boundary.interiors]
-    inside = [False] * len(rings)
-    for piece in fs.pieces:
-        rings.extend([piece.exterior, *piece.interiors])
-        inside.extend([True] + [False] * len(piece.interiors))
-    xy, before, after = _convex_corners(rings, np.array(inside))
-    keep = _on_edge(fs, xy)
+    # the rings (each polygon's exterior, then its holes), and whether the obstacle is inside
+    # each one: a zone's exterior (polygon 1.., the boundary is 0)
+    rings, owner = shapely.get_rings(np.array([fs.boundary, *fs.pieces], dtype=object), return_index=True)
+    inside = (owner > 0) & np.concatenate([[True], owner[1:] != owner[:-1]])
+    xy, before, after, ring = _convex_corners(rings, inside)
+    # A zone's own vertex lies on that zone's edge, and the zones' interiors are disjoint (the
+    # parts of a union or of a buffer): it is in no zone shrunk by TOUCH_M, so only the
+    # boundary decides (the compiled test of a point deep inside a large zone crosses all of
+    # its edges: most of this function's time on a city).
+    zone = owner[ring] > 0
+    keep = np.empty(len(xy), dtype=bool)
+    keep[zone] = shapely.contains_xy(fs._outer, xy[zone, 0], xy[zone, 1])
+    keep[~zone] = _on_edge(fs, xy[~zone])
     corners = Corners(xy[keep], before[keep], after[keep])
     fs.__dict__["_corners"] = corners
     return corners
 
 
-def _convex_corners(rings: list, obstacle_inside: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(vertices, previous, next) of every ring in turn, only where the obstacle's angle is at
+def _convex_corners(rings: np.ndarray, obstacle_inside: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, previous, next, ring index) of every ring in turn, only where the obstacle's angle is at
     most 180 degrees (straight vertices are kept: a path may run along them). All rings in
     one set of numpy calls (a city has thousands)."""
-    coords, ring = shapely.get_coordinates(np.array(rings, dtype=object), return_index=True)
+    coords, ring = shapely.get_coordinates(rings, return_index=True)
     count = np.bincount(ring, minlength=len(rings))
     first = np.concatenate([[0], np.cumsum(count)[:-1]])
     pos = np.arange(len(coords)) - first[ring]
@@ -404,14 +409,13 @@ def _convex_corners(rings: list, obstacle_inside: np.ndarray) -> tuple[np.ndarra
     after = v[np.where(pos == n[ring] - 1, start[ring], at + 1)]
     e_in, e_out = v - before, after - v
     area = _cross(v, after)
-    # +1: counter-clockwise ring (each ring's own sum, as np.sum adds it)
-    orientation = np.array([np.sign(np.sum(area[s:s + k])) for s, k in zip(start.tolist(), n.tolist(), strict=True)])
+    orientation = np.sign(np.add.reduceat(area, start))  # +1: counter-clockwise ring
     side = np.where(obstacle_inside, 1.0, -1.0)
     turn = _cross(e_in, e_out) * orientation[ring]  # > 0: the ring's own polygon is convex here
     turn = np.where(side[ring] > 0, turn, -turn)
     scale = np.hypot(e_in[:, 0], e_in[:, 1]) * np.hypot(e_out[:, 0], e_out[:, 1])
     keep = turn >= -1e-9 * scale
-    return v[keep], before[keep], after[keep]
+    return v[keep], before[keep], after[keep], ring[keep]
 
 
 def _on_edge(fs: FreeSpace, xy: np.ndarray) -> np.ndarray:
