@@ -61,6 +61,7 @@ DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1
 DIRECTIONS[4:] /= math.sqrt(2.0)
 TOLERANCE_M = 2e-3
 POLISH_TOP = 3
+SPLITS = (1, 3)  # points added inside each leg of the winner before a last optimisation
 
 
 def corner_allowance_m(flight: FlightLimits) -> float:
@@ -541,8 +542,23 @@ def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: Energy
     top = sorted(simplified, key=lambda c: c[0])[:polish_top]
     for (_, name, _), line in zip(top, optimise_all([line for _, _, line in top], check, model), strict=True):
         priced[f"{name}+optimised"] = (energy(line), line)
+    # The pattern search moves and removes vertices but adds none: the winner with its legs
+    # split (1 and 3 more points each) lets it spread a sharp turn over gentler ones where
+    # that pays (demo map: 1.7 % less).
+    best = min(priced, key=lambda k: priced[k][0])
+    splits = {f"{best}+split{k}": line for k in SPLITS if check.route_ok(line := _split_legs(priced[best][1], k))}
+    for name, line in zip(splits, optimise_all(list(splits.values()), check, model), strict=True):
+        priced[f"{name}+optimised"] = (energy(line), line)
     best = min(priced, key=lambda k: priced[k][0])
     return best, priced[best][1], {k: v[0] for k, v in priced.items()}
+
+
+def _split_legs(xy: np.ndarray, points: int) -> np.ndarray:
+    """The polyline with `points` evenly spaced points added inside each leg."""
+    xy = np.asarray(xy, dtype=float)
+    f = np.arange(points + 1)[:, None, None] / (points + 1)
+    inner = (xy[:-1][None] * (1 - f) + xy[1:][None] * f).transpose(1, 0, 2).reshape(-1, 2)
+    return np.vstack([inner, xy[-1:]])
 
 
 class _Energies:
