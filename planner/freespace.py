@@ -337,7 +337,7 @@ class FreeSpace:
 
 
 def merged_zones(zones: np.ndarray, whole_union_up_to: int = 0) -> list[Polygon]:
-    """The union of `zones` (polygons) as its disjoint polygons: the zones that meet, directly
+    """The union of `zones` (valid polygons) as its disjoint polygons: the zones that meet, directly
     or through others, united cluster by cluster (an STRtree finds the pairs that meet).
     union_all of a whole city unites the disjoint clusters with each other too, about three
     times the cost; the union of the clusters' unions is the same set (its vertices a
@@ -353,7 +353,7 @@ def merged_zones(zones: np.ndarray, whole_union_up_to: int = 0) -> list[Polygon]
     if count <= whole_union_up_to:
         return [g for g in shapely.get_parts(shapely.union_all(zones)) if not g.is_empty]
     size = np.bincount(cluster, minlength=count)
-    alone = (size[cluster] == 1) & shapely.is_valid(zones) & (shapely.get_type_id(zones) == 3)
+    alone = (size[cluster] == 1) & (shapely.get_type_id(zones) == 3)
     order = np.argsort(cluster, kind="stable")
     bounds = np.searchsorted(cluster[order], np.arange(count + 1))
     out: list[Polygon] = []
