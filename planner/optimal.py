@@ -57,8 +57,13 @@ BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
 FIRST_STEP_FRACTION = 0.02
 LAST_STEP_M = 0.1
 MAX_SWEEPS_PER_STEP = 4
-DIRECTIONS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)], dtype=float)
-DIRECTIONS[4:] /= math.sqrt(2.0)
+# The 8 compass directions, then the 8 between them: with only 8 the search stalls where the
+# cheapest way on runs between them (a vertex sliding along its leg until the leg is long
+# enough for full speed; on 45 maps the median gap to the bound fell from 5.7 to 5.2 %).
+_AXES = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+_BETWEEN = [(math.cos(t), math.sin(t)) for t in np.radians(22.5 + 45.0 * np.arange(8))]
+DIRECTIONS = np.array(_AXES + _BETWEEN, dtype=float)
+DIRECTIONS /= np.hypot(DIRECTIONS[:, 0], DIRECTIONS[:, 1])[:, None]
 TOLERANCE_M = 2e-3
 POLISH_TOP = 3
 SPLITS = (1, 3)  # points added inside each leg of the winner before a last optimisation
@@ -368,7 +373,7 @@ def _meet(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.
 
 def optimise(xy: np.ndarray, check: _Checker, model: EnergyModel, first_step_m: float | None = None) -> np.ndarray:
     """Local optimisation of the waypoints: remove a vertex or move it by the current step
-    in one of 8 directions when that is cheaper and every affected leg and chord stays
+    in one of 16 directions when that is cheaper and every affected leg and chord stays
     safe; halve the step when no move helps."""
     return optimise_all([xy], check, model, first_step_m)[0]
 
@@ -465,7 +470,7 @@ def _try_remove(xy: np.ndarray, k: int, check: _Checker) -> Generator[list[Reque
 
 
 def _try_move(xy: np.ndarray, k: int, h: float, check: _Checker) -> Generator[list[Request], list[np.ndarray], int]:
-    """Move vertex k (in place) to the cheapest of its 8 neighbours at distance h that is
+    """Move vertex k (in place) to the cheapest of its 16 neighbours at distance h that is
     safe and cheaper than where it is; returns that direction, or -1 when none is."""
     cand = xy[k] + h * DIRECTIONS
     lo, hi = _window(xy, k)
