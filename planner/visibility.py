@@ -48,11 +48,13 @@ SLACK_GROWTH = 4.0
 # Corner vertices per cell of the search's grid.
 CELL_NODES = 8
 GRID_MIN_NODES = 1000
-# From this many corner vertices, when the narrowest ellipse holds no path, an unguided
-# search finds one with A*'s heuristic weighted by QUICK_WEIGHT inside an ellipse QUICK_SLACK
-# longer than the straight line, and bounds the exact search by its length (`_quick_length`).
+# From this many corner vertices, a search without a first guess first finds a path with A*'s
+# heuristic weighted by QUICK_WEIGHT inside an ellipse QUICK_SLACK longer than the straight
+# line, and bounds the exact search by its length (`_quick_length`). 10,000-footprint city:
+# weight 1.5 finds 6.3 % more than the shortest in 0.09 s and the exact search then takes
+# 3.3 s; 1.25, 0.75 % more in 0.11 s, then 2.6 s; 1.1, 0.43 % in 0.25 s, then 2.4 s.
 QUICK_FROM_NODES = 5000
-QUICK_WEIGHT = 1.5
+QUICK_WEIGHT = 1.25
 QUICK_SLACK = 0.5
 
 
@@ -65,9 +67,9 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
     search runs in narrower ellipses (2 %, 8 %, 32 %, ... longer than the straight line):
     the shortest path found inside one is the shortest of all whenever it is no longer
     than that ellipse's bound (every vertex of a shorter path lies inside), and on a map of
-    thousands of obstacles the narrow search tests a small fraction of them. On such a map,
-    when the narrowest holds no path, the next one is bounded by the length of a path a
-    weighted search finds quickly (`_quick_length`) rather than by the next wider guess.
+    thousands of obstacles the narrow search tests a small fraction of them. On such a map
+    the search is first bounded by the length of a path a weighted search finds quickly
+    (`_quick_length`), which on a city is much less than the ellipse that holds a path.
     `first_bound_m`, a good guess of the length (e.g. of a similar map's shortest path), is
     tried first.
     """
@@ -79,7 +81,12 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
             return _search(fs, start_xy, goal_xy, first_bound_m)
         except PlanError:
             slack = max(slack, first_bound_m / direct - 1.0) * SLACK_GROWTH if direct > 0 else slack
-    quick_tried = first_bound_m is not None or len(corner_vertices(fs).xy) < QUICK_FROM_NODES
+    if first_bound_m is None and len(corner_vertices(fs).xy) >= QUICK_FROM_NODES:
+        # before the narrowest ellipse: on a city that holds no path, and its search costs a
+        # fifth of the exact one (on 1000 random obstacles both are a few hundredths of a second)
+        quick = _quick_length(fs, start_xy, goal_xy, min(ceiling, direct * (1.0 + QUICK_SLACK)))
+        if quick is not None:
+            return _search(fs, start_xy, goal_xy, min(ceiling, quick))
     while direct * (1.0 + slack) < ceiling:
         try:
             return _search(fs, start_xy, goal_xy, direct * (1.0 + slack))
@@ -87,11 +94,6 @@ def visibility_path(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, uppe
             slack *= SLACK_GROWTH
             if slack > 4.0:
                 break
-        if not quick_tried:  # the narrowest ellipse holds no path: bound the next search by a real one
-            quick_tried = True
-            quick = _quick_length(fs, start_xy, goal_xy, min(ceiling, direct * (1.0 + QUICK_SLACK)))
-            if quick is not None:
-                return _search(fs, start_xy, goal_xy, min(ceiling, quick))
     return _search(fs, start_xy, goal_xy, upper_bound_m)
 
 
