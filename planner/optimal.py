@@ -599,19 +599,28 @@ def cruise_power_bounds(model: PhysicsModel) -> bool:
     return bool(np.all(p_acc + p_dec >= 2.0 * p_cruise))
 
 
-def bound_space(fs: FreeSpace) -> FreeSpace:
+def bound_space(fs: FreeSpace, near: np.ndarray | None = None, reach_m: float = 0.0) -> FreeSpace:
     """A free space holding every route the checks accept: the buffers' polygons inscribed
     in (not circumscribing) the round buffers of the safety radius less the tolerance,
     the boundary grown by the tolerance. Its visibility shortest path is no longer than
     any safe route (`FreeSpace.from_map`'s polygons reach up to 3.5 % beyond the round
-    buffer, where a route the optimiser moves may pass)."""
+    buffer, where a route the optimiser moves may pass).
+
+    With `near` (a polyline) only the obstacles within `reach_m` of it are kept: without
+    the others every path stays a path, so the shortest is no longer and still bounds
+    every safe route (a city district's 10,000 footprints cost seconds to buffer; the few
+    along a route do not)."""
     radius = max(fs.safety_radius_m - TOLERANCE_M, 0.0)
-    raw = np.array(fs.raw, dtype=object)
-    buffers = list(shapely.buffer(raw, radius, quad_segs=QUAD_SEGS)) if radius > 0 and len(raw) else list(raw)
+    keep = list(range(len(fs.raw)))
+    if near is not None and fs.raw:
+        keep = sorted(set(fs.raw_tree.query(LineString(near), predicate="dwithin", distance=reach_m).tolist()))
+    raw = [fs.raw[i] for i in keep]
+    buffers = list(shapely.buffer(np.array(raw, dtype=object), radius, quad_segs=QUAD_SEGS)) if radius > 0 and raw \
+        else raw
     merged = shapely.union_all(buffers) if buffers else Polygon()
     pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
-    out = FreeSpace(fs.frame, fs.boundary.buffer(TOLERANCE_M, quad_segs=QUAD_SEGS), merged, pieces, fs.raw,
-                    fs.names, radius)
+    out = FreeSpace(fs.frame, fs.boundary.buffer(TOLERANCE_M), merged, pieces, raw, [fs.names[i] for i in keep],
+                    radius)
     out._prepare()
     return out
 

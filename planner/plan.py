@@ -30,6 +30,10 @@ METHODS = ("optimal", "paper")
 # The optimal method plans the paper's roadmap routes as candidates up to this many merged
 # buffer zones (a 1000-obstacle map has about 500).
 ROADMAP_MAX_PIECES = 1500
+# The lower bound's length is searched round the obstacles within this many safety radii
+# plus metres of the visibility path (any subset gives a valid bound; these are the ones a
+# path a little off the visibility path would meet).
+BOUND_REACH_RADII, BOUND_REACH_M = 3.0, 10.0
 
 
 @dataclass
@@ -230,10 +234,11 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
                  "paper_eepp_smoothed": paper_eepp_s}
     clock.mark("smoothing")
     # The bound's length: the shortest path round buffers no larger than the checks allow
-    # (planner.optimal.bound_space); the visibility path is one of its paths, so its length
-    # is the first ellipse searched and the search is almost always that one.
-    shortest = visibility_path(optimal.bound_space(fs), start, goal,
-                               first_bound_m=vis.distance_m * (1.0 + 1e-9) + 1e-6)
+    # (planner.optimal.bound_space) of the obstacles near the visibility path; that path is
+    # one of its paths, so its length is the first ellipse searched, and almost always the
+    # only one.
+    near = optimal.bound_space(fs, vis.xy, BOUND_REACH_RADII * fs.safety_radius_m + BOUND_REACH_M)
+    shortest = visibility_path(near, start, goal, first_bound_m=vis.distance_m * (1.0 + 1e-9) + 1e-6)
     shortest_m = optimal.polyline_length_m(shortest)
     lower_bound_j = optimal.lower_bound_route_j(energy, shortest_m)
     clock.mark("lower_bound")

@@ -13,9 +13,16 @@ from hypothesis import strategies as st
 from gcs.experiment.maps import random_map, to_obstacle_map
 from planner.energy import make_model
 from planner.maps import load_map
-from planner.optimal import TOLERANCE_M, bound_space, cruise_power_bounds, lower_bound_route_j
+from planner.optimal import (
+    TOLERANCE_M,
+    bound_space,
+    cruise_power_bounds,
+    lower_bound_route_j,
+    polyline_length_m,
+)
 from planner.plan import plan_routes
 from planner.profile import load_profile
+from planner.visibility import visibility_path
 
 PROFILE = load_profile()
 FLIGHTS = {
@@ -97,3 +104,15 @@ def test_no_planned_route_is_shorter_than_the_bound_s_length_nor_cheaper(seed):
         assert route.distance_m >= r.lower_bound_length_m - 1e-6, name
         assert r.lower_bound_mission_j <= r.mission_energy_j(route), name
     assert r.lower_bound_length_m <= r.visibility.distance_m + 1e-6
+
+
+def test_the_obstacles_near_the_path_give_a_length_no_longer_than_all_of_them():
+    om = to_obstacle_map(random_map(5))
+    r = plan_routes(om, om.takeoff, om.landing, PROFILE)
+    start, goal = r.eepp.xy[0], r.eepp.xy[-1]
+    full = bound_space(r.free)
+    near = bound_space(r.free, r.visibility.xy, 6.0)
+    assert 0 < len(near.raw) < len(full.raw)
+    every = polyline_length_m(visibility_path(full, start, goal))
+    assert polyline_length_m(visibility_path(near, start, goal)) <= every + 1e-9
+    assert r.lower_bound_length_m <= every + 1e-9
