@@ -116,3 +116,10 @@ def test_the_obstacles_near_the_path_give_a_length_no_longer_than_all_of_them():
     every = polyline_length_m(visibility_path(full, start, goal))
     assert polyline_length_m(visibility_path(near, start, goal)) <= every + 1e-9
     assert r.lower_bound_length_m <= every + 1e-9
+
+
+def test_a_plan_flown_px4_s_way_says_it_has_no_bound():
+    m = load_map("demo")
+    r = plan_routes(m, m.takeoff, m.landing, PROFILE.with_flight(**PX4))
+    assert r.lower_bound_mission_j is None and r.gap_pct is None
+    assert any("no lower bound" in note for note in r.notes), r.notes
