@@ -37,20 +37,21 @@ def demo_plan() -> plan_job.PlanOutcome:
     return plan_job.run_plan(plan_job.PlanRequest("demo", demo.takeoff, demo.landing))
 
 
-def fence_across_longest_leg(mission: Mission) -> tuple[list, int]:
+def fence_across_longest_leg(mission: Mission) -> tuple[list, int, int]:
     """Fence items with one exclusion across the middle of the mission's longest leg (an
-    obstacle the route was not planned around), and the leg's first item (numbered from 1)."""
+    obstacle the route was not planned around), and the leg's first and last items
+    (numbered from 1; a command item such as a speed change may lie between them)."""
     frame = LocalFrame(mission.home_lat, mission.home_lon)
     points = [(seq, tuple(float(v) for v in frame.to_local(it.lat, it.lon)))
               for seq, it in mission.positions() if (it.lat, it.lon) != (0.0, 0.0)]
-    (a, pa), (_, pb) = max(zip(points, points[1:], strict=False),
+    (a, pa), (b, pb) = max(zip(points, points[1:], strict=False),
                            key=lambda leg: LineString([leg[0][1], leg[1][1]]).length)
     mid = LineString([pa, pb]).interpolate(0.5, normalized=True)
     square = box(mid.x - HALF_SIDE_M, mid.y - HALF_SIDE_M, mid.x + HALF_SIDE_M, mid.y + HALF_SIDE_M)
     assert not any(square.contains(Point(p)) for _, p in points)  # a leg, no waypoint, inside
     fence = fence_from_free_space(box(-1000, -1000, 1000, 1000), [square], 0.0, frame)
     assert [c.start for c in leg_crossings(mission, fence)] == [a]
-    return fence.items(), a + 1
+    return fence.items(), a + 1, b + 1
 
 
 async def _vehicle_mission(flight: FlightDriver) -> list:
@@ -76,7 +77,7 @@ async def _press_upload(pilot, app: EeppApp) -> str:
 async def test_a_leg_across_the_fence_is_refused_then_uploaded_only_when_overridden(
         demo_plan, tmp_path: Path) -> None:
     mission = demo_plan.missions["eepp"]
-    fence, first_item = fence_across_longest_leg(mission)
+    fence, first_item, last_item = fence_across_longest_leg(mission)
     lat, lon = load_map("demo").takeoff
     with running_vehicle(speed=SPEED, home=f"{lat},{lon},0") as vehicle:
         flight = FlightDriver(record=False)
@@ -92,7 +93,7 @@ async def test_a_leg_across_the_fence_is_refused_then_uploaded_only_when_overrid
 
             refusal = await _press_upload(pilot, app)
             assert refusal.startswith(f"Upload: refusing to upload: mission leg from item {first_item} to "
-                                      f"item {first_item + 1} crosses geofence exclusion 1 (the obstacle at ")
+                                      f"item {last_item} crosses geofence exclusion 1 (the obstacle at ")
             assert "\n" not in refusal and "--override-fence" not in refusal, refusal
             question = app.screen
             assert question._yes_label == "Override and upload" and question._danger

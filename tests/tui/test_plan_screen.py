@@ -32,7 +32,8 @@ async def test_plan_the_demo_map_with_keys() -> None:
     app = EeppApp(Session(map_path="demo"), live=False)
     async with app.run_test(size=(120, 40)) as pilot:
         await _preview_loaded(pilot, app)
-        assert _value(app, "takeoff").startswith(f"{DEMO.takeoff[0]:.6f}")
+        # every digit of the map's takeoff: the app plans from the very point `eepp plan` does
+        assert _value(app, "takeoff") == f"{DEMO.takeoff[0]!r}, {DEMO.takeoff[1]!r}"
         await pilot.press("p")
         await wait_for(pilot, lambda: app.session.go_decisions, what="the plan and its go / no-go")
         plan = app.session.plan
@@ -65,7 +66,7 @@ async def test_a_click_on_the_map_places_takeoff_then_landing() -> None:
         assert abs(lat - DEMO.takeoff[0]) < 0.01 and abs(lon - DEMO.takeoff[1]) < 0.01
         await pilot.click("#pick-landing")
         await pilot.click("#plan-map", offset=(60, 10))
-        assert _value(app, "landing") != f"{DEMO.landing[0]:.6f}, {DEMO.landing[1]:.6f}"
+        assert _value(app, "landing") != f"{DEMO.landing[0]!r}, {DEMO.landing[1]!r}"
         assert _value(app, "takeoff") == after
 
 

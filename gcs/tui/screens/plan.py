@@ -160,13 +160,13 @@ class PlanScreen(EeppScreen):
             return
         lat, lon = frame.to_gps(event.x_m, event.y_m)
         which = self.form.picking
-        point = (float(lat), float(lon))
+        point = (round(float(lat), 7), round(float(lon), 7))  # 1 cm: a click is no finer
         if which == "takeoff":
             self.form.fill(takeoff=point)
         else:
             self.form.fill(landing=point)
         self.canvas.set_pick((event.x_m, event.y_m))
-        self.notify(f"{which} set to {lat:.6f}, {lon:.6f}", timeout=3)
+        self.notify(f"{which} set to {point[0]!r}, {point[1]!r}", timeout=3)
 
     def action_toggle_roadmap(self) -> None:
         box = self.query_one("#roadmap", Checkbox)

@@ -74,10 +74,12 @@ class PlanForm(VerticalScroll):
         """Put values into the fields (only those given)."""
         if map_path is not None:
             self.query_one("#map-path", Input).value = map_path
+        # every digit the map gave: rounded to 6 decimals the demo's landing moved 2 cm and
+        # the app planned another route than `eepp plan` from the same map
         if takeoff is not None:
-            self.query_one("#takeoff", Input).value = f"{takeoff[0]:.6f}, {takeoff[1]:.6f}"
+            self.query_one("#takeoff", Input).value = f"{takeoff[0]!r}, {takeoff[1]!r}"
         if landing is not None:
-            self.query_one("#landing", Input).value = f"{landing[0]:.6f}, {landing[1]:.6f}"
+            self.query_one("#landing", Input).value = f"{landing[0]!r}, {landing[1]!r}"
         for field_id, value in (("#safety", safety_m), ("#vmax", vmax_mps), ("#alt", alt_m)):
             if value is not None:
                 self.query_one(field_id, Input).value = f"{value:g}"
