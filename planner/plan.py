@@ -8,7 +8,7 @@ and `paper` (the paper's Voronoi roadmap routes, exactly as the paper plans them
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
@@ -34,6 +34,9 @@ ROADMAP_MAX_PIECES = 1500
 # plus metres of the visibility path (any subset gives a valid bound; these are the ones a
 # path a little off the visibility path would meet).
 BOUND_REACH_RADII, BOUND_REACH_M = 3.0, 10.0
+# Roadmap routes other than the shortest offered as EEPP candidates (planner.optimal), and
+# how much longer the edges of the routes found before are made to find the next.
+ALTERNATIVES, ALTERNATIVE_PENALTY = 6, 2.0
 
 
 @dataclass
@@ -217,6 +220,9 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
     spp_xy = visibility_path(corner_fs, start, goal, first_bound_m=guess)
     clock.mark("spp_search")
     smoothed = {f"{k}_smoothed": shortcut(xy, corner_fs) for k, xy in papers.items()}
+    if paper_routes is not None:
+        smoothed.update({f"roadmap_alt{i}_smoothed": shortcut(xy, corner_fs)
+                         for i, xy in enumerate(alternative_routes(basis.edges), start=1)})
     candidates = {"spp": spp_xy, **papers, **smoothed, "visibility": vis.xy}
     name, eepp_xy, priced = optimal.best_route(candidates, check, energy)
     clock.mark("eepp_search")
@@ -251,6 +257,28 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
                       timings, method="optimal", paper=paper, candidates_j=priced, corner_free=corner_fs,
                       lower_bound_route_j=lower_bound_j, lower_bound_length_m=shortest_m, eepp_from=name,
                       notes=notes)
+
+
+def alternative_routes(edges: DirectedEdges, count: int = ALTERNATIVES, penalty: float = ALTERNATIVE_PENALTY
+                       ) -> list[np.ndarray]:
+    """Up to `count` roadmap routes other than the shortest, each the shortest once the
+    edges of the routes before it are made `penalty` times longer (the penalty method of
+    alternative routes): they pass the obstacles on other sides, where a route with fewer
+    or gentler turns may lie that no local search from the shortest one reaches."""
+    length = edges.length.copy()
+    seen: set[tuple[int, ...]] = set()
+    out = []
+    for _ in range(count + 1):
+        path, _ = shortest_path(replace(edges, length=length))
+        key = tuple(sorted({d >> 1 for d in path}))  # the undirected edges (d, d ^ 1 are one)
+        if key in seen:
+            continue
+        if seen:  # the first is the paper's SPP, a candidate already
+            out.append(join(edges, path))
+        seen.add(key)
+        both = np.array([d for e in key for d in (2 * e, 2 * e + 1)])
+        length[both] *= penalty
+    return out
 
 
 def _renamed(route: Route, name: str) -> Route:
