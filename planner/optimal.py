@@ -66,7 +66,9 @@ DIRECTIONS = np.array(_AXES + _BETWEEN, dtype=float)
 DIRECTIONS /= np.hypot(DIRECTIONS[:, 0], DIRECTIONS[:, 1])[:, None]
 TOLERANCE_M = 2e-3
 POLISH_TOP = 3
+POLISH_OTHERS = 2  # of `best_route`'s other ways round, optimised besides the POLISH_TOP
 SPLITS = (1, 3)  # points added inside each leg of the winner before a last optimisation
+SPLIT_WITHIN = 0.02  # more than the splits have been seen to gain
 
 
 def corner_allowance_m(flight: FlightLimits) -> float:
@@ -518,14 +520,19 @@ def _chords_near_ok(xy: np.ndarray, k: int, check: _Checker) -> bool:
 
 
 def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: EnergyModel,
-               polish_top: int = POLISH_TOP) -> tuple[str, np.ndarray, dict[str, float]]:
+               polish_top: int = POLISH_TOP, others: dict[str, np.ndarray] | None = None,
+               polish_others: int = POLISH_OTHERS) -> tuple[str, np.ndarray, dict[str, float]]:
     """The cheapest safe route from the candidates: each is priced as it is and simplified,
     and the `polish_top` cheapest simplified ones are optimised (the optimisation is the
-    costly part and rarely changes which starting point wins).
+    costly part and rarely changes which starting point wins). `others` (routes round the
+    obstacles on other sides) are ranked among themselves and their `polish_others`
+    cheapest optimised as well: ranked with the rest, one whose simplified form is cheap but
+    optimises badly would push out a candidate that optimises well.
 
     Returns (name of the winner, its polyline, energy in J of every route priced); a
     candidate that is not safe (legs or corner chords) is left out."""
-    routes = {name: np.asarray(xy, dtype=float) for name, xy in candidates.items()}
+    group = {name: 0 for name in candidates} | {name: 1 for name in (others or {})}
+    routes = {name: np.asarray(xy, dtype=float) for name, xy in {**candidates, **(others or {})}.items()}
     safe = _run_together([_route_ok_steps(check, xy) for xy in routes.values()], check, model)
     routes = {name: xy for (name, xy), ok in zip(routes.items(), safe, strict=True) if ok}
     if not routes:
@@ -535,23 +542,33 @@ def best_route(candidates: dict[str, np.ndarray], check: _Checker, model: Energy
     runs = [(name, label, xy, run) for name, xy in routes.items() for label, run in (("", 12), ("+pairs", 2))]
     lines = simplify_all([(xy, run) for _, _, xy, run in runs], check, model)
     priced: dict[str, tuple[float, np.ndarray]] = {}
-    simplified: list[tuple[float, str, np.ndarray]] = []
+    simplified: list[tuple[float, str, np.ndarray, int]] = []
+    group_of: dict[str, int] = {}  # of every route priced
     energy = _Energies(model)
     for (name, label, xy, _), line in zip(runs, lines, strict=True):
         if not label:
             priced[name] = (energy(xy), xy)
+            group_of[name] = group[name]
         e = energy(line)
         priced[f"{name}{label}+simplified"] = (e, line)
-        if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o in simplified):
-            simplified.append((e, f"{name}{label}", line))
-    top = sorted(simplified, key=lambda c: c[0])[:polish_top]
-    for (_, name, _), line in zip(top, optimise_all([line for _, _, line in top], check, model), strict=True):
+        group_of[f"{name}{label}+simplified"] = group[name]
+        if not any(len(line) == len(o) and np.allclose(line, o, atol=0.5) for _, _, o, _ in simplified):
+            simplified.append((e, f"{name}{label}", line, group[name]))
+    top = [c for g, n in ((0, polish_top), (1, polish_others))
+           for c in sorted((c for c in simplified if c[3] == g), key=lambda c: c[0])[:n]]
+    for (_, name, _, g), line in zip(top, optimise_all([line for _, _, line, _ in top], check, model), strict=True):
         priced[f"{name}+optimised"] = (energy(line), line)
+        group_of[f"{name}+optimised"] = g
     # The pattern search moves and removes vertices but adds none: the winner with its legs
     # split (1 and 3 more points each) lets it spread a sharp turn over gentler ones where
-    # that pays (demo map: 1.7 % less).
-    best = min(priced, key=lambda k: priced[k][0])
-    splits = {f"{best}+split{k}": line for k in SPLITS if check.route_ok(line := _split_legs(priced[best][1], k))}
+    # that pays (demo map: 1.7 % less). The winner of each group, where it is within
+    # SPLIT_WITHIN of the best: another way round is often within a fraction of a per cent
+    # of the rest, and which one splits better is not known before.
+    winners = [min(names, key=lambda k: priced[k][0]) for g in (0, 1) if (names := [k for k in priced if group_of[k] == g])]
+    least = min(priced[w][0] for w in winners)
+    winners = [w for w in winners if priced[w][0] <= least * (1.0 + SPLIT_WITHIN)]
+    splits = {f"{best}+split{k}": line for best in winners for k in SPLITS
+              if check.route_ok(line := _split_legs(priced[best][1], k))}
     for name, line in zip(splits, optimise_all(list(splits.values()), check, model), strict=True):
         priced[f"{name}+optimised"] = (energy(line), line)
     best = min(priced, key=lambda k: priced[k][0])

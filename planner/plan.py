@@ -220,11 +220,10 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
     spp_xy = visibility_path(corner_fs, start, goal, first_bound_m=guess)
     clock.mark("spp_search")
     smoothed = {f"{k}_smoothed": shortcut(xy, corner_fs) for k, xy in papers.items()}
-    if paper_routes is not None:
-        smoothed.update({f"roadmap_alt{i}_smoothed": shortcut(xy, corner_fs)
-                         for i, xy in enumerate(alternative_routes(basis.edges), start=1)})
+    others = {f"roadmap_alt{i}_smoothed": shortcut(xy, corner_fs)
+              for i, xy in enumerate(alternative_routes(basis.edges), start=1)} if paper_routes is not None else {}
     candidates = {"spp": spp_xy, **papers, **smoothed, "visibility": vis.xy}
-    name, eepp_xy, priced = optimal.best_route(candidates, check, energy)
+    name, eepp_xy, priced = optimal.best_route(candidates, check, energy, others=others)
     clock.mark("eepp_search")
     spp = Route("spp", spp_xy, alt, frame, energy)
     eepp = Route("eepp", eepp_xy, alt, frame, energy)

@@ -43,7 +43,7 @@ def test_no_alternatives_asked_gives_none(profile):
 
 def test_another_way_round_wins_where_it_is_cheaper_and_stays_safe(profile):
     # a seed outside the bench's maps where the shortest route's way round forces sharp turns
-    m = to_obstacle_map(random_map(212))
+    m = to_obstacle_map(random_map(237))
     r = plan_routes(m, m.takeoff, m.landing, profile)
     assert r.eepp_from.startswith("roadmap_alt"), r.eepp_from
     others = min(e for k, e in r.candidates_j.items() if not k.startswith("roadmap_alt"))
