@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gcs.experiment.maps import random_map, to_obstacle_map
+from planner import plan
 from planner.optimal import route_violations
 from planner.plan import alternative_routes, plan_routes
 from planner.profile import load_profile
@@ -51,3 +52,15 @@ def test_another_way_round_wins_where_it_is_cheaper_and_stays_safe(profile):
     assert r.eepp.energy_j <= min(r.candidates_j.values()) + 1e-9
     assert route_violations(r.eepp.xy, r.free, profile.flight) == []
     assert r.eepp.energy_j < r.paper["paper_eepp"].energy_j
+
+
+@pytest.mark.parametrize("seed", [200, 223, 224, 250])
+def test_other_ways_round_never_make_eepp_dearer(seed, profile, monkeypatch):
+    # they are ranked and optimised apart from the other candidates, so they cannot push
+    # out one that would have won
+    m = to_obstacle_map(random_map(seed))
+    with_others = plan_routes(m, m.takeoff, m.landing, profile)
+    monkeypatch.setattr(plan, "alternative_routes", lambda edges: [])
+    without = plan_routes(m, m.takeoff, m.landing, profile)
+    assert not any(k.startswith("roadmap_alt") for k in without.candidates_j)
+    assert with_others.eepp.energy_j <= without.eepp.energy_j + 1e-9
