@@ -88,10 +88,16 @@ class FreeSpace:
         boundary = self.boundary.buffer(-grow, quad_segs=QUAD_SEGS)
         if boundary.geom_type != "Polygon":  # a narrow waist splits the area: keep its largest part
             boundary = max(getattr(boundary, "geoms", [boundary]), key=lambda g: g.area, default=Polygon())
-        # zone by zone: GEOS nodes a multipolygon's offset curves all together (four times the
-        # cost on a city); the zones grown into each other are merged again
-        pieces = merged_zones(shapely.buffer(np.array(self.pieces, dtype=object), grow, quad_segs=QUAD_SEGS))
-        merged = _as_one(pieces) if pieces else self.obstacles
+        from planner.plan import ROADMAP_MAX_PIECES  # here: planner.plan imports this module
+
+        if len(self.pieces) <= ROADMAP_MAX_PIECES:  # as from_map: a map this size keeps GEOS's own zones
+            merged = self.obstacles.buffer(grow, quad_segs=QUAD_SEGS) if not self.obstacles.is_empty else self.obstacles
+            pieces = list(getattr(merged, "geoms", [merged])) if not merged.is_empty else []
+        else:
+            # zone by zone: GEOS nodes a multipolygon's offset curves all together (four times
+            # the cost on a city); the zones grown into each other are merged again
+            pieces = merged_zones(shapely.buffer(np.array(self.pieces, dtype=object), grow, quad_segs=QUAD_SEGS))
+            merged = _as_one(pieces)
         fs = FreeSpace(self.frame, boundary, merged, pieces, self.raw, self.names, self.safety_radius_m + margin_m)
         fs._prepare()
         return fs
@@ -347,6 +353,8 @@ def merged_zones(zones: np.ndarray, whole_union_up_to: int = 0) -> list[Polygon]
     zones = zones[~shapely.is_empty(zones)] if len(zones) else zones
     if len(zones) == 0:
         return []
+    if len(zones) <= whole_union_up_to:  # no more clusters than zones (the components cost a millisecond)
+        return [g for g in shapely.get_parts(shapely.union_all(zones)) if not g.is_empty]
     pairs = shapely.STRtree(zones).query(zones, predicate="intersects")
     count, cluster = connected_components(
         coo_matrix((np.ones(pairs.shape[1]), (pairs[0], pairs[1])), shape=(len(zones), len(zones))), directed=False)

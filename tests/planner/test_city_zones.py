@@ -49,8 +49,9 @@ def test_zones_united_cluster_by_cluster_are_the_union_of_all(seed):
 
 
 def _city_space(seed: int, monkeypatch) -> tuple[FreeSpace, FreeSpace]:
-    """A small map planned as a city is: the zones united cluster by cluster (no map this
-    small would be; the roadmap's limit set to none), and the same map with union_all."""
+    """A small map planned as a city is: the zones united cluster by cluster and grown zone
+    by zone (no map this small would be: the roadmap's limit set to none), and the same map
+    as GEOS makes it (union_all, the multipolygon's buffer in `grown`)."""
     rng = np.random.default_rng(seed)
     obstacles = [box(*xy, *wh) for xy, wh in zip(rng.uniform(10, 280, (70, 2)), rng.uniform(4, 16, (70, 2)),
                                                   strict=True)]
@@ -63,11 +64,13 @@ def _city_space(seed: int, monkeypatch) -> tuple[FreeSpace, FreeSpace]:
 
 @pytest.mark.parametrize("seed", range(3))
 def test_a_city_spaces_zones_grown_one_by_one_keep_the_margin_and_give_the_shortest_paths(seed, monkeypatch):
+    margin = 0.52
     fs, whole = _city_space(seed, monkeypatch)
     assert len(fs.pieces) == len(whole.pieces) < len(fs.raw)
     assert fs.obstacles.symmetric_difference(whole.obstacles).area < 1e-9
-    margin = 0.52
-    grown, grown_whole = fs.grown(margin), whole.grown(margin)
+    grown = fs.grown(margin)
+    monkeypatch.undo()
+    grown_whole = whole.grown(margin)
     assert len(grown.pieces) == len(grown_whole.pieces) < len(fs.pieces)  # zones grown into each other merged
     # GEOS's buffer of one zone and of the multipolygon differ by a few vertices a few
     # millimetres apart: both keep every edge the margin out of the plain zones
