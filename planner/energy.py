@@ -108,6 +108,10 @@ def make_model(name: str, profile: VehicleProfile, **options: str) -> EnergyMode
     raise PlanError(f"unknown energy model '{name}' (use {' or '.join(MODELS)})")
 
 
+# PX4-flown vertex terms a model remembers (a few MB) before it starts afresh
+PX4_TERMS_KEPT = 100_000
+
+
 class PhysicsModel(EnergyModel):
     name = "physics"
     TABLE_POINTS = 2001
@@ -128,6 +132,7 @@ class PhysicsModel(EnergyModel):
         self._yaw_rate = math.radians(f.yaw_rate_dps)
         self._limits = np.array([self._a, f.v_max_mps, f.v_min_mps, f.corner_accel, f.acceptance_radius_m,
                                  self._yaw_rate, self._hover_w, self._du])
+        self._px4_known: dict[tuple[float | None, float, float | None], Cost] = {}
 
     def _half(self, length: float, v: float, table: list[float]) -> Cost:
         """Half a segment between a vertex passed at `v` and the segment's midpoint (not px4).
@@ -153,10 +158,20 @@ class PhysicsModel(EnergyModel):
         return t_ramp + t_cruise, (at_p - at_v) + cruise_w * t_cruise
 
     def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
-        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases."""
-        phases = vertex_phases(len_in, turn_rad, len_out, self.flight)
-        t = sum(ph.duration_s for ph in phases)
-        return t, sum(phase_energy_j(ph, self.power.flight_power_w, self.flight) for ph in phases)
+        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases.
+        Remembered by its exact arguments: the optimiser's moves change one vertex of a route
+        and price it whole again, so most of its corners were priced before (3 ms a route
+        by quadrature: 6,000 routes on the demo took 17 s)."""
+        key = (len_in, turn_rad, len_out)
+        known = self._px4_known.get(key)
+        if known is None:
+            phases = vertex_phases(len_in, turn_rad, len_out, self.flight)
+            t = sum(ph.duration_s for ph in phases)
+            known = t, sum(phase_energy_j(ph, self.power.flight_power_w, self.flight) for ph in phases)
+            if len(self._px4_known) >= PX4_TERMS_KEPT:
+                self._px4_known.clear()
+            self._px4_known[key] = known
+        return known
 
     def start(self, len_out: float) -> Cost:
         if is_px4(self.flight):
