@@ -60,11 +60,7 @@ def test_prediction_uses_the_vehicles_parameters_and_matches_its_flight(px4_laun
     down = [-s.vz_mps for s in rec.track[top:] if 0.5 < s.z_m < 4.0]
     assert len(up) > 10 and len(down) > 10, (len(up), len(down))
     assert statistics.median(up) > 1.8, f"climb {statistics.median(up):.2f} m/s: MPC_TKO_SPEED 2.5 not flown"
-    # the upper quartile: PX4 at 2x is not lockstepped, and once on a loaded machine half
-    # the descent's samples lagged (median 0.89 m/s, the rest 1.11-1.18); at the defaults
-    # no sample exceeds 0.7
-    fast_down = statistics.quantiles(down, n=4)[2]
-    assert fast_down > 0.95, f"landing {fast_down:.2f} m/s (upper quartile): MPC_LAND_SPEED 1.2 not flown"
+    assert statistics.median(down) > 0.95, f"landing {statistics.median(down):.2f} m/s: MPC_LAND_SPEED 1.2 not flown"
     # The flight against the prediction, with the documented deficit (docs/px4.md "Prediction
     # vs PX4's flight"): PX4 SITL flies 4-9 % longer than predicted (+8.4 % and +9.0 % on this
     # route at the defaults; SIH lags its trajectory, its land detector takes 1-5 s longer);
