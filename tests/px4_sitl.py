@@ -2,7 +2,7 @@
 always stop it.
 
     with Px4Sitl(home=(35.0536, 126.7203, 0.0), speed=5) as px4:
-        await mavsdk.add_any_connection(px4.url)          # udpin://127.0.0.1:14540+I
+        await mavsdk.add_any_connection(px4.url)          # udpin://0.0.0.0:14540+I
         ...
         px4.ulg_files()                                  # PX4's own logs of the armed flights
 
@@ -66,7 +66,7 @@ def px4_required() -> bool:
     return os.environ.get(ENV_REQUIRE, "") not in ("", "0")
 
 
-def _udp_free(port: int, host: str = "127.0.0.1") -> bool:
+def _udp_free(port: int, host: str = "0.0.0.0") -> bool:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
             s.bind((host, port))
@@ -155,10 +155,8 @@ class Px4Sitl:
 
     @property
     def url(self) -> str:
-        """The ground station's connection URL for PX4's API link: PX4 sends it to
-        127.0.0.1, and the tests listen there only (a real vehicle's link listens on every
-        interface, the app's default)."""
-        return f"udpin://127.0.0.1:{self.api_port}"
+        """The ground station's connection URL for PX4's API link."""
+        return f"udpin://0.0.0.0:{self.api_port}"
 
     @property
     def log_dir(self) -> Path:

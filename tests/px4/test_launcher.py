@@ -16,11 +16,11 @@ pytestmark = pytest.mark.px4
 
 def test_px4_sends_heartbeats_on_its_api_port_and_stops(px4_launcher) -> None:
     with Px4Sitl(launcher=px4_launcher, speed=SPEED) as px4:
-        assert px4.url == f"udpin://127.0.0.1:{px4.api_port}"
+        assert px4.url == f"udpin://0.0.0.0:{px4.api_port}"
         assert not _px4_lock_free(px4.instance)  # PX4 holds its instance lock
         mav = mavlink.MAVLink(None)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", px4.api_port))
+            s.bind(("0.0.0.0", px4.api_port))
             s.settimeout(10.0)
             heartbeat = None
             for _ in range(2000):  # bounded: PX4 sends ~hundreds of frames a second
