@@ -23,7 +23,7 @@ from planner.roadmap import Roadmap, build_roadmap
 from planner.route import Route
 from planner.search import DirectedEdges, energy_optimal_path, join, shortest_path
 from planner.speed import turn_angles
-from planner.visibility import visibility_path
+from planner.visibility import holding_bound_m, visibility_path
 
 MIN_TRIP_M = 1.0
 METHODS = ("optimal", "paper")
@@ -243,7 +243,7 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
     # one of its paths, so its length is the first ellipse searched, and almost always the
     # only one.
     near = optimal.bound_space(fs, vis.xy, BOUND_REACH_RADII * fs.safety_radius_m + BOUND_REACH_M)
-    shortest = visibility_path(near, start, goal, first_bound_m=vis.distance_m * (1.0 + 1e-9) + 1e-6)
+    shortest = visibility_path(near, start, goal, first_bound_m=holding_bound_m(vis.distance_m))
     shortest_m = optimal.polyline_length_m(shortest)
     lower_bound_j = optimal.lower_bound_route_j(energy, shortest_m)
     if lower_bound_j is None:
@@ -270,8 +270,8 @@ def alternative_routes(edges: DirectedEdges, count: int = ALTERNATIVES, penalty:
     for _ in range(count + 1):
         path, _ = shortest_path(replace(edges, length=length))
         key = tuple(sorted({d >> 1 for d in path}))  # the undirected edges (d, d ^ 1 are one)
-        if key in seen:
-            continue
+        if key in seen:  # the penalties found no new way round: nor would the next try
+            break
         if seen:  # the first is the paper's SPP, a candidate already
             out.append(join(edges, path))
         seen.add(key)

@@ -111,8 +111,13 @@ def _quick_length(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, bound_
         xy = _search(fs, start_xy, goal_xy, bound_m, weight=QUICK_WEIGHT)
     except PlanError:
         return None
-    # a hair longer: the exact search must still hold this path, whatever the rounding
-    return float(np.hypot(*np.diff(xy, axis=0).T).sum()) * (1.0 + 1e-9) + 1e-6
+    return holding_bound_m(float(np.hypot(*np.diff(xy, axis=0).T).sum()))
+
+
+def holding_bound_m(length_m: float) -> float:
+    """A search bound a hair longer than a known path's length: the exact search must
+    still hold that path, whatever the rounding."""
+    return length_m * (1.0 + 1e-9) + 1e-6
 
 
 def _search(fs: FreeSpace, start_xy: ArrayLike, goal_xy: ArrayLike, upper_bound_m: float | None,
