@@ -31,8 +31,11 @@ gently turning legs is cheaper still. This module finds such routes:
    rest within v_max and a_max, can cost less than the integral over its length of the
    least energy per metre the power model allows at the highest speed it can have there
    (sqrt(2 a s) from the start, sqrt(2 a (L - s)) before the end, v_max between), with any
-   acceleration within +-a_max. Climb and landing are the same for every route and are
-   added by the caller.
+   acceleration within +-a_max. Flown PX4's way (`px4_bound_j`) the priced track is a curve
+   inside the checked envelope that ends within r_acc of the goal, every phase costs at
+   least the least power times its time, and the first leg's ramp is slow for a time no
+   first leg can avoid. Climb and landing are the same for every route and are added by
+   the caller.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route, simplify_
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
-from planner.speed import is_px4
+from planner.speed import _brake_b, is_px4, ramp_time_s
 
 # The largest turn a shortest path makes at one vertex of a buffer polygon (round joins).
 BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
@@ -116,8 +119,12 @@ def route_violations(xy: np.ndarray, free: FreeSpace, flight: FlightLimits) -> l
     """Where the flown route (corners cut within the acceptance radius) leaves the boundary
     or comes closer than the safety radius to an obstacle as drawn; empty when safe."""
     r_acc = 0.0 if flight.corner_speed_rule == "stop" else flight.acceptance_radius_m
+    xy = np.asarray(xy, dtype=float)
     env = flown_envelope(xy, r_acc)
     out = []
+    if len(xy) > 1 and np.array_equal(xy[0], xy[1]):
+        # PX4's way prices a first leg of no length as no ramp at all (px4_bound_j, step 3)
+        out.append("repeats its first waypoint")
     if not free.boundary.buffer(TOLERANCE_M).covers(env):
         out.append("leaves the map boundary")
     if free.raw:
@@ -644,7 +651,7 @@ def bound_space(fs: FreeSpace, near: np.ndarray | None = None, reach_m: float = 
 
 def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = PhysicsModel.TABLE_POINTS) -> float | None:
     """Least energy (J) of any route of at least `length_m`, at cruise altitude (None for a
-    model without a power model, or flown PX4's way).
+    model without a power model).
 
     Flown the paper's way the route goes from rest to rest over a distance l >= L, its
     speed at s at most vcap(s) = min(v_max, sqrt(2 a s), sqrt(2 a (l - s))) (it changes at
@@ -653,11 +660,11 @@ def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = Physi
     [0, l] grows with l, so L's is below every route's. P is the cruise power where
     `cruise_power_bounds` proves the speed changes cost no less, else the least power over
     accelerations 0, +a and -a (its ramps are at exactly a_max).
-    Flown PX4's way (planner.speed) a waypoint is switched at the acceptance radius, so a
-    route of legs shorter than that is priced over less than its length (three 1.2 m legs:
-    0.66 of the paper way's bound of 3.6 m): its length alone bounds nothing there."""
-    if not isinstance(model, PhysicsModel) or is_px4(model.flight):
+    Flown PX4's way (trajectory = "px4"): `px4_bound_j`."""
+    if not isinstance(model, PhysicsModel):
         return None
+    if is_px4(model.flight):
+        return px4_bound_j(model, length_m, points)
     if length_m <= 0:
         return 0.0
     f = model.flight
@@ -679,3 +686,73 @@ def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = Physi
     ramp_len = v_top * v_top / (2 * a)
     top_per_m = float(np.interp(v_top, v, per_m))
     return 2.0 * ramp + max(length_m - 2.0 * ramp_len, 0.0) * top_per_m
+
+
+def px4_bound_j(model: PhysicsModel, length_m: float, points: int = PhysicsModel.TABLE_POINTS) -> float:
+    """Least energy (J) of any safe route from the start to the goal, flown PX4's way
+    (planner.speed, trajectory = "px4") and priced as PhysicsModel prices it, when no safe
+    route is shorter than `length_m` (L): P_least ((L - r) / v_max + `px4_start_deficit_s`).
+
+    Why no route costs less (r = the acceptance radius, V = v_max):
+    1. The priced track. A route's price is a sum of phases (planner.speed.vertex_phases):
+       on each leg the halves between the vertices' regions, at each interior vertex an arc
+       of tangent length cut = min(r, half of each leg), and at the goal the half of the
+       last leg that ends r before it (the landing takes over there). Their distances add
+       up to the length of one curve: the legs cut back by cut at each corner, joined by
+       circular arcs tangent to both legs, ending at the point Q of the last leg
+       min(r, half of it) before the goal. Each arc lies in the triangle of its vertex and
+       the points cut before and after it, which lies in the checked triangle (the chord
+       `_Checker` and `route_violations` look at takes min(r, half a leg) on each side); so
+       the curve, then Q -> goal along the last leg, is a path inside `bound_space`, no
+       shorter than L. The priced distance D >= L - |Q - goal| >= L - r, however short
+       the legs (legs shorter than 2 r are flown inside their vertices' arcs, priced as
+       such: the curve argument holds for them too).
+    2. Every phase costs at least P_least times its time T and T >= d / V. Its speeds stay
+       within [0, V] (plateaus, corner and end speeds are capped by V; a ramp's speed stays
+       between its ends, also when it is squeezed into a short leg's room; a brake follows
+       the law between its ends) and its accelerations within +-a_max (a jerk-limited ramp
+       tops out at min(a_max, j T / 2); the braking law decelerates at 2 a v / (2 v + b)).
+       Its energy is the power at those states times positive quadrature weights adding up
+       to T (cruise and arcs: power times T exactly), and P_least is the least power at any
+       such state (`least_power_w`). The distance d of each phase is at most V T (its mean
+       speed is at most V). So E >= P_least * (sum of T) and sum of T >= D / V.
+    3. The start. The first leg (of length l0 > 0) is flown from rest: a ramp to its
+       plateau p = min(V, reach(l0 / 2), brake(l0 / 2)) and a cruise at p to its midpoint.
+       Its time is the time of l0 / 2 at V plus tau(l0) = T_ramp(p) / 2 + (l0 / 2)(1 / p -
+       1 / V) (the ramp is symmetric: it covers p T_ramp / 2). When p < V the braking law
+       p^2 + b p <= 2 a (l0 / 2) holds (b = 4 a^2 / j, PX4's jerk delay), so tau >= g(p) =
+       T_ramp(p) / 2 + (p + b)(1 - p / V) / (2 a); when p = V, tau = g(V) = T_ramp(V) / 2.
+       A short first leg saves ramp time but crawls (g(0) = b / 2a); no first leg spends
+       less than min g, `px4_start_deficit_s`. Together: E >= P_least (D / V + min g).
+    What it gives away on a straight flight (`bench/planner_gap.py --px4`, slack): the
+    braking to the end speed before the goal (a route may end in short legs whose
+    vertices take that braking over, or with a last leg flown inside the arcs; it is not
+    credited), the ramp's power above P_least, and cruise power above it."""
+    f = model.flight
+    least = least_power_w(model, points)
+    return least * (max(length_m - f.acceptance_radius_m, 0.0) / f.v_max_mps + px4_start_deficit_s(f, points))
+
+
+def least_power_w(model: PhysicsModel, points: int = PhysicsModel.TABLE_POINTS) -> float:
+    """The least power the model charges at any speed within [0, v_max] and any acceleration
+    within +-a_max. Power grows with thrust (induced power T v_i with v_i growing with T,
+    profile power as T^1.5), and thrust |(m acc + drag, m g)| is least where the
+    acceleration cancels the drag (or at -a_max when the drag is more than that)."""
+    f = model.flight
+    v = np.linspace(0.0, f.v_max_mps, points)
+    cancel = -np.minimum(f.a_max_mps2, model.power.drag_n(v) / model.profile.airframe.mass_kg)
+    return float(min(np.min(model.power.flight_power_w(v, acc)) for acc in (cancel, -f.a_max_mps2, 0.0)))
+
+
+def px4_start_deficit_s(flight: FlightLimits, points: int = PhysicsModel.TABLE_POINTS) -> float:
+    """The least time any first leg flown PX4's way takes beyond flying its half at v_max:
+    min over plateaus p in (0, V] of g(p) = T_ramp(p) / 2 + (p + b)(1 - p / V) / (2 a)
+    (`px4_bound_j`, step 3), taken cell by cell on a grid of p so that it is a lower bound
+    and not an estimate: T_ramp grows with p and the second term is concave in p, so on a
+    cell g is at least T_ramp at its lower end plus the smaller of the second term at its
+    ends."""
+    v, a, b = flight.v_max_mps, flight.a_max_mps2, _brake_b(flight)
+    p = np.linspace(0.0, v, points)
+    ramp = np.array([ramp_time_s(x, flight) for x in p])
+    crawl = (p + b) * (1.0 - p / v) / (2.0 * a)
+    return float(min(np.min(0.5 * ramp[:-1] + np.minimum(crawl[:-1], crawl[1:])), 0.5 * ramp[-1]))

@@ -247,9 +247,7 @@ def _plan_optimal(paper_routes: tuple[Route, Route] | None, basis: _Basis, start
     shortest_m = optimal.polyline_length_m(shortest)
     lower_bound_j = optimal.lower_bound_route_j(energy, shortest_m)
     if lower_bound_j is None:
-        notes.append("no lower bound of the mission energy for this energy model and way of flying (it needs the "
-                     "physics model flown the paper's way: PX4's prices legs shorter than the acceptance radius "
-                     "below what their length would cost)")
+        notes.append("no lower bound of the mission energy for this energy model (it needs the physics model)")
     clock.mark("lower_bound")
     timings = clock.timings(spp=("corner_space", "spp_search"), eepp=None)
     return PlanResult(spp, eepp, vis, None, None, basis.map, fs, basis.roadmap, basis.edges, energy, profile,

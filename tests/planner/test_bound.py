@@ -1,6 +1,6 @@
 """The lower bound of any route's energy (planner.optimal.lower_bound_route_j and the length
 it starts from, bound_space): below every polyline's route_cost, for the paper's way of
-flying and PX4's, and no safe route shorter than its length."""
+flying (PX4's: tests/planner/test_bound_px4.py), and no safe route shorter than its length."""
 
 from __future__ import annotations
 
@@ -45,13 +45,14 @@ def test_the_default_model_s_tables_are_convex_in_the_acceleration():
     assert not cruise_power_bounds(make_model("physics", PROFILE.with_flight(**PX4)))
 
 
-def test_px4_flight_has_no_bound_from_the_length_alone():
+def test_px4_flight_is_bounded_below_the_short_legs_it_prices_below_their_length():
     px4 = make_model("physics", PROFILE.with_flight(**PX4))
-    assert lower_bound_route_j(px4, 100.0) is None
-    # why: legs shorter than the acceptance radius are switched past, priced below the
-    # bound of their length flown the paper's way (or any way that flies the length)
+    # legs shorter than the acceptance radius are switched past, priced below the paper
+    # way's bound of their length; PX4's bound takes the priced track's length (from the
+    # length less r_acc) and stays below them
     short = np.cumsum([[0.0, 0.0], [1.2, 0.0], [0.0, 1.2], [-1.2, 0.0]], axis=0)
     assert px4.route_cost(short)[1] < 0.8 * lower_bound_route_j(make_model("physics", PROFILE), 3.6)
+    assert lower_bound_route_j(px4, 3.6) <= px4.route_cost(short)[1]
 
 
 @pytest.mark.parametrize("flight", list(FLIGHTS))
@@ -118,8 +119,10 @@ def test_the_obstacles_near_the_path_give_a_length_no_longer_than_all_of_them():
     assert r.lower_bound_length_m <= every + 1e-9
 
 
-def test_a_plan_flown_px4_s_way_says_it_has_no_bound():
+def test_a_plan_flown_px4_s_way_has_a_bound_below_every_route():
     m = load_map("demo")
     r = plan_routes(m, m.takeoff, m.landing, PROFILE.with_flight(**PX4))
-    assert r.lower_bound_mission_j is None and r.gap_pct is None
-    assert any("no lower bound" in note for note in r.notes), r.notes
+    assert r.lower_bound_mission_j is not None and r.gap_pct is not None and r.gap_pct >= 0
+    assert not any("no lower bound" in note for note in r.notes), r.notes
+    for name, route in r.routes().items():
+        assert r.lower_bound_mission_j <= r.mission_energy_j(route), name
