@@ -1,76 +1,34 @@
 """The planner's compiled hot loops (numba) and how they are compiled.
 
-`compiled` is numba.njit as battery.compiled uses it (planner may not import battery): IEEE
-arithmetic as in Python and numpy (no fastmath: no reassociation, no fused multiply-add),
-a division by zero gives inf/NaN as numpy does (error_model="numpy"), the machine code
-cached on disk beside the source when that can be written (numba refuses to cache where it
-cannot: see _choose_cache).
+How they are compiled: planner.jit (`compiled`, numba.njit with IEEE arithmetic, cached on
+disk; CACHE says whether it could be).
 
-`physics_route_costs` prices polylines with `PhysicsModel`'s terms (not px4): the scalar
-code's operations in its order, so every route's time and energy are the same floats as
+`physics_route_costs` prices polylines with `PhysicsModel`'s terms: the scalar code's
+operations in its order, so every route's time and energy are the same floats as
 `EnergyModel.route_cost`'s loop gives (tests/planner/test_optimal_fast.py holds them to the
-bit). The optimiser prices thousands of short windows: one call each is what it costs.
+bit); flown PX4's way the terms are planner.compiled_px4's, which the scalar terms call too. The optimiser prices thousands of short windows: one call each is what it costs.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import os
-import tempfile
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 import shapely
-from numba import njit
 from shapely.geometry import Polygon
 
-_F = TypeVar("_F", bound=Callable[..., Any])
+from planner.compiled_px4 import px4_polyline_cost
+from planner.jit import CACHE as CACHE  # the package's cache choice (tests read it here)
+from planner.jit import compiled
+
 # A computed distance this close to where an answer changes is left to GEOS: far above its
 # rounding (1e-12 m at 10 km), far below anything that matters.
 MARGIN_M = 1e-6
 # The visibility search keeps the shadows of up to this many polygons that blocked one of an
 # expansion's sight lines, for its other lines.
 BLOCKER_SHADOWS = 32
-
-
-def _probe() -> None:  # a function of this folder, for numba to find its cache location
-    pass
-
-
-def _cache_found() -> bool:
-    try:
-        njit(cache=True)(_probe)
-    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
-        return False
-    return True
-
-
-def _choose_cache() -> bool:
-    """Beside the source, else the user's cache directory (numba's own choice), else a folder
-    of this user's in the temporary directory: on a read-only installation without it every
-    process compiled the planner afresh (tens of seconds of CPU before the first plan). The
-    same choice as battery/compiled.py's, written twice because neither package may import
-    the other (docs/interfaces.md); both pick the same folder."""
-    if _cache_found():
-        return True
-    numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(), f"eepp-numba-cache-{os.getuid()}")  # type: ignore[attr-defined]
-    if _cache_found():
-        return True
-    logging.getLogger(__name__).warning(
-        "planner: no writable cache directory for compiled code (set NUMBA_CACHE_DIR): it is "
-        "compiled again in every process")
-    return False
-
-
-CACHE = _choose_cache()
-
-
-def compiled(function: _F) -> _F:
-    """numba.njit with the options above (compiled on first call)."""
-    return cast(_F, njit(cache=CACHE, error_model="numpy")(function))
+# where PhysicsModel's limits say "PX4's way" (the PX4-way terms follow)
+PX4_FLAG = 8
 
 
 @compiled
@@ -103,7 +61,10 @@ def _half(length: float, v: float, table: np.ndarray, cruise: np.ndarray, a: flo
 @compiled
 def _polyline_cost(xy: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
                    limits: np.ndarray, stop_rule: bool) -> tuple[float, float]:
-    """(time, energy) of one polyline (n >= 2 vertices), as `route_cost` adds its terms."""
+    """(time, energy) of one polyline (n >= 2 vertices), as `route_cost` adds its terms
+    (flown PX4's way when limits[PX4_FLAG] is set: planner.compiled_px4 with the terms after it)."""
+    if limits[PX4_FLAG] > 0:
+        return px4_polyline_cost(xy, limits[PX4_FLAG + 1:])
     a, vmax, vmin, corner_acc, r_acc, yaw_rate, hover_w, du = (
         limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6], limits[7])
     last = len(cruise) - 2
@@ -139,7 +100,8 @@ def physics_route_costs(xys: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, c
                         limits: np.ndarray, stop_rule: bool) -> tuple[np.ndarray, np.ndarray]:
     """(times, energies) of m polylines of n >= 2 vertices, shape (m, n, 2). `limits`:
     a_max, v_max, v_min, corner_accel, acceptance radius, yaw rate (rad/s), hover power,
-    table step du (planner.energy.PhysicsModel builds it)."""
+    table step du, then 1 to fly PX4's way (else 0) and planner.compiled_px4.px4_terms
+    (planner.energy.PhysicsModel builds it)."""
     m = xys.shape[0]
     times, energies = np.empty(m), np.empty(m)
     for r in range(m):

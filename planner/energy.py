@@ -33,18 +33,11 @@ from typing import Any
 import numpy as np
 
 from planner.compiled import physics_route_costs
+from planner.compiled_px4 import NONE, px4_terms, px4_vertex_cost
 from planner.errors import PlanError
 from planner.power import G, PowerModel
 from planner.profile import Airframe, VehicleProfile
-from planner.speed import (
-    heading_change,
-    is_px4,
-    node_speed,
-    phase_energy_j,
-    speed_profile,
-    stop_turn_s,
-    vertex_phases,
-)
+from planner.speed import heading_change, is_px4, node_speed, speed_profile, stop_turn_s
 
 Cost = tuple[float, float]  # (time_s, energy_j)
 MODELS = ("physics", "paper")
@@ -108,10 +101,6 @@ def make_model(name: str, profile: VehicleProfile, **options: str) -> EnergyMode
     raise PlanError(f"unknown energy model '{name}' (use {' or '.join(MODELS)})")
 
 
-# PX4-flown vertex terms a model remembers (a few MB) before it starts afresh
-PX4_TERMS_KEPT = 100_000
-
-
 class PhysicsModel(EnergyModel):
     name = "physics"
     TABLE_POINTS = 2001
@@ -130,9 +119,10 @@ class PhysicsModel(EnergyModel):
         # the scalar terms look up Python floats (indexing a numpy array gives slow scalars)
         self._acc_list, self._dec_list, self._cruise_list, self._hover_w = tables[5:]
         self._yaw_rate = math.radians(f.yaw_rate_dps)
-        self._limits = np.array([self._a, f.v_max_mps, f.v_min_mps, f.corner_accel, f.acceptance_radius_m,
-                                 self._yaw_rate, self._hover_w, self._du])
-        self._px4_known: dict[tuple[float | None, float, float | None], Cost] = {}
+        # planner.compiled's layout: the table terms, then PX4's way's flag and terms
+        self._px4_terms = px4_terms(profile)
+        self._limits = np.concatenate([[self._a, f.v_max_mps, f.v_min_mps, f.corner_accel, f.acceptance_radius_m,
+                                        self._yaw_rate, self._hover_w, self._du, float(is_px4(f))], self._px4_terms])
 
     def _half(self, length: float, v: float, table: list[float]) -> Cost:
         """Half a segment between a vertex passed at `v` and the segment's midpoint (not px4).
@@ -158,20 +148,11 @@ class PhysicsModel(EnergyModel):
         return t_ramp + t_cruise, (at_p - at_v) + cruise_w * t_cruise
 
     def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
-        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases.
-        Remembered by its exact arguments: the optimiser's moves change one vertex of a route
-        and price it whole again, so most of its corners were priced before (3 ms a route
-        by quadrature: 6,000 routes on the demo took 17 s)."""
-        key = (len_in, turn_rad, len_out)
-        known = self._px4_known.get(key)
-        if known is None:
-            phases = vertex_phases(len_in, turn_rad, len_out, self.flight)
-            t = sum(ph.duration_s for ph in phases)
-            known = t, sum(phase_energy_j(ph, self.power.flight_power_w, self.flight) for ph in phases)
-            if len(self._px4_known) >= PX4_TERMS_KEPT:
-                self._px4_known.clear()
-            self._px4_known[key] = known
-        return known
+        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases,
+        priced by planner.compiled_px4 (the quadrature of planner.speed.vertex_phases and
+        phase_energy_j compiled: the compiled routes add up these very floats)."""
+        return px4_vertex_cost(NONE if len_in is None else len_in, turn_rad, NONE if len_out is None else len_out,
+                               self._px4_terms)
 
     def start(self, len_out: float) -> Cost:
         if is_px4(self.flight):
@@ -193,11 +174,9 @@ class PhysicsModel(EnergyModel):
         return t1 + t2 + t_stop, e1 + e2 + t_stop * self._hover_w
 
     def vectorised(self) -> bool:
-        return not is_px4(self.flight)
+        return True
 
     def route_cost(self, xy: np.ndarray) -> Cost:
-        if not self.vectorised():
-            return super().route_cost(xy)
         xy = np.asarray(xy, dtype=float)
         if len(xy) < 2:
             return 0.0, 0.0
@@ -207,13 +186,12 @@ class PhysicsModel(EnergyModel):
     def route_costs(self, xys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The scalar terms' arithmetic compiled (planner.compiled.physics_route_costs), so
         the same floats as `start` + `corner`s + `end` added up in order."""
-        if not self.vectorised():
-            return super().route_costs(xys)
         return physics_route_costs(np.ascontiguousarray(xys, dtype=float), *self.pricing_tables())
 
     def pricing_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
         """What planner.compiled prices routes with: the accelerating and braking integrals,
-        cruise power, the limits and whether the vehicle stops at every corner."""
+        cruise power, the limits (with PX4's way's terms) and whether the vehicle stops at
+        every corner."""
         return self._f_acc, self._f_dec, self._p_cruise, self._limits, self.flight.corner_speed_rule == "stop"
 
     def power_trace(self, xy: np.ndarray, dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,135 @@
+"""PX4's way priced compiled (planner.compiled_px4) against the plain construction it
+replaces: planner.speed.vertex_phases, each phase priced by phase_energy_j with
+PowerModel.flight_power_w, added up in order (the Python path the planner took before)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner import optimal
+from planner.compiled import optimise_route
+from planner.energy import EnergyModel, PhysicsModel
+from planner.maps import load_map
+from planner.plan import plan_routes
+from planner.power import PowerModel
+from planner.profile import VehicleProfile, load_profile
+from planner.px4 import PX4_DEFAULTS, profile_from_px4
+from planner.speed import phase_energy_j, vertex_phases
+
+FIXTURE = Path(__file__).parents[1] / "px4" / "fixtures" / "px4_mission_flight.json"
+# PX4's defaults; the parameters PX4 SITL reported at boot (float32 on the wire); a slower,
+# gentler vehicle; a stiff one with a wide acceptance radius
+PARAMETER_SETS = {
+    "defaults": dict(PX4_DEFAULTS),
+    "booted": json.loads(FIXTURE.read_text())["params"],
+    "gentle": {"MPC_ACC_HOR": 2.0, "MPC_XY_CRUISE": 15.0, "MPC_XY_VEL_MAX": 8.0, "MPC_JERK_AUTO": 1.5},
+    "stiff": {"MPC_ACC_HOR": 5.0, "MPC_JERK_AUTO": 20.0, "NAV_ACC_RAD": 5.0, "MPC_XY_TRAJ_P": 1.0,
+              "MPC_XY_CRUISE": 10.0},
+}
+
+
+def _profiles() -> dict[str, VehicleProfile]:
+    base = load_profile()
+    out = {name: profile_from_px4(params, base)[0] for name, params in PARAMETER_SETS.items()}
+    stop = out["defaults"]
+    out["stop"] = replace(stop, flight=replace(stop.flight, corner_speed_rule="stop"))
+    return out
+
+
+PROFILES = _profiles()
+
+
+def reference_term(profile: VehicleProfile, len_in: float | None, turn: float,
+                   len_out: float | None) -> tuple[float, float]:
+    """A vertex's time and energy the way PhysicsModel priced PX4's way in Python."""
+    power = PowerModel(profile.airframe)
+    phases = vertex_phases(len_in, turn, len_out, profile.flight)
+    return (sum(ph.duration_s for ph in phases),
+            sum(phase_energy_j(ph, power.flight_power_w, profile.flight) for ph in phases))
+
+
+def reference_route(profile: VehicleProfile, xy: np.ndarray) -> tuple[float, float]:
+    d = np.diff(xy, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    terms = [reference_term(profile, None, 0.0, float(lengths[0]))]
+    for k in range(1, len(xy) - 1):
+        cross = d[k - 1, 0] * d[k, 1] - d[k - 1, 1] * d[k, 0]
+        turn = abs(math.atan2(cross, float(np.dot(d[k - 1], d[k]))))
+        terms.append(reference_term(profile, float(lengths[k - 1]), turn, float(lengths[k])))
+    terms.append(reference_term(profile, float(lengths[-1]), 0.0, None))
+    return sum(t for t, _ in terms), sum(e for _, e in terms)
+
+
+def _lengths(profile: VehicleProfile, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Legs of every kind: shorter than r_acc and than 2 r_acc, near the distance PX4 brakes
+    from full speed in, long."""
+    f = profile.flight
+    r = f.acceptance_radius_m
+    b = 4 * f.a_max_mps2**2 / f.jerk_mps3
+    brake = (f.v_max_mps**2 + b * f.v_max_mps) / (2 * f.a_max_mps2)
+    kinds = [(0.0, r), (r, 2 * r), (0.8 * brake, 1.2 * brake), (2 * brake, 2.5 * brake), (0.0, 300.0)]
+    lo, hi = np.array(kinds).T
+    pick = rng.integers(0, len(kinds), n)
+    return rng.uniform(lo[pick], hi[pick])
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_the_compiled_vertex_terms_are_the_python_quadrature(name):
+    """Starts, ends and corners of every leg kind and turns 0..180 degrees (and exactly 0,
+    90 and 180) give the reference's time and energy."""
+    profile = PROFILES[name]
+    model = PhysicsModel(profile)
+    rng = np.random.default_rng(13)
+    ins, outs = _lengths(profile, rng, 150), _lengths(profile, rng, 150)
+    turns = np.concatenate([rng.uniform(0.0, math.pi, 147), [0.0, math.pi / 2, math.pi]])
+    for len_in, turn, len_out in zip(ins.tolist(), turns.tolist(), outs.tolist(), strict=True):
+        for args in ((len_in, turn, len_out), (None, 0.0, len_out), (len_in, 0.0, None)):
+            got = model._px4(*args)
+            want = reference_term(profile, *args)
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), (name, args)
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_compiled_routes_agree_with_the_python_terms(name):
+    """Random polylines of 2-12 vertices: route_costs (one compiled call) equals the reference
+    sum within 1e-12 relative, and the model's own scalar terms added up by
+    EnergyModel.route_cost bit for bit (what the exact search adds up)."""
+    profile = PROFILES[name]
+    model = PhysicsModel(profile)
+    assert model.vectorised()
+    rng = np.random.default_rng(7)
+    for n in range(2, 13):
+        steps = _lengths(profile, rng, 4 * (n - 1)).reshape(4, n - 1)
+        headings = np.cumsum(rng.uniform(-math.pi, math.pi, (4, n - 1)), axis=1)
+        xys = np.zeros((4, n, 2))
+        xys[:, 1:, 0] = np.cumsum(steps * np.cos(headings), axis=1)
+        xys[:, 1:, 1] = np.cumsum(steps * np.sin(headings), axis=1)
+        times, energies = model.route_costs(xys)
+        for xy, t, e in zip(xys, times, energies, strict=True):
+            assert (t, e) == EnergyModel.route_cost(model, xy)
+            assert (t, e) == model.route_cost(xy)
+            assert (t, e) == pytest.approx(reference_route(profile, xy), rel=1e-12)
+
+
+def test_the_default_method_plans_px4s_way_compiled(monkeypatch):
+    """With PX4's limits the optimiser runs compiled (`_compilable`: planner.compiled's
+    optimise_route, not the Python steps), and the planned route's energy is its PX4-way
+    price by the reference."""
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return optimise_route(*args, **kwargs)
+
+    monkeypatch.setattr(optimal, "optimise_route", counted)
+    demo = load_map("demo")
+    profile = PROFILES["defaults"]
+    result = plan_routes(demo, demo.takeoff, demo.landing, profile)
+    assert calls
+    assert result.eepp.energy_j == pytest.approx(reference_route(profile, result.eepp.xy)[1], rel=1e-12)
