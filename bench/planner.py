@@ -9,7 +9,10 @@ visibility path) on every map, within 3 % of the lower bound on the median map; 
 10,000-footprint city <= 10 s and <= 1 GB; exact search >= 100x faster than enumeration
 wherever enumeration finishes (each enumeration is cut at a time limit).
 
-Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only [--compare-old | --compare-rev REV]] [--json]
+Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only [--px4] [--compare-old | --compare-rev REV]] [--json]
+(--px4: instead, planning time flown PX4's way, trajectory = "px4" at PX4's defaults, beside the
+paper's rule on the demo, 1000 obstacles and three study maps; with --compare-rev also PX4's
+way by that revision's planner.)
 (--compare-old: the speed targets also with the visibility search as it was before issue 13's
 shadows and column bands, `old_search`, side by side; --compare-rev REV: the demo, 1000
 obstacles and the city also planned by the planner package of git revision REV, in a child
@@ -299,12 +302,12 @@ def _demo_and_largest(profile) -> tuple[dict, dict]:
     return demo, largest
 
 
-def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.0) -> dict | None:
+def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.0, px4: bool = False) -> dict | None:
     """The demo (best of 7) and 1000 random obstacles (best of 2), and the city of `city_n`
     footprints once, planned in a child process by the `planner` package as it was at git
     revision `rev` (extracted with `git archive` into a temporary folder put first on the
     path; the maps and this script are today's). None, with one line saying why, when the
-    revision or the child fails."""
+    revision or the child fails. `px4`: instead `px4_rows` flown PX4's way only."""
     repo = os.path.dirname(_HERE)
     archive = subprocess.run(["git", "-C", repo, "archive", rev, "planner"], capture_output=True, check=False)
     if archive.returncode != 0:
@@ -315,6 +318,7 @@ def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.
         env = {**os.environ, "PYTHONPATH": tmp + os.pathsep + os.environ.get("PYTHONPATH", "")}
         try:
             city = ["--speed-child-city", str(city_n)] if city_n else []
+            city += ["--speed-child-px4"] if px4 else []
             child = subprocess.run([sys.executable, os.path.abspath(__file__), "--speed-child", tmp, *city], env=env,
                                    capture_output=True, text=True, timeout=timeout_s, check=False)
         except subprocess.TimeoutExpired:
@@ -326,12 +330,14 @@ def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.
     return json.loads(child.stdout.strip().splitlines()[-1])
 
 
-def _speed_child(folder: str, city_n: int | None) -> dict:
+def _speed_child(folder: str, city_n: int | None, px4: bool = False) -> dict:
     """`revision_child`'s side: refuses to measure a planner imported from anywhere else."""
     import planner
 
     if not os.path.abspath(planner.__file__).startswith(os.path.abspath(folder)):
         raise SystemExit(f"planner imported from {planner.__file__}, not from {folder}")
+    if px4:
+        return {"px4": px4_rows(load_profile(), ("px4",))}
     demo, largest = _demo_and_largest(load_profile())
     out = {"demo": demo, "random_1000": largest}
     if city_n:
@@ -397,6 +403,64 @@ def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int 
     return out
 
 
+def _px4_maps() -> list[tuple[str, ObstacleMap, tuple, tuple, int]]:
+    """(name, map, start, goal, repeats) of the PX4-way table."""
+    demo = load_map("demo")
+    m, s, g = random_map(1000, seed=1000)
+    studies = [(name, mm, ss, gg, 1) for name, mm, ss, gg in seeded_maps(True)[1:4]]
+    return [("demo", demo, demo.takeoff, demo.landing, 3), ("random_1000", m, s, g, 1), *studies]
+
+
+def px4_rows(profile, rules: tuple[str, ...] = ("paper", "px4")) -> dict:
+    """Default method's planner CPU time and EEPP route flown each way on `_px4_maps`: "paper"
+    (the profile's rule) and "px4" (PX4's defaults: planner.px4.px4_default_limits)."""
+    from dataclasses import replace
+
+    from planner.px4 import px4_default_limits
+
+    profiles = {"paper": profile, "px4": replace(profile, flight=px4_default_limits(profile.flight))}
+    demo = load_map("demo")
+    for rule in rules:  # compiled code loaded (or compiled) before anything is timed
+        plan_routes(demo, demo.takeoff, demo.landing, profiles[rule])
+    out: dict = {}
+    for name, m, s, g, repeats in _px4_maps():
+        for rule in rules:
+            r, t = timed_plan(m, s, g, profiles[rule], "physics", repeats, method="optimal")
+            out[f"{name}/{rule}"] = {"cpu_time_s": t["cpu_eepp_s"], "eepp_energy_wh": r.eepp.energy_wh,
+                                     "eepp_length_m": r.eepp.distance_m}
+    return out
+
+
+def px4_speed(profile, compare_rev: str | None) -> dict:
+    """The PX4-way table: planner CPU time flown PX4's way beside the paper's rule (target:
+    the demo <= 50 ms, as the paper's rule), and with `compare_rev` PX4's way planned by that
+    revision's planner (same maps, route energy beside today's)."""
+    now = px4_rows(profile)
+    before = {}
+    if compare_rev:
+        child = revision_child(compare_rev, px4=True, timeout_s=3600.0)
+        before = child["px4"] if child else {}
+    print("\nFlown PX4's way (trajectory px4, PX4's defaults) beside the paper's rule: default method, "
+          "planner CPU s; EEPP route energy")
+    print(f"{'map':12} {'paper s':>8} {'px4 s':>8} {'rev px4 s':>9} {'px4 Wh':>8} {'rev px4 Wh':>10} {'met':>5}")
+    out: dict = {}
+    for name, *_ in _px4_maps():
+        paper, px4, old = now[f"{name}/paper"], now[f"{name}/px4"], before.get(f"{name}/px4")
+        met = px4["cpu_time_s"] <= 0.05 if name == "demo" else None
+        old_s = "-" if old is None else f"{old['cpu_time_s']:.3f}"
+        old_wh = "-" if old is None else f"{old['eepp_energy_wh']:.4f}"
+        print(f"{name:12} {paper['cpu_time_s']:8.3f} {px4['cpu_time_s']:8.3f} {old_s:>9} {px4['eepp_energy_wh']:8.4f} "
+              f"{old_wh:>10} {'-' if met is None else str(met):>5}")
+        out[name] = {"paper_cpu_time_s": paper["cpu_time_s"], "px4_cpu_time_s": px4["cpu_time_s"],
+                     "px4_eepp_energy_wh": px4["eepp_energy_wh"], "paper_eepp_energy_wh": paper["eepp_energy_wh"]}
+        if old is not None:
+            out[name].update(rev=compare_rev, rev_px4_cpu_time_s=old["cpu_time_s"],
+                             rev_px4_eepp_energy_wh=old["eepp_energy_wh"])
+        if met is not None:
+            out[name]["target_s"], out[name]["met"] = 0.05, met
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a shorter series")
@@ -410,18 +474,23 @@ def main() -> None:
     ap.add_argument("--compare-rev", metavar="REV",
                     help="with --speed-only: also the demo, 1000 obstacles and the city planned by the planner of "
                          "git revision REV")
+    ap.add_argument("--px4", action="store_true",
+                    help="with --speed-only: instead, planning time flown PX4's way beside the paper's rule")
     ap.add_argument("--json", action="store_true", help="print only the one JSON object, no tables")
     ap.add_argument("--speed-child", metavar="DIR", help=argparse.SUPPRESS)  # revision_child's process
     ap.add_argument("--speed-child-city", type=int, metavar="N", help=argparse.SUPPRESS)  # ... and its city
+    ap.add_argument("--speed-child-px4", action="store_true", help=argparse.SUPPRESS)  # ... or px4_rows
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     ap.add_argument("--old-search", action="store_true", help=argparse.SUPPRESS)  # ... with old_search
     args = ap.parse_args()
-    if (args.compare_old or args.compare_rev) and not args.speed_only:
-        ap.error("--compare-old and --compare-rev go with --speed-only")
+    if (args.compare_old or args.compare_rev or args.px4) and not args.speed_only:
+        ap.error("--compare-old, --compare-rev and --px4 go with --speed-only")
+    if args.px4 and args.compare_old:
+        ap.error("--px4 compares with --compare-rev, not --compare-old")
     if args.compare_old and args.compare_rev:
         ap.error("--compare-old or --compare-rev, not both (they share a column)")
     if args.speed_child:
-        print(json.dumps(_speed_child(args.speed_child, args.speed_child_city), default=_plain))
+        print(json.dumps(_speed_child(args.speed_child, args.speed_child_city, args.speed_child_px4), default=_plain))
         return
     if args.city_only:
         print(json.dumps(city_run(args.city_only, old=args.old_search)))
@@ -434,6 +503,8 @@ def main() -> None:
 def run(args: argparse.Namespace) -> dict:
     """Every table (printed) and the figures behind them."""
     profile = load_profile()
+    if args.speed_only and args.px4:
+        return {"px4": px4_speed(profile, args.compare_rev), "load_average_1min": os.getloadavg()[0]}
     if args.speed_only:
         figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout,
                                           compare_old=args.compare_old, compare_rev=args.compare_rev)}
