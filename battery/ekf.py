@@ -13,6 +13,7 @@ as a fourth state, a random walk, for telemetry without a current sensor (PX4 SI
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,7 @@ from battery.ekf_kernel import (
     step_cells,
 )
 from battery.errors import BatteryInputError
+from battery.ocv import OcvCurve
 from battery.validate import non_negative, positive
 
 
@@ -152,21 +154,31 @@ class CellLookup:
     overwritten by the next call; coef[:, k, 2] is row k's slope (dR0/dz for R0).
     """
 
-    def __init__(self, model: CellModel, points: int = 1) -> None:
-        ocv = model.ocv
-        grid = np.union1d(ocv.soc_points, model.params.ecm_soc)
+    def __init__(self, model: CellModel, points: int = 1,
+                 ocv_curves: Sequence[OcvCurve] | None = None) -> None:
+        # one OCV curve per cell (a bank of chemistries, battery.ocv_bank): the grid is the
+        # union of every curve's points, so each interval lies within one piece of each
+        curves = [model.ocv] * model.n if ocv_curves is None else list(ocv_curves)
+        if len(curves) != model.n:
+            raise BatteryInputError(f"CellLookup: {len(curves)} OCV curves for {model.n} cells")
+        distinct = list({id(c): c for c in curves}.values())
+        grid = model.params.ecm_soc
+        for curve in distinct:
+            grid = np.union1d(curve.soc_points, grid)
         origin = np.concatenate((grid[:1], grid))  # row 0: below the grid; last row: above
         rows = origin.size
-        lo, hi = float(ocv.soc_points[0]), float(ocv.soc_points[-1])
         coef = np.zeros((model.n, rows, 9, 4))
-        for r, o in enumerate(origin):
-            if 0 < r < rows - 1 and lo <= o < hi:
-                d0, d1, d2, d3 = ocv.taylor(o)  # OcvCurve's own piece (pchip or linear)
-                coef[:, r, OCV] = (d3 / 6.0, d2 / 2.0, d1, d0)
-                coef[:, r, SLOPE] = (0.0, d3 / 2.0, d2, d1)
-            else:  # the straight-line extension
-                coef[:, r, OCV, 2:] = (float(ocv.slope(o)), float(ocv.voltage(o)))
-                coef[:, r, SLOPE, 3] = float(ocv.slope(o))
+        for ocv in distinct:
+            cells = [k for k, c in enumerate(curves) if c is ocv]
+            lo, hi = float(ocv.soc_points[0]), float(ocv.soc_points[-1])
+            for r, o in enumerate(origin):
+                if 0 < r < rows - 1 and lo <= o < hi:
+                    d0, d1, d2, d3 = ocv.taylor(o)  # OcvCurve's own piece (pchip or linear)
+                    coef[cells, r, OCV] = (d3 / 6.0, d2 / 2.0, d1, d0)
+                    coef[cells, r, SLOPE] = (0.0, d3 / 2.0, d2, d1)
+                else:  # the straight-line extension
+                    coef[cells, r, OCV, 2:] = (float(ocv.slope(o)), float(ocv.voltage(o)))
+                    coef[cells, r, SLOPE, 3] = float(ocv.slope(o))
         at = [model.ecm_at(np.full(model.n, o)) for o in origin]
         values = np.array([[e.r0, e.r1, e.r2, e.c1, e.c2] for e in at])  # (rows, 5, N)
         slopes = np.zeros_like(values)  # zero on the rows below and above the grid
@@ -212,6 +224,8 @@ class CellEkf:
       exactly; see EkfNoise.ocv_*): a random walk in SOC (its variance grows with |dz|)
       and, slowly, in time.
     After every update the states are projected into `bounds` (StateBounds).
+    `ocv_curves` (one per filter; default: the model's own) lets the filters read their
+    voltage through different OCV curves: the bank of chemistries (battery.ocv_bank).
     Without them a biased sensor or a cell that differs from the table makes the estimate
     drift by a few % while the filter's sigma keeps shrinking. v_c1 and v_c2 are kept at
     nominal resistance; the properties return the physical ones.
@@ -226,7 +240,8 @@ class CellEkf:
     def __init__(self, model: CellModel, soc0: np.ndarray, soc_sigma0: np.ndarray,
                  noise: EkfNoise | None = None, estimate_resistance: bool = False,
                  estimate_offset: bool = False, estimate_capacity: bool = False,
-                 estimate_ocv_bias: bool = False, bounds: StateBounds | None = None) -> None:
+                 estimate_ocv_bias: bool = False, bounds: StateBounds | None = None,
+                 ocv_curves: Sequence[OcvCurve] | None = None) -> None:
         self.model = model
         self.noise = noise or EkfNoise()
         self.bounds = bounds = bounds or StateBounds()
@@ -279,7 +294,7 @@ class CellEkf:
         self.x[:, 2] = soc0
         self.p = np.zeros((n, n_x, n_x)) + np.diag(p0)
         self.p[:, 2, 2] = np.asarray(soc_sigma0, float) ** 2
-        lookup = CellLookup(model)
+        lookup = CellLookup(model, ocv_curves=ocv_curves)
         # what the compiled step takes after its inputs (battery.ekf_kernel.step_cells):
         # the table, -eta / (3600 Q), the random walks and bounds, the optional states, the
         # noise, and the OCV bias's walk: per second, and per |dz| max(1, (bias / 2
@@ -294,6 +309,7 @@ class CellEkf:
         # the step's currents, one per filter (a single value is spread over all)
         self._i_prev, self._i_now = np.zeros(n), np.zeros(n)
         self._normalized = np.zeros(n)
+        self._variance = np.zeros(n)
 
     @property
     def soc(self) -> np.ndarray:
@@ -336,6 +352,12 @@ class CellEkf:
         filter (0 where no voltage was read)."""
         return self._normalized.copy()
 
+    @property
+    def innovation_variance(self) -> np.ndarray:
+        """The last step's innovation variance S (V^2) per filter (0 where no voltage was
+        read); with normalized_innovation, each filter's likelihood of the sample."""
+        return self._variance.copy()
+
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
         """Predict over dt with the previous current held, then fuse the cell voltages.
@@ -349,7 +371,7 @@ class CellEkf:
         x, p = self.x.copy(), self.p.copy()
         step_cells(x, p, float(dt_s), self._i_prev, self._i_now,
                    np.asarray(voltage_v, dtype=np.float64), np.asarray(mask, dtype=np.bool_),
-                   self._normalized, *self._constants)
+                   self._normalized, self._variance, *self._constants)
         self.x, self.p = x, p
 
 

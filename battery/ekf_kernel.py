@@ -31,7 +31,7 @@ NONE = -1  # the index of a state the filter does not estimate
 # be any float64 / bool vector (layout A), e.g. a row of a recorded array
 STEP_SIGNATURE = (
     "void(float64[:, ::1], float64[:, :, ::1], float64, float64[::1], float64[::1], "
-    "float64[:], boolean[:], float64[::1], "
+    "float64[:], boolean[:], float64[::1], float64[::1], "
     "float64[:, :, ::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
     "float64[::1], int64, int64, int64, int64, float64, float64, float64, float64, float64)"
 )
@@ -167,7 +167,7 @@ def project_onto_bounds(x: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.nda
 @compiled(STEP_SIGNATURE)
 def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray,
                current_now: np.ndarray, voltage: np.ndarray, measured: np.ndarray,
-               normalized_innovation: np.ndarray,
+               normalized_innovation: np.ndarray, innovation_variance: np.ndarray,
                table: np.ndarray, edges: np.ndarray, origin: np.ndarray,
                neg_k: np.ndarray, q_rate: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                offset: int, capacity: int, resistance: int, ocv_bias: int,
@@ -177,8 +177,8 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
 
     Predict over dt with the previous current held, fuse the cell's voltage where
     `measured`, project onto [lo, hi]. The measured currents are per cell;
-    normalized_innovation gets each cell's innovation over its sigma (0 where not
-    measured). The filter's constants follow: its CellLookup table (table, edges, origin),
+    normalized_innovation gets each cell's innovation over its sigma and
+    innovation_variance its variance S (both 0 where not measured). The filter's constants follow: its CellLookup table (table, edges, origin),
     neg_k = -eta / (3600 Q) per cell, the states' random-walk variances per second
     (q_rate) and bounds (lo, hi), the optional states' indices (offset, capacity,
     resistance, ocv_bias; NONE: absent), the voltage's and the current's noise; the OCV
@@ -260,8 +260,10 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
             innovation = predicted - voltage[c]
             s = fuse_voltage(xc, pc, h, innovation, variance)
             normalized_innovation[c] = innovation / math.sqrt(s)
+            innovation_variance[c] = s
         else:  # the voltage (maybe NaN) is not read: that filter only predicts
             normalized_innovation[c] = 0.0
+            innovation_variance[c] = 0.0
     project_onto_bounds(x, p, lo, hi)
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from battery.cell import CellModel
+from battery.cell import CellModel, EcmValues
 from battery.ekf import (
     C1,
     C2,
@@ -42,6 +42,8 @@ from battery.ekf import (
 from battery.ekf_kernel import drift_from_siblings
 from battery.errors import BatteryInputError
 from battery.measurement import Measurement
+from battery.ocv import OcvCurve
+from battery.ocv_bank import OcvBank, bank_tables
 from battery.pack import PackSpec
 from battery.sop import PulseResistance, SopResult, discharge_limits_from_ecm
 from battery.validate import fraction, non_negative, positive
@@ -175,8 +177,12 @@ class PackEstimator:
         sop_interval_s: float = 1.0,
         estimate_ocv_bias: bool = True,
         bounds: StateBounds | None = None,
+        ocv_bank: bool | None = None,
     ) -> None:
         self.spec = spec
+        # weigh the bank of chemistries' OCV curves beside the cell's (battery.ocv_bank;
+        # None: as the pack says, PackSpec.ocv_bank); only with a measured current
+        self.ocv_bank = spec.ocv_bank if ocv_bank is None else bool(ocv_bank)
         self.estimate_ocv_bias = estimate_ocv_bias
         self.bounds = bounds or StateBounds()
         self.estimate_resistance = estimate_resistance
@@ -208,7 +214,7 @@ class PackEstimator:
         self.soc_limit = soc_limit
         self._v_min = np.asarray(spec.v_min_v)
         self._v_max = np.asarray(spec.v_max_v)
-        self.filter: CellEkf | VoltageOnlyEkf | None = None
+        self.filter: CellEkf | VoltageOnlyEkf | OcvBank | None = None
         self._no_cells = np.full(spec.ns, np.nan)
         self.mode = ""
         self.current_mode = ""
@@ -225,7 +231,8 @@ class PackEstimator:
         self._any_unlike = False
         # the mask of a sample with every cell measured (never written: history keeps it)
         self._all_cells = np.ones(spec.ns, dtype=bool)
-        self._first: tuple[CellModel, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._first: tuple[CellModel, np.ndarray, np.ndarray, np.ndarray,
+                           list[OcvCurve] | None] | None = None
         self._history: list[tuple[float, float, float, np.ndarray, np.ndarray]] | None = None
         self.estimate: PackEstimate | None = None
         # SOP looks sop_horizon_s ahead; refreshing it every sample would triple the cost
@@ -252,13 +259,49 @@ class PackEstimator:
         # much doubt on them and on the SOC read through them.
         vc_doubt = np.stack((ecm.r1, ecm.r2)) * abs(current)
         vc_ss = (ecm.r1 + ecm.r2) * abs(current)
+        curves: list[OcvCurve] | None = None
+        if self.ocv_bank and self.current_mode == CURRENT_MEASURED:
+            tables = bank_tables()
+            names = [spec.cell.name] + [t.name for t in tables]
+            curves = [model.ocv] + [t.curve for t in tables]
+            starts = [self._first_soc(curve, model, v, m, current, ecm, vc_ss) for curve in curves]
+            z0, sig = np.concatenate([a for a, _ in starts]), np.concatenate([b for _, b in starts])
+            vc_doubt = np.tile(vc_doubt, len(curves))
+        else:
+            z0, sig = self._first_soc(model.ocv, model, v, m, current, ecm, vc_ss)
+        if self.current_mode == CURRENT_MEASURED and curves is not None:
+            self.filter = bank = OcvBank(model, names, curves, z0, sig, self.noise,
+                                         self.estimate_resistance, self.estimate_offset,
+                                         self.estimate_capacity, self.estimate_ocv_bias,
+                                         self.bounds)
+            self._add_vc_doubt(bank.filters, vc_doubt)
+        elif self.current_mode == CURRENT_MEASURED:
+            self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
+        if self.current_mode == CURRENT_MEASURED:
+            if self.mode == PER_CELL and self.estimate_resistance and spec.ns >= 3:
+                self._first = (model, np.array(z0, float), np.array(sig, float), vc_doubt, curves)
+                self._history = []
+        else:
+            self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
+        self._i_last = current
+        # SOP is for the pack's Ns cells (without cell voltages: the average cell, Ns times)
+        self._sop_model = model if self.mode == PER_CELL else spec.cell_model(
+            float(np.mean(self._capacity_factor)))
+        self._sop_lookups = [CellLookup(self._sop_model, ocv_curves=[c] * self._sop_model.n)
+                             for c in curves] if curves is not None else []
+        self._sop_lookup = CellLookup(self._sop_model)
+
+    def _first_soc(self, curve: OcvCurve, model: CellModel, v: np.ndarray, m: Measurement,
+                   current: float, ecm: EcmValues, vc_ss: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """The start SOC and its sigma per cell, read through `curve`."""
         # what the first voltage says: OCV = v + R0 i + v_c1 + v_c2, through the inverse OCV
         # curve, with the doubt of the RC voltages and (under load) of R0 i as SOC
         guess = np.where(np.isfinite(v), v, np.nanmean(v))
-        z_v = np.clip(model.ocv.soc(guess + ecm.r0 * current), 0.0, 1.0)
+        z_v = np.clip(curve.soc(guess + ecm.r0 * current), 0.0, 1.0)
         under_load = abs(current) > UNDER_LOAD_C * float(model.capacity_ah.min())
         base = (0.05 if m.current_a is not None else 0.15) * (2.0 if under_load else 1.0)
-        slope = np.maximum(model.ocv.slope(z_v), 0.1)
+        slope = np.maximum(curve.slope(z_v), 0.1)
         sig_v = np.hypot(base, np.hypot(vc_ss, ecm.r0 * abs(current)) / slope)
         if self._soc0 is not None:
             z0 = self._soc0 if self.mode == PER_CELL else np.array([self._soc0.mean()])
@@ -271,26 +314,19 @@ class PackEstimator:
         else:
             z0 = z_v
             sig = np.full(model.n, self._sigma0) if self._sigma0 is not None else sig_v
-        if self.current_mode == CURRENT_MEASURED:
-            self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
-            if self.mode == PER_CELL and self.estimate_resistance and spec.ns >= 3:
-                self._first = (model, np.array(z0, float), np.array(sig, float), vc_doubt)
-                self._history = []
-        else:
-            self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
-        self._i_last = current
-        # SOP is for the pack's Ns cells (without cell voltages: the average cell, Ns times)
-        self._sop_model = model if self.mode == PER_CELL else spec.cell_model(
-            float(np.mean(self._capacity_factor)))
-        self._sop_lookup = CellLookup(self._sop_model)
+        return z0, sig
 
     def _cell_filter(self, model: CellModel, z0: np.ndarray, sig: np.ndarray, vc_doubt: np.ndarray,
-                     noise: EkfNoise) -> CellEkf:
+                     noise: EkfNoise, curves: Sequence[OcvCurve] | None = None) -> CellEkf:
         f = CellEkf(model, z0, sig, noise, self.estimate_resistance, self.estimate_offset,
-                    self.estimate_capacity, self.estimate_ocv_bias, self.bounds)
+                    self.estimate_capacity, self.estimate_ocv_bias, self.bounds, ocv_curves=curves)
+        self._add_vc_doubt(f, vc_doubt)
+        return f
+
+    @staticmethod
+    def _add_vc_doubt(f: CellEkf, vc_doubt: np.ndarray) -> None:
         f.p[:, 0, 0] += vc_doubt[0] ** 2
         f.p[:, 1, 1] += vc_doubt[1] ** 2
-        return f
 
     # -- one sample ------------------------------------------------------------------------
     def update(self, m: Measurement) -> PackEstimate:
@@ -329,7 +365,7 @@ class PackEstimator:
             mask = np.isfinite(v)
 
         f = self.filter
-        if isinstance(f, CellEkf):
+        if isinstance(f, (CellEkf, OcvBank)):
             current = m.current_a
             if current is None:
                 self.missing_current_samples += 1
@@ -350,7 +386,7 @@ class PackEstimator:
         self._t_last = m.t_s
         return self._publish(m.t_s)
 
-    def _compare_siblings(self, f: CellEkf, dt: float, mask: np.ndarray) -> None:
+    def _compare_siblings(self, f: CellEkf | OcvBank, dt: float, mask: np.ndarray) -> None:
         """Cells in series carry one current and share one table, so what the model gets
         wrong for all of them (another chemistry, a sensor offset) shows in all their
         innovations alike. A cell whose innovation stays apart from its siblings' median is
@@ -376,17 +412,21 @@ class PackEstimator:
         """Per cell: was it found unlike its siblings (and filtered again)? See _compare_siblings."""
         return self._found_unlike.copy()
 
-    def _refilter_cell(self, f: CellEkf, k: int) -> None:
-        """Cell k's filter run again over the flight's samples with a worn cell's prior."""
+    def _refilter_cell(self, f: CellEkf | OcvBank, k: int) -> None:
+        """Cell k's filter run again over the flight's samples with a worn cell's prior
+        (with the bank: cell k of every hypothesis)."""
         assert self._first is not None and self._history is not None
-        model, z0, sig, vc_doubt = self._first
+        model, z0, sig, vc_doubt, curves = self._first
+        ns = self.spec.ns
+        rows = np.arange(k, z0.size, ns)  # cell k in every hypothesis (one filter: just k)
         noise = replace(self.noise, initial_resistance_sigma=max(self.noise.initial_resistance_sigma,
                                                                  self.noise.worn_resistance_sigma))
-        one = self._cell_filter(model.subset(slice(k, k + 1)), z0[k:k + 1], sig[k:k + 1],
-                                vc_doubt[:, k:k + 1], noise)
+        one = self._cell_filter(model.subset(rows % ns), z0[rows], sig[rows], vc_doubt[:, rows],
+                                noise, None if curves is None else [curves[r // ns] for r in rows])
         for dt, i_prev, i_now, v, mask in self._history:
-            one.step(dt, i_prev, i_now, v[k:k + 1], mask[k:k + 1])
-        f.x[k], f.p[k] = one.x[0], one.p[0]
+            one.step(dt, i_prev, i_now, np.full(rows.size, v[k]), np.full(rows.size, mask[k]))
+        inner = f.filters if isinstance(f, OcvBank) else f
+        inner.x[rows], inner.p[rows] = one.x, one.p
 
     def _publish(self, t_s: float) -> PackEstimate:
         f = self.filter
@@ -434,18 +474,27 @@ class PackEstimator:
     def _sop_now(self) -> SopResult:
         f = self.filter
         assert f is not None  # set by the first sample
-        z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
-        if isinstance(f, CellEkf):
+        lookup = self._sop_lookup
+        if isinstance(f, OcvBank):  # the most likely curve's filter, the mixture's sigma
+            lookup = self._sop_lookups[f.best]
+            z = f.filters.soc[f.block(f.best)]
+            sigma, v1, v2, rf = f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
+            names = f.state_names
+            bias = f.x[:, names.index("ocv_bias")] if "ocv_bias" in names else np.zeros(z.size)
+            i_now = self._i_last + f.current_offset_a
+        elif isinstance(f, CellEkf):
+            z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
             names = f.state_names
             bias = f.x[:, names.index("ocv_bias")] if "ocv_bias" in names else np.zeros(f.soc.size)
             i_now = self._i_last + f.current_offset_a
         else:
+            z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
             bias, i_now = np.zeros(f.soc.size), np.asarray(f.current_a, dtype=float)
         if self.mode == PACK_VOLTAGE_ONLY:  # the average cell, as Ns cells
             z, sigma, v1, v2, rf, bias, i_now = (np.repeat(a, self.spec.ns)
                                                  for a in (z, sigma, v1, v2, rf, bias, i_now))
         model = self._sop_model
-        values = self._sop_lookup.evaluate(z)[0]
+        values = lookup.evaluate(z)[0]
         return discharge_limits_from_ecm(
             model.capacity_ah, model.eta, z, sigma, v1, v2, values[:, OCV] + bias, values[:, R0],
             values[:, R1], values[:, C1], values[:, R2], values[:, C2],

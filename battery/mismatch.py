@@ -23,6 +23,7 @@ from battery.ekf import CellEkf, StateBounds, VoltageOnlyEkf
 from battery.estimator import PackEstimator
 from battery.evaluation import SensorNoise, telemetry
 from battery.flights import power_profile
+from battery.ocv_bank import OcvBank
 from battery.pack import Pack, PackSpec
 from battery.simulate import PackTrace, simulate_power_trace
 
@@ -68,8 +69,11 @@ def trace_from_arrays(t_s: np.ndarray, current_a: np.ndarray, cell_voltages_v: n
                      np.cumsum(power * dt), np.zeros(t_s.size, bool))
 
 
-def nonphysical(f: CellEkf | VoltageOnlyEkf, bounds: StateBounds) -> bool:
-    """Is any state of the filter outside its physical range (or not a number)?"""
+def nonphysical(f: CellEkf | VoltageOnlyEkf | OcvBank, bounds: StateBounds) -> bool:
+    """Is any state of the filter (with the bank: of any hypothesis's) outside its
+    physical range (or not a number)?"""
+    if isinstance(f, OcvBank):
+        f = f.filters
     if not (np.all(np.isfinite(f.x)) and np.all(np.isfinite(f.p))):
         return True
     z = f.soc

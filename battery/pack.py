@@ -37,7 +37,13 @@ from battery.validate import (
 )
 
 _PACK_KEYS = ("name", "cell", "ns", "np", "capacity_ah", "c_rate", "v_min_v", "v_max_v")
-_PACK_OPTIONAL = ("z_min", "resistance_scale", "sop_horizon_s", "spread", "ecm_capacity_ah")
+_PACK_OPTIONAL = ("z_min", "resistance_scale", "sop_horizon_s", "spread", "ecm_capacity_ah",
+                  "ocv_candidates")
+# which OCV curves the estimator weighs (battery.ocv_bank): the cell file's table alone, or
+# it and the bank of chemistries; unset: the bank for a published table, the table alone
+# for one measured on the cell (`eepp battery fit`)
+OCV_CANDIDATES = ("declared", "chemistries")
+DEFAULT_BANK_FOR_PUBLISHED_TABLE = False
 _SPREAD_KEYS = ("capacity_sigma", "resistance_sigma", "initial_soc_sigma")
 
 
@@ -69,6 +75,14 @@ class PackSpec:
     # the size of one physical cell the cell file's R/C tables are scaled to (same response
     # per C-rate); None: the tables as given, for the cell file's own capacity
     ecm_capacity_ah: float | None = None
+    ocv_candidates: str | None = None  # see OCV_CANDIDATES; None: by the cell's table
+
+    @property
+    def ocv_bank(self) -> bool:
+        """Does the estimator weigh the bank of chemistries beside the cell's table?"""
+        if self.ocv_candidates is None:
+            return self.cell.fit is None and DEFAULT_BANK_FOR_PUBLISHED_TABLE
+        return self.ocv_candidates == "chemistries"
 
     @property
     def group_capacity_ah(self) -> float:
@@ -119,6 +133,7 @@ class PackSpec:
             "resistance_scale": self.resistance_scale,
             "sop_horizon_s": self.sop_horizon_s,
             **({} if self.ecm_capacity_ah is None else {"ecm_capacity_ah": self.ecm_capacity_ah}),
+            **({} if self.ocv_candidates is None else {"ocv_candidates": self.ocv_candidates}),
             "spread": {
                 "capacity_sigma": self.spread.capacity_sigma,
                 "resistance_sigma": self.spread.resistance_sigma,
@@ -175,7 +190,15 @@ def _spec_from_dict(doc: Mapping[str, Any], where: str, base_dir: Path | None) -
         spread=spread,
         ecm_capacity_ah=None if doc.get("ecm_capacity_ah") is None else positive(
             f"{where}: ecm_capacity_ah", doc["ecm_capacity_ah"]),
+        ocv_candidates=_ocv_candidates(where, doc.get("ocv_candidates")),
     )
+
+
+def _ocv_candidates(where: str, value: Any) -> str | None:
+    if value is not None and value not in OCV_CANDIDATES:
+        raise BatteryInputError(f"{where}: ocv_candidates must be one of {OCV_CANDIDATES}, "
+                                f"got {value!r}")
+    return None if value is None else str(value)
 
 
 def load_pack_spec(name_or_path: str | Path = "f450_4s1p_3300") -> PackSpec:
