@@ -33,9 +33,9 @@ gently turning legs is cheaper still. This module finds such routes:
    (sqrt(2 a s) from the start, sqrt(2 a (L - s)) before the end, v_max between), with any
    acceleration within +-a_max. Flown PX4's way (`px4_bound_j`) the priced track is a curve
    inside the checked envelope that ends within r_acc of the goal, every phase costs at
-   least the least power times its time, and the first leg's ramp is slow for a time no
-   first leg can avoid. Climb and landing are the same for every route and are added by
-   the caller.
+   least the least power times its time, the speed keeps within PX4's braking law of the
+   distance still to fly (shifted by 2 r_acc), and the first leg ramps or crawls. Climb
+   and landing are the same for every route and are added by the caller.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from planner.compiled import MARGIN_M, ClearanceIndex, optimise_route, simplify_
 from planner.energy import EnergyModel, PhysicsModel
 from planner.freespace import QUAD_SEGS, FreeSpace
 from planner.profile import FlightLimits
-from planner.speed import _brake_b, is_px4, ramp_time_s
+from planner.speed import _brake_b, brake_speed, is_px4, ramp_time_s
 
 # The largest turn a shortest path makes at one vertex of a buffer polygon (round joins).
 BUFFER_VERTEX_TURN_RAD = math.pi / (2 * QUAD_SEGS)
@@ -691,9 +691,10 @@ def lower_bound_route_j(model: EnergyModel, length_m: float, points: int = Physi
 def px4_bound_j(model: PhysicsModel, length_m: float, points: int = PhysicsModel.TABLE_POINTS) -> float:
     """Least energy (J) of any safe route from the start to the goal, flown PX4's way
     (planner.speed, trajectory = "px4") and priced as PhysicsModel prices it, when no safe
-    route is shorter than `length_m` (L): P_least ((L - r) / v_max + `px4_start_deficit_s`).
+    route is shorter than `length_m` (L): P_least * `px4_least_time_s`(L - r).
 
-    Why no route costs less (r = the acceptance radius, V = v_max):
+    Why no route costs less (r = the acceptance radius, V = v_max, a = a_max, b = 4 a^2 / j
+    PX4's jerk delay, brake(d) = PX4's braking law's speed for stopping within d):
     1. The priced track. A route's price is a sum of phases (planner.speed.vertex_phases):
        on each leg the halves between the vertices' regions, at each interior vertex an arc
        of tangent length cut = min(r, half of each leg), and at the goal the half of the
@@ -707,30 +708,40 @@ def px4_bound_j(model: PhysicsModel, length_m: float, points: int = PhysicsModel
        shorter than L. The priced distance D >= L - |Q - goal| >= L - r, however short
        the legs (legs shorter than 2 r are flown inside their vertices' arcs, priced as
        such: the curve argument holds for them too).
-    2. Every phase costs at least P_least times its time T and T >= d / V. Its speeds stay
-       within [0, V] (plateaus, corner and end speeds are capped by V; a ramp's speed stays
-       between its ends, also when it is squeezed into a short leg's room; a brake follows
-       the law between its ends) and its accelerations within +-a_max (a jerk-limited ramp
-       tops out at min(a_max, j T / 2); the braking law decelerates at 2 a v / (2 v + b)).
-       Its energy is the power at those states times positive quadrature weights adding up
-       to T (cruise and arcs: power times T exactly), and P_least is the least power at any
-       such state (`least_power_w`). The distance d of each phase is at most V T (its mean
-       speed is at most V). So E >= P_least * (sum of T) and sum of T >= D / V.
-    3. The start. The first leg (of length l0 > 0) is flown from rest: a ramp to its
-       plateau p = min(V, reach(l0 / 2), brake(l0 / 2)) and a cruise at p to its midpoint.
-       Its time is the time of l0 / 2 at V plus tau(l0) = T_ramp(p) / 2 + (l0 / 2)(1 / p -
-       1 / V) (the ramp is symmetric: it covers p T_ramp / 2). When p < V the braking law
-       p^2 + b p <= 2 a (l0 / 2) holds (b = 4 a^2 / j, PX4's jerk delay), so tau >= g(p) =
-       T_ramp(p) / 2 + (p + b)(1 - p / V) / (2 a); when p = V, tau = g(V) = T_ramp(V) / 2.
-       A short first leg saves ramp time but crawls (g(0) = b / 2a); no first leg spends
-       less than min g, `px4_start_deficit_s`. Together: E >= P_least (D / V + min g).
+    2. Power. Every phase's speeds stay within [0, V] (plateaus, corner and end speeds are
+       capped by V; a ramp's speed stays between its ends, also when it is squeezed into a
+       short leg's room; a brake follows the law between its ends) and its accelerations
+       within +-a (a jerk-limited ramp tops out at min(a, j T / 2); the braking law
+       decelerates at 2 a v / (2 v + b)). Its energy is the power at those states times
+       positive quadrature weights adding up to its time T (cruise and arcs: power times T
+       exactly), and P_least is the least power at any such state (`least_power_w`): the
+       route costs at least P_least times its time.
+    3. Time before the goal. With x the priced distance still to fly after a point, every
+       phase keeps within W(x) = min(V, brake(x + 2 r)), when every vertex is passed at a
+       positive speed (any turn short of a full reversal, with the fillet rule): a vertex
+       is passed at most at brake(max(its next leg, r)) and its arc leaves at least that leg
+       less 2 r to fly; a leg's plateau is at most brake(half the leg), flown with at least
+       the half less r to go; a brake follows v^2 + b v = 2 a x' + v_f^2 down to a speed
+       that keeps within W, so it does all along (when a short leg squeezes it into less
+       room, both sides stay affine in x and the ends keep within W: the room is at most r
+       short), and the end speed brake(r) does at x = 0. So a brake's time (the integral
+       of dx / v) and every other phase's (its distance over its top speed, at its end) is
+       at least the integral of dx / W over the distance it flies: F(x) below.
+    4. The first leg. The first leg's half l0 / 2 is flown from rest: a ramp to its plateau
+       p and a cruise at p, which takes T_ramp(p) / 2 + (l0 / 2) / p (the ramp is
+       symmetric: it covers p T_ramp / 2), with l0 / 2 >= eta(p), the half-length a
+       plateau of p needs (reach and braking law). The rest of the route takes at least
+       F(D - l0 / 2) (step 3), and the sum grows with l0 (p <= W there), so the route
+       takes at least min over p of F(D - eta(p)) + T_ramp(p) / 2 + eta(p) / p: a short
+       first leg saves ramp time but crawls (eta(p) / p -> b / 2a); a long one ramps and
+       brakes. `px4_least_time_s` takes that minimum cell by cell on a grid of p as a
+       lower bound. It grows with D, so D >= L - r gives a bound for every route.
     What it gives away on a straight flight (`bench/planner_gap.py --px4`, slack): the
-    braking to the end speed before the goal (a route may end in short legs whose
-    vertices take that braking over, or with a last leg flown inside the arcs; it is not
-    credited), the ramp's power above P_least, and cruise power above it."""
+    ramp's and the brake's power above P_least, and the 2 r the braking envelope W is
+    shifted by (the arcs' speed is set by the whole next leg, r more than they fly)."""
     f = model.flight
     least = least_power_w(model, points)
-    return least * (max(length_m - f.acceptance_radius_m, 0.0) / f.v_max_mps + px4_start_deficit_s(f, points))
+    return least * px4_least_time_s(f, max(length_m - f.acceptance_radius_m, 0.0), points)
 
 
 def least_power_w(model: PhysicsModel, points: int = PhysicsModel.TABLE_POINTS) -> float:
@@ -744,15 +755,33 @@ def least_power_w(model: PhysicsModel, points: int = PhysicsModel.TABLE_POINTS) 
     return float(min(np.min(model.power.flight_power_w(v, acc)) for acc in (cancel, -f.a_max_mps2, 0.0)))
 
 
-def px4_start_deficit_s(flight: FlightLimits, points: int = PhysicsModel.TABLE_POINTS) -> float:
-    """The least time any first leg flown PX4's way takes beyond flying its half at v_max:
-    min over plateaus p in (0, V] of g(p) = T_ramp(p) / 2 + (p + b)(1 - p / V) / (2 a)
-    (`px4_bound_j`, step 3), taken cell by cell on a grid of p so that it is a lower bound
-    and not an estimate: T_ramp grows with p and the second term is concave in p, so on a
-    cell g is at least T_ramp at its lower end plus the smaller of the second term at its
-    ends."""
+def px4_least_time_s(flight: FlightLimits, distance_m: float, points: int = PhysicsModel.TABLE_POINTS) -> float:
+    """The least time (s) a route priced over `distance_m` (D) PX4's way takes
+    (`px4_bound_j`, steps 3 and 4): min over the first leg's plateau p in [0, V] of
+    F(D - eta(p)) + T_ramp(p) / 2 + eta(p) / p, taken cell by cell on a grid of p so that
+    it is a lower bound and not an estimate: F(D - eta(p)) falls with p, T_ramp(p) and
+    eta(p) / p = max(T_ramp(p) / 2, (p + b) / 2a) grow with it."""
     v, a, b = flight.v_max_mps, flight.a_max_mps2, _brake_b(flight)
     p = np.linspace(0.0, v, points)
     ramp = np.array([ramp_time_s(x, flight) for x in p])
-    crawl = (p + b) * (1.0 - p / v) / (2.0 * a)
-    return float(min(np.min(0.5 * ramp[:-1] + np.minimum(crawl[:-1], crawl[1:])), 0.5 * ramp[-1]))
+    per_p = np.maximum(0.5 * ramp, (p + b) / (2.0 * a))  # eta(p) / p
+    eta = p * per_p
+    rest = _px4_time_to_go_s(flight, np.maximum(distance_m - eta, 0.0))
+    cells = rest[1:] + 0.5 * ramp[:-1] + per_p[:-1]
+    return float(min(np.min(cells), rest[-1] + 0.5 * ramp[-1] + per_p[-1]))
+
+
+def _px4_time_to_go_s(flight: FlightLimits, x: np.ndarray) -> np.ndarray:
+    """F(x): the integral from 0 to x of dx / W, W(x) = min(V, brake(x + 2 r)) (`px4_bound_j`,
+    step 3): on the braking law x + 2 r = (W^2 + b W) / 2a, so dx / W = (2 W + b) / (2 a W) dW.
+    Without the envelope (a vertex may be passed at rest: the stop rule with v_min 0) x / V."""
+    v, a, b = flight.v_max_mps, flight.a_max_mps2, _brake_b(flight)
+    x = np.asarray(x, dtype=float)
+    if flight.corner_speed_rule == "stop" and flight.v_min_mps <= 0:
+        return x / v
+    r2 = 2.0 * flight.acceptance_radius_m
+    w0 = min(v, brake_speed(r2, 0.0, flight))
+    x_top = max((v * v + b * v) / (2.0 * a) - r2, 0.0)  # where W reaches V
+    w = np.minimum(v, 0.5 * (-b + np.sqrt(b * b + 8.0 * a * (np.minimum(x, x_top) + r2))))
+    braking = (w - w0) / a + (b / (2.0 * a)) * np.log(w / w0)
+    return braking + np.maximum(x - x_top, 0.0) / v

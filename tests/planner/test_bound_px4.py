@@ -14,15 +14,16 @@ from hypothesis import strategies as st
 from gcs.experiment.maps import random_map, to_obstacle_map
 from planner.energy import PhysicsModel
 from planner.optimal import (
+    _px4_time_to_go_s,
     least_power_w,
     lower_bound_route_j,
-    px4_start_deficit_s,
+    px4_least_time_s,
     route_violations,
 )
 from planner.plan import plan_routes
 from planner.profile import load_profile
 from planner.px4 import flight_limits_from_px4
-from planner.speed import vertex_phases
+from planner.speed import brake_speed, heading_change, vertex_phases
 
 PROFILE = load_profile()
 # PX4's defaults, and parameter sets that move each term of the bound: a stiff jerk (little
@@ -73,7 +74,7 @@ def test_routes_that_skip_the_ramp_or_the_braking_still_cost_more(name):
 
 @pytest.mark.parametrize("name", list(PARAMETER_SETS))
 def test_every_phase_stays_within_the_speeds_and_accelerations_the_proof_takes(name):
-    """Step 2 of px4_bound_j: speeds within [0, v_max], d <= v_max T, so each phase costs at
+    """Step 2 of px4_bound_j: speeds within [0, v_max], d <= v_max T, each phase costs at
     least the least power times its time."""
     model = _model(PARAMETER_SETS[name])
     f = model.flight
@@ -89,33 +90,72 @@ def test_every_phase_stays_within_the_speeds_and_accelerations_the_proof_takes(n
         assert e >= least * t - 1e-9
 
 
-def test_the_start_deficit_is_that_of_the_worst_first_leg():
-    """Step 3: no first leg (of any length) takes less extra time than px4_start_deficit_s,
-    and a long one takes exactly the ramp's half (T_ramp / 2 beyond v_max)."""
+def _phases(xy: np.ndarray, f) -> list:
+    d = np.diff(xy, axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1]).tolist()
+    phases = vertex_phases(None, 0.0, lengths[0], f)
+    for k in range(1, len(xy) - 1):
+        phases += vertex_phases(lengths[k - 1], heading_change(d[k - 1], d[k]), lengths[k], f)
+    return phases + vertex_phases(lengths[-1], 0.0, None, f)
+
+
+@pytest.mark.parametrize("name", list(PARAMETER_SETS))
+def test_every_phase_keeps_within_the_braking_envelope_of_the_distance_to_go(name):
+    """Step 3 of px4_bound_j: with x the priced distance still to fly, each phase's speeds
+    keep within W(x) = min(V, brake(x + 2 r_acc)) (a brake at both its ends), so its time
+    is at least F's increase over the distance it flies."""
+    f = _profile(PARAMETER_SETS[name]).flight
+    rng = np.random.default_rng(41)
+    for _ in range(150):
+        n = int(rng.integers(2, 9))
+        scale = float(rng.choice([0.3, 1.5, 4.0, 15.0, 60.0]))
+        xy = np.cumsum(rng.uniform(-scale, scale, (n, 2)), axis=0)
+        phases = _phases(xy, f)
+        to_go = np.cumsum([ph.distance_m for ph in phases][::-1])[::-1]  # at each phase's start
+        for ph, x0 in zip(phases, to_go, strict=True):
+            x1 = x0 - ph.distance_m
+            w0, w1 = (min(f.v_max_mps, brake_speed(x + 2 * f.acceptance_radius_m, 0.0, f)) for x in (x0, x1))
+            top_at_end = ph.v1 if ph.kind == "brake" else max(ph.v0, ph.v1)
+            assert top_at_end <= w1 + 1e-9 and ph.v0 <= w0 + 1e-9, (ph, x0)
+            span = _px4_time_to_go_s(f, np.array([x1, x0]))
+            assert ph.duration_s >= span[1] - span[0] - 1e-9, (ph, x0)
+
+
+def test_no_first_leg_flies_in_less_than_the_least_time():
+    """Step 4: a straight route of any first leg, or straight legs of any lengths, takes no
+    less than px4_least_time_s of its priced distance (the same route's length less r_acc
+    at most), and a long straight flight takes little more (the 2 r_acc shift of the
+    braking envelope, and nothing else of the time)."""
     for params in PARAMETER_SETS.values():
-        f = _profile(params).flight
-        tau = px4_start_deficit_s(f)
-        for l0 in np.geomspace(1e-5, 500.0, 300):
-            phases = vertex_phases(None, 0.0, float(l0), f)
-            extra = sum(ph.duration_s for ph in phases) - 0.5 * l0 / f.v_max_mps
-            assert extra >= tau - 1e-9, (params, l0)
-        long = vertex_phases(None, 0.0, 1e4, f)
-        assert sum(ph.duration_s for ph in long) - 0.5e4 / f.v_max_mps >= tau
+        profile = _profile(params)
+        f = profile.flight
+        model = PhysicsModel(profile)
+        for length in np.geomspace(1e-4, 500.0, 60):
+            for first in (length, 0.5 * length, 1e-3 * length):
+                xy = np.array([[0.0, 0.0], [first, 0.0], [length, 0.0]]) if first < length else \
+                    np.array([[0.0, 0.0], [length, 0.0]])
+                t = model.route_cost(xy)[0]
+                assert t >= px4_least_time_s(f, max(length - f.acceptance_radius_m, 0.0)) - 1e-9, (params, xy)
+        t_long = model.route_cost(np.array([[0.0, 0.0], [400.0, 0.0]]))[0]
+        least = px4_least_time_s(f, 400.0 - f.acceptance_radius_m)
+        shift = 2.0 * f.acceptance_radius_m / (1.0 * f.v_max_mps) + 2.0 * f.acceptance_radius_m / \
+            brake_speed(2.0 * f.acceptance_radius_m, 0.0, f)
+        assert least <= t_long <= least + shift, params
 
 
 @pytest.mark.parametrize("length", [30.0, 100.0, 400.0])
-def test_a_straight_flight_s_slack_is_the_end_s_braking_and_the_ramp_s_power(length):
-    """What the bound gives away on a flight with no obstacles, at PX4's defaults: a few
-    hundred joules whatever the length (the braking to the end speed and the ramp's power
-    above the least), so a share that falls with the length."""
+def test_a_straight_flight_s_slack_is_the_ramp_s_power_and_the_braking_envelope_s_shift(length):
+    """What the bound gives away on a flight with no obstacles, at PX4's defaults: about
+    200 J whatever the length (the ramp's and the brake's power above the least, and the
+    braking envelope's 2 r_acc shift), so a share that falls with the length."""
     model = _model({})
     e = model.route_cost(np.array([[0.0, 0.0], [length, 0.0]]))[1]
     bound = lower_bound_route_j(model, length)
-    assert bound <= e <= bound + 400.0
+    assert bound <= e <= bound + 250.0
 
 
 def test_a_repeated_first_waypoint_is_refused():
-    """Step 3 needs a first leg: a repeated first waypoint would be priced with no ramp."""
+    """Step 4 needs a first leg: a repeated first waypoint would be priced with no ramp."""
     profile = _profile({})
     m = to_obstacle_map(random_map(1))
     r = plan_routes(m, m.takeoff, m.landing, profile)
