@@ -318,8 +318,10 @@ class PackEstimator:
 
     def _cell_filter(self, model: CellModel, z0: np.ndarray, sig: np.ndarray, vc_doubt: np.ndarray,
                      noise: EkfNoise, curves: Sequence[OcvCurve] | None = None) -> CellEkf:
+        # (the curves only when given: bench/battery_accuracy.py swaps in the reference step)
+        more = {} if curves is None else {"ocv_curves": curves}
         f = CellEkf(model, z0, sig, noise, self.estimate_resistance, self.estimate_offset,
-                    self.estimate_capacity, self.estimate_ocv_bias, self.bounds, ocv_curves=curves)
+                    self.estimate_capacity, self.estimate_ocv_bias, self.bounds, **more)
         self._add_vc_doubt(f, vc_doubt)
         return f
 

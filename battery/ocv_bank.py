@@ -168,6 +168,9 @@ class OcvBank:
         self._soc, self._var = np.zeros(n), np.zeros(n)
         self._mix()
         self._i_prev, self._i_now = np.zeros(k_count * n), np.zeros(k_count * n)
+        self._v, self._mask = np.zeros(k_count * n), np.zeros(k_count * n, dtype=bool)
+        self._i_prev_rows, self._i_now_rows, self._v_rows, self._mask_rows = (
+            a.reshape(k_count, n) for a in (self._i_prev, self._i_now, self._v, self._mask))
 
     def _mix(self, temper: float = 0.0) -> None:
         f = self.filters
@@ -231,10 +234,10 @@ class OcvBank:
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
         """CellEkf.step of every hypothesis (one compiled call), then the weights."""
-        k_count = len(self.curves)
-        # per-cell currents are the same cell's in every hypothesis
-        self._i_prev[...] = np.tile(current_prev_a, k_count) if np.ndim(current_prev_a) else current_prev_a
-        self._i_now[...] = np.tile(current_a, k_count) if np.ndim(current_a) else current_a
-        self.filters.step(dt_s, self._i_prev, self._i_now, np.tile(voltage_v, k_count),
-                          np.tile(mask, k_count))
+        # every hypothesis reads the same cells: rows of (K, N) views of the step's inputs
+        self._i_prev_rows[...] = current_prev_a
+        self._i_now_rows[...] = current_a
+        self._v_rows[...] = voltage_v
+        self._mask_rows[...] = mask
+        self.filters.step(dt_s, self._i_prev, self._i_now, self._v, self._mask)
         self._mix(min(1.0, dt_s / self.correlation_s) if self.correlation_s > 0.0 else 1.0)

@@ -177,6 +177,10 @@ def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float |
          throughput(spec, 64, filters), True),
         ("batched EKF step, 256 cells", "batched_256_cells_cell_steps_per_s",
          throughput(spec, 256, filters, steps=1000), False),
+        # the bank of OCV curves (battery.ocv_bank): every curve's filters in one step
+        (f"one {spec.ns}-cell pack: update, OCV bank on", "ocv_bank_cell_steps_per_s",
+         update_throughput(spec.with_overrides({"ocv_candidates": "chemistries"}), sensor,
+                           seed, {"compiled": CellEkf}), False),
     ]
     if batch_rate is not None:
         rows.append(("Monte-Carlo run, one batched EKF (compiled step)",
@@ -211,18 +215,21 @@ def mismatch_section(spec, seed: int) -> dict:
     discharge (`eepp battery fit`), on flights the fit did not see."""
     from battery.mismatch import TARGET_INSIDE_3SIGMA, TARGET_RMSE, ecm_cases, run_case
 
-    results = [run_case(name, spec, trace, seed=seed, **kw)
-               for name, trace, kw in ecm_cases(spec, seed=seed)]
+    results = []
+    for name, trace, kw in ecm_cases(spec, seed=seed):
+        results.append(run_case(name, spec, trace, seed=seed, **kw))
+        # the same with the bank of OCV curves (battery.ocv_bank)
+        results.append(run_case(f"{name}, OCV bank", spec, trace, seed=seed, ocv_bank=True, **kw))
     try:
         results += _pybamm_cases(spec)
     except ImportError as exc:  # PyBaMM is a test dependency
         print(f"(PyBaMM cases skipped: {exc})")
     print(f"\nmismatch cases (issue 14), seed {seed}: targets SOC RMSE <= {100 * TARGET_RMSE:g} %, "
           f">= {100 * TARGET_INSIDE_3SIGMA:g} % inside 3σ, no non-physical state")
-    print(f"{'case':<40}{'RMSE %':>8}{'in 3σ %':>9}{'bad':>6}{'end err %':>11}{'end σ %':>9}{'met':>5}")
+    print(f"{'case':<52}{'RMSE %':>8}{'in 3σ %':>9}{'bad':>6}{'end err %':>11}{'end σ %':>9}{'met':>5}")
     out = {}
     for r in results:
-        print(f"{r.name:<40}{fmt(100 * r.soc_rmse):>8}{fmt(100 * r.inside_3sigma, 1):>9}"
+        print(f"{r.name:<52}{fmt(100 * r.soc_rmse):>8}{fmt(100 * r.inside_3sigma, 1):>9}"
               f"{r.nonphysical_samples:>6}{fmt(100 * r.final_error):>11}{fmt(100 * r.final_sigma):>9}"
               f"{'yes' if r.met else 'NO':>5}")
         name = r.name.lower().replace("+", "plus ").replace("-", "minus ")
@@ -267,6 +274,9 @@ def _pybamm_cases(spec) -> list:
         run = pt.flight(seed, minutes, soc0)
         trace = trace_from_arrays(run.t_s, run.current_a, run.voltage_v[:, None], run.soc[:, None])
         out.append(run_case(f"{label} (flight {seed})", pack, trace, seed=seed))
+        if pack is chem:  # a fitted pack runs its measured table alone
+            out.append(run_case(f"{label}, OCV bank (flight {seed})", pack, trace, seed=seed,
+                                ocv_bank=True))
     return out
 
 
