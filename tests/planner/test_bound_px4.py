@@ -4,6 +4,7 @@ planned PX4's way, and each of its steps holds where the proof says it does."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import fields
 
 import numpy as np
@@ -173,3 +174,21 @@ def test_no_route_planned_px4_s_way_is_cheaper_than_the_bound(seed, name):
     for route_name, route in r.routes().items():
         assert route.distance_m >= r.lower_bound_length_m - 1e-6, route_name
         assert r.lower_bound_mission_j <= r.mission_energy_j(route), route_name
+
+
+@pytest.mark.xfail(strict=True, reason="planner.speed's PX4 samples repeat a time after a phase of 3e-15 s "
+                   "(the demo's visibility path): the mission's SOC refuses the power trace")
+def test_the_cli_shows_the_bound_of_a_profile_flown_px4_s_way(tmp_path, capsys):
+    from importlib.resources import files
+
+    from gcs.cli import main
+
+    toml = files("planner.data.profiles").joinpath("f450.toml").read_text()
+    assert '\ntrajectory = "paper"\n' in toml
+    path = tmp_path / "px4.toml"
+    px4 = toml.replace('\ntrajectory = "paper"\n', '\ntrajectory = "px4"\njerk_mps3 = 4.0\n')
+    path.write_text(px4.replace("\na_max_mps2 = 0.5\n", "\na_max_mps2 = 3.0\n"))
+    assert main(["plan", "demo", "--profile", str(path), "--json", "--no-files"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["lower_bound_energy_wh"] is not None and 0 <= doc["gap_pct"] < 20
+    assert doc["lower_bound_energy_wh"] <= doc["eepp_mission_energy_wh"]
