@@ -726,11 +726,15 @@ def px4_bound_j(model: PhysicsModel, length_m: float, points: int = PhysicsModel
        room, both sides stay affine in x and the ends keep within W: the room is at most r
        short), and the end speed brake(r) does at x = 0. So a brake's time (the integral
        of dx / v) and every other phase's (its distance over its top speed, at its end) is
-       at least the integral of dx / W over the distance it flies: F(x) below.
+       at least the integral of dx / W over the distance it flies: F(x) below. (A brake
+       to under 1e-6 m/s, a turn within about 1e-12 rad of a full reversal, is timed to
+       1e-6 m/s: the micrometres below that are not counted.)
     4. The first leg. The first leg's half l0 / 2 is flown from rest: a ramp to its plateau
        p and a cruise at p, which takes T_ramp(p) / 2 + (l0 / 2) / p (the ramp is
-       symmetric: it covers p T_ramp / 2), with l0 / 2 >= eta(p), the half-length a
-       plateau of p needs (reach and braking law). The rest of the route takes at least
+       symmetric: it covers p T_ramp / 2), with l0 / 2 >= eta(p) = (p^2 + b p) / 2a, the
+       half-length the braking law needs for a plateau of p (the plateau is capped by it);
+       the ramp's distance is no more (2 a p T_ramp / 2 = p^2 + (a^2 / j) p, or less below
+       a^2 / j), so it fits and is not squeezed. The rest of the route takes at least
        F(D - l0 / 2) (step 3), and the sum grows with l0 (p <= W there), so the route
        takes at least min over p of F(D - eta(p)) + T_ramp(p) / 2 + eta(p) / p: a short
        first leg saves ramp time but crawls (eta(p) / p -> b / 2a); a long one ramps and
@@ -760,7 +764,8 @@ def px4_least_time_s(flight: FlightLimits, distance_m: float, points: int = Phys
     (`px4_bound_j`, steps 3 and 4): min over the first leg's plateau p in [0, V] of
     F(D - eta(p)) + T_ramp(p) / 2 + eta(p) / p, taken cell by cell on a grid of p so that
     it is a lower bound and not an estimate: F(D - eta(p)) falls with p, T_ramp(p) and
-    eta(p) / p = max(T_ramp(p) / 2, (p + b) / 2a) grow with it."""
+    eta(p) / p grow with it (taken as max(T_ramp(p) / 2, (p + b) / 2a): the ramp's
+    distance and the braking law's, whichever is more)."""
     v, a, b = flight.v_max_mps, flight.a_max_mps2, _brake_b(flight)
     p = np.linspace(0.0, v, points)
     ramp = np.array([ramp_time_s(x, flight) for x in p])

@@ -24,7 +24,7 @@ from planner.optimal import (
 from planner.plan import plan_routes
 from planner.profile import load_profile
 from planner.px4 import flight_limits_from_px4
-from planner.speed import brake_speed, heading_change, vertex_phases
+from planner.speed import brake_speed, heading_change, ramp_time_s, vertex_phases
 
 PROFILE = load_profile()
 # PX4's defaults, and parameter sets that move each term of the bound: a stiff jerk (little
@@ -120,6 +120,17 @@ def test_every_phase_keeps_within_the_braking_envelope_of_the_distance_to_go(nam
             assert top_at_end <= w1 + 1e-9 and ph.v0 <= w0 + 1e-9, (ph, x0)
             span = _px4_time_to_go_s(f, np.array([x1, x0]))
             assert ph.duration_s >= span[1] - span[0] - 1e-9, (ph, x0)
+
+
+@pytest.mark.parametrize("name", list(PARAMETER_SETS))
+def test_the_first_leg_s_ramp_fits_in_the_half_the_braking_law_needs(name):
+    """Step 4: the ramp from rest to p covers no more than (p^2 + b p) / 2a, so a first
+    leg's ramp is never squeezed."""
+    f = _profile(PARAMETER_SETS[name]).flight
+    p = np.linspace(1e-6, f.v_max_mps, 2000)
+    ramp_m = np.array([0.5 * x * ramp_time_s(x, f) for x in p])
+    b = 4.0 * f.a_max_mps2**2 / f.jerk_mps3
+    assert np.all(ramp_m <= (p * p + b * p) / (2.0 * f.a_max_mps2) + 1e-12)
 
 
 def test_no_first_leg_flies_in_less_than_the_least_time():
