@@ -122,6 +122,17 @@ def test_every_phase_keeps_within_the_braking_envelope_of_the_distance_to_go(nam
             assert ph.duration_s >= span[1] - span[0] - 1e-9, (ph, x0)
 
 
+def test_the_envelope_needs_its_2_r_acc_shift():
+    """A last leg just under 2 r_acc is flown inside the last vertex's arc, at the braking
+    law's speed for the whole leg, with nothing left to fly after it: above brake(r_acc)
+    at x = 0, within brake(2 r_acc)."""
+    f = _profile({}).flight
+    r = f.acceptance_radius_m
+    arc = _phases(np.array([[0.0, 0.0], [100.0, 0.0], [100.0 + 1.9 * r, 0.05]]), f)[-1]
+    assert arc.kind == "cruise" and arc.track_m is not None  # the arc, the last thing priced
+    assert brake_speed(r, 0.0, f) + 0.5 < arc.v0 <= brake_speed(2 * r, 0.0, f)
+
+
 @pytest.mark.parametrize("name", list(PARAMETER_SETS))
 def test_the_first_leg_s_ramp_fits_in_the_half_the_braking_law_needs(name):
     """Step 4: the ramp from rest to p covers no more than (p^2 + b p) / 2a, so a first
