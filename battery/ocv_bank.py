@@ -75,19 +75,19 @@ def bank_tables() -> tuple[OcvTable, ...]:
 
 
 MIX_SIGNATURE = ("void(float64[:, ::1], float64[:, :, ::1], float64[::1], float64[::1], "
-                 "float64[::1], float64, float64, float64[::1], float64[::1], float64[::1])")
+                 "float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1])")
 LOG_2PI = math.log(2.0 * math.pi)
 
 
 @compiled(MIX_SIGNATURE)
 def mix_hypotheses(x: np.ndarray, p: np.ndarray, normalized: np.ndarray, variance: np.ndarray,
-                   log_w: np.ndarray, temper: float, log_floor: float, soc: np.ndarray,
+                   log_w: np.ndarray, temper: np.ndarray, log_floor: float, soc: np.ndarray,
                    soc_var: np.ndarray, weights: np.ndarray) -> None:
     """The bank's weights after a step, and the mixture SOC of every cell.
 
     x, P: the filters of K hypotheses x N cells, hypothesis j's cells in rows j N ...
     j N + N - 1; normalized and variance: their last innovations over sigma and S (S = 0:
-    not read). log_w (K,) gets each hypothesis's Gaussian log-likelihood times `temper`,
+    not read). log_w (K,) gets each hypothesis's Gaussian log-likelihood times temper[j],
     is normalised and held at log_floor or above; weights = exp(log_w); soc and soc_var
     (N,) get the mixture's mean and variance (weighted variances + spread of the means)."""
     k_count, n = log_w.size, soc.size
@@ -98,7 +98,7 @@ def mix_hypotheses(x: np.ndarray, p: np.ndarray, normalized: np.ndarray, varianc
             if s > 0.0:
                 nu = normalized[j * n + c]
                 ll -= 0.5 * (nu * nu + math.log(s) + LOG_2PI)
-        log_w[j] += temper * ll
+        log_w[j] += temper[j] * ll
     for _ in range(2):  # normalise, floor, normalise again
         top = log_w[0]
         for j in range(1, k_count):
@@ -164,6 +164,7 @@ class OcvBank:
         self._log_floor = math.log(WEIGHT_FLOOR)
         # how far apart two samples count as independent evidence (0: every sample)
         self.correlation_s = float(correlation_s)
+        self._temper = np.zeros(k_count)  # each hypothesis's share of a sample this step
         self.weights = np.exp(self._log_w)
         self._soc, self._var = np.zeros(n), np.zeros(n)
         self._mix()
@@ -172,9 +173,9 @@ class OcvBank:
         self._i_prev_rows, self._i_now_rows, self._v_rows, self._mask_rows = (
             a.reshape(k_count, n) for a in (self._i_prev, self._i_now, self._v, self._mask))
 
-    def _mix(self, temper: float = 0.0) -> None:
+    def _mix(self) -> None:
         f = self.filters
-        mix_hypotheses(f.x, f.p, f._normalized, f._variance, self._log_w, temper,
+        mix_hypotheses(f.x, f.p, f._normalized, f._variance, self._log_w, self._temper,
                        self._log_floor, self._soc, self._var, self.weights)
 
     def block(self, j: int) -> slice:
@@ -240,4 +241,5 @@ class OcvBank:
         self._v_rows[...] = voltage_v
         self._mask_rows[...] = mask
         self.filters.step(dt_s, self._i_prev, self._i_now, self._v, self._mask)
-        self._mix(min(1.0, dt_s / self.correlation_s) if self.correlation_s > 0.0 else 1.0)
+        self._temper[:] = min(1.0, dt_s / self.correlation_s) if self.correlation_s > 0.0 else 1.0
+        self._mix()

@@ -12,6 +12,7 @@ and the throughput: the compiled step (battery.ekf_kernel) beside the numpy step
 (tests/battery/test_ekf_reference.py), and what compiling costs a process that starts.
 
 Usage: .venv/bin/python bench/battery_accuracy.py [--minutes 10] [--seed 0] [--throughput-only]
+       [--mismatch-only]
        [--reference-step]
 """
 
@@ -292,6 +293,8 @@ def main() -> None:
                         help="seeded packs per profile in the Monte-Carlo run (default 8)")
     parser.add_argument("--throughput-only", action="store_true",
                         help="only the throughput table (and its JSON line)")
+    parser.add_argument("--mismatch-only", action="store_true",
+                        help="only the mismatch cases (issue 14), with and without the OCV bank")
     parser.add_argument("--reference-step", action="store_true",
                         help="the accuracy figures with the EKF step before the fast one "
                              "(to compare: they are the same to rounding)")
@@ -310,6 +313,9 @@ def main() -> None:
     spec = load_pack_spec()
     sensor = SensorNoise(cell_voltage_sigma_v=0.005, current_sigma_a=0.1, current_bias_a=0.2,
                          drop_fraction=0.2)
+    if args.mismatch_only:
+        print(json.dumps({"seed": args.seed, **mismatch_section(spec, args.seed)}))
+        return
     if args.throughput_only:
         rates, checks = throughput_section(spec, sensor, args.seed, None)
         rates.update(startup_section())
