@@ -186,37 +186,40 @@ class OcvBank:
         return int(np.argmax(self.weights))
 
     # the most likely hypothesis's states, for callers that read a CellEkf's
+    def _of_best(self, values: np.ndarray) -> np.ndarray:
+        return values[self.block(self.best)]
+
     @property
     def state_names(self) -> tuple[str, ...]:
         return self.filters.state_names
 
     @property
     def x(self) -> np.ndarray:
-        return self.filters.x[self.block(self.best)]
+        return self._of_best(self.filters.x)
 
     @property
     def p(self) -> np.ndarray:
-        return self.filters.p[self.block(self.best)]
+        return self._of_best(self.filters.p)
 
     @property
     def v_c1(self) -> np.ndarray:
-        return self.filters.v_c1[self.block(self.best)]
+        return self._of_best(self.filters.v_c1)
 
     @property
     def v_c2(self) -> np.ndarray:
-        return self.filters.v_c2[self.block(self.best)]
+        return self._of_best(self.filters.v_c2)
 
     @property
     def resistance_factor(self) -> np.ndarray:
-        return self.filters.resistance_factor[self.block(self.best)]
+        return self._of_best(self.filters.resistance_factor)
 
     @property
     def capacity_ah(self) -> np.ndarray:
-        return self.filters.capacity_ah[self.block(self.best)]
+        return self._of_best(self.filters.capacity_ah)
 
     @property
     def current_offset_a(self) -> np.ndarray:
-        return self.filters.current_offset_a[self.block(self.best)]
+        return self._of_best(self.filters.current_offset_a)
 
     @property
     def soc(self) -> np.ndarray:
