@@ -28,6 +28,7 @@ from battery.cell import CellModel, CellState, current_for_power
 from battery.ekf import CellEkf
 from battery.errors import BatteryInputError
 from battery.estimator import PACK_VOLTAGE_ONLY, VOLTAGE_ONLY, PackEstimate, PackEstimator
+from battery.ocv_bank import OcvBank
 from battery.pack import PackSpec
 
 # Integration steps of the discharge: at most STEP_S seconds and at most SOC_STEP of SOC
@@ -66,15 +67,16 @@ class CellStates:
         ns = est.spec.ns
         e = est.estimate
         assert e is not None  # published with the filter's first sample
-        # CellEkf estimates each cell's capacity; VoltageOnlyEkf keeps its model's
-        cap = f.capacity_ah if isinstance(f, CellEkf) else f.model.capacity_ah
+        # CellEkf (and a bank of them, by its likeliest curve) estimates each cell's
+        # capacity; VoltageOnlyEkf keeps its model's
+        cap = f.capacity_ah if isinstance(f, CellEkf | OcvBank) else f.model.capacity_ah
 
         def per_cell(a: float | np.ndarray) -> np.ndarray:
             a = np.atleast_1d(np.asarray(a, dtype=float))
             return np.repeat(a, ns) if a.size == 1 and ns > 1 else a.copy()
 
         cap_factor = per_cell(cap) / est.spec.group_capacity_ah
-        names = f.state_names if isinstance(f, CellEkf) else ()
+        names = f.state_names if isinstance(f, CellEkf | OcvBank) else ()
         bias = per_cell(f.x[:, names.index("ocv_bias")]) if "ocv_bias" in names else None
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
@@ -113,7 +115,7 @@ def _worn_cells_doubt(est: PackEstimator, cap_factor: np.ndarray) -> tuple[np.nd
     nothing about its energy: flown, a cell with 0.66 of its capacity and twice its
     resistance had 0.46 Wh less than that bound said (bench/decision_flown.py)."""
     f = est.filter
-    if not isinstance(f, CellEkf) or not all(n in f.state_names for n in _FILTER_STATES):
+    if not isinstance(f, CellEkf | OcvBank) or not all(n in f.state_names for n in _FILTER_STATES):
         return ()
     worn = est.unlike_siblings | (np.abs(f.resistance_factor - 1.0) > SIGMAS * est.noise.initial_resistance_sigma)
     if not worn.any():

@@ -133,3 +133,20 @@ def test_cells_like_their_siblings_keep_the_soc_bound(spec):
     assert not est.unlike_siblings.any() and cells.doubt == ()
     u = usable_energy(spec, cells, 160.0)
     assert u.lower_j == discharge_energy(spec, cells, 160.0, -3.0).energy_j
+
+
+def test_a_bank_of_ocv_curves_gives_its_likeliest_filters_states(spec):
+    """With the pack's OCV bank on (battery.ocv_bank), the usable energy reads the likeliest
+    curve's filter: its capacity and OCV bias, not the pack file's nominal capacity."""
+    from battery.ocv_bank import OcvBank
+
+    est = PackEstimator(spec.with_overrides({"ocv_candidates": "chemistries"}), initial_soc=0.9)
+    volts = [float(v) for v in spec.cell.ocv.voltage(np.full(spec.ns, 0.9))]
+    est.update(Measurement(0.0, 1.0, volts, float(sum(volts))))
+    bank = est.filter
+    assert isinstance(bank, OcvBank)
+    cells = CellStates.from_estimator(est)
+    expected = np.asarray(bank.capacity_ah) / est.spec.group_capacity_ah
+    np.testing.assert_allclose(cells.capacity_factor, expected)
+    assert cells.ocv_bias_v is not None
+    np.testing.assert_allclose(cells.ocv_bias_v, bank.x[:, bank.state_names.index("ocv_bias")])
