@@ -1,26 +1,40 @@
 """The planner's compiled hot loops (numba) and how they are compiled.
 
-How they are compiled: planner.jit (`compiled`, numba.njit with IEEE arithmetic, cached on
-disk; CACHE says whether it could be).
+`compiled` is numba.njit as battery.compiled uses it (planner may not import battery): IEEE
+arithmetic as in Python and numpy (no fastmath: no reassociation, no fused multiply-add),
+a division by zero gives inf/NaN as numpy does (error_model="numpy"), the machine code
+cached on disk beside the source when that can be written (numba refuses to cache where it
+cannot: see _choose_cache).
 
 `physics_route_costs` prices polylines with `PhysicsModel`'s terms: the scalar code's
 operations in its order, so every route's time and energy are the same floats as
 `EnergyModel.route_cost`'s loop gives (tests/planner/test_optimal_fast.py holds them to the
-bit); flown PX4's way the terms are planner.compiled_px4's, which the scalar terms call too. The optimiser prices thousands of short windows: one call each is what it costs.
+bit); flown PX4's way the terms are this module's `px4_vertex_cost`, which the scalar terms
+call too (see "PX4's way" below). The optimiser prices thousands of short windows: one
+call each is what it costs.
 """
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
+import os
+import tempfile
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
 
+import numba
 import numpy as np
 import shapely
+from numba import njit
 from shapely.geometry import Polygon
 
-from planner.compiled_px4 import px4_polyline_cost
-from planner.jit import CACHE as CACHE  # the package's cache choice (tests read it here)
-from planner.jit import compiled
+from planner.power import G, PowerModel
+from planner.profile import Airframe, VehicleProfile
+from planner.speed import GAUSS, _brake_b
 
+_F = TypeVar("_F", bound=Callable[..., Any])
 # A computed distance this close to where an answer changes is left to GEOS: far above its
 # rounding (1e-12 m at 10 km), far below anything that matters.
 MARGIN_M = 1e-6
@@ -29,6 +43,394 @@ MARGIN_M = 1e-6
 BLOCKER_SHADOWS = 32
 # where PhysicsModel's limits say "PX4's way" (the PX4-way terms follow)
 PX4_FLAG = 8
+
+
+def _probe() -> None:  # a function of this folder, for numba to find its cache location
+    pass
+
+
+def _cache_found() -> bool:
+    try:
+        njit(cache=True)(_probe)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return False
+    return True
+
+
+def _choose_cache() -> bool:
+    """Beside the source, else the user's cache directory (numba's own choice), else a folder
+    of this user's in the temporary directory: on a read-only installation without it every
+    process compiled the planner afresh (tens of seconds of CPU before the first plan). The
+    same choice as battery/compiled.py's, written twice because neither package may import
+    the other (docs/interfaces.md); both pick the same folder."""
+    if _cache_found():
+        return True
+    numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(), f"eepp-numba-cache-{os.getuid()}")  # type: ignore[attr-defined]
+    if _cache_found():
+        return True
+    logging.getLogger(__name__).warning(
+        "planner: no writable cache directory for compiled code (set NUMBA_CACHE_DIR): it is "
+        "compiled again in every process")
+    return False
+
+
+CACHE = _choose_cache()
+
+
+def compiled(function: _F) -> _F:
+    """numba.njit with the options above (compiled on first call)."""
+    return cast(_F, njit(cache=CACHE, error_model="numpy")(function))
+
+
+# PX4's way: route pricing compiled (trajectory = "px4"): planner.speed's vertex phases and
+# their quadrature (vertex_phases, phase_energy_j) with planner.power's model, in numba.
+#
+# The Python reference's arithmetic in its order (the reference stays in
+# tests/planner/test_px4_pricing.py as the plain construction): times agree to the last
+# place or two, ramps' energies too (the 8-point Gauss rule, PowerModel.flight_power_w's
+# Newton steps stopped at their fixed point). A brake's energy is read from a table of its
+# integral by speed (`_brake_table`: PX4's braking law's deceleration is a function of the
+# speed), which is closer to the exact integral than the reference's Gauss rule over time
+# (within 1e-11 against 4e-7; the test holds both to a fine quadrature) and spares eight
+# solves of the law and eight power evaluations a brake; terms agree with the reference
+# within 1e-6. Ramps keep the quadrature: jerk-limited, their power depends on two things.
+#
+# The terms take one float array (`px4_terms`): the flight limits, the braking law's b, the
+# corner rule and the airframe. planner.compiled passes it at the end of PhysicsModel's
+# `limits`, so the compiled optimiser prices PX4's way with the arrays it already takes.
+#
+# In this file with the kernels that call them: numba's disk cache of a function is renewed
+# when its own file changes, not when a function it calls from another file does (a
+# separate module left the optimiser pricing with the old terms).
+
+# px4_terms' layout
+A, VMAX, VMIN, CORNER_ACC, R_ACC, JERK, BRAKE_B, STOP = 0, 1, 2, 3, 4, 5, 6, 7
+MASS, ROTORS, TWO_RHO_AREA, PROFILE_SHARE, WEIGHT, KAPPA, TIP, MU_K, RHO, DRAG_AREA, ETA, AVIONICS = range(8, 20)
+HOVER, TABLE_DU, TABLE_N = 20, 21, 22  # the braking table: hover power, its step and size
+TERMS = 23  # then the table's H at each speed, then its slope g
+TABLE_POINTS = 1001
+# phase kinds
+RAMP, BRAKE, CRUISE = 0, 1, 2
+NODES, WEIGHTS = GAUSS[0].copy(), GAUSS[1].copy()
+NEWTON_STEPS = 8  # planner.power's
+BRAKE_STEPS = 30  # planner.speed._brake_state's
+NONE = -1.0  # a missing segment (the route's start or end) as a length
+
+
+def px4_terms(profile: VehicleProfile) -> np.ndarray:
+    """What the compiled PX4-way terms price with (the layout above)."""
+    f, af = profile.flight, profile.airframe
+    out = np.zeros(TERMS)
+    out[A], out[VMAX], out[VMIN] = f.a_max_mps2, f.v_max_mps, f.v_min_mps
+    out[CORNER_ACC], out[R_ACC], out[JERK] = f.corner_accel, f.acceptance_radius_m, f.jerk_mps3
+    out[BRAKE_B], out[STOP] = _brake_b(f), float(f.corner_speed_rule == "stop")
+    out[MASS], out[ROTORS] = af.mass_kg, af.n_rotors
+    out[TWO_RHO_AREA] = 2.0 * af.air_density_kgpm3 * af.disk_area_m2  # PowerModel's
+    out[PROFILE_SHARE] = 1.0 / af.figure_of_merit - af.induced_power_factor
+    out[WEIGHT], out[KAPPA] = af.mass_kg * G, af.induced_power_factor
+    out[TIP], out[MU_K], out[RHO] = af.tip_speed_mps, af.profile_mu_factor, af.air_density_kgpm3
+    out[DRAG_AREA], out[ETA], out[AVIONICS] = af.drag_area_m2, af.motor_esc_efficiency, af.avionics_power_w
+    h, g = _brake_table(af, f.a_max_mps2, out[BRAKE_B], f.v_max_mps, TABLE_POINTS)
+    out[HOVER], out[TABLE_DU], out[TABLE_N] = PowerModel(af).hover_power_w(), f.v_max_mps / (TABLE_POINTS - 1), TABLE_POINTS
+    return np.concatenate([out, h, g])
+
+
+@functools.lru_cache(maxsize=32)
+def _brake_table(airframe: Airframe, a: float, b: float, v_max: float, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The energy of PX4's braking law by speed rather than by time. Braking at
+    a(s) = 2 a s / (2 s + b), dt = ds / a(s), so from u down to w it takes
+    integral_w^u P(s, -a(s)) (1/a + b / (2 a s)) ds = H(u) - H(w) + b / (2 a) P_hover ln(u / w)
+    with H(u) = integral_0^u g, g(s) = P(s, -a(s)) / a + b / (2 a) (P(s, -a(s)) - P_hover) / s
+    smooth (the log carries the singularity at rest). H and g at `points` speeds from 0 to
+    v_max: H by the 8-point Gauss rule on each step (exact to rounding: g is smooth), read
+    back by cubic Hermite interpolation with g as slope."""
+    power = PowerModel(airframe)
+    hover = power.hover_power_w()
+
+    def slope(s: np.ndarray) -> np.ndarray:
+        decel = 2 * a * s / (2 * s + b) if b > 0 else np.full_like(s, a)
+        p_s = power.flight_power_w(s, -decel)
+        return p_s / a + (b / (2 * a)) * (p_s - hover) / s
+
+    du = v_max / (points - 1)
+    x, w = GAUSS
+    left = np.arange(points - 1)[:, None] * du
+    cells = (slope(left + 0.5 * (x[None, :] + 1.0) * du) * w[None, :]).sum(axis=1) * 0.5 * du
+    h = np.concatenate([[0.0], np.cumsum(cells)])
+    speeds = np.arange(points) * du
+    speeds[0] = 1e-3 * du  # the slope's limit at rest, where it is 0/0 as written
+    return h, slope(speeds)
+
+
+@compiled
+def _brake_energy_j(top: float, end: float, p: np.ndarray) -> float:
+    """Energy of braking by PX4's law from `top` down to `end` (> 0), from the table."""
+    e = _table_h(top, p) - _table_h(end, p)
+    return e + p[BRAKE_B] / (2.0 * p[A]) * p[HOVER] * math.log(top / end) if p[BRAKE_B] > 0 else e
+
+
+@compiled
+def _table_h(u: float, p: np.ndarray) -> float:
+    """H(u) by cubic Hermite interpolation of the table (H and its slope g at each speed)."""
+    n, du = int(p[TABLE_N]), p[TABLE_DU]
+    x = u / du
+    i = min(int(x), n - 2)
+    w = x - i
+    h0, h1 = p[TERMS + i], p[TERMS + i + 1]
+    g0, g1 = p[TERMS + n + i] * du, p[TERMS + n + i + 1] * du
+    w2, w3 = w * w, w * w * w
+    return (h0 * (2 * w3 - 3 * w2 + 1) + g0 * (w3 - 2 * w2 + w) + h1 * (-2 * w3 + 3 * w2) + g1 * (w3 - w2))
+
+
+@compiled
+def px4_power_w(v: float, acc: float, p: np.ndarray) -> float:
+    """PowerModel.flight_power_w(v, acc) of one state (level flight). Its arithmetic but for
+    what cannot matter in flight, which halves the time (a few units in the last place):
+    sqrt for hypot, |v|^3 multiplied out, no guards against a thrust of 0 (it is >= m g),
+    Newton's steps stopped at their fixed point."""
+    rho_f = 0.5 * p[RHO] * p[DRAG_AREA]
+    horizontal = p[MASS] * acc + rho_f * (v * v)
+    vertical = p[MASS] * G
+    thrust = math.sqrt(horizontal * horizontal + vertical * vertical)
+    per_rotor = thrust / p[ROTORS]
+    # induced velocity: Glauert's equation by Newton's method from the hover value
+    vh2 = per_rotor / p[TWO_RHO_AREA]
+    vh = math.sqrt(vh2)
+    vi = vh
+    v2 = v * v
+    for _ in range(NEWTON_STEPS):
+        root = math.sqrt(v2 + vi * vi)
+        nxt = vi - (vi * root - vh2) / (root + vi * vi / root)
+        if nxt == vi:
+            break
+        vi = nxt
+    induced = p[KAPPA] * thrust * vi
+    tip = p[TIP] * math.sqrt(thrust / p[WEIGHT])
+    mu = v / tip
+    profile = p[PROFILE_SHARE] * thrust * vh * (1.0 + p[MU_K] * mu * mu)
+    parasite = rho_f * (v * v * abs(v))
+    return max(induced + profile + parasite, 0.0) / p[ETA] + p[AVIONICS]
+
+
+@compiled
+def _px4_ramp_time_s(dv: float, p: np.ndarray) -> float:
+    a, j = p[A], p[JERK]
+    dv = abs(dv)
+    if j <= 0:
+        return dv / a
+    if dv >= a * a / j:
+        return dv / a + a / j
+    return 2.0 * math.sqrt(dv / j)
+
+
+@compiled
+def _px4_brake_speed(distance_m: float, final_mps: float, p: np.ndarray) -> float:
+    a, b = p[A], p[BRAKE_B]
+    c = 2.0 * a * max(distance_m, 0.0) + final_mps * final_mps
+    return 0.5 * (-b + math.sqrt(b * b + 4.0 * c))
+
+
+@compiled
+def _px4_plateau_speed(length_m: float, p: np.ndarray) -> float:
+    a, j = p[A], p[JERK]
+    half = 0.5 * max(length_m, 0.0)
+    d = max(half, 0.0)
+    if j <= 0:
+        reach = math.sqrt(2.0 * a * d)
+    elif d <= 2.0 * a**3 / j**2:  # never reaches a_max
+        reach = (d * d * j) ** (1.0 / 3.0)
+    else:
+        k = a / j
+        reach = 0.5 * a * (-k + math.sqrt(k * k + 8.0 * d / a))
+    return min(p[VMAX], reach, _px4_brake_speed(half, 0.0, p))
+
+
+@compiled
+def _px4_node_speed(len_in: float, turn: float, len_out: float, p: np.ndarray) -> float:
+    """planner.speed.node_speed (px4)."""
+    r = p[R_ACC]
+    cap = _px4_brake_speed(len_out, 0.0, p) if len_out >= r else _px4_brake_speed(r, 0.0, p)
+    if p[STOP] > 0:
+        corner = p[VMIN]
+    else:
+        half = math.tan(min(max(turn, 0.0), math.pi) / 2.0)
+        if half <= 1e-12:
+            corner = p[VMAX]
+        else:
+            corner = min(max(math.sqrt(p[CORNER_ACC] * r / half), p[VMIN]), p[VMAX])
+    v = min(corner, cap)
+    if len_in >= 2.0 * r:
+        v = min(v, _px4_plateau_speed(len_in, p))
+    if len_out >= 2.0 * r:
+        v = min(v, _px4_plateau_speed(len_out, p))
+    return v
+
+
+@compiled
+def _px4_ramp_state(v0: float, v1: float, duration: float, t: float, p: np.ndarray) -> tuple[float, float]:
+    """planner.speed._ramp_state at one time."""
+    dv = v1 - v0
+    sign = 1.0 if dv >= 0 else -1.0
+    a_max, j = p[A], p[JERK]
+    if j <= 0 or duration <= 0:
+        acc = dv / duration if duration > 0 else 0.0
+        return v0 + acc * t, acc
+    t1 = min(a_max / j, duration / 2.0)
+    a_top = j * t1
+    if t < t1:
+        return v0 + sign * (0.5 * j * t * t), sign * (j * t)
+    if t > duration - t1:
+        left = max(duration - t, 0.0)
+        return v0 + sign * (abs(dv) - 0.5 * j * (left * left)), sign * (j * left)
+    return v0 + sign * (0.5 * j * t1 * t1 + a_top * (t - t1)), sign * a_top
+
+
+@compiled
+def _px4_brake_state(v0: float, v1: float, t: float, p: np.ndarray) -> tuple[float, float]:
+    """planner.speed._brake_state at one time: the braking law t(v) solved for v."""
+    a, b = p[A], p[BRAKE_B]
+    if b <= 0:
+        return v0 - a * t, -a
+    lo = max(v1, 1e-6)
+    v = before = v0
+    for i in range(BRAKE_STEPS):
+        f = (v0 - v) / a + b / (2 * a) * math.log(v0 / v) - t
+        nxt = min(max(v + f / (1.0 / a + b / (2 * a * v)), lo), v0)
+        if nxt == v:  # a fixed point: the reference's further steps keep it
+            break
+        if nxt == before and i > 0:
+            # a two-cycle in the last place (one solve in six): the reference's remaining
+            # steps alternate, so its last step lands on the one of the pair its parity says
+            if (BRAKE_STEPS - 1 - i) % 2 == 0:
+                v = nxt
+            break
+        v, before = nxt, v
+    return v, -2.0 * a * v / (2.0 * v + b)
+
+
+@compiled
+def _px4_weighted_power(kind: int, v0: float, v1: float, duration: float, q: int, p: np.ndarray) -> float:
+    """Gauss point q of a ramp or brake: its weight times the power there."""
+    t = 0.5 * (NODES[q] + 1.0) * duration
+    if kind == RAMP:
+        v, acc = _px4_ramp_state(v0, v1, duration, t, p)
+    else:
+        v, acc = _px4_brake_state(v0, v1, t, p)
+    return WEIGHTS[q] * px4_power_w(v, acc, p)
+
+
+@compiled
+def px4_phase_energy_j(kind: int, v0: float, v1: float, duration: float, p: np.ndarray) -> float:
+    """planner.speed.phase_energy_j: cruise at v0, else the Gauss rule over the phase (the
+    weighted powers added as numpy's pairwise sum adds eight; no array: this runs some
+    twenty times a term)."""
+    if duration <= 0:
+        return 0.0
+    if kind == CRUISE:
+        return px4_power_w(v0, 0.0, p) * duration
+    if kind == BRAKE:  # by the braking table, down to where the phase ends (short legs cut it)
+        return _brake_energy_j(v0, _px4_brake_state(v0, v1, duration, p)[0], p)
+    w0, w1 = _px4_weighted_power(kind, v0, v1, duration, 0, p), _px4_weighted_power(kind, v0, v1, duration, 1, p)
+    w2, w3 = _px4_weighted_power(kind, v0, v1, duration, 2, p), _px4_weighted_power(kind, v0, v1, duration, 3, p)
+    w4, w5 = _px4_weighted_power(kind, v0, v1, duration, 4, p), _px4_weighted_power(kind, v0, v1, duration, 5, p)
+    w6, w7 = _px4_weighted_power(kind, v0, v1, duration, 6, p), _px4_weighted_power(kind, v0, v1, duration, 7, p)
+    total = ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))
+    return total * 0.5 * duration
+
+
+@compiled
+def _px4_half(t: float, e: float, length: float, v_vertex: float, cut: float, outbound: bool,
+          p: np.ndarray) -> tuple[float, float]:
+    """planner.speed.half_phases, each phase's time and energy added to (t, e) in flying order."""
+    top = _px4_plateau_speed(length, p)
+    room = max(0.5 * length - cut, 0.0)
+    if top <= 0 or room <= 0:
+        return t, e
+    v = min(v_vertex, top)
+    if outbound or v <= 0:
+        kind, c0, c1 = RAMP, v, top
+        duration = _px4_ramp_time_s(top - v, p)
+        distance = 0.5 * (v + top) * duration
+    else:
+        kind, c0, c1 = BRAKE, top, v
+        a, b = p[A], p[BRAKE_B]
+        if top <= v:
+            c1, duration, distance = top, 0.0, 0.0
+        elif b <= 0:
+            duration, distance = (top - v) / a, (top * top - v * v) / (2.0 * a)
+        else:
+            duration = (top - v) / a + b / (2.0 * a) * math.log(top / max(v, 1e-6))
+            distance = (top * top - v * v + b * (top - v)) / (2.0 * a)
+    if distance > room:  # a short segment: the change scaled into the room it has
+        duration *= room / distance
+        distance = room
+    cruise_s = (room - distance) / top
+    if outbound:
+        t, e = t + duration, e + px4_phase_energy_j(kind, c0, c1, duration, p)
+        return t + cruise_s, e + px4_phase_energy_j(CRUISE, top, top, cruise_s, p)
+    t, e = t + cruise_s, e + px4_phase_energy_j(CRUISE, top, top, cruise_s, p)
+    return t + duration, e + px4_phase_energy_j(kind, c0, c1, duration, p)
+
+
+@compiled
+def px4_vertex_cost(len_in: float, turn: float, len_out: float, p: np.ndarray) -> tuple[float, float]:
+    """(time, energy) a vertex owns, flown PX4's way (planner.speed.vertex_phases priced by
+    phase_energy_j); len_in or len_out NONE (< 0): the route's start or end."""
+    r = p[R_ACC]
+    if len_in < 0:  # start: from rest after the take-off
+        return _px4_half(0.0, 0.0, max(len_out, 0.0), 0.0, 0.0, True, p)
+    if len_out < 0:  # end: braking to the acceptance circle of the last waypoint
+        end_v = min(_px4_brake_speed(r, 0.0, p), _px4_plateau_speed(len_in, p))
+        return _px4_half(0.0, 0.0, len_in, end_v, r, False, p)
+    v = _px4_node_speed(len_in, turn, len_out, p)
+    cut = min(r, 0.5 * len_in, 0.5 * len_out)
+    t, e = _px4_half(0.0, 0.0, len_in, v, cut, False, p)
+    # the arc through the vertex (planner.speed.corner_phases)
+    bend = min(max(turn, 0.0), math.pi)
+    arc = 2.0 * cut if bend < 1e-6 else cut * bend / math.tan(bend / 2.0)
+    if arc > 0 and v > 0:
+        t, e = t + arc / v, e + px4_phase_energy_j(CRUISE, v, v, arc / v, p)
+    # the next leg starts from the old velocity's projection on it (PX4 smooths each axis)
+    return _px4_half(t, e, len_out, v * max(math.cos(turn), 0.0), cut, True, p)
+
+
+@compiled
+def _px4_leg(xy: np.ndarray, k: int) -> tuple[float, float, float]:
+    """Leg k of a polyline: its direction and length."""
+    dx, dy = xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1]
+    return dx, dy, math.hypot(dx, dy)
+
+
+@compiled
+def px4_vertices_cost(xy: np.ndarray, first: int, last: int, p: np.ndarray) -> tuple[float, float]:
+    """(time, energy) of the terms of vertices first..last of a polyline (n >= 2 vertices)
+    added in order: vertex 0 is its start, vertex n - 1 its end (a window of a route that
+    moves one vertex k needs only k - 1..k + 1: the others' terms do not change)."""
+    n = xy.shape[0]
+    t, e = 0.0, 0.0
+    dx0 = dy0 = len_in = 0.0
+    if first > 0:
+        dx0, dy0, len_in = _px4_leg(xy, first - 1)
+    for k in range(first, last + 1):
+        if k == n - 1:
+            ct, ce = px4_vertex_cost(len_in, 0.0, NONE, p)
+        else:
+            dx1, dy1, len_out = _px4_leg(xy, k)
+            if k == 0:
+                ct, ce = px4_vertex_cost(NONE, 0.0, len_out, p)
+            else:
+                turn = abs(math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1))
+                ct, ce = px4_vertex_cost(len_in, turn, len_out, p)
+            dx0, dy0, len_in = dx1, dy1, len_out
+        t, e = t + ct, e + ce
+    return t, e
+
+
+@compiled
+def px4_polyline_cost(xy: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """(time, energy) of one polyline (n >= 2 vertices) as EnergyModel.route_cost adds the
+    PX4-way terms: start, corners, end."""
+    return px4_vertices_cost(xy, 0, xy.shape[0] - 1, p)
 
 
 @compiled
@@ -62,7 +464,7 @@ def _half(length: float, v: float, table: np.ndarray, cruise: np.ndarray, a: flo
 def _polyline_cost(xy: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
                    limits: np.ndarray, stop_rule: bool) -> tuple[float, float]:
     """(time, energy) of one polyline (n >= 2 vertices), as `route_cost` adds its terms
-    (flown PX4's way when limits[PX4_FLAG] is set: planner.compiled_px4 with the terms after it)."""
+    (flown PX4's way when limits[PX4_FLAG] is set: px4_polyline_cost with the terms after it)."""
     if limits[PX4_FLAG] > 0:
         return px4_polyline_cost(xy, limits[PX4_FLAG + 1:])
     a, vmax, vmin, corner_acc, r_acc, yaw_rate, hover_w, du = (
@@ -96,11 +498,23 @@ def _polyline_cost(xy: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise:
 
 
 @compiled
+def _window_cost(win: np.ndarray, first: int, last: int, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
+                 limits: np.ndarray, stop_rule: bool) -> tuple[float, float]:
+    """What the optimiser compares when it changes a window: the window's cost, or flown
+    PX4's way only the terms of the vertices first..last (clipped to the window) the change
+    alters (a PX4-way term costs some 50 times a table term; the others are the same in
+    every trial)."""
+    if limits[PX4_FLAG] > 0:
+        return px4_vertices_cost(win, max(first, 0), min(last, win.shape[0] - 1), limits[PX4_FLAG + 1:])
+    return _polyline_cost(win, f_acc, f_dec, cruise, limits, stop_rule)
+
+
+@compiled
 def physics_route_costs(xys: np.ndarray, f_acc: np.ndarray, f_dec: np.ndarray, cruise: np.ndarray,
                         limits: np.ndarray, stop_rule: bool) -> tuple[np.ndarray, np.ndarray]:
     """(times, energies) of m polylines of n >= 2 vertices, shape (m, n, 2). `limits`:
     a_max, v_max, v_min, corner_accel, acceptance radius, yaw rate (rad/s), hover power,
-    table step du, then 1 to fly PX4's way (else 0) and planner.compiled_px4.px4_terms
+    table step du, then 1 to fly PX4's way (else 0) and px4_terms
     (planner.energy.PhysicsModel builds it)."""
     m = xys.shape[0]
     times, energies = np.empty(m), np.empty(m)
@@ -350,8 +764,11 @@ def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_swe
                 trial[:k] = xy[:k]
                 trial[k:] = xy[k + 1:]
                 lo, hi = max(0, k - 2), min(n - 1, k + 2)
-                _, new = _polyline_cost(trial[max(0, lo - 1):hi + 1], f_acc, f_dec, cruise, limits, stop_rule)
-                _, old = _polyline_cost(xy[max(0, lo - 1):min(n, hi + 2)], f_acc, f_dec, cruise, limits, stop_rule)
+                # (the terms it changes: k - 1 and k + 1's, which become neighbours, and k's)
+                at = k - max(0, lo - 1)
+                _, new = _window_cost(trial[max(0, lo - 1):hi + 1], at - 1, at, f_acc, f_dec, cruise, limits, stop_rule)
+                _, old = _window_cost(xy[max(0, lo - 1):min(n, hi + 2)], at - 1, at + 1, f_acc, f_dec, cruise, limits,
+                                      stop_rule)
                 if new < old - 1e-9:
                     status, tag = _polyline_status(trial[lo:hi], r_acc, edges, first_edge, boxes, grid, cell_first,
                                                    cell_items, boundary_edges, clear, tolerance, margin, stamp, tag)
@@ -366,11 +783,11 @@ def optimise_route(xy0: np.ndarray, first_step: float, last_step: float, max_swe
                 lo, hi = max(0, k - 2), min(n, k + 3)
                 size = hi - lo
                 win[:size] = xy[lo:hi]
-                _, base = _polyline_cost(win[:size], f_acc, f_dec, cruise, limits, stop_rule)
+                _, base = _window_cost(win[:size], k - lo - 1, k - lo + 1, f_acc, f_dec, cruise, limits, stop_rule)
                 for i in range(len(directions)):
                     win[k - lo, 0] = xy[k, 0] + h * directions[i, 0]
                     win[k - lo, 1] = xy[k, 1] + h * directions[i, 1]
-                    _, costs[i] = _polyline_cost(win[:size], f_acc, f_dec, cruise, limits, stop_rule)
+                    _, costs[i] = _window_cost(win[:size], k - lo - 1, k - lo + 1, f_acc, f_dec, cruise, limits, stop_rule)
                 best, best_cost = -1, math.inf
                 for i in range(len(directions)):
                     if not costs[i] < base - 1e-9 or not costs[i] < best_cost:

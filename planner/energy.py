@@ -32,8 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.compiled import physics_route_costs
-from planner.compiled_px4 import NONE, px4_terms, px4_vertex_cost
+from planner.compiled import NONE, physics_route_costs, px4_terms, px4_vertex_cost
 from planner.errors import PlanError
 from planner.power import G, PowerModel
 from planner.profile import Airframe, VehicleProfile
@@ -149,7 +148,7 @@ class PhysicsModel(EnergyModel):
 
     def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
         """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases,
-        priced by planner.compiled_px4 (the quadrature of planner.speed.vertex_phases and
+        priced by planner.compiled.px4_vertex_cost (the quadrature of planner.speed.vertex_phases and
         phase_energy_j compiled: the compiled routes add up these very floats)."""
         return px4_vertex_cost(NONE if len_in is None else len_in, turn_rad, NONE if len_out is None else len_out,
                                self._px4_terms)

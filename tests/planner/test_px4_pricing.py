@@ -1,6 +1,8 @@
-"""PX4's way priced compiled (planner.compiled_px4) against the plain construction it
-replaces: planner.speed.vertex_phases, each phase priced by phase_energy_j with
-PowerModel.flight_power_w, added up in order (the Python path the planner took before)."""
+"""PX4's way priced compiled (planner.compiled's px4 terms) against the plain construction
+it replaces: planner.speed.vertex_phases, each phase priced by phase_energy_j with
+PowerModel.flight_power_w, added up in order (the Python path the planner took before).
+Times agree to rounding; energies within 1e-6 (brakes are read from a table of their exact
+integral, which a fine quadrature shows to be closer than the reference's Gauss rule)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import optimal
+from planner import compiled, optimal
 from planner.compiled import optimise_route
 from planner.energy import EnergyModel, PhysicsModel
 from planner.maps import load_map
@@ -20,7 +22,7 @@ from planner.plan import plan_routes
 from planner.power import PowerModel
 from planner.profile import VehicleProfile, load_profile
 from planner.px4 import PX4_DEFAULTS, profile_from_px4
-from planner.speed import phase_energy_j, vertex_phases
+from planner.speed import GAUSS, Phase, _brake, _brake_state, phase_energy_j, vertex_phases
 
 FIXTURE = Path(__file__).parents[1] / "px4" / "fixtures" / "px4_mission_flight.json"
 # PX4's defaults; the parameters PX4 SITL reported at boot (float32 on the wire); a slower,
@@ -90,16 +92,16 @@ def test_the_compiled_vertex_terms_are_the_python_quadrature(name):
     turns = np.concatenate([rng.uniform(0.0, math.pi, 147), [0.0, math.pi / 2, math.pi]])
     for len_in, turn, len_out in zip(ins.tolist(), turns.tolist(), outs.tolist(), strict=True):
         for args in ((len_in, turn, len_out), (None, 0.0, len_out), (len_in, 0.0, None)):
-            got = model._px4(*args)
-            want = reference_term(profile, *args)
-            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), (name, args)
+            (t, e), (want_t, want_e) = model._px4(*args), reference_term(profile, *args)
+            assert t == pytest.approx(want_t, rel=1e-12, abs=1e-12), (name, args)
+            assert e == pytest.approx(want_e, rel=1e-6, abs=1e-9), (name, args)
 
 
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_compiled_routes_agree_with_the_python_terms(name):
-    """Random polylines of 2-12 vertices: route_costs (one compiled call) equals the reference
-    sum within 1e-12 relative, and the model's own scalar terms added up by
-    EnergyModel.route_cost bit for bit (what the exact search adds up)."""
+    """Random polylines of 2-12 vertices: route_costs (one compiled call) equals the
+    reference sum (time within 1e-12 relative, energy 1e-6), and the model's own scalar terms
+    added up by EnergyModel.route_cost bit for bit (what the exact search adds up)."""
     profile = PROFILES[name]
     model = PhysicsModel(profile)
     assert model.vectorised()
@@ -114,7 +116,8 @@ def test_compiled_routes_agree_with_the_python_terms(name):
         for xy, t, e in zip(xys, times, energies, strict=True):
             assert (t, e) == EnergyModel.route_cost(model, xy)
             assert (t, e) == model.route_cost(xy)
-            assert (t, e) == pytest.approx(reference_route(profile, xy), rel=1e-12)
+            want_t, want_e = reference_route(profile, xy)
+            assert t == pytest.approx(want_t, rel=1e-12) and e == pytest.approx(want_e, rel=1e-6)
 
 
 def test_the_default_method_plans_px4s_way_compiled(monkeypatch):
@@ -132,4 +135,37 @@ def test_the_default_method_plans_px4s_way_compiled(monkeypatch):
     profile = PROFILES["defaults"]
     result = plan_routes(demo, demo.takeoff, demo.landing, profile)
     assert calls
-    assert result.eepp.energy_j == pytest.approx(reference_route(profile, result.eepp.xy)[1], rel=1e-12)
+    assert result.eepp.energy_j == pytest.approx(reference_route(profile, result.eepp.xy)[1], rel=1e-6)
+
+
+def _fine_brake_j(phase: Phase, profile: VehicleProfile, pieces: int = 400) -> float:
+    """A brake's energy by the 8-point Gauss rule on each of `pieces` slices of its time."""
+    power, x, w = PowerModel(profile.airframe), *GAUSS
+    edges = np.linspace(0.0, phase.duration_s, pieces + 1)
+    total = 0.0
+    for t0, t1 in zip(edges[:-1], edges[1:], strict=True):
+        v, a = _brake_state(phase, t0 + 0.5 * (x + 1.0) * (t1 - t0), profile.flight)
+        total += float(np.sum(w * power.flight_power_w(v, a))) * 0.5 * (t1 - t0)
+    return total
+
+
+@pytest.mark.parametrize("name", ["defaults", "gentle"])
+def test_the_braking_table_is_closer_to_the_integral_than_the_reference(name):
+    """Brakes from any speed to any lower one (down to 1/50 of it: long, slow tails) and cut
+    short (a short leg's room): the table's energy is within 1e-10 of a fine quadrature, and
+    never farther from it than the reference's 8-point rule over the whole brake."""
+    profile = PROFILES[name]
+    f, terms = profile.flight, compiled.px4_terms(profile)
+    power = PowerModel(profile.airframe)
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        v0 = rng.uniform(0.05, f.v_max_mps)
+        phase = _brake(v0, v0 * rng.choice([rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.02)]), f)
+        if rng.uniform() < 0.3:
+            phase = Phase("brake", phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
+        if phase.duration_s <= 0:
+            continue
+        exact = _fine_brake_j(phase, profile)
+        table = compiled.px4_phase_energy_j(compiled.BRAKE, phase.v0, phase.v1, phase.duration_s, terms)
+        reference = phase_energy_j(phase, power.flight_power_w, f)
+        assert abs(table - exact) <= max(1e-10 * exact, abs(reference - exact)), (phase, table, reference, exact)
