@@ -228,6 +228,9 @@ def vertex_phases(len_in: float | None, turn_rad: float, len_out: float | None,
 
 
 GAUSS = np.polynomial.legendre.leggauss(8)
+# A phase this short is not sampled: a float time near 1e5 s (a day's flight) still tells
+# 1e-9 s apart, and no power trace needs a sample inside a nanosecond.
+MIN_SAMPLED_PHASE_S = 1e-9
 
 
 def phase_energy_j(phase: Phase, power_w: Callable[[np.ndarray, np.ndarray], np.ndarray],
@@ -379,6 +382,12 @@ class SpeedProfile:
         t0, s0 = 0.0, 0.0
         for ph in self.phases:
             if ph.duration_s <= 0:
+                continue
+            if ph.duration_s < MIN_SAMPLED_PHASE_S:
+                # its samples would round onto the last ones (t0 + 1e-15 == t0 from ~0.01 s
+                # on); its time and distance still count, so the samples after it keep their place
+                t0 += ph.duration_s
+                s0 += ph.along_m
                 continue
             n = max(2, int(math.ceil(ph.duration_s / dt_s)))
             tt = np.linspace(0.0, ph.duration_s, n, endpoint=False)

@@ -198,8 +198,6 @@ def test_no_route_planned_px4_s_way_is_cheaper_than_the_bound(seed, name):
         assert r.lower_bound_mission_j <= r.mission_energy_j(route), route_name
 
 
-@pytest.mark.xfail(strict=True, reason="planner.speed's PX4 samples repeat a time after a phase of 3e-15 s "
-                   "(the demo's visibility path): the mission's SOC refuses the power trace")
 def test_the_cli_shows_the_bound_of_a_profile_flown_px4_s_way(tmp_path, capsys):
     from importlib.resources import files
 
