@@ -142,11 +142,10 @@ def _fine_brake_j(phase: Phase, profile: VehicleProfile, pieces: int = 400) -> f
     """A brake's energy by the 8-point Gauss rule on each of `pieces` slices of its time."""
     power, x, w = PowerModel(profile.airframe), *GAUSS
     edges = np.linspace(0.0, phase.duration_s, pieces + 1)
-    total = 0.0
-    for t0, t1 in zip(edges[:-1], edges[1:], strict=True):
-        v, a = _brake_state(phase, t0 + 0.5 * (x + 1.0) * (t1 - t0), profile.flight)
-        total += float(np.sum(w * power.flight_power_w(v, a))) * 0.5 * (t1 - t0)
-    return total
+    width = np.diff(edges)[:, None]
+    # every slice's points in one call: the braking law's Newton solve is vectorised over t
+    v, a = _brake_state(phase, (edges[:-1, None] + 0.5 * (x + 1.0) * width).ravel(), profile.flight)
+    return float(np.sum(w * power.flight_power_w(v, a).reshape(pieces, -1) * 0.5 * width))
 
 
 @pytest.mark.parametrize("name", ["defaults", "gentle"])
