@@ -5,7 +5,6 @@ planned PX4's way, and each of its steps holds where the proof says it does."""
 from __future__ import annotations
 
 import json
-from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -22,8 +21,8 @@ from planner.optimal import (
     route_violations,
 )
 from planner.plan import plan_routes
-from planner.profile import load_profile
-from planner.px4 import flight_limits_from_px4
+from planner.profile import VehicleProfile, load_profile
+from planner.px4 import profile_from_px4
 from planner.speed import brake_speed, heading_change, ramp_time_s, vertex_phases
 
 PROFILE = load_profile()
@@ -39,9 +38,8 @@ PARAMETER_SETS = {
 }
 
 
-def _profile(params: dict[str, float]):
-    limits, _ = flight_limits_from_px4(params, PROFILE.flight)
-    return PROFILE.with_flight(**{f.name: getattr(limits, f.name) for f in fields(limits)})
+def _profile(params: dict[str, float]) -> VehicleProfile:
+    return profile_from_px4(params, PROFILE)[0]
 
 
 def _model(params: dict[str, float]) -> PhysicsModel:
