@@ -81,9 +81,9 @@ def test_weights_sum_to_one_and_mixture_variance(spec):
     var = bank.filters.p[:, 2, 2].reshape(k, n)
     mean = w @ z
     np.testing.assert_allclose(bank.soc, mean, rtol=1e-12)
+    # the spread of the means is in the published sigma, beside the weighted variances
     np.testing.assert_allclose(bank.soc_sigma**2, w @ var + w @ (z - mean) ** 2, rtol=1e-10)
-    # the spread of the means is in the published sigma: never below the weighted variances'
-    assert np.all(bank.soc_sigma**2 >= w @ var - 1e-15)
+    assert np.all(w @ (z - mean) ** 2 > 0)  # the curves disagree: a spread the sigma must carry
 
 
 def test_declared_chemistry_wins_on_its_own_ecm_truth(spec):
