@@ -46,7 +46,7 @@ from shapely.geometry import Polygon  # noqa: E402
 from planner.geo import LocalFrame  # noqa: E402
 from planner.maps import ObstacleMap, load_map  # noqa: E402
 from planner.plan import plan_routes  # noqa: E402
-from planner.profile import load_profile  # noqa: E402
+from planner.profile import VehicleProfile, load_profile  # noqa: E402
 from planner.search import energy_optimal_path, enumerate_routes  # noqa: E402
 
 PAPER_SPP_S, PAPER_EEPP_S = 11.51, 20.34
@@ -411,7 +411,7 @@ def _px4_maps() -> list[tuple[str, ObstacleMap, tuple, tuple, int]]:
     return [("demo", demo, demo.takeoff, demo.landing, 3), ("random_1000", m, s, g, 1), *studies]
 
 
-def px4_rows(profile, rules: tuple[str, ...] = ("paper", "px4")) -> dict:
+def px4_rows(profile: VehicleProfile, rules: tuple[str, ...] = ("paper", "px4")) -> dict:
     """Default method's planner CPU time and EEPP route flown each way on `_px4_maps`: "paper"
     (the profile's rule) and "px4" (PX4's defaults: planner.px4.px4_default_limits)."""
     from dataclasses import replace
@@ -431,7 +431,7 @@ def px4_rows(profile, rules: tuple[str, ...] = ("paper", "px4")) -> dict:
     return out
 
 
-def px4_speed(profile, compare_rev: str | None) -> dict:
+def px4_speed(profile: VehicleProfile, compare_rev: str | None) -> dict:
     """The PX4-way table: planner CPU time flown PX4's way beside the paper's rule (target:
     the demo <= 50 ms, as the paper's rule), and with `compare_rev` PX4's way planned by that
     revision's planner (same maps, route energy beside today's)."""
