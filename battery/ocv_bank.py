@@ -233,7 +233,7 @@ class OcvBank:
     def normalized_innovation(self) -> np.ndarray:
         """Per cell, the hypotheses' normalized innovations weighed by their weights."""
         nu = self.filters._normalized.reshape(len(self.curves), self.n_cells)
-        return self.weights @ nu
+        return np.asarray(self.weights @ nu)
 
     def step(self, dt_s: float, current_prev_a: float | np.ndarray,
              current_a: float | np.ndarray, voltage_v: np.ndarray, mask: np.ndarray) -> None:
