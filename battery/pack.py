@@ -40,8 +40,9 @@ _PACK_KEYS = ("name", "cell", "ns", "np", "capacity_ah", "c_rate", "v_min_v", "v
 _PACK_OPTIONAL = ("z_min", "resistance_scale", "sop_horizon_s", "spread", "ecm_capacity_ah",
                   "ocv_candidates")
 # which OCV curves the estimator weighs (battery.ocv_bank): the cell file's table alone, or
-# it and the bank of chemistries; unset: the bank for a published table, the table alone
-# for one measured on the cell (`eepp battery fit`)
+# it and the bank of chemistries; unset: a table measured on the cell (`eepp battery fit`)
+# alone, a published one as DEFAULT_BANK_FOR_PUBLISHED_TABLE says (off: the bank misses the
+# accuracy targets, docs/battery.md "A bank of OCV curves")
 OCV_CANDIDATES = ("declared", "chemistries")
 DEFAULT_BANK_FOR_PUBLISHED_TABLE = False
 _SPREAD_KEYS = ("capacity_sigma", "resistance_sigma", "initial_soc_sigma")
