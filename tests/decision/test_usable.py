@@ -145,8 +145,17 @@ def test_a_bank_of_ocv_curves_gives_its_likeliest_filters_states(spec):
     est.update(Measurement(0.0, 1.0, volts, float(sum(volts))))
     bank = est.filter
     assert isinstance(bank, OcvBank)
+    # every hypothesis a capacity state of its own (one step leaves them all nominal), the
+    # likeliest (the last curve, not the declared first) 20 % short: only its filter gives
+    # the cells' capacity
+    bank.weights[:] = 0.01
+    bank.weights[-1] = 1.0 - 0.01 * (len(bank.weights) - 1)
+    assert bank.best == len(bank.curves) - 1
+    kappa = bank.state_names.index("capacity")
+    for j in range(len(bank.curves)):
+        bank.filters.x[bank.block(j), kappa] = 0.25 if j == bank.best else 0.01 * j
     cells = CellStates.from_estimator(est)
-    expected = np.asarray(bank.capacity_ah) / est.spec.group_capacity_ah
-    np.testing.assert_allclose(cells.capacity_factor, expected)
+    nominal = bank.model.capacity_ah / est.spec.group_capacity_ah
+    np.testing.assert_allclose(cells.capacity_factor, nominal / 1.25)
     assert cells.ocv_bias_v is not None
     np.testing.assert_allclose(cells.ocv_bias_v, bank.x[:, bank.state_names.index("ocv_bias")])
