@@ -123,7 +123,7 @@ def route_violations(xy: np.ndarray, free: FreeSpace, flight: FlightLimits) -> l
     env = flown_envelope(xy, r_acc)
     out = []
     if len(xy) > 1 and np.array_equal(xy[0], xy[1]):
-        # PX4's way prices a first leg of no length as no ramp at all (px4_bound_j, step 3)
+        # PX4's way prices a first leg of no length as no ramp at all (px4_bound_j, step 4 needs a first leg)
         out.append("repeats its first waypoint")
     if not free.boundary.buffer(TOLERANCE_M).covers(env):
         out.append("leaves the map boundary")
