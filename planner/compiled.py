@@ -1418,6 +1418,7 @@ def warm_up() -> None:
     from planner.profile import load_profile
 
     demo = load_map("demo")
+    assert demo.takeoff is not None and demo.landing is not None  # the demo map names both
     plan_routes(demo, demo.takeoff, demo.landing, load_profile())
 
 
