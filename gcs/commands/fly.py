@@ -261,12 +261,14 @@ async def fly(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
         summary["decision"] = decision.summary()
     finally:
         if driver is not None:
-            recording = driver.recording_path
-            if recording is not None and driver.recorder is not None:
+            recording, recorder = driver.recording_path, driver.recorder
+            if recording is not None and recorder is not None:
                 summary["recording"] = str(recording)
                 summary["sidecar"] = str(recording.with_suffix(".json"))
-                summary["frames_recorded"] = driver.recorder.frames_written
             await driver.close(summary)
+            if recording is not None and recorder is not None:
+                # counted once the link is closed: frames arrive until then, all recorded
+                summary["frames_recorded"] = recorder.frames_written
         if vehicle is not None:
             vehicle.stop()
     return summary, code

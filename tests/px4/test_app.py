@@ -46,8 +46,9 @@ async def test_fly_screen_uploads_starts_shows_and_lands_on_px4(px4: Px4Sitl, tm
         await pilot.press("u")
         await wait_for(pilot, lambda: _said(app, "read-back") or messages(app, "error"),
                        timeout_s=120, what="the upload's outcome")
-        assert _said(app, "read-back verified"), messages(app)
-        assert _said(app, "geofence uploaded and verified"), messages(app)  # the map's, first
+        said = "\n".join(messages(app))  # whole: pytest shortens a list's repr
+        assert _said(app, "read-back verified"), said
+        assert _said(app, "geofence uploaded and verified"), said  # the map's, first
         await pilot.press("s")
         await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="start's question")
         await pilot.press("y")
