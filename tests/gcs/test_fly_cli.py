@@ -57,7 +57,8 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
 
     recorded = [(f.get_seq(), f.get_msgId()) for f in tlog_frames(summary["recording"])]
     assert_every_frame_between(recorded, sent)
-    assert summary["frames_recorded"] == len(recorded)
+    # the count is the whole file's, the vehicle's frames and any other system's
+    assert summary["frames_recorded"] == len(tlog_frames(summary["recording"], sysid=None))
     assert summary["lost_packets"] == 0
 
     meta = json.loads(open(summary["sidecar"]).read())
