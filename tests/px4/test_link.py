@@ -166,8 +166,15 @@ def test_a_refused_arm_shows_px4s_result_and_statustext(px4_launcher) -> None:
             link = MavsdkLink()
             try:
                 await link.connect(sitl.url, timeout_s=30)
-                with pytest.raises(CommandRefused) as refused:
-                    await link.arm()
+                # PX4 still settling after boot refuses for that first ("Preflight Fail:
+                # heading estimate not stable", seen on a loaded machine): asked again, as an
+                # operator would, until the refusal is COM_ARMABLE's (20 tries, 1 s apart)
+                for _ in range(20):
+                    with pytest.raises(CommandRefused) as refused:
+                        await link.arm()
+                    if not (refused.value.status_text or "").startswith("Preflight Fail"):
+                        break
+                    await asyncio.sleep(1.0)
                 return refused.value
             finally:
                 await link.close()
