@@ -113,7 +113,7 @@ async def test_a_leg_across_the_fence_is_refused_then_uploaded_only_when_overrid
                            or len(messages(app, "error")) > 2, timeout_s=60, what="the upload")
             assert "Upload: geofence crossing overridden by the operator: uploading" in messages(app, "warning")
             assert any(m.startswith("Upload: EEPP uploaded: ") and m.endswith("read-back verified")
-                       for m in messages(app)), messages(app)
+                       for m in messages(app)), "\n".join(messages(app))
             assert any(m.startswith("Flight: geofence uploaded and verified") for m in messages(app))
             assert flight.mission is mission and flight.upload_report.verified
             assert compare_items(raw_items(mission), await _vehicle_mission(flight)) == []
