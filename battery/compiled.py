@@ -4,7 +4,9 @@
 compiled when its module is imported (never on a live sample); arithmetic is IEEE as in
 numpy (no fastmath: no reassociation, no fused multiply-add) and a division by zero gives
 inf/NaN as numpy does (error_model="numpy"), so compiled code gives numpy's numbers to
-rounding; the machine code is cached on disk, so only the first import compiles.
+rounding; the machine code is cached on disk, so only the first import compiles. It runs
+without the GIL (nogil): a long filter run in a thread (an analysis, a logbook import) must
+leave the app's event loop and MAVSDK's callbacks running, or a live link looks lost.
 
 numba keeps that cache in `__pycache__` beside the source or, where the installation is
 read-only, in the user's cache directory (NUMBA_CACHE_DIR overrides both). Where neither is
@@ -63,5 +65,5 @@ CACHE = _choose_cache()
 def compiled(signature: str | None = None) -> Callable[[_F], _F]:
     """numba.njit with this package's options (see the module's docstring)."""
     if signature is None:
-        return cast(Callable[[_F], _F], njit(cache=CACHE, error_model="numpy"))
-    return cast(Callable[[_F], _F], njit(signature, cache=CACHE, error_model="numpy"))
+        return cast(Callable[[_F], _F], njit(cache=CACHE, error_model="numpy", nogil=True))
+    return cast(Callable[[_F], _F], njit(signature, cache=CACHE, error_model="numpy", nogil=True))

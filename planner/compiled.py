@@ -78,8 +78,11 @@ CACHE = _choose_cache()
 
 
 def compiled(function: _F) -> _F:
-    """numba.njit with the options above (compiled on first call)."""
-    return cast(_F, njit(cache=CACHE, error_model="numpy")(function))
+    """numba.njit with the options above (compiled on first call), without the GIL: a plan
+    made in a thread in flight (the way home re-planned, the Plan screen) held it for seconds
+    on a loaded machine, and MAVSDK's callbacks and the app's event loop stopped with it (the
+    link shown lost, a mission upload timed out)."""
+    return cast(_F, njit(cache=CACHE, error_model="numpy", nogil=True)(function))
 
 
 # PX4's way: route pricing compiled (trajectory = "px4"): planner.speed's vertex phases and
