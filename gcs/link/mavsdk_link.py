@@ -16,7 +16,7 @@ import asyncio
 import logging
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Callable, Sequence
+from collections.abc import AsyncIterator, Awaitable, Callable, Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -301,20 +301,7 @@ class MavsdkLink(VehicleLink):
             raise LinkError("the mission has no items to upload")
         t0 = time.monotonic()
         since = time.time()
-        for attempt in range(1, UPLOAD_ATTEMPTS + 1):
-            try:
-                await self._upload_once(rows, progress)
-                break
-            except CommandRefused as exc:
-                # Start over once when a lossy link defeated MAVSDK's own per-item retries
-                # (TIMEOUT), or a stray ACK ended the transfer: MAVSDK takes a MISSION_ACK
-                # ACCEPTED of any mission type as the end of an upload, so a late duplicate
-                # of the fence's ACK, just before, ends this one as PROTOCOL_ERROR (seen
-                # once under heavy load, the fence then the mission to the built-in vehicle)
-                if exc.result not in RESTARTED_UPLOAD_RESULTS or attempt == UPLOAD_ATTEMPTS:
-                    raise
-                log.info("mission upload ended %s, attempt %d of %d", exc.result, attempt, UPLOAD_ATTEMPTS)
-                await self._vehicle_transfer_over()
+        await self._restarted("mission upload", lambda: self._upload_once(rows, progress))
         if progress is not None:
             progress(1.0)
         try:
@@ -330,6 +317,23 @@ class MavsdkLink(VehicleLink):
                 f"mission read-back differs from the upload: {'; '.join(mismatches[:3])}"
             )
         return UploadReport(len(rows), True, [], time.monotonic() - t0)
+
+    async def _restarted(self, name: str, transfer: Callable[[], Awaitable[None]]) -> None:
+        """`transfer()`, started over once when a lossy link defeated MAVSDK's own per-item
+        retries (TIMEOUT), or a stray ACK ended it: MAVSDK takes a MISSION_ACK ACCEPTED of
+        any mission type as the end of an upload, so a late duplicate of the fence's ACK,
+        just before, ends the mission's as PROTOCOL_ERROR (seen once under heavy load, the
+        fence then the mission to the built-in vehicle). The fence's own upload timed out
+        so too, to PX4 SITL and to the built-in vehicle, on a loaded machine."""
+        for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+            try:
+                await transfer()
+                return
+            except CommandRefused as exc:
+                if exc.result not in RESTARTED_UPLOAD_RESULTS or attempt == UPLOAD_ATTEMPTS:
+                    raise
+                log.info("%s ended %s, attempt %d of %d", name, exc.result, attempt, UPLOAD_ATTEMPTS)
+                await self._vehicle_transfer_over()
 
     async def _vehicle_transfer_over(self) -> None:
         """Wait (bounded) until the vehicle has left the transfer MAVSDK gave up on: it ended
@@ -400,10 +404,17 @@ class MavsdkLink(VehicleLink):
         timeout_s = 20.0 + 2.0 * len(rows)
         from mavsdk.asyncio.plugins.geofence import GeofenceAsync, GeofenceError
 
-        try:
-            if rows:
+        async def upload() -> None:
+            try:
                 await asyncio.wait_for(self._mission.upload_geofence(
                     [_to_mavsdk_item(r, MAV_MISSION_TYPE_FENCE) for r in rows]), timeout_s)
+            except MissionRawError as exc:
+                await self._status_after(since)  # PX4 says why (STATUSTEXT) after its MISSION_ACK
+                raise self._refusal("geofence upload", exc.result.name, since) from None
+
+        try:
+            if rows:
+                await self._restarted("geofence upload", upload)
             else:  # MAVSDK uploads no empty list (NO_MISSION_AVAILABLE): clear it instead
                 if self._geofence is None:
                     self._geofence = GeofenceAsync(self._system)
