@@ -55,10 +55,11 @@ def test_full_mission_flown_and_every_frame_recorded(tmp_path):
     assert "mission uploaded and verified" in r.stderr
     assert "eepp: pre-flight: " in r.stderr  # the vehicle's flight parameters were read
 
-    recorded = [(f.get_seq(), f.get_msgId()) for f in tlog_frames(summary["recording"])]
+    frames = tlog_frames(summary["recording"], sysid=None)  # the file read once
+    recorded = [(f.get_seq(), f.get_msgId()) for f in frames if f.get_srcSystem() == 1]
     assert_every_frame_between(recorded, sent)
     # the count is the whole file's, the vehicle's frames and any other system's
-    assert summary["frames_recorded"] == len(tlog_frames(summary["recording"], sysid=None))
+    assert summary["frames_recorded"] == len(frames)
     assert summary["lost_packets"] == 0
 
     meta = json.loads(open(summary["sidecar"]).read())
