@@ -200,6 +200,11 @@ class CellLookup:
         self.coef = np.zeros((m, 9, 4))
         self.values = np.zeros((m, 9))
 
+    @property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(table, edges, origin): what battery.ekf_kernel's functions take for these cells."""
+        return self._table, self._edges, self._origin
+
     def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         z = np.asarray(z, dtype=np.float64)
         if z.shape != (self.values.shape[0],):

@@ -300,3 +300,104 @@ def drift_from_siblings(normalized_innovation: np.ndarray, measured: np.ndarray,
             found[c] = newly_found[c] = True
             count += 1
     return count
+
+
+# gcs.decision.usable's discharge: energy and time to the end, why it ended and which cell
+DISCHARGE_SIGNATURE = (
+    "Tuple((float64, float64, int64, int64))(float64[:, :, ::1], float64[::1], float64[::1], "
+    "float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], "
+    "float64[::1], float64[::1], float64[::1], float64, float64, float64, float64, float64, "
+    "float64)"
+)
+# why a discharge ended (the cell, where there is one, is returned beside it)
+POWER_LIMIT, VOLTAGE_FLOOR, SOC_FLOOR, TIME_BOUND = range(4)
+
+
+@compiled(DISCHARGE_SIGNATURE)
+def discharge(table: np.ndarray, edges: np.ndarray, origin: np.ndarray, soc: np.ndarray,
+              sigma: np.ndarray, soc_offset_sigmas: float, v_c1_0: np.ndarray, v_c2_0: np.ndarray, capacity_ah: np.ndarray,
+              resistance_factor: np.ndarray, ocv_bias: np.ndarray, v_min: np.ndarray,
+              eta: float, z_min: float, power_w: float, step_s: float, soc_step: float,
+              max_time_s: float) -> tuple[float, float, int, int]:
+    """gcs.decision.usable.discharge_energy's loop: series cells (their CellLookup table,
+    one per cell, at resistance factor 1) drawing power_w from SOC soc + soc_offset_sigmas
+    x sigma (clipped into [0, 1]) and RC voltages
+    v_c1_0, v_c2_0 until one reaches its voltage floor v_min (back-interpolated within the
+    last step) or z_min (the step's fraction until then), the cells cannot give the power,
+    or max_time_s has passed. Each step is at most step_s and moves the SOC by at most
+    soc_step; the ECM is held over it (exact ZOH, as CellModel.step). A resistance factor
+    scales the resistances and keeps the time constants (as CellModel). Returns (energy J,
+    time s, one of POWER_LIMIT..TIME_BOUND, the cell, -1 without one); a voltage floor
+    before the first step is (0, 0, VOLTAGE_FLOOR, cell)."""
+    n = soc.size
+    rows = origin.size
+    z = np.empty(n)
+    v_c1 = np.empty(n)
+    v_c2 = np.empty(n)
+    emf = np.empty(n)
+    r0 = np.empty(n)
+    r1 = np.empty(n)
+    r2 = np.empty(n)
+    tau1 = np.empty(n)
+    tau2 = np.empty(n)
+    q_min = capacity_ah[0]
+    for c in range(n):
+        z[c] = clip(soc[c] + soc_offset_sigmas * sigma[c], 0.0, 1.0)
+        v_c1[c], v_c2[c] = v_c1_0[c], v_c2_0[c]
+        q_min = min(q_min, capacity_ah[c])
+    energy = t = 0.0
+    prev_margin = prev_dt = 0.0
+    first = True
+    while t < max_time_s:
+        e_sum = r_sum = 0.0
+        for c in range(n):
+            row, d = table_row(edges, origin, z[c])
+            piece = table[c * rows + row]
+            rf = resistance_factor[c]
+            r0[c] = polynomial(piece[R0], d) * rf
+            r1[c] = polynomial(piece[R1], d) * rf
+            r2[c] = polynomial(piece[R2], d) * rf
+            tau1[c] = polynomial(piece[TAU1], d)
+            tau2[c] = polynomial(piece[TAU2], d)
+            emf[c] = polynomial(piece[OCV], d) + ocv_bias[c] - v_c1[c] - v_c2[c]
+            e_sum += emf[c]
+            r_sum += r0[c]
+        # battery.cell.current_for_power: the smaller root of sum(R0) i^2 - sum(E) i + P
+        disc = e_sum * e_sum - 4.0 * r_sum * power_w
+        if e_sum <= 0.0 or disc < 0.0:
+            return energy, t, POWER_LIMIT, -1
+        current = 2.0 * power_w / (e_sum + math.sqrt(disc))
+        weakest = 0
+        margin = math.inf
+        for c in range(n):
+            m = emf[c] - r0[c] * current - v_min[c]
+            if m < margin:  # the first cell of the lowest margin, as np.argmin
+                margin, weakest = m, c
+        if margin < 0.0:
+            if first:
+                return 0.0, 0.0, VOLTAGE_FLOOR, weakest
+            back = prev_dt * (-margin) / (prev_margin - margin)
+            return energy - power_w * back, t - back, VOLTAGE_FLOOR, weakest
+        dt = min(step_s, soc_step * 3600.0 * q_min / (eta * max(current, 1e-6)))
+        frac = 1.0
+        below = -1
+        for c in range(n):
+            z_next = z[c] - eta * dt * current / (3600.0 * capacity_ah[c])
+            if z_next < z_min:
+                if below < 0:
+                    below = c
+                dz = max(z[c] - z_next, 1e-12)
+                frac = min(frac, (z[c] - z_min) / dz)
+            a1 = math.exp(-dt / tau1[c])
+            a2 = math.exp(-dt / tau2[c])
+            v_c1[c] = a1 * v_c1[c] + r1[c] * (1.0 - a1) * current
+            v_c2[c] = a2 * v_c2[c] + r2[c] * (1.0 - a2) * current
+            z[c] = z_next
+        if below >= 0:
+            frac = clip(frac, 0.0, 1.0)
+            return energy + power_w * dt * frac, t + dt * frac, SOC_FLOOR, below
+        prev_margin, prev_dt = margin, dt
+        first = False
+        energy += power_w * dt
+        t += dt
+    return energy, t, TIME_BOUND, -1

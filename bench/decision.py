@@ -13,14 +13,17 @@
    mission's route has too few distinct legs for it to run whole, so each update is timed
    again with the fit run whole on a six-leg window (the worst case). The whole update is
    timed again with seed 25's worn cell, whose whole doubt the usable bound then carries.
-2. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
+2. The discharge alone (gcs.decision.usable.discharge_energy, compiled) beside the numpy loop
+   it replaced (tests/decision/discharge_reference.py), CPU ms per call in the same run, from
+   a filter's state at 3.9 V per cell at 150 and 300 W (`--discharge`: this row only).
+3. Seeded study: weak pack, headwind home, sagging cells (the issue's cases), then weak
    cells drawn at random that the fix was not tuned on (UNSEEN); for each, where the warning
    came, where the real point was (the plant flown out and back from each sample), the energy
    the return started by the warning landed with, and without acting on it. A case whose
    mission could be finished with the reserve (not acting >= reserve) needed no warning: one
    there comes from the bound's doubt, and its return is only early.
 
-Usage: python bench/decision.py [--quick]. Table first, one JSON object last.
+Usage: python bench/decision.py [--quick | --discharge]. Table first, one JSON object last.
 """
 
 from __future__ import annotations
@@ -34,11 +37,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from battery.estimator import PackEstimator  # noqa: E402
+from battery.measurement import Measurement  # noqa: E402
 from gcs.decision.needed import Wind  # noqa: E402
 from gcs.decision.pnr import PnrPlanner  # noqa: E402
-from gcs.decision.usable import CellStates, usable_lower_j  # noqa: E402
+from gcs.decision.usable import CellStates, discharge_energy, usable_lower_j  # noqa: E402
 from gcs.decision.wind_residual import PowerCurve, PowerSamples, ResidualWind, fit_residual_wind  # noqa: E402
 from gcs.output import format_table, print_json  # noqa: E402
+from tests.decision.discharge_reference import reference_discharge  # noqa: E402
 from tests.decision.sim import fly, long_mission, path_legs, run_case, start_flight  # noqa: E402
 
 STUDY = [  # name, wind, initial SOC, seed, weak cell (index, capacity factor, resistance factor)
@@ -148,6 +154,42 @@ def bound_cost(result, mission, profile, spec, weak) -> dict:
             "bound_worn_updates": int(w.sum())}
 
 
+def discharge_cost(spec, powers_w=(150.0, 300.0), calls: int = 200) -> dict:
+    """CPU ms per call of the compiled discharge and of the numpy reference, alternated in
+    one run, from the filter's state after 5 s at 3.9 V per cell and 10 A."""
+    est = PackEstimator(spec)
+    for k in range(50):
+        est.update(Measurement(k * 0.1, 10.0, [3.9] * spec.ns, 3.9 * spec.ns))
+    cells = CellStates.from_estimator(est)
+    out: dict = {}
+    for p in powers_w:
+        discharge_energy(spec, cells, p)  # the spec's table built once, outside the timing
+        got, want = discharge_energy(spec, cells, p), reference_discharge(spec, cells, p)
+        ms = {}
+        for name, f in (("discharge", discharge_energy), ("discharge_ref", reference_discharge)):
+            b = time.process_time()
+            for _ in range(calls):
+                f(spec, cells, p)
+            ms[name] = 1000.0 * (time.process_time() - b) / calls
+        w = int(p)
+        out.update({f"discharge_{w}w_ms": ms["discharge"], f"discharge_ref_{w}w_ms": ms["discharge_ref"],
+                    f"discharge_speedup_{w}w_ratio": ms["discharge_ref"] / ms["discharge"],
+                    f"discharge_{w}w_relative_difference": abs(got.energy_j - want.energy_j) / want.energy_j,
+                    f"discharge_{w}w_ended_by": got.ended_by})
+    return out
+
+
+def discharge_table(cost: dict, powers_w=(150.0, 300.0)) -> str:
+    rows = []
+    for p in powers_w:
+        w = int(p)
+        rows.append((f"discharge at {w} W (CPU ms per call): numpy reference / compiled",
+                     f"{cost[f'discharge_ref_{w}w_ms']:.3f} / {cost[f'discharge_{w}w_ms']:.4f} "
+                     f"({cost[f'discharge_speedup_{w}w_ratio']:.0f}x, energy equal to "
+                     f"{cost[f'discharge_{w}w_relative_difference']:.0e})"))
+    return format_table(["discharge to the floor", "value"], rows)
+
+
 def six_leg_window(curve: PowerCurve) -> PowerSamples:
     """Two minutes of a six-leg loop (six headings, 8 and 5 m/s) in 7 m/s from 270 deg with
     gusts of 1 m/s: a window the residual fit runs whole on."""
@@ -183,14 +225,21 @@ def power_samples(legs, rate_hz: float = 5.0, noise_w: float = 2.0) -> PowerSamp
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the cost only, no study")
+    ap.add_argument("--discharge", action="store_true", help="the discharge's cost only")
     args = ap.parse_args()
     result, mission, profile, spec = long_mission()
+    discharge = discharge_cost(spec)
+    if args.discharge:
+        print(discharge_table(discharge))
+        print_json(discharge)
+        return 0
     cost = per_second_cost(result, mission, profile, spec)
     _, _, soc_worn, seed_worn, weak_worn = UNSEEN[5]
     worn = per_second_cost(result, mission, profile, spec, soc_worn, seed_worn, weak_worn)
     cost.update({f"worn_{k}": worn[k] for k in ("update_p99_ms", "update_cpu_p99_ms", "update_whole_fit_p99_ms",
                                                 "update_whole_fit_cpu_p99_ms")})
     cost.update(bound_cost(result, mission, profile, spec, weak_worn))
+    cost.update(discharge)
     print(format_table(["per-second update", "value"], [
         ("set-up, home re-planned from every sample (s)", cost["setup_s"]),
         ("samples along the mission", cost["samples"]), ("updates timed", cost["updates"]),
@@ -212,6 +261,8 @@ def main() -> int:
          f"{cost['worn_update_p99_ms']:.2f} / {cost['worn_update_cpu_p99_ms']:.2f}"),
         ("  the same with the fit run whole, p99 wall / CPU (ms)",
          f"{cost['worn_update_whole_fit_p99_ms']:.2f} / {cost['worn_update_whole_fit_cpu_p99_ms']:.2f}")]))
+    print()
+    print(discharge_table(cost))
     rows, cases = [], []
     study = [] if args.quick else [("issue", c) for c in STUDY] + [("unseen", c) for c in UNSEEN]
     for which, (name, wind, soc0, seed, weak) in study:

@@ -24,12 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from battery.cell import CellModel, CellState, current_for_power
-from battery.ekf import CellEkf
+from battery.ekf import CellEkf, CellLookup
+from battery.ekf_kernel import POWER_LIMIT, SOC_FLOOR, VOLTAGE_FLOOR, discharge
 from battery.errors import BatteryInputError
 from battery.estimator import PACK_VOLTAGE_ONLY, VOLTAGE_ONLY, PackEstimate, PackEstimator
 from battery.ocv_bank import OcvBank
 from battery.pack import PackSpec
+from battery.validate import positive
 
 # Integration steps of the discharge: at most STEP_S seconds and at most SOC_STEP of SOC
 # (the ECM's parameters are held over a step; its RC update is exact for a held current).
@@ -188,48 +189,64 @@ class UsableEnergy:
 def discharge_energy(spec: PackSpec, cells: CellStates, power_w: float, soc_offset_sigmas: float = 0.0,
                      step_s: float = STEP_S) -> Discharge:
     """Energy delivered drawing `power_w` from the cells' state until the first cell reaches
-    its voltage floor (or SOC floor), with every SOC moved by `soc_offset_sigmas` x sigma."""
+    its voltage floor (or SOC floor), with every SOC moved by `soc_offset_sigmas` x sigma.
+
+    The loop is compiled (battery.ekf_kernel.discharge, on the filter's table of the
+    spec's cells): it runs once a second in flight and once per recorded second in a
+    replay, and as numpy calls on a few cells it took 3-6 ms (docs/decision.md)."""
     if not (math.isfinite(power_w) and power_w > 0.0):
         raise BatteryInputError(f"power must be a finite power > 0 W, got {power_w!r}")
-    model: CellModel = spec.cell_model(cells.capacity_factor, cells.resistance_factor)
-    z = np.clip(cells.soc + soc_offset_sigmas * cells.sigma, 0.0, 1.0)
-    state = CellState(cells.v_c1.copy(), cells.v_c2.copy(), z)
-    v_min = np.asarray(spec.v_min_v, float)
-    q_min = float(model.capacity_ah.min())
-    bias = 0.0 if cells.ocv_bias_v is None else cells.ocv_bias_v
-    energy = t = 0.0
-    prev: tuple[float, float] | None = None  # (voltage margin, step length) of the last step
-    while t < MAX_TIME_S:
-        ecm = model.ecm_at(state.z)
-        emf = model.ocv.voltage(state.z) + bias - state.v_c1 - state.v_c2
-        sol = current_for_power(emf, ecm.r0, power_w)
-        if sol.power_limited:
-            return Discharge(energy, t, "power limit")
-        margins = emf - ecm.r0 * sol.current_a - v_min
-        margin = float(margins.min())
-        if margin < 0.0:
-            k = int(margins.argmin())
-            if prev is None:
-                return Discharge(0.0, 0.0, f"voltage floor, cell {k}")
-            # back to where, within the last step, the weakest cell crossed its floor
-            m0, dt = prev
-            back = dt * (-margin) / (m0 - margin)
-            return Discharge(energy - power_w * back, t - back, f"voltage floor, cell {k}")
-        # a step moves the SOC by at most SOC_STEP (the ECM's parameters are held over it)
-        dt = min(step_s, SOC_STEP * 3600.0 * q_min / (model.eta * max(sol.current_a, 1e-6)))
-        nxt = model.step(state, sol.current_a, dt, ecm)
-        below = nxt.z < spec.z_min
-        if below.any():
-            # the part of the step until the first cell reaches z_min (SOC is linear in time)
-            dz = np.maximum(state.z - nxt.z, 1e-12)
-            frac = float(np.clip(np.min(np.where(below, (state.z - spec.z_min) / dz, 1.0)), 0.0, 1.0))
-            return Discharge(energy + power_w * dt * frac, t + dt * frac,
-                             f"SOC floor, cell {int(np.flatnonzero(below)[0])}")
-        prev = (margin, dt)
-        energy += power_w * dt
-        t += dt
-        state = nxt
-    return Discharge(energy, t, "time bound")
+    table, edges, origin, v_min = _spec_tables(spec)
+    ns = spec.ns
+    capacity = _positive("capacity_ah", spec.group_capacity_ah * _per_cell(cells.capacity_factor, ns))
+    # spec.resistance_scale is in the table already
+    resistance = _positive("resistance_factor", _per_cell(cells.resistance_factor, ns))
+    bias = _per_cell(0.0 if cells.ocv_bias_v is None else cells.ocv_bias_v, ns)
+    energy, t, end, k = discharge(
+        table, edges, origin, _per_cell(cells.soc, ns), _per_cell(cells.sigma, ns),
+        float(soc_offset_sigmas), _per_cell(cells.v_c1, ns), _per_cell(cells.v_c2, ns), capacity,
+        resistance, bias, v_min, float(spec.cell.coulombic_efficiency), float(spec.z_min),
+        float(power_w), float(step_s), SOC_STEP, MAX_TIME_S)
+    if end == VOLTAGE_FLOOR:
+        return Discharge(energy, t, f"voltage floor, cell {k}")
+    if end == SOC_FLOOR:
+        return Discharge(energy, t, f"SOC floor, cell {k}")
+    return Discharge(energy, t, "power limit" if end == POWER_LIMIT else "time bound")
+
+
+# the compiled discharge's tables, per PackSpec (unhashable: its cell holds arrays), by
+# identity; the entry keeps its spec so that its id is not reused while it is here
+_TABLES: dict[int, tuple[PackSpec, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
+_TABLES_KEPT = 16  # a process flies or replays a few packs
+
+
+def _spec_tables(spec: PackSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The CellLookup table (table, edges, origin) of the spec's cells at capacity and
+    resistance factor 1, and the cells' voltage floors."""
+    hit = _TABLES.get(id(spec))
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    lookup = CellLookup(spec.cell_model())
+    tables = (*lookup.arrays, _per_cell(spec.v_min_v, spec.ns))
+    while len(_TABLES) >= _TABLES_KEPT:
+        _TABLES.pop(next(iter(_TABLES)))
+    _TABLES[id(spec)] = (spec, tables)
+    return tables
+
+
+def _per_cell(a: Any, ns: int) -> np.ndarray:
+    """One float64 per cell, contiguous and writable (what the compiled discharge takes)."""
+    out = np.empty(ns)
+    out[:] = a
+    return out
+
+
+def _positive(name: str, a: np.ndarray) -> np.ndarray:
+    """The factors, each > 0 and finite (as CellModel checks them)."""
+    if not (a.min() > 0.0 and a.max() < math.inf):  # (NaN fails both)
+        for i, v in enumerate(a):
+            positive(f"{name}[{i}]", v)
+    return a
 
 
 # the parameters moved towards less energy by one sigma to take the energy's slope
