@@ -11,6 +11,10 @@ numpy, so the step gives the numpy step's numbers to rounding
 for the measured cold and warm costs. Numba's generic array routines (np.sort,
 np.searchsorted, array-to-array copies) are written out as loops where they made the
 first compile seconds longer.
+
+`discharge` is gcs.decision.usable's constant-power discharge on the same table: it lives
+here because it calls table_row and polynomial, and numba's cache of a function is not
+renewed when a compiled function it calls changes in another file.
 """
 
 from __future__ import annotations

@@ -228,8 +228,8 @@ def _spec_tables(spec: PackSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
         return hit[1]
     lookup = CellLookup(spec.cell_model())
     tables = (*lookup.arrays, _per_cell(spec.v_min_v, spec.ns))
-    while len(_TABLES) >= _TABLES_KEPT:
-        _TABLES.pop(next(iter(_TABLES)))
+    if len(_TABLES) >= _TABLES_KEPT:  # (all at once: safe beside a call in another thread)
+        _TABLES.clear()
     _TABLES[id(spec)] = (spec, tables)
     return tables
 
