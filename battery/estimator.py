@@ -269,20 +269,20 @@ class PackEstimator:
             vc_doubt = np.tile(vc_doubt, len(curves))
         else:
             z0, sig = self._first_soc(model.ocv, model, v, m, current, ecm, vc_ss)
-        if self.current_mode == CURRENT_MEASURED and curves is not None:
-            self.filter = bank = OcvBank(model, names, curves, z0, sig, self.noise,
-                                         self.estimate_resistance, self.estimate_offset,
-                                         self.estimate_capacity, self.estimate_ocv_bias,
-                                         self.bounds)
-            self._add_vc_doubt(bank.filters, vc_doubt)
-        elif self.current_mode == CURRENT_MEASURED:
-            self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
-        if self.current_mode == CURRENT_MEASURED:
+        if self.current_mode != CURRENT_MEASURED:
+            self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
+        else:
+            if curves is None:
+                self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
+            else:
+                self.filter = bank = OcvBank(model, names, curves, z0, sig, self.noise,
+                                             self.estimate_resistance, self.estimate_offset,
+                                             self.estimate_capacity, self.estimate_ocv_bias,
+                                             self.bounds)
+                self._add_vc_doubt(bank.filters, vc_doubt)
             if self.mode == PER_CELL and self.estimate_resistance and spec.ns >= 3:
                 self._first = (model, np.array(z0, float), np.array(sig, float), vc_doubt, curves)
                 self._history = []
-        else:
-            self.filter = VoltageOnlyEkf(model, z0, sig, self.noise)
         self._i_last = current
         # SOP is for the pack's Ns cells (without cell voltages: the average cell, Ns times)
         self._sop_model = model if self.mode == PER_CELL else spec.cell_model(
@@ -477,20 +477,14 @@ class PackEstimator:
         f = self.filter
         assert f is not None  # set by the first sample
         lookup = self._sop_lookup
-        if isinstance(f, OcvBank):  # the most likely curve's filter, the mixture's sigma
-            lookup = self._sop_lookups[f.best]
-            z = f.filters.soc[f.block(f.best)]
-            sigma, v1, v2, rf = f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
+        z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
+        if isinstance(f, OcvBank):  # the most likely curve's filter and table, the mixture's sigma
+            lookup, z = self._sop_lookups[f.best], f.filters.soc[f.block(f.best)]
+        if isinstance(f, CellEkf | OcvBank):
             names = f.state_names
             bias = f.x[:, names.index("ocv_bias")] if "ocv_bias" in names else np.zeros(z.size)
             i_now = self._i_last + f.current_offset_a
-        elif isinstance(f, CellEkf):
-            z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
-            names = f.state_names
-            bias = f.x[:, names.index("ocv_bias")] if "ocv_bias" in names else np.zeros(f.soc.size)
-            i_now = self._i_last + f.current_offset_a
         else:
-            z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
             bias, i_now = np.zeros(f.soc.size), np.asarray(f.current_a, dtype=float)
         if self.mode == PACK_VOLTAGE_ONLY:  # the average cell, as Ns cells
             z, sigma, v1, v2, rf, bias, i_now = (np.repeat(a, self.spec.ns)
