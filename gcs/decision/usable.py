@@ -71,17 +71,12 @@ class CellStates:
         # CellEkf (and a bank of them, by its likeliest curve) estimates each cell's
         # capacity; VoltageOnlyEkf keeps its model's
         cap = f.capacity_ah if isinstance(f, CellEkf | OcvBank) else f.model.capacity_ah
-
-        def per_cell(a: float | np.ndarray) -> np.ndarray:
-            a = np.atleast_1d(np.asarray(a, dtype=float))
-            return np.repeat(a, ns) if a.size == 1 and ns > 1 else a.copy()
-
-        cap_factor = per_cell(cap) / est.spec.group_capacity_ah
+        cap_factor = _per_cell(cap, ns) / est.spec.group_capacity_ah
         names = f.state_names if isinstance(f, CellEkf | OcvBank) else ()
-        bias = per_cell(f.x[:, names.index("ocv_bias")]) if "ocv_bias" in names else None
+        bias = _per_cell(f.x[:, names.index("ocv_bias")], ns) if "ocv_bias" in names else None
         # the estimate's SOC and sigma (in pack-voltage-only mode they include the spread)
         return cls(np.asarray(e.cell_soc, float), np.asarray(e.cell_sigma, float),
-                   per_cell(f.v_c1), per_cell(f.v_c2), per_cell(f.resistance_factor),
+                   _per_cell(f.v_c1, ns), _per_cell(f.v_c2, ns), _per_cell(f.resistance_factor, ns),
                    cap_factor, "filter", bias, telemetry_basis(e), _worn_cells_doubt(est, cap_factor))
 
     @classmethod
@@ -235,7 +230,8 @@ def _spec_tables(spec: PackSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 
 
 def _per_cell(a: Any, ns: int) -> np.ndarray:
-    """One float64 per cell, contiguous and writable (what the compiled discharge takes)."""
+    """One float64 per cell, a new contiguous array (one value given: every cell's, as a
+    pack-voltage filter's average cell), what the compiled discharge takes."""
     out = np.empty(ns)
     out[:] = a
     return out
