@@ -21,6 +21,7 @@ from battery.ekf import EkfNoise
 from battery.estimator import CURRENT_MEASURED, PackEstimator
 from battery.measurement import Measurement
 from battery.pack import PackSpec, load_pack_spec
+from gcs.analysis.health import PackHealth, pack_health
 from gcs.logs.series import FlightSeries
 from gcs.logs.sidecar import pack_section
 
@@ -48,6 +49,8 @@ class SocTrack:
     soc_smooth_sigma: np.ndarray | None = None
     cell_soc_smooth: np.ndarray | None = None
     cell_sigma_smooth: np.ndarray | None = None
+    # the capacity and resistance the forward pass ended the flight with (the logbook's)
+    health: PackHealth | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -139,6 +142,7 @@ def run_estimator(
         mode=estimator.mode,
         current_mode=estimator.current_mode,
         skipped_samples=estimator.skipped_samples,
+        health=pack_health(estimator, float(b.t_s[-1] - b.t_s[0]), spec),
     )
     if track.current_mode == CURRENT_MEASURED and n >= 3:
         assert estimator.filter is not None  # a current mode is set with the first filter

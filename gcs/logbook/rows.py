@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from gcs.logbook.health import pack_health
+from gcs.analysis.health import PackHealth
 
 HASH_CHUNK = 1 << 20
 
@@ -97,7 +97,8 @@ def flight_row(path: Path, file_hash: str, analysis: Any) -> dict[str, Any]:
     """The logbook's columns for one `FlightAnalysis` (pack name and import time excluded)."""
     a, s = analysis, analysis.series
     fig = a.figures()
-    health = pack_health(s, a.spec)
+    health = (a.track.health if a.track is not None else None) or PackHealth(
+        nominal_capacity_ah=a.spec.group_capacity_ah)
     charge_ah = _num(fig["charge_mah"])
     charge_ah = charge_ah / 1000.0 if charge_ah is not None else None
     capacity = _num(health.capacity_ah) or _num(health.nominal_capacity_ah)

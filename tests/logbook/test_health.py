@@ -1,4 +1,5 @@
-"""Pack health from the EKF's augmented states, on the battery plant's own samples."""
+"""Pack health from the EKF's augmented states after the analysis's forward pass, on the
+battery plant's own samples."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import numpy as np
 import pytest
 
 from battery.pack import Pack, load_pack_spec
-from gcs.logbook.health import pack_health
+from gcs.analysis.estimate import run_estimator
+from gcs.analysis.health import PackHealth
 from gcs.logs.series import BatterySamples, FlightSeries
 
 
@@ -49,3 +51,9 @@ def test_without_current_nothing_is_claimed():
     h = pack_health(series, spec)
     assert math.isnan(h.capacity_ah) and math.isnan(h.resistance_factor)
     assert h.nominal_capacity_ah == spec.capacity_ah
+
+
+def pack_health(series: FlightSeries, spec) -> PackHealth:
+    track = run_estimator(series, spec)
+    assert track is not None and track.health is not None
+    return track.health

@@ -6,23 +6,19 @@ resistance x (1 + theta)) per cell. What they hold after the whole flight, with 
 variance, is what this flight says about the pack. Without a current sensor neither is
 observable (the voltage-only filter estimates the current instead), so both stay unknown.
 
-`gcs.analysis.estimate.run_estimator` keeps only the SOC track, not the filter, so the
-estimator is run here once more over the same samples with the same spec (the EKF is cheap
-beside reading the log: about 1 ms per battery sample).
+`gcs.analysis.estimate.run_estimator` reads them from its forward pass's estimator after the
+last sample (`SocTrack.health`): the logbook stores them per flight.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from battery.ekf import CellEkf
 from battery.estimator import CURRENT_MEASURED, PackEstimator
-from battery.measurement import Measurement
 from battery.pack import PackSpec
-from gcs.logs.series import FlightSeries
 
 NAN = float("nan")
 # the flight must add a fifth of the prior's information (1/P_end >= 1.2/P_prior): less is
@@ -45,32 +41,15 @@ class PackHealth:
         return dict(vars(self))
 
 
-def pack_health(series: FlightSeries, spec: PackSpec) -> PackHealth:
-    """Run the pack estimator over the flight and read its capacity / resistance states."""
+def pack_health(estimator: PackEstimator, duration_s: float, spec: PackSpec) -> PackHealth:
+    """What `estimator`, run over a whole flight of `duration_s`, holds in its capacity and
+    resistance states (NaN unless it ran per cell on a measured current)."""
     nominal = spec.group_capacity_ah
-    b = series.battery
-    if not b.current_measured:
-        return PackHealth(nominal_capacity_ah=nominal)
-    estimator = PackEstimator(spec)
-    cells = b.cell_voltages_v
-    for i in range(len(b)):
-        volts = None if cells is None else cells[i].tolist()
-        pack_v = float(b.pack_voltage_v[i])
-        if not math.isfinite(pack_v) and (volts is None or not np.isfinite(volts).any()):
-            continue
-        current = float(b.current_a[i])
-        estimator.update(Measurement(
-            t_s=float(b.t_s[i]),
-            current_a=current if math.isfinite(current) else None,
-            cell_voltages_v=volts,
-            pack_voltage_v=pack_v if math.isfinite(pack_v) else None,
-        ))  # fmt: skip
     f = estimator.filter
     if not isinstance(f, CellEkf) or estimator.current_mode != CURRENT_MEASURED:
         return PackHealth(nominal_capacity_ah=nominal)
     out: dict[str, float] = {"nominal_capacity_ah": nominal}
-    names, noise = f.state_names, estimator.noise
-    duration = float(b.t_s[-1] - b.t_s[0]) if len(b) > 1 else 0.0
+    names, noise, duration = f.state_names, estimator.noise, duration_s
     n = f.model.n
     if "capacity" in names:
         kappa, var = _without_prior(f, names.index("capacity"), noise.initial_capacity_sigma,
