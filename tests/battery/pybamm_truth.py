@@ -208,8 +208,16 @@ def _flight_solution(seed: int, minutes: float, soc0: float, dt_s: float = 0.1,
 def _flight_solution_of(key: tuple[int, float, float, float, float, float]) -> pybamm.Solution:
     seed, minutes, soc0, dt_s, hover_c, rest_s = key
     t, i = flight_current(seed, minutes, dt_s, hover_c, rest_s)
-    return solve_held_current(_model(), _sim_parameters().copy(),
-                              pybamm.IDAKLUSolver(rtol=1e-6, atol=1e-8), t, i, initial_soc=soc0)
+    return solve_held_current(t, i, soc0)
+
+
+def _solver(rtol: float, atol: float, compiled: bool = False) -> pybamm.IDAKLUSolver:
+    """PyBaMM's IDAKLU at these tolerances; `compiled`: its model functions compiled to C
+    (the system's C compiler, once per model and machine: PyBaMM keeps the library in
+    $TMPDIR/pybamm_casadi_aot) rather than run by CasADi's virtual machine, the same
+    functions (measured: the same voltages to 0.1 uV). PyBaMM falls back to the virtual
+    machine where no compiler is found."""
+    return pybamm.IDAKLUSolver(rtol=rtol, atol=atol, options={"compile": compiled})
 
 
 def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
@@ -223,30 +231,14 @@ def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
 
 HOLD_RAMP_S = 1e-6  # a held current steps to the next sample over its last microsecond
 CHUNK_SAMPLES = 10  # samples per solver step of solve_held_current
-ONE_TABLE_SAMPLES = 4000  # up to here one interpolant is faster than stepping the chunks
+CHUNK_NAMES = tuple(f"Chunk current {k} [A]" for k in range(CHUNK_SAMPLES + 1))
 
 
-def solve_held_current(model: pybamm.BaseModel, parameter_values: pybamm.ParameterValues,
-                       solver: pybamm.BaseSolver, t: np.ndarray, i: np.ndarray,
-                       **build: float) -> pybamm.Solution:
-    """`model` with `parameter_values` (its current is set here) under `held_current(t, i)`,
-    output at every t (from 0; read it with `sampled`), solved CHUNK_SAMPLES samples per solver step.
-
-    The same current as one `held_current` interpolant, but CasADi copies an interpolant's
-    whole table at each evaluation (a 15-min flight at 0.1 s: 18 000 knots), which grows with
-    the square of the length and suffers most on a busy machine (measured: a 15-min flight
-    25 s -> 15 s on the loaded 2-core machine; 20 min alone 7.1 s -> 6.5 s). Here the model
-    is built once with a chunk's currents as input parameters (each on a box of 4 knots in
-    the chunk's own time) and stepped chunk by chunk: linear in the length. `t` must be
-    evenly spaced (the flights' sensor samples); `build` (initial_soc) goes to the build. A short run
-    (ONE_TABLE_SAMPLES) is one interpolant: the chunks' steps cost more there."""
-    dt = float(t[1] - t[0])
-    if t[0] != 0.0 or not np.allclose(np.diff(t), dt, rtol=0.0, atol=1e-9 * max(1.0, abs(t[-1]))):
-        raise ValueError("solve_held_current: the sample times must start at 0 and be evenly spaced")
-    if t.size <= ONE_TABLE_SAMPLES:
-        parameter_values["Current function [A]"] = held_current(t, i)
-        sim = pybamm.Simulation(model, parameter_values=parameter_values, solver=solver)
-        return sim.solve(t_eval=[0.0, float(t[-1])], t_interp=t, **build)
+@lru_cache(maxsize=2)
+def _chunk_simulation(dt: float) -> pybamm.Simulation:
+    """The SPMe under CHUNK_SAMPLES held samples of `dt` as input parameters (CHUNK_NAMES,
+    each on a box of 4 knots in the chunk's own time), built once for every flight: a
+    flight is its initial SOC and its inputs (see solve_held_current)."""
     m = CHUNK_SAMPLES
     chunk_start = pybamm.InputParameter("Chunk start [s]")
     tau = pybamm.t - chunk_start
@@ -265,11 +257,31 @@ def solve_held_current(model: pybamm.BaseModel, parameter_values: pybamm.Paramet
             y = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0]
         return pybamm.Interpolant(np.array(x), np.array(y), tau, interpolator="linear")
 
-    names = [f"Chunk current {k} [A]" for k in range(m + 1)]
-    parameter_values["Current function [A]"] = sum(
-        (pybamm.InputParameter(n) * box(k) for k, n in enumerate(names)), pybamm.Scalar(0.0))
-    sim = pybamm.Simulation(model, parameter_values=parameter_values, solver=solver)
-    sol: pybamm.Solution | None = None
+    p = _sim_parameters().copy()
+    p["Current function [A]"] = sum(
+        (pybamm.InputParameter(n) * box(k) for k, n in enumerate(CHUNK_NAMES)), pybamm.Scalar(0.0))
+    # compiled: the flights are most of the truth's CPU (measured: a 12-min flight 13.7 s ->
+    # 6.3 s, the compile about 4 s of gcc once); a hold is 15 solves of ms, not worth it
+    return pybamm.Simulation(_model(), parameter_values=p, solver=_solver(1e-6, 1e-8, True))
+
+
+def solve_held_current(t: np.ndarray, i: np.ndarray, initial_soc: float) -> pybamm.Solution:
+    """The cell from rest at `initial_soc` under `held_current(t, i)`, output at every t
+    (from 0; read it with `sampled`), solved CHUNK_SAMPLES samples per solver step.
+
+    The same current as one `held_current` interpolant, but CasADi copies an interpolant's
+    whole table at each evaluation (a 15-min flight at 0.1 s: 18 000 knots), which grows with
+    the square of the length and suffers most on a busy machine (measured: a 15-min flight
+    25 s -> 15 s on the loaded 2-core machine; 20 min alone 7.1 s -> 6.5 s); and a table is
+    a model of its own to build for each flight (2 s). Here one model (_chunk_simulation) is
+    stepped chunk by chunk: linear in the length. `t` must be evenly spaced (the flights'
+    sensor samples)."""
+    dt = float(t[1] - t[0])
+    if t[0] != 0.0 or not np.allclose(np.diff(t), dt, rtol=0.0, atol=1e-9 * max(1.0, abs(t[-1]))):
+        raise ValueError("solve_held_current: the sample times must start at 0 and be evenly spaced")
+    m = CHUNK_SAMPLES
+    sim = _chunk_simulation(dt)
+    sol: pybamm.Solution = pybamm.EmptySolution()
     start = 0
     while start < t.size - 1:
         n = min(m, t.size - 1 - start)
@@ -278,14 +290,13 @@ def solve_held_current(model: pybamm.BaseModel, parameter_values: pybamm.Paramet
         held[:n] = i[start:start + n]
         if n == m:
             held[m] = i[start + m]
-        inputs = dict(zip(names, held.tolist(), strict=True))
-        inputs["Chunk start [s]"] = float(sol.t[-1]) if sol is not None else 0.0
-        if sol is None:
-            sim.build(inputs=inputs, **build)
+        inputs = dict(zip(CHUNK_NAMES, held.tolist(), strict=True))
+        inputs["Chunk start [s]"] = float(sol.t[-1]) if start else 0.0
+        if not start:  # this flight's initial state (the model is built at the first)
+            sim.build(inputs=inputs, initial_soc=initial_soc)
         sol = sim.step(n * dt, t_eval=np.array([0.0, n * dt]), t_interp=np.arange(n + 1) * dt,
                        inputs=inputs, starting_solution=sol)
         start += n
-    assert sol is not None
     return sol
 
 
@@ -294,57 +305,75 @@ def max_current_for(seed: int, minutes: float, soc0: float, horizon_s: float, v_
     """After `flight(seed, minutes, soc0)`: the largest constant current the cell holds for
     `horizon_s` without its voltage falling below `v_min`, and the voltage at the end of
     the horizon (bisection over PyBaMM runs started from the flight's final state)."""
-    sim = _hold_after_flight(seed, minutes, soc0)
-    return _largest_current(lambda current: _hold(sim, current, horizon_s), v_min, i_hi)
+    sim, start = _hold_after_flight(), _flight_end(seed, minutes, soc0)
+    return _largest_current(lambda current: _hold(sim, current, horizon_s, start=start),
+                            v_min, i_hi)
 
 
 @lru_cache(maxsize=16)
-def _hold_after_flight(seed: int, minutes: float, soc0: float) -> pybamm.Simulation:
-    """The constant-current simulation (see _hold_simulation) from the final state of the
-    flight, one per flight: the SOP tests ask twice for some flights."""
-    first = _flight_solution(seed, minutes, soc0)
-    return _hold_simulation(_model().set_initial_conditions_from(first, inplace=False))
+def _flight_end(seed: int, minutes: float, soc0: float) -> pybamm.Solution:
+    """The flight's final state (one time), what a hold after it starts from."""
+    return _flight_solution(seed, minutes, soc0).last_state
+
+
+@lru_cache(maxsize=1)
+def _hold_after_flight() -> pybamm.Simulation:
+    """The constant-current simulation (see _hold_simulation) that starts from a flight's
+    final state: one for every flight (a flight is its starting state). Not the one from
+    rest: a step from another model's state sets this model's initial state."""
+    sim = _hold_simulation(_model())
+    sim.build(inputs={"Current function [A]": 0.0})
+    return sim
 
 
 def max_current_from_rest(soc: float, horizon_s: float, v_min: float, i_hi: float,
                           temperature_c: float = 25.0) -> tuple[float, float]:
     """`max_current_for` from rest at `soc` (a pack before take-off)."""
-    sim = _hold_from_rest(soc, temperature_c)
+    sim = _hold_from_rest(temperature_c)
     return _largest_current(lambda current: _hold(sim, current, horizon_s, soc), v_min, i_hi)
 
 
-@lru_cache(maxsize=16)
-def _hold_from_rest(soc: float, temperature_c: float = 25.0) -> pybamm.Simulation:
-    """The constant-current simulation from rest; it is built at its first solve, which
-    gives it `soc` and the current (built without a current, PyBaMM warns)."""
+@lru_cache(maxsize=2)
+def _hold_from_rest(temperature_c: float = 25.0) -> pybamm.Simulation:
+    """The constant-current simulation from rest, for every SOC: built at its first solve,
+    which gives it the SOC and the current (built without a current, PyBaMM warns); another
+    SOC is another initial state of the same built model."""
     return _hold_simulation(_model(), temperature_c)
 
 
 def _hold_simulation(model: pybamm.BaseModel, temperature_c: float = 25.0) -> pybamm.Simulation:
     """A simulation of `model` under a constant current that is an input parameter: built
-    once (about 2 s), then each current is a solve of a few ms (the bisection's 15 runs)."""
+    once (about 2 s), then each current is a solve of a few ms (the bisection's 15 runs).
+    PyBaMM's default solver for the SPMe (IDAKLU, rtol 1e-4, atol 1e-6)."""
     q = _sim_parameters(temperature_c).copy()
     q["Current function [A]"] = "[input]"
     q["Lower voltage cut-off [V]"] = 0.0  # we look for the crossing ourselves
-    return pybamm.Simulation(model, parameter_values=q)
+    return pybamm.Simulation(model, parameter_values=q, solver=_solver(1e-4, 1e-6))
 
 
 def _hold(sim: pybamm.Simulation, current_a: float, horizon_s: float,
-          soc: float | None = None) -> tuple[float, float]:
+          soc: float | None = None, start: pybamm.Solution | None = None) -> tuple[float, float]:
     """(min, end) of the voltage over `horizon_s` (201 samples) of `current_a` held."""
-    v = _hold_voltage(sim, current_a, horizon_s, soc)
+    v = _hold_voltage(sim, current_a, horizon_s, soc, start)
     return float(v.min()), float(v[-1])
 
 
 def _hold_voltage(sim: pybamm.Simulation, current_a: float, horizon_s: float,
-                  soc: float | None = None) -> np.ndarray:
-    return np.asarray(_hold_solution(sim, current_a, horizon_s, soc)["Voltage [V]"].entries)
+                  soc: float | None = None, start: pybamm.Solution | None = None) -> np.ndarray:
+    return np.asarray(_hold_solution(sim, current_a, horizon_s, soc, start)["Voltage [V]"].entries)
 
 
 def _hold_solution(sim: pybamm.Simulation, current_a: float, horizon_s: float,
-                   soc: float | None = None) -> pybamm.Solution:
-    return sim.solve(t_eval=[0.0, horizon_s], t_interp=np.linspace(0.0, horizon_s, 201),
-                     initial_soc=soc, inputs={"Current function [A]": current_a})
+                   soc: float | None = None, start: pybamm.Solution | None = None
+                   ) -> pybamm.Solution:
+    """From rest at `soc`, or from the state `start` (its times then run on from its own:
+    save=False leaves that state, at the flight's current, out of the result)."""
+    inputs = {"Current function [A]": current_a}
+    t_interp = np.linspace(0.0, horizon_s, 201)
+    if start is not None:
+        return sim.step(horizon_s, t_eval=np.array([0.0, horizon_s]), t_interp=t_interp,
+                        inputs=inputs, starting_solution=start, save=False)
+    return sim.solve(t_eval=[0.0, horizon_s], t_interp=t_interp, initial_soc=soc, inputs=inputs)
 
 
 @dataclass(frozen=True)
@@ -357,22 +386,23 @@ class HoldRun:
 
 
 def _hold_run(sim: pybamm.Simulation, current_a: float, horizon_s: float,
-              soc: float | None = None) -> HoldRun:
-    s = _hold_solution(sim, current_a, horizon_s, soc)
+              soc: float | None = None, start: pybamm.Solution | None = None) -> HoldRun:
+    s = _hold_solution(sim, current_a, horizon_s, soc, start)
     c_e = np.asarray(s["Electrolyte concentration [mol.m-3]"].entries)  # (x, t)
-    return HoldRun(np.asarray(s["Time [s]"].entries), np.asarray(s["Voltage [V]"].entries),
-                   c_e.min(axis=0))
+    t = np.asarray(s["Time [s]"].entries)
+    return HoldRun(t - t[0], np.asarray(s["Voltage [V]"].entries), c_e.min(axis=0))
 
 
 def hold_after_flight(seed: int, minutes: float, soc0: float, current_a: float,
                       horizon_s: float) -> HoldRun:
     """`current_a` held for `horizon_s` from the final state of `flight(seed, minutes, soc0)`."""
-    return _hold_run(_hold_after_flight(seed, minutes, soc0), current_a, horizon_s)
+    return _hold_run(_hold_after_flight(), current_a, horizon_s,
+                     start=_flight_end(seed, minutes, soc0))
 
 
 def hold_from_rest(soc: float, current_a: float, horizon_s: float) -> HoldRun:
     """`current_a` held for `horizon_s` from rest at `soc`."""
-    return _hold_run(_hold_from_rest(soc), current_a, horizon_s, soc)
+    return _hold_run(_hold_from_rest(), current_a, horizon_s, soc)
 
 
 def _largest_current(hold: Callable[[float], tuple[float, float]], v_min: float,
@@ -393,5 +423,5 @@ def _largest_current(hold: Callable[[float], tuple[float, float]], v_min: float,
 def pulse_drop_v(soc: float, rate_c: float, horizon_s: float = 10.0) -> float:
     """How far the cell's voltage falls after `horizon_s` of a discharge at `rate_c` from
     rest at `soc` (from its open-circuit voltage there): an HPPC pulse on the cell."""
-    v = _hold_voltage(_hold_from_rest(soc), rate_c * capacity_ah(), horizon_s, soc)
+    v = _hold_voltage(_hold_from_rest(), rate_c * capacity_ah(), horizon_s, soc)
     return float(ocv(np.array([soc]))[0] - v[-1])

@@ -31,6 +31,21 @@ def fitted_pack(tmp_path_factory):
     return load_pack_spec(path)
 
 
+@pytest.fixture(scope="module")
+def after_flight(fitted_pack):
+    """The estimator after flight (seed, minutes, soc0) with the pack's v_min set: each run
+    once, as the published SOP's test reads the run of its flight's other case."""
+    runs = {}
+
+    def run(seed, minutes, soc0, v_min):
+        key = (seed, minutes, soc0, v_min)
+        if key not in runs:
+            runs[key] = _after_flight(fitted_pack.with_overrides({"v_min_v": v_min}), seed,
+                                      minutes, soc0)
+        return runs[key]
+    return run
+
+
 def _after_flight(spec, seed, minutes, soc0):
     run = pybamm_truth.flight(seed, minutes, soc0)
     trace = trace_from_arrays(run.t_s, run.current_a, run.voltage_v[:, None], run.soc[:, None])
@@ -88,9 +103,10 @@ CONSERVATIVE = ("conservative, SOC 0.3-0.4 after 6-15 min at ~1.2C: 15-56 mV of 
     pytest.param(26, 10.0, 1.0, 3.2, marks=_gap("+61 % / +39 %", CLIFF)),
     pytest.param(27, 5.0, 0.8, 3.0, marks=_gap("+51 % / +54 %", CLIFF)),
 ])
-def test_sop_of_the_filters_model_is_within_5_percent(fitted_pack, seed, minutes, soc0, v_min):
-    spec = fitted_pack.with_overrides({"v_min_v": v_min})
-    sop = sop_of_the_filters_model(_after_flight(spec, seed, minutes, soc0))
+def test_sop_of_the_filters_model_is_within_5_percent(after_flight, seed, minutes, soc0, v_min):
+    est = after_flight(seed, minutes, soc0, v_min)
+    spec = est.spec
+    sop = sop_of_the_filters_model(est)
     assert sop.limit == "voltage" and sop.resistance == PULSE
     assert sop.power_w == pytest.approx(_true_power(spec, seed, minutes, soc0, v_min), rel=0.05)
 
@@ -162,11 +178,12 @@ def test_sop_at_rest_of_a_pack_fitted_cold_is_within_5_percent(tmp_path, soc, v_
 
 
 @pytest.mark.slow
-def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(fitted_pack):
+def test_published_sop_is_within_5_percent_of_what_the_cell_delivers(after_flight):
     seed, minutes, soc0 = 22, 15.0, 0.9
-    sop = _after_flight(fitted_pack, seed, minutes, soc0).sop
+    est = after_flight(seed, minutes, soc0, V_MIN)
+    sop = est.sop
     assert sop.limit == "voltage"
-    assert sop.power_w == pytest.approx(_true_power(fitted_pack, seed, minutes, soc0, V_MIN),
+    assert sop.power_w == pytest.approx(_true_power(est.spec, seed, minutes, soc0, V_MIN),
                                         rel=0.05)
 
 
