@@ -30,9 +30,11 @@ from battery.ekf_kernel import (
     SLOPE,
     TAU1,
     TAU2,
+    Siblings,
     StepConstants,
     evaluate_table,
     step_cells,
+    step_pack,
 )
 from battery.errors import BatteryInputError
 from battery.ocv import OcvCurve
@@ -304,17 +306,19 @@ class CellEkf:
         # the table, -eta / (3600 Q), the random walks and bounds, the optional states, the
         # noise, and the OCV bias's walk: per second, and per |dz| max(1, (bias / 2
         # sigma0)^2) times ocv_drift^2
+        self.state_indices = np.array([_index(s) for s in (ib, ik, it, io)])  # as the kernel takes them
         self._constants: StepConstants = (
             lookup._table, lookup._edges, lookup._origin,
             np.ascontiguousarray(-model.eta / (3600.0 * model.capacity_ah), dtype=np.float64),
-            np.array(q), lo, hi, _index(ib), _index(ik), _index(it), _index(io),
-            nz.voltage_sigma_v**2, nz.current_sigma_a, ocv_rw**2, ocv_drift**2,
-            ocv_drift**2 * (0.5 / max(ocv_sigma, 1e-6)) ** 2,
+            np.array([q, lo, hi], dtype=np.float64), self.state_indices,
+            np.array([nz.voltage_sigma_v**2, nz.current_sigma_a, ocv_rw**2, ocv_drift**2,
+                      ocv_drift**2 * (0.5 / max(ocv_sigma, 1e-6)) ** 2]),
         )
         # the step's currents, one per filter (a single value is spread over all)
         self._i_prev, self._i_now = np.zeros(n), np.zeros(n)
         self._normalized = np.zeros(n)
         self._variance = np.zeros(n)
+        self._no_siblings: Siblings = (np.zeros(n), 1.0, 1.0, np.zeros(n, bool), np.zeros(n, bool))
 
     @property
     def soc(self) -> np.ndarray:
@@ -378,6 +382,24 @@ class CellEkf:
                    np.asarray(voltage_v, dtype=np.float64), np.asarray(mask, dtype=np.bool_),
                    self._normalized, self._variance, *self._constants)
         self.x, self.p = x, p
+
+    def step_pack(self, dt_s: float, current_prev_a: float, current_a: float,
+                  voltage_v: np.ndarray, mask: np.ndarray, siblings: Siblings | None,
+                  readout: np.ndarray) -> tuple[int, int]:
+        """`step` as PackEstimator takes it, one current for every filter and float64 and
+        bool arrays, with what it reads after the step in the same compiled call
+        (battery.ekf_kernel.step_pack: the sibling check where `siblings` is given, each
+        filter's SOC and sigma into readout's rows). Returns (the lowest SOC's filter, how
+        many were newly found unlike their siblings)."""
+        x, p = self.x.copy(), self.p.copy()
+        drift, window_s, threshold, found, newly = self._no_siblings if siblings is None \
+            else siblings
+        weakest, newly_found = step_pack(
+            x, p, float(dt_s), float(current_prev_a), float(current_a), voltage_v, mask,
+            self._normalized, self._variance, *self._constants, siblings is not None, drift,
+            window_s, threshold, found, newly, readout)
+        self.x, self.p = x, p
+        return weakest, newly_found
 
 
 def _index(state: int | None) -> int:

@@ -36,12 +36,18 @@ NONE = -1  # the index of a state the filter does not estimate
 STEP_SIGNATURE = (
     "void(float64[:, ::1], float64[:, :, ::1], float64, float64[::1], float64[::1], "
     "float64[:], boolean[:], float64[::1], float64[::1], "
-    "float64[:, :, ::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], "
-    "float64[::1], int64, int64, int64, int64, float64, float64, float64, float64, float64)"
+    "float64[:, :, ::1], float64[::1], float64[::1], float64[::1], float64[:, ::1], int64[::1], "
+    "float64[::1])"
 )
-# what step_cells takes after its inputs, in its order (CellEkf makes it once)
+# what step_cells takes after its inputs, in its order (CellEkf makes it once): the table
+# (table, edges, origin), -eta / (3600 Q) per cell, per state its random walk per second and
+# bounds (rows q, lo, hi), the optional states' indices and the noises (entries below). Few
+# arrays rather than 16 arguments: numba's dispatch costs ~0.2 us an argument, on every step
 StepConstants = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                      np.ndarray, int, int, int, int, float, float, float, float, float]
+                      np.ndarray]
+# the entries of StepConstants' `states` and `noises`
+OFFSET, CAPACITY, RESISTANCE, OCV_BIAS = range(4)
+VOLTAGE_VAR, CURRENT_SIGMA, BIAS_RW_VAR, BIAS_SOC_VAR, BIAS_SOC_VAR_WRONG = range(5)
 SIBLINGS_SIGNATURE = ("int64(float64[::1], boolean[:], float64[::1], float64, float64, "
                       "boolean[::1], boolean[::1])")
 EVALUATE_SIGNATURE = ("void(float64[:, :, ::1], float64[::1], float64[::1], int64, "
@@ -173,21 +179,26 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
                current_now: np.ndarray, voltage: np.ndarray, measured: np.ndarray,
                normalized_innovation: np.ndarray, innovation_variance: np.ndarray,
                table: np.ndarray, edges: np.ndarray, origin: np.ndarray,
-               neg_k: np.ndarray, q_rate: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-               offset: int, capacity: int, resistance: int, ocv_bias: int,
-               voltage_var: float, current_sigma: float, bias_rw_var: float,
-               bias_soc_var: float, bias_soc_var_wrong: float) -> None:
+               neg_k: np.ndarray, per_state: np.ndarray, states: np.ndarray,
+               noises: np.ndarray) -> None:
     """One CellEkf step of every cell, x and P in place (see CellEkf for the states).
 
     Predict over dt with the previous current held, fuse the cell's voltage where
-    `measured`, project onto [lo, hi]. The measured currents are per cell;
+    `measured`, project onto [lo, hi] (step_pack: the same with what the estimator reads). The measured currents are per cell;
     normalized_innovation gets each cell's innovation over its sigma and
-    innovation_variance its variance S (both 0 where not measured). The filter's constants follow: its CellLookup table (table, edges, origin),
-    neg_k = -eta / (3600 Q) per cell, the states' random-walk variances per second
-    (q_rate) and bounds (lo, hi), the optional states' indices (offset, capacity,
-    resistance, ocv_bias; NONE: absent), the voltage's and the current's noise; the OCV
-    bias walks bias_rw_var per second plus, per |dz| of SOC moved,
-    max(bias_soc_var, bias_soc_var_wrong bias^2)."""
+    innovation_variance its variance S (both 0 where not measured). The filter's constants
+    follow (StepConstants): its CellLookup table (table, edges, origin), neg_k = -eta /
+    (3600 Q) per cell, the states' random-walk variances per second and bounds (per_state's
+    rows q, lo, hi), the optional states' indices (`states`: offset, capacity, resistance,
+    ocv_bias; NONE: absent), the voltage's and the current's noise; the OCV bias walks
+    bias_rw_var per second plus, per |dz| of SOC moved, max(bias_soc_var,
+    bias_soc_var_wrong bias^2) (`noises`)."""
+    q_rate, lo, hi = per_state[0], per_state[1], per_state[2]
+    offset, capacity = states[OFFSET], states[CAPACITY]
+    resistance, ocv_bias = states[RESISTANCE], states[OCV_BIAS]
+    voltage_var, current_sigma = noises[VOLTAGE_VAR], noises[CURRENT_SIGMA]
+    bias_rw_var, bias_soc_var = noises[BIAS_RW_VAR], noises[BIAS_SOC_VAR]
+    bias_soc_var_wrong = noises[BIAS_SOC_VAR_WRONG]
     n_cells, n = x.shape
     rows = origin.size
     f = np.empty((n, n))
@@ -304,6 +315,139 @@ def drift_from_siblings(normalized_innovation: np.ndarray, measured: np.ndarray,
             found[c] = newly_found[c] = True
             count += 1
     return count
+
+
+# battery.sop's limits (discharge_limits_from_ecm): the estimator refreshes its SOP once a
+# second, and as ~25 numpy calls on a pack's few cells the SOP was ~40 us, a tenth of every
+# sample's budget
+@compiled("void(" + "float64[:], float64, " + "float64[:], " * 12
+          + "float64, float64, float64, boolean, float64[::1], float64[::1], float64[:, ::1])")
+def cell_limits(q: np.ndarray, eta: float, z: np.ndarray, z_sigma: np.ndarray,
+                v_c1: np.ndarray, v_c2: np.ndarray, ocv_v: np.ndarray, r0: np.ndarray,
+                r1: np.ndarray, c1: np.ndarray, r2: np.ndarray, c2: np.ndarray,
+                resistance_factor: np.ndarray, v_min: np.ndarray, c_rate: float, z_min: float,
+                horizon_s: float, paper_soc_limit: bool, emf_h: np.ndarray, r_h: np.ndarray,
+                limits: np.ndarray) -> None:
+    """Each cell's three current limits (rows of `limits`, as LIMIT_NAMES; the voltage one
+    from the ECM), and the EMF and resistance it shows at the end of the horizon."""
+    for k in range(z.size):
+        e1 = np.exp(-horizon_s / (r1[k] * c1[k]))
+        e2 = np.exp(-horizon_s / (r2[k] * c2[k]))
+        emf_h[k] = ocv_v[k] - v_c1[k] * e1 - v_c2[k] * e2  # the RC voltages decay
+        r_h[k] = (r0[k] + r1[k] * (1.0 - e1) + r2[k] * (1.0 - e2)) * resistance_factor[k]
+        limits[0, k] = c_rate * q[k]
+        margin = np.maximum(z[k] - 3.0 * z_sigma[k] - z_min, 0.0)
+        if paper_soc_limit:
+            limits[1, k] = margin * c_rate * q[k]
+        else:
+            limits[1, k] = margin * 3600.0 * q[k] / (eta * horizon_s)
+        limits[2, k] = np.maximum((emf_h[k] - v_min[k]) / r_h[k], 0.0)
+
+
+@compiled()
+def first_lowest(values: np.ndarray) -> int:
+    """np.argmin (the first of equal values; the first NaN if there is one) written out:
+    numba's own adds ~0.4 s per array layout to the first compile."""
+    best = 0
+    for i in range(1, values.size):
+        if values[best] != values[best]:
+            break
+        if values[i] < values[best] or values[i] != values[i]:
+            best = i
+    return best
+
+
+@compiled("int64(float64[:, ::1], int64[::1], float64[::1])")
+def binding_limits(limits: np.ndarray, which: np.ndarray, cell_i: np.ndarray) -> int:
+    """Per cell the limit that binds (its row, the first of equal ones) and its current;
+    returns the weakest cell, the one whose current is the lowest (the first of equal)."""
+    for k in range(cell_i.size):
+        which[k] = first_lowest(limits[:, k])
+        cell_i[k] = limits[which[k], k]
+    return first_lowest(cell_i)
+
+
+
+# step_pack: a CellEkf step as PackEstimator takes it (one current for every cell), and
+# PackEstimator's sibling check: (drift, window s, threshold, found, newly found)
+Siblings = tuple[np.ndarray, float, float, np.ndarray, np.ndarray]
+PACK_SIGNATURE = (
+    "UniTuple(int64, 2)(float64[:, ::1], float64[:, :, ::1], float64, float64, float64, "
+    "float64[:], boolean[:], float64[::1], float64[::1], "
+    "float64[:, :, ::1], float64[::1], float64[::1], float64[::1], float64[:, ::1], int64[::1], "
+    "float64[::1], boolean, float64[::1], float64, float64, boolean[::1], boolean[::1], "
+    "float64[:, ::1])"
+)
+
+
+@compiled(PACK_SIGNATURE)
+def step_pack(x: np.ndarray, p: np.ndarray, dt: float, current_prev: float, current_now: float,
+              voltage: np.ndarray, measured: np.ndarray, normalized_innovation: np.ndarray,
+              innovation_variance: np.ndarray, table: np.ndarray, edges: np.ndarray,
+              origin: np.ndarray, neg_k: np.ndarray, per_state: np.ndarray, states: np.ndarray,
+              noises: np.ndarray, compare: bool, drift: np.ndarray, window_s: float,
+              threshold: float, found: np.ndarray, newly_found: np.ndarray,
+              readout: np.ndarray) -> tuple[int, int]:
+    """PackEstimator's per-sample work on a CellEkf in one call (each call from Python costs
+    more than a pack's arithmetic): step_cells with one current for every cell; where
+    `compare`, drift_from_siblings with the weight dt / window_s (at most 1); then what the
+    estimate publishes, each cell's SOC and its sigma (rows of `readout`). Returns (the
+    weakest cell, as np.argmin of the SOCs; how many cells were newly found unlike their
+    siblings: the caller filters those again, so its readout is then stale)."""
+    n_cells = x.shape[0]
+    i_prev = np.empty(n_cells)
+    i_now = np.empty(n_cells)
+    for c in range(n_cells):
+        i_prev[c], i_now[c] = current_prev, current_now
+    step_cells(x, p, dt, i_prev, i_now, voltage, measured, normalized_innovation,
+               innovation_variance, table, edges, origin, neg_k, per_state, states, noises)
+    newly = 0
+    if compare:
+        newly = drift_from_siblings(normalized_innovation, measured, drift,
+                                    min(1.0, dt / window_s), threshold, found, newly_found)
+    for c in range(n_cells):
+        readout[0, c] = x[c, SOC]
+        readout[1, c] = np.sqrt(np.maximum(p[c, SOC, SOC], 0.0))
+    return first_lowest(readout[0]), newly
+
+
+# sop_inputs: the rows it writes, each a value per cell
+SOP_Z, SOP_SIGMA, SOP_V_C1, SOP_V_C2, SOP_OCV, SOP_R0, SOP_R1, SOP_C1, SOP_R2, SOP_C2, \
+    SOP_RESISTANCE_FACTOR, SOP_CURRENT = range(12)
+SOP_ROWS = 12
+SOP_INPUTS_SIGNATURE = ("void(float64[:, ::1], float64[:, :, ::1], float64, float64[:, :, ::1], "
+                        "float64[::1], float64[::1], int64[::1], float64[:, ::1])")
+
+
+@compiled(SOP_INPUTS_SIGNATURE)
+def sop_inputs(x: np.ndarray, p: np.ndarray, current: float, table: np.ndarray,
+               edges: np.ndarray, origin: np.ndarray, states: np.ndarray, out: np.ndarray) -> None:
+    """What battery.sop.discharge_limits_from_ecm takes of a CellEkf's cells (x, P, the
+    measured current; their table and their optional states' indices as step_cells takes
+    them), as rows of `out` (SOP_Z...): SOC and sigma, the physical RC voltages, the OCV the
+    filter believes (the table's plus its bias), the table's R0, R1, C1, R2, C2 at the SOC,
+    the resistance factor and the true current (measured plus offset). One call for what
+    were ~20 numpy calls of CellEkf's properties and the lookup, once a second."""
+    offset, resistance, ocv_bias = states[OFFSET], states[RESISTANCE], states[OCV_BIAS]
+    rows = origin.size
+    for c in range(x.shape[0]):
+        z = x[c, SOC]
+        rf = 1.0 + x[c, resistance] if resistance != NONE else 1.0
+        row, d = table_row(edges, origin, z)
+        piece = table[c * rows + row]
+        out[SOP_Z, c] = z
+        out[SOP_SIGMA, c] = np.sqrt(np.maximum(p[c, SOC, SOC], 0.0))
+        out[SOP_V_C1, c] = x[c, V_C1] * rf
+        out[SOP_V_C2, c] = x[c, V_C2] * rf
+        ocv = polynomial(piece[OCV], d)
+        out[SOP_OCV, c] = ocv + x[c, ocv_bias] if ocv_bias != NONE else ocv + 0.0
+        out[SOP_R0, c] = polynomial(piece[R0], d)
+        out[SOP_R1, c] = polynomial(piece[R1], d)
+        out[SOP_C1, c] = polynomial(piece[C1], d)
+        out[SOP_R2, c] = polynomial(piece[R2], d)
+        out[SOP_C2, c] = polynomial(piece[C2], d)
+        out[SOP_RESISTANCE_FACTOR, c] = rf
+        out[SOP_CURRENT, c] = current + x[c, offset] if offset != NONE else current + 0.0
 
 
 # gcs.decision.usable's discharge: energy and time to the end, why it ended and which cell

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+import battery.ekf
 from battery.cell import CellModel, EcmValues
 from battery.ekf import (
     C1,
@@ -39,7 +40,7 @@ from battery.ekf import (
     StateBounds,
     VoltageOnlyEkf,
 )
-from battery.ekf_kernel import drift_from_siblings
+from battery.ekf_kernel import SOP_ROWS, drift_from_siblings, sop_inputs
 from battery.errors import BatteryInputError
 from battery.measurement import Measurement
 from battery.ocv import OcvCurve
@@ -239,6 +240,15 @@ class PackEstimator:
         self.sop_interval_s = non_negative("sop_interval_s", sop_interval_s)
         self._sop_last: SopResult | None = None
         self._sop_t = -math.inf
+        # a CellEkf of every cell steps, compares and reads in one compiled call
+        # (CellEkf.step_pack): not the bank, nor a filter class swapped in for a comparison
+        # (bench/battery_accuracy.py's numpy step)
+        self._packed: CellEkf | None = None
+        self._readout = np.empty((2, spec.ns))  # the cells' SOC and sigma after step_pack
+        self._sop_rows = np.empty((SOP_ROWS, spec.ns))  # what sop_inputs writes
+        self._siblings = (self._unlike, self.noise.unlike_siblings_window_s,
+                          self.noise.unlike_siblings_threshold, self._found_unlike,
+                          self._newly_unlike)
 
     # -- set-up on the first sample -------------------------------------------------------
     def _start(self, m: Measurement, cells: np.ndarray | None, pack_v: float | None) -> None:
@@ -274,6 +284,8 @@ class PackEstimator:
         else:
             if curves is None:
                 self.filter = self._cell_filter(model, z0, sig, vc_doubt, self.noise)
+                if self.mode == PER_CELL and type(self.filter) is battery.ekf.CellEkf:
+                    self._packed = self.filter
             else:
                 self.filter = bank = OcvBank(model, names, curves, z0, sig, self.noise,
                                              self.estimate_resistance, self.estimate_offset,
@@ -372,16 +384,26 @@ class PackEstimator:
             if current is None:
                 self.missing_current_samples += 1
                 current = self._i_last
-            f.step(dt, self._i_last, current, v, mask)
             if self._history is not None:
                 if len(self._history) < MAX_HISTORY:
                     # v and mask are this sample's own arrays (never written afterwards)
                     self._history.append((dt, self._i_last, current, v, mask))
                 else:  # a flight this long: the cells are compared no more, memory is kept
                     self._history = None
-            self._i_last = current
-            if self._history is not None:
-                self._compare_siblings(f, dt, mask)
+            i_prev, self._i_last = self._i_last, current
+            if self._packed is not None:
+                weakest, newly_unlike = self._packed.step_pack(
+                    dt, i_prev, current, v, mask,
+                    None if self._history is None else self._siblings, self._readout)
+                self._t_last = m.t_s
+                if not newly_unlike:
+                    cell_soc, cell_sigma = self._readout.tolist()
+                    return self._published(m.t_s, cell_soc, cell_sigma, weakest)
+                self._refilter_unlike(f)
+            else:
+                f.step(dt, i_prev, current, v, mask)
+                if self._history is not None:
+                    self._compare_siblings(f, dt, mask)
         elif f is not None:
             f.step(dt, v, mask, m.current_a)
             self._i_last = float(np.mean(f.current_a))
@@ -399,15 +421,20 @@ class PackEstimator:
         is filtered again from its first sample with a worn cell's resistance prior
         (EkfNoise.worn_resistance_sigma): what the flight so far says about it under the
         prior that fits it (once per cell). The comparison is compiled
-        (battery.ekf_kernel.drift_from_siblings): it runs on every sample."""
+        (battery.ekf_kernel.drift_from_siblings): it runs on every sample (for a CellEkf
+        within its step, CellEkf.step_pack)."""
         nz = self.noise
         weight = min(1.0, dt / nz.unlike_siblings_window_s)
         if drift_from_siblings(f.normalized_innovation, mask, self._unlike, weight,
                                nz.unlike_siblings_threshold, self._found_unlike,
                                self._newly_unlike):
-            self._any_unlike = True
-            for k in np.flatnonzero(self._newly_unlike).tolist():
-                self._refilter_cell(f, k)
+            self._refilter_unlike(f)
+
+    def _refilter_unlike(self, f: CellEkf | OcvBank) -> None:
+        """The cells just found unlike their siblings filtered again (see _compare_siblings)."""
+        self._any_unlike = True
+        for k in np.flatnonzero(self._newly_unlike).tolist():
+            self._refilter_cell(f, k)
 
     @property
     def unlike_siblings(self) -> np.ndarray:
@@ -441,12 +468,16 @@ class PackEstimator:
             sp = self.spec.spread
             spread = np.hypot(sp.initial_soc_sigma, sp.capacity_sigma * max(1.0 - float(z[0]), 0.0))
             z, sigma = np.repeat(z, ns), np.repeat(np.hypot(sigma, spread), ns)
+        return self._published(t_s, z.tolist(), sigma.tolist(), int(z.argmin()))
+
+    def _published(self, t_s: float, cell_soc: list[float], cell_sigma: list[float],
+                   weakest: int) -> PackEstimate:
+        """The estimate at t_s of cells with these SOCs and sigmas, the lowest SOC's cell
+        `weakest`; the SOP refreshed when sop_interval_s has passed."""
         if self._sop_last is None or t_s - self._sop_t >= self.sop_interval_s or t_s < self._sop_t:
             self._sop_last = self._sop_now()
             self._sop_t = t_s
         sop = self._sop_last
-        weakest = int(z.argmin())
-        cell_soc, cell_sigma = z.tolist(), sigma.tolist()
         flags: tuple[str, ...] = (self.mode, self.current_mode)
         if self.skipped_samples:
             flags += ("skipped_samples",)
@@ -476,6 +507,11 @@ class PackEstimator:
     def _sop_now(self) -> SopResult:
         f = self.filter
         assert f is not None  # set by the first sample
+        if self._packed is not None:  # the cells' state and table read in one compiled call
+            rows = self._sop_rows
+            sop_inputs(self._packed.x, self._packed.p, self._i_last, *self._sop_lookup.arrays,
+                       self._packed.state_indices, rows)
+            return self._limits(*rows)
         lookup = self._sop_lookup
         z, sigma, v1, v2, rf = f.soc, f.soc_sigma, f.v_c1, f.v_c2, f.resistance_factor
         if isinstance(f, OcvBank):  # the most likely curve's filter and table, the mixture's sigma
@@ -489,11 +525,18 @@ class PackEstimator:
         if self.mode == PACK_VOLTAGE_ONLY:  # the average cell, as Ns cells
             z, sigma, v1, v2, rf, bias, i_now = (np.repeat(a, self.spec.ns)
                                                  for a in (z, sigma, v1, v2, rf, bias, i_now))
-        model = self._sop_model
         values = lookup.evaluate(z)[0]
+        return self._limits(z, sigma, v1, v2, values[:, OCV] + bias, values[:, R0], values[:, R1],
+                            values[:, C1], values[:, R2], values[:, C2], rf, i_now)
+
+    def _limits(self, z: np.ndarray, sigma: np.ndarray, v1: np.ndarray, v2: np.ndarray,
+                ocv: np.ndarray, r0: np.ndarray, r1: np.ndarray, c1: np.ndarray,
+                r2: np.ndarray, c2: np.ndarray, rf: np.ndarray, i_now: np.ndarray) -> SopResult:
+        """The SOP of the pack's cells in this state (OCV as the filter believes it, the
+        table's ECM at z, the estimated resistance factor, the true current)."""
+        model = self._sop_model
         return discharge_limits_from_ecm(
-            model.capacity_ah, model.eta, z, sigma, v1, v2, values[:, OCV] + bias, values[:, R0],
-            values[:, R1], values[:, C1], values[:, R2], values[:, C2],
+            model.capacity_ah, model.eta, z, sigma, v1, v2, ocv, r0, r1, c1, r2, c2,
             c_rate=self.spec.c_rate, v_min_v=self._v_min, v_max_v=self._v_max,
             z_min=self.spec.z_min, horizon_s=self.horizon_s, soc_limit=self.soc_limit,
             resistance_factor=rf, pulse=self._sop_pulse, current_a=i_now,

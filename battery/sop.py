@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from battery.cell import CellModel, CellParameters
-from battery.compiled import compiled
+from battery.ekf_kernel import binding_limits, cell_limits
 from battery.errors import BatteryInputError
 from battery.validate import fraction, increasing, positive, series
 
@@ -206,7 +206,7 @@ def discharge_limits_from_ecm(
     rf, v_min = _per_cell(resistance_factor, n), _per_cell(v_min_v, n)
     emf_h, r_h = np.empty(n), np.empty(n)
     limits = np.empty((3, n))  # the rows follow LIMIT_NAMES
-    _cell_limits(q, eta, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, rf, v_min, c_rate,
+    cell_limits(q, eta, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, rf, v_min, c_rate,
                  z_min, horizon_s, soc_limit == "paper", emf_h, r_h, limits)
     i_c = limits[0]
     use_pulse = pulse is not None and abs(pulse.horizon_s - horizon_s) < 1e-9
@@ -219,7 +219,7 @@ def discharge_limits_from_ecm(
             limits[2, k] = max(_pulse_limit(c, d, float(q[k]), float(v_now[k]), float(i_now[k]),
                                             float(v_min[k])), 0.0)
     which, cell_i = np.empty(n, dtype=np.int64), np.empty(n)
-    weakest = _binding_limits(limits, which, cell_i)
+    weakest = binding_limits(limits, which, cell_i)
     i_pack = float(cell_i[weakest])
     if use_pulse:
         v_t = np.array([vn - _piecewise(i_pack / qk, c, d) + _piecewise(i0 / qk, c, d)
@@ -246,55 +246,6 @@ def _per_cell(value: np.ndarray | float, n: int) -> np.ndarray:
     """`value` as n float64s for the compiled limits (one value is every cell's)."""
     a = np.asarray(value, dtype=np.float64)
     return a if a.shape == (n,) else np.full(n, a)
-
-
-# the cells' limits are compiled: the estimator refreshes its SOP once a second, and as ~25
-# numpy calls on a pack's few cells the SOP was ~40 us, a tenth of every sample's budget
-@compiled("void(" + "float64[:], float64, " + "float64[:], " * 12
-          + "float64, float64, float64, boolean, float64[::1], float64[::1], float64[:, ::1])")
-def _cell_limits(q: np.ndarray, eta: float, z: np.ndarray, z_sigma: np.ndarray,
-                 v_c1: np.ndarray, v_c2: np.ndarray, ocv_v: np.ndarray, r0: np.ndarray,
-                 r1: np.ndarray, c1: np.ndarray, r2: np.ndarray, c2: np.ndarray,
-                 resistance_factor: np.ndarray, v_min: np.ndarray, c_rate: float, z_min: float,
-                 horizon_s: float, paper_soc_limit: bool, emf_h: np.ndarray, r_h: np.ndarray,
-                 limits: np.ndarray) -> None:
-    """Each cell's three current limits (rows of `limits`, as LIMIT_NAMES; the voltage one
-    from the ECM), and the EMF and resistance it shows at the end of the horizon."""
-    for k in range(z.size):
-        e1 = np.exp(-horizon_s / (r1[k] * c1[k]))
-        e2 = np.exp(-horizon_s / (r2[k] * c2[k]))
-        emf_h[k] = ocv_v[k] - v_c1[k] * e1 - v_c2[k] * e2  # the RC voltages decay
-        r_h[k] = (r0[k] + r1[k] * (1.0 - e1) + r2[k] * (1.0 - e2)) * resistance_factor[k]
-        limits[0, k] = c_rate * q[k]
-        margin = np.maximum(z[k] - 3.0 * z_sigma[k] - z_min, 0.0)
-        if paper_soc_limit:
-            limits[1, k] = margin * c_rate * q[k]
-        else:
-            limits[1, k] = margin * 3600.0 * q[k] / (eta * horizon_s)
-        limits[2, k] = np.maximum((emf_h[k] - v_min[k]) / r_h[k], 0.0)
-
-
-@compiled()
-def _first_lowest(values: np.ndarray) -> int:
-    """np.argmin (the first of equal values; the first NaN if there is one) written out:
-    numba's own adds ~0.4 s per array layout to the first compile."""
-    best = 0
-    for i in range(1, values.size):
-        if values[best] != values[best]:
-            break
-        if values[i] < values[best] or values[i] != values[i]:
-            best = i
-    return best
-
-
-@compiled("int64(float64[:, ::1], int64[::1], float64[::1])")
-def _binding_limits(limits: np.ndarray, which: np.ndarray, cell_i: np.ndarray) -> int:
-    """Per cell the limit that binds (its row, the first of equal ones) and its current;
-    returns the weakest cell, the one whose current is the lowest (the first of equal)."""
-    for k in range(cell_i.size):
-        which[k] = _first_lowest(limits[:, k])
-        cell_i[k] = limits[which[k], k]
-    return _first_lowest(cell_i)
 
 
 def _pulse_limit(rate_c: np.ndarray, drop_v: np.ndarray, q_ah: float, v_now: float,

@@ -60,6 +60,13 @@ def _reference_step():
     return ReferenceCellEkf
 
 
+class GenericPathEkf(CellEkf):
+    """CellEkf under another name: PackEstimator takes its compiled per-sample path
+    (CellEkf.step_pack, the SOP's compiled inputs) only for CellEkf itself, so this runs the
+    update as it was before that path: the compiled step, then the sibling check, the
+    readout and the SOP's inputs from Python."""
+
+
 def best_rates(run_once, filters: dict) -> dict:
     """{name: best cell-steps per CPU-second} of run_once(filter_class) -> (cell-steps,
     CPU s), the filters taking turns in every repeat so that both see the same load."""
@@ -169,9 +176,13 @@ def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float |
     reference = _reference_step()
     if reference is not None:
         filters = {"numpy": reference, "compiled": CellEkf}
+    update = update_throughput(spec, sensor, seed, {**filters, "generic": GenericPathEkf})
     rows = [
         (f"one {spec.ns}-cell pack: PackEstimator.update (incl. SOP)", "cell_steps_per_s",
-         update_throughput(spec, sensor, seed, filters), True),
+         {k: v for k, v in update.items() if k != "generic"}, True),
+        ("  the same, its generic path (the update before step_pack)",
+         "generic_path_cell_steps_per_s",
+         {"compiled": update["generic"]}, False),
         (f"one {spec.ns}-cell pack: EKF step", "ekf_step_cell_steps_per_s",
          throughput(spec, spec.ns, filters), True),
         ("batched EKF step, 64 cells", "batched_64_cells_cell_steps_per_s",

@@ -15,11 +15,19 @@ import numpy as np
 import pytest
 
 from battery.ekf import CellEkf
-from battery.ekf_kernel import drift_from_siblings, evaluate_table, step_cells
+from battery.ekf_kernel import (
+    binding_limits,
+    cell_limits,
+    drift_from_siblings,
+    evaluate_table,
+    first_lowest,
+    sop_inputs,
+    step_cells,
+    step_pack,
+)
 from battery.estimator import PackEstimator
 from battery.measurement import Measurement
 from battery.pack import load_pack_spec
-from battery.sop import _binding_limits, _cell_limits, _first_lowest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -51,21 +59,59 @@ def test_the_step_takes_what_the_numpy_step_took_with_the_same_numbers(spec):
             other.step(0.1, current, current, tuple(v.tolist()), tuple(mask.tolist()))
         np.testing.assert_array_equal(other.x, plain.x)
         np.testing.assert_array_equal(other.p, plain.p)
-    for function in (step_cells, evaluate_table, drift_from_siblings, _cell_limits,
-                     _binding_limits):
+    for function in (step_cells, evaluate_table, drift_from_siblings, cell_limits,
+                     binding_limits, step_pack, sop_inputs):
         assert len(function.signatures) == 1, function
 
 
 def test_the_first_live_sample_compiles_nothing(spec):
     """Compiled at import: a new estimator's first samples (every mode) find the machine
     code there; numba would otherwise add signatures as it compiled them."""
-    before = {f: len(f.overloads) for f in (step_cells, evaluate_table, drift_from_siblings)}
+    before = {f: len(f.overloads) for f in (step_cells, evaluate_table, drift_from_siblings,
+                                            step_pack, sop_inputs, cell_limits, binding_limits)}
     for current, cells in ((10.0, [3.9, 3.91, 3.9, 3.89]), (10.0, None), (None, [3.9] * 4)):
         est = PackEstimator(spec, initial_soc=0.8)
         for k in range(3):
             est.update(Measurement(0.1 * k, current, cells, 15.6))
         assert est.estimate is not None and np.isfinite(est.estimate.soc)
     assert {f: len(f.overloads) for f in before} == before
+
+
+def test_the_packed_step_is_the_step_then_the_sibling_check_and_the_readout(spec):
+    """CellEkf.step_pack (PackEstimator's per-sample call) gives step's x and P, the sibling
+    check's drift and findings, the cells' SOC and sigma and np.argmin's weakest cell, to
+    the bit: masked cells, a cell drifting apart, with and without the check."""
+    model = spec.cell_model()
+    packed = CellEkf(model, np.full(4, 0.8), np.full(4, 0.1), None, True, True, True, True)
+    plain = CellEkf(model, np.full(4, 0.8), np.full(4, 0.1), None, True, True, True, True)
+    rng = np.random.default_rng(5)
+    drift, found, newly = np.zeros(4), np.zeros(4, bool), np.zeros(4, bool)
+    want_drift, want_found, want_newly = drift.copy(), found.copy(), newly.copy()
+    readout = np.empty((2, 4))
+    total = 0
+    for k in range(300):
+        v = 3.9 + 0.01 * rng.standard_normal(4) - 0.002 * k * (np.arange(4) == 1)
+        mask = rng.random(4) > 0.2
+        dt, i_prev, i_now = 0.05 + 0.2 * rng.random(), 12.0 + k % 3, 12.0 + (k + 1) % 3
+        compare = k % 50 != 7
+        before = packed.x
+        weakest, count = packed.step_pack(dt, i_prev, i_now, v, mask,
+                                          (drift, 30.0, 0.25, found, newly) if compare else None,
+                                          readout)
+        plain.step(dt, i_prev, i_now, v, mask)
+        want_count = drift_from_siblings(plain.normalized_innovation, mask, want_drift,
+                                         min(1.0, dt / 30.0), 0.25, want_found,
+                                         want_newly) if compare else 0
+        assert packed.x is not before  # new arrays every step, as step's
+        np.testing.assert_array_equal(packed.x, plain.x)
+        np.testing.assert_array_equal(packed.p, plain.p)
+        np.testing.assert_array_equal(packed.normalized_innovation, plain.normalized_innovation)
+        np.testing.assert_array_equal(readout, [plain.soc, plain.soc_sigma])
+        assert weakest == int(np.argmin(plain.soc)) and count == want_count
+        np.testing.assert_array_equal(drift, want_drift)
+        np.testing.assert_array_equal(found, want_found)
+        total += count
+    assert total >= 1 and found[1]  # the drifting cell was found
 
 
 def test_first_lowest_is_numpys_argmin():
@@ -76,8 +122,8 @@ def test_first_lowest_is_numpys_argmin():
               for _ in range(200)]
     for values in cases:
         a = np.array(values, dtype=float)
-        assert _first_lowest(a) == int(np.argmin(a)), values
-        assert _first_lowest(a[::-1]) == int(np.argmin(a[::-1])), values  # strided
+        assert first_lowest(a) == int(np.argmin(a)), values
+        assert first_lowest(a[::-1]) == int(np.argmin(a[::-1])), values  # strided
 
 
 def _can_mount_read_only() -> bool:
@@ -124,3 +170,33 @@ def test_a_read_only_install_with_a_read_only_home_still_caches(tmp_path, packag
     cached, folder, read_only = run.stdout.split()
     assert read_only == "True"  # the package's folder could not be written
     assert cached == "True" and folder == str(tmp / f"eepp-numba-cache-{os.getuid()}")
+
+
+def test_the_estimators_sop_reads_the_filters_state_as_its_properties_say(spec):
+    """PackEstimator's SOP of a CellEkf (its state and table read by the compiled
+    sop_inputs) is battery.sop.discharge_limits of the filter's properties (SOC, sigma,
+    physical RC voltages, resistance factor, OCV bias, true current) through the cell
+    model's own ECM and OCV curve."""
+    from battery.sop import discharge_limits
+
+    rng = np.random.default_rng(2)
+    for soc_limit in ("paper", "horizon"):
+        est = PackEstimator(spec, initial_soc=0.6, soc_limit=soc_limit)
+        for k in range(120):
+            current = 5.0 + 25.0 * (k % 40 > 20)
+            cells = (3.85 - 0.002 * current + 0.005 * rng.standard_normal(4)).tolist()
+            est.update(Measurement(0.1 * k, current, cells, None))
+        f = est.filter
+        assert isinstance(f, CellEkf)
+        got = est.sop
+        want = discharge_limits(
+            f.model, f.soc, f.soc_sigma, f.v_c1, f.v_c2, c_rate=spec.c_rate,
+            v_min_v=np.asarray(spec.v_min_v), v_max_v=np.asarray(spec.v_max_v),
+            z_min=spec.z_min, horizon_s=est.horizon_s, soc_limit=soc_limit,
+            resistance_factor=f.resistance_factor,
+            ocv_bias_v=f.x[:, f.state_names.index("ocv_bias")],
+            current_a=est.estimate.current_a + f.current_offset_a)
+        assert got.cell_limit == want.cell_limit and got.weakest_cell == want.weakest_cell
+        np.testing.assert_allclose(got.cell_current_a, want.cell_current_a, rtol=1e-12)
+        np.testing.assert_allclose([got.current_a, got.power_w], [want.current_a, want.power_w],
+                                   rtol=1e-12)
