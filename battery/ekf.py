@@ -301,7 +301,7 @@ class CellEkf:
         self.x[:, 2] = soc0
         self.p = np.zeros((n, n_x, n_x)) + np.diag(p0)
         self.p[:, 2, 2] = np.asarray(soc_sigma0, float) ** 2
-        lookup = CellLookup(model, ocv_curves=ocv_curves)
+        self.lookup = lookup = CellLookup(model, ocv_curves=ocv_curves)
         # what the compiled step takes after its inputs (battery.ekf_kernel.step_cells):
         # the table, -eta / (3600 Q), the random walks and bounds, the optional states, the
         # noise, and the OCV bias's walk: per second, and per |dz| max(1, (bias / 2

@@ -301,7 +301,9 @@ class PackEstimator:
             float(np.mean(self._capacity_factor)))
         self._sop_lookups = [CellLookup(self._sop_model, ocv_curves=[c] * self._sop_model.n)
                              for c in curves] if curves is not None else []
-        self._sop_lookup = CellLookup(self._sop_model)
+        # (a CellEkf of every cell has the SOP's table already: the same model, its own curve)
+        self._sop_lookup = self._packed.lookup if self._packed is not None \
+            else CellLookup(self._sop_model)
 
     def _first_soc(self, curve: OcvCurve, model: CellModel, v: np.ndarray, m: Measurement,
                    current: float, ecm: EcmValues, vc_ss: np.ndarray
