@@ -95,32 +95,51 @@ def evaluate_table(table: np.ndarray, edges: np.ndarray, origin: np.ndarray, n_c
 
 @compiled()
 def predicted_covariance(f: np.ndarray, p: np.ndarray, b: np.ndarray, current_var: float,
-                         q: np.ndarray, out: np.ndarray) -> None:
+                         q: np.ndarray, out: np.ndarray, fp: np.ndarray) -> None:
     """out = F P F^T + var_i B B^T + diag(q): the prior's doubt carried over the step, the
-    current sensor's noise entering through B, the states' random walks."""
+    current sensor's noise entering through B, the states' random walks (fp: room for F P,
+    allocated once per step rather than per cell)."""
     n = p.shape[0]
-    fp = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            fp[i, j] = 0.0
     for i in range(n):
         for k in range(n):
             if f[i, k] != 0.0:  # F is the identity but for a few entries
                 for j in range(n):
                     fp[i, j] += f[i, k] * p[k, j]
+    # (F P) F^T: a column of it whose row of F is the identity's is F P's own column (the
+    # full sum would add only zeros to it); one test per row, not one per term (a branch in
+    # the sum's loop made the step slower)
+    for j in range(n):
+        identity = True
+        for k in range(n):
+            if f[j, k] != (1.0 if k == j else 0.0):
+                identity = False
+        if identity:
+            for i in range(n):
+                out[i, j] = fp[i, j]
+        else:
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += fp[i, k] * f[j, k]
+                out[i, j] = acc
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += fp[i, k] * f[j, k]
-            out[i, j] = acc + current_var * b[i] * b[j]
+            out[i, j] += current_var * b[i] * b[j]
         out[i, i] += q[i]
 
 
 @compiled()
 def fuse_voltage(x: np.ndarray, p: np.ndarray, h: np.ndarray, innovation: float,
-                 variance: float) -> float:
+                 variance: float, pht: np.ndarray) -> float:
     """The scalar measurement update of one cell in place (innovation = predicted minus
-    measured voltage); returns the innovation's variance S = H P H^T + R."""
+    measured voltage); returns the innovation's variance S = H P H^T + R (pht: room for
+    P H^T)."""
     n = x.size
-    pht = np.zeros(n)
+    for i in range(n):
+        pht[i] = 0.0
     for i in range(n):
         for j in range(n):
             pht[i] += p[i, j] * h[j]
@@ -206,6 +225,8 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
     q = np.empty(n)
     h = np.empty(n)
     prior = np.empty((n, n))
+    fp = np.empty((n, n))
+    pht = np.empty(n)
     for c in range(n_cells):
         xc, pc = x[c], p[c]
         true_offset = xc[offset] if offset != NONE else 0.0
@@ -247,7 +268,7 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
         for i in range(n):  # (not prior[...] = pc: numba's array copy adds ~6 s to the compile)
             for j in range(n):
                 prior[i, j] = pc[i, j]
-        predicted_covariance(f, prior, b, current_sigma * current_sigma, q, pc)
+        predicted_covariance(f, prior, b, current_sigma * current_sigma, q, pc, fp)
         xc[V_C1] = a1 * xc[V_C1] + b[V_C1] * i_prev
         xc[V_C2] = a2 * xc[V_C2] + b[V_C2] * i_prev
         xc[SOC] = z_pred
@@ -273,7 +294,7 @@ def step_cells(x: np.ndarray, p: np.ndarray, dt: float, current_prev: np.ndarray
         variance = voltage_var + (scale * r0 * current_sigma) ** 2
         if measured[c]:
             innovation = predicted - voltage[c]
-            s = fuse_voltage(xc, pc, h, innovation, variance)
+            s = fuse_voltage(xc, pc, h, innovation, variance, pht)
             normalized_innovation[c] = innovation / math.sqrt(s)
             innovation_variance[c] = s
         else:  # the voltage (maybe NaN) is not read: that filter only predicts
