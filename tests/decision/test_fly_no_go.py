@@ -1,5 +1,7 @@
 """`eepp fly` and the flight driver refuse to arm a mission the pack cannot fly with the
-reserve (the built-in vehicle at --initial-soc 0.3, MAVLink over UDP), unless overridden."""
+reserve (the built-in vehicle at --initial-soc 0.3, MAVLink over UDP), unless overridden;
+overridden with auto-return, the driver flies home at the point of no return, and the
+recording of that flight, read back, says where the point was crossed."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from gcs.decision.live import FlightDecision
 from gcs.errors import UserError
 from gcs.link import events as ev
 from gcs.live.driver import FlightDriver
+from planner.mission import Mission
 from planner.profile import load_profile
 from tests.conftest import free_udp_port
 from tests.gcs.helpers import (
@@ -81,12 +84,20 @@ async def _auto_return(tmp_path, mission, obstacle_map=None, initial_soc=0.62):
     return driver, summary
 
 
+@pytest.fixture(scope="module")
+def flown_home(tmp_path_factory) -> tuple[FlightDriver, dict, Mission]:
+    """A 500 m mission at 62 %: auto-return turns for home at the point of no return (read
+    by the test of the return and by the test of its recording read back)."""
+    mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
+    driver, summary = asyncio.run(_auto_return(tmp_path_factory.mktemp("auto"), mission))
+    return driver, summary, mission
+
+
 @pytest.mark.slow
-def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
+def test_auto_return_flies_home_at_the_point_of_no_return(flown_home):
     from planner.geo import LocalFrame
 
-    mission = short_mission([(0, 250), (250, 250)], alt_m=20.0)
-    driver, summary = asyncio.run(_auto_return(tmp_path, mission))
+    driver, summary, mission = flown_home
     assert summary["outcome"].startswith("returned home at the point of no return"), driver.messages
     assert any("point of no return" in m for m in driver.messages)
     # nothing in the way: the straight way home the PNR priced is uploaded, not the vehicle's RTL
@@ -98,6 +109,26 @@ def test_auto_return_flies_home_at_the_point_of_no_return(tmp_path):
     s = driver.state
     x, y = LocalFrame(mission.home_lat, mission.home_lon).to_local(s.lat_deg, s.lon_deg)
     assert (x * x + y * y) ** 0.5 < 10.0, "landed away from home"
+
+
+@pytest.mark.slow
+def test_pnr_track_of_a_recorded_flight(flown_home):
+    """The point of no return over the recording (gcs.logs.read_flight, its sidecar): the
+    track says it was crossed, and where (a pack too weak for the mission)."""
+    from gcs.decision.replay import mission_from_sidecar, pnr_track
+    from gcs.logs import read_flight
+
+    driver, _, mission = flown_home
+    series = read_flight(driver.recording_path)
+    assert mission_from_sidecar(series.sidecar).items[-1].command == mission.items[-1].command
+    track = pnr_track(series)
+    assert len(track.t_s) > 20
+    assert track.crossed_at is not None, "a pack this weak crosses the point of no return"
+    k = track.crossed.index(True)
+    assert all(not c for c in track.crossed[:k])
+    assert track.figures()["pnr_crossed"] is True
+    with pytest.raises(UserError, match="no mission"):
+        mission_from_sidecar({})
 
 
 def test_eepp_fly_bad_reserve_and_wind_are_one_line(tmp_path):
