@@ -1,13 +1,16 @@
 """The built-in vehicle seen through MAVSDK 4.x, exactly as the app talks to PX4.
 
-Every test starts its own vehicle process on its own UDP port (tests/vehicle.py) and runs
-it faster than real time; every wait is bounded.
+Every test that arms starts its own vehicle process on its own UDP port (tests/vehicle.py);
+the tests that only look and transfer missions on the ground share one (each upload replaces
+the vehicle's mission; none arms or changes its mode). All run it faster than real time;
+every wait is bounded.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Iterator
 
 import pytest
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
@@ -16,14 +19,24 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync, MissionRawError,
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 
 from tests.sitl.client import HOME, autopilot, first, raw_mission, same_items, zigzag
-from tests.vehicle import free_udp_port, running_vehicle
+from tests.vehicle import VehicleProcess, free_udp_port, running_vehicle
 
 pytestmark = pytest.mark.timeout(90)
 
 
-async def test_discovered_as_a_px4_quadrotor_holding_with_health_ok():
+@pytest.fixture(scope="class")
+def on_the_ground() -> Iterator[VehicleProcess]:
+    """One vehicle for TestOnTheGround, each test connecting its own MAVSDK to it in turn (a
+    class, not the module: an idle vehicle at 10x left running beside the flights costs CPU)."""
     with running_vehicle(speed=10) as v:
-        async with autopilot(v.url) as system:
+        yield v
+
+
+class TestOnTheGround:
+    """Looked at and given missions on the ground, never armed: one vehicle for all."""
+
+    async def test_discovered_as_a_px4_quadrotor_holding_with_health_ok(self, on_the_ground: VehicleProcess):
+        async with autopilot(on_the_ground.url) as system:
             tel = TelemetryAsync(system)
             mode = await first(tel.subscribe_flight_mode(), lambda m: True, 5)
             assert mode == FlightMode.HOLD
@@ -33,28 +46,24 @@ async def test_discovered_as_a_px4_quadrotor_holding_with_health_ok():
             assert home.latitude_deg == pytest.approx(HOME[0], abs=1e-7)
             assert home.absolute_altitude_m == pytest.approx(HOME[2], abs=0.01)
 
-
-async def test_twenty_waypoints_round_trip_with_mission_raw():
-    items = raw_mission(zigzag(20), takeoff=False, land=False)
-    assert len(items) == 20
-    with running_vehicle(speed=10) as v:
-        async with autopilot(v.url) as system:
+    async def test_twenty_waypoints_round_trip_with_mission_raw(self, on_the_ground: VehicleProcess):
+        items = raw_mission(zigzag(20), takeoff=False, land=False)
+        assert len(items) == 20
+        async with autopilot(on_the_ground.url) as system:
             raw = MissionRawAsync(system)
             await raw.upload_mission(items)
             assert same_items(await raw.download_mission(), items)
 
-
-async def test_twenty_waypoints_round_trip_with_the_mission_plugin():
-    points = zigzag(20)
-    plan = MissionPlan([
-        MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=15.0, speed_m_s=4.0,
-                    is_fly_through=True, gimbal_pitch_deg=math.nan, gimbal_yaw_deg=math.nan,
-                    camera_action=MissionItem.CameraAction.NONE, loiter_time_s=math.nan,
-                    camera_photo_interval_s=math.nan, acceptance_radius_m=2.0, yaw_deg=math.nan,
-                    camera_photo_distance_m=math.nan, vehicle_action=MissionItem.VehicleAction.NONE)
-        for lat, lon in points])
-    with running_vehicle(speed=10) as v:
-        async with autopilot(v.url) as system:
+    async def test_twenty_waypoints_round_trip_with_the_mission_plugin(self, on_the_ground: VehicleProcess):
+        points = zigzag(20)
+        plan = MissionPlan([
+            MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=15.0, speed_m_s=4.0,
+                        is_fly_through=True, gimbal_pitch_deg=math.nan, gimbal_yaw_deg=math.nan,
+                        camera_action=MissionItem.CameraAction.NONE, loiter_time_s=math.nan,
+                        camera_photo_interval_s=math.nan, acceptance_radius_m=2.0, yaw_deg=math.nan,
+                        camera_photo_distance_m=math.nan, vehicle_action=MissionItem.VehicleAction.NONE)
+            for lat, lon in points])
+        async with autopilot(on_the_ground.url) as system:
             mission = MissionAsync(system)
             await mission.upload_mission(plan)
             back = await mission.download_mission()
