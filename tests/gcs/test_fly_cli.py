@@ -269,7 +269,10 @@ def test_a_battery_failsafe_landing_ends_the_flight(tmp_path):
     `eepp fly` says the flight ended before the mission did (it used to wait for a mission
     end that never came)."""
     mission = mission_file(tmp_path, [(0, 1000), (1000, 1000), (1000, 0)])
-    r = eepp("fly", str(mission), "--speed", "20", "--sitl-arg=--initial-soc=0.22", "--json",
+    # 18 %: 3 points above BAT_LOW_THR (15 %, below it arming is refused), a margin for the
+    # ground wait on a loaded machine; the flight down to BAT_CRIT_THR (7 %) and the landing
+    # is 150 vehicle s from 17 %, 200 from 22 % (the failsafe is what is tested, not how long)
+    r = eepp("fly", str(mission), "--speed", "20", "--sitl-arg=--initial-soc=0.18", "--json",
              "--override-no-go", "--record-dir", str(tmp_path / "rec"), timeout=150)  # fmt: skip
     assert r.returncode == 1, r.stderr
     summary = json.loads(r.stdout.strip().splitlines()[-1])
