@@ -14,7 +14,10 @@ capacity_ah = (x_100 - x_0) Q_negative from `get_min_max_stoichiometries`.
 
 Every run is cached for the session (lru_cache), and a flight also on disk for the test
 run's other xdist workers (RUN_CACHE, set by tests/battery/conftest.py): a flight takes
-5-20 s, and the fit and SOP tests fly the same ones.
+2-8 s, and the fit and SOP tests fly the same ones. Every flight is one built model
+(_chunk_simulation, compiled to C once: about 6 s of gcc on the first flight of a machine),
+every hold from rest one per temperature and every hold after a flight one for all flights:
+a PyBaMM model costs about 2 s to build, a solve of it ms to s.
 """
 
 from __future__ import annotations
@@ -230,7 +233,11 @@ def held_current(t: np.ndarray, i: np.ndarray) -> pybamm.Interpolant:
 
 
 HOLD_RAMP_S = 1e-6  # a held current steps to the next sample over its last microsecond
-CHUNK_SAMPLES = 10  # samples per solver step of solve_held_current
+# samples per solver step of solve_held_current: 20 against 10, a 12-min flight 6.2 s ->
+# 3.9-4.6 s, its voltages within 13 uV (rtol 1e-6); 30 and 80 put whole samples on the
+# wrong current (at 30 every ~10th sample: rounding in CasADi's interpolants, not found),
+# which the check in solve_held_current catches
+CHUNK_SAMPLES = 20
 CHUNK_NAMES = tuple(f"Chunk current {k} [A]" for k in range(CHUNK_SAMPLES + 1))
 
 
@@ -297,6 +304,9 @@ def solve_held_current(t: np.ndarray, i: np.ndarray, initial_soc: float) -> pyba
         sol = sim.step(n * dt, t_eval=np.array([0.0, n * dt]), t_interp=np.arange(n + 1) * dt,
                        inputs=inputs, starting_solution=sol)
         start += n
+    (held_a,) = sampled(sol, "Current [A]")
+    if held_a.size != i.size or np.max(np.abs(held_a - i)) > 1e-6 * max(1.0, np.max(np.abs(i))):
+        raise RuntimeError("solve_held_current: PyBaMM's current is not the held samples'")
     return sol
 
 
