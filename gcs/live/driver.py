@@ -47,6 +47,7 @@ log = logging.getLogger(__name__)
 READY_TIMEOUT_S = 20.0  # a vehicle that has just booted needs a GPS fix and a home first
 DISARM_AFTER_LANDING_S = 3.0  # vehicle seconds on the ground, armed, before we disarm
 UNACKNOWLEDGED_WAIT_S = 3.0  # how long a command's effect may take to show
+CLOCK_WAIT_S = 2.0  # for the first timestamped telemetry after connecting (a vehicle sends it at once)
 COMMAND_ATTEMPTS = 3
 HOLD_SETTLE_S = 0.5
 # before the way home is planned: Hold brakes a multirotor from cruise in a few seconds
@@ -428,6 +429,8 @@ class FlightDriver:
             texts_before = state.status_total
             if self.fence is not None:  # first: the vehicle checks the mission against it
                 await self._upload_fence(link)
+            if state.vehicle_s is None:  # just connected: the turn-around is timed on its clock
+                await self._shows(lambda s: s.vehicle_s is not None, CLOCK_WAIT_S)
             sent_at = state.vehicle_s
             report = await link.upload(mission, moved)
             if sent_at is not None and state.vehicle_s is not None and self._returning_home is None:
