@@ -389,6 +389,55 @@ def binding_limits(limits: np.ndarray, which: np.ndarray, cell_i: np.ndarray) ->
 
 
 
+@compiled()
+def numpy_sum(a: np.ndarray) -> float:
+    """np.sum of a float64 vector in numpy's order (pairwise: 8 partial sums, then the
+    rest), so that a compiled sum gives numpy's last bit; exactly numpy's up to 128 values
+    (beyond, numpy splits into halves first: within rounding)."""
+    n = a.size
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += a[i]
+        return total
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[j]
+    for i in range(8, n - n % 8, 8):
+        for j in range(8):
+            r[j] += a[i + j]
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for i in range(n - n % 8, n):
+        total += a[i]
+    return float(total)
+
+
+@compiled("Tuple((float64, float64, int64))(float64[:, ::1], int64[::1], float64[::1], float64[::1], "
+          "float64[::1], float64[::1], float64[::1], boolean)")
+def pack_limits(limits: np.ndarray, which: np.ndarray, cell_i: np.ndarray, emf_h: np.ndarray,
+                r_h: np.ndarray, v_max: np.ndarray, v_t: np.ndarray,
+                v_t_given: bool) -> tuple[float, float, int]:
+    """battery.sop.discharge_limits_from_ecm's pack limits from its cells' (cell_limits):
+    binding_limits into which and cell_i, the pack current (the weakest cell's), each cell's
+    voltage at the horizon (v_t: the ECM's, emf_h - r_h i, unless `v_t_given`) and the pack
+    power, min(N min_k(v_max_k C_rate Q_k), sum_k i v_t,k) and at least 0, as numpy and
+    Python gave them. Returns (the pack current, the pack power, the weakest cell)."""
+    n = cell_i.size
+    weakest = binding_limits(limits, which, cell_i)
+    i_pack = cell_i[weakest]
+    power = np.empty(n)
+    rated = v_max[0] * limits[0, 0]
+    for k in range(n):
+        if not v_t_given:
+            v_t[k] = emf_h[k] - r_h[k] * i_pack
+        power[k] = i_pack * v_t[k]
+        rated = np.minimum(rated, v_max[k] * limits[0, k])  # NaN wins, as in np.min
+    p_sum = numpy_sum(power)
+    p_rated = n * rated
+    pack = p_sum if p_sum < p_rated else p_rated  # Python's min(p_rated, p_sum)
+    return i_pack, 0.0 if 0.0 > pack else pack, weakest  # and max(pack, 0.0)
+
+
 # step_pack: a CellEkf step as PackEstimator takes it (one current for every cell), and
 # PackEstimator's sibling check: (drift, window s, threshold, found, newly found)
 Siblings = tuple[np.ndarray, float, float, np.ndarray, np.ndarray]

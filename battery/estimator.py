@@ -46,7 +46,7 @@ from battery.measurement import Measurement
 from battery.ocv import OcvCurve
 from battery.ocv_bank import OcvBank, bank_tables
 from battery.pack import PackSpec
-from battery.sop import PulseResistance, SopResult, discharge_limits_from_ecm
+from battery.sop import PulseResistance, SopResult, discharge_limits_from_ecm, unchecked
 from battery.validate import fraction, non_negative, positive
 
 PER_CELL = "per_cell"
@@ -72,15 +72,6 @@ class PackEstimate:
     skipped_samples: int = 0
     missing_current_samples: int = 0
     flags: tuple[str, ...] = field(default=())
-
-    @classmethod
-    def published(cls, **fields: object) -> PackEstimate:
-        """`PackEstimate(**fields)` for every field given, without the frozen dataclass's
-        object.__setattr__ per field: the estimator publishes one per sample, and those 15
-        calls were ~6 us of a 4-cell pack's ~100 us update."""
-        estimate = object.__new__(cls)
-        estimate.__dict__.update(fields)
-        return estimate
 
     def as_dict(self) -> dict:
         return {
@@ -487,7 +478,8 @@ class PackEstimator:
             flags += ("current_held",)
         if self._any_unlike:
             flags += ("cell_unlike_siblings",)
-        self.estimate = PackEstimate.published(
+        self.estimate = unchecked(
+            PackEstimate,
             t_s=float(t_s),
             soc=cell_soc[weakest],
             soc_sigma=cell_sigma[weakest],

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from battery.cell import CellModel, CellParameters
-from battery.ekf_kernel import binding_limits, cell_limits
+from battery.ekf_kernel import binding_limits, cell_limits, pack_limits
 from battery.errors import BatteryInputError
 from battery.validate import fraction, increasing, positive, series
 
@@ -208,7 +208,6 @@ def discharge_limits_from_ecm(
     limits = np.empty((3, n))  # the rows follow LIMIT_NAMES
     cell_limits(q, eta, z, z_sigma, v_c1, v_c2, ocv_v, r0, r1, c1, r2, c2, rf, v_min, c_rate,
                  z_min, horizon_s, soc_limit == "paper", emf_h, r_h, limits)
-    i_c = limits[0]
     use_pulse = pulse is not None and abs(pulse.horizon_s - horizon_s) < 1e-9
     if use_pulse:
         assert pulse is not None
@@ -218,21 +217,19 @@ def discharge_limits_from_ecm(
         for k, (c, d) in enumerate(tables):
             limits[2, k] = max(_pulse_limit(c, d, float(q[k]), float(v_now[k]), float(i_now[k]),
                                             float(v_min[k])), 0.0)
-    which, cell_i = np.empty(n, dtype=np.int64), np.empty(n)
-    weakest = binding_limits(limits, which, cell_i)
-    i_pack = float(cell_i[weakest])
-    if use_pulse:
-        v_t = np.array([vn - _piecewise(i_pack / qk, c, d) + _piecewise(i0 / qk, c, d)
-                        for vn, i0, qk, (c, d) in zip(v_now.tolist(), i_now.tolist(),
-                                                       q.tolist(), tables, strict=True)])
-    else:
-        v_t = emf_h - r_h * i_pack
-    p_sum = float((i_pack * v_t).sum())
-    p_rated = n * float((v_max_v * i_c).min())
+    which, cell_i, v_t = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+    if use_pulse:  # the pack current first: the cells' drops at it are the pulse table's
+        i_pack = float(cell_i[binding_limits(limits, which, cell_i)])
+        v_t[:] = [vn - _piecewise(i_pack / qk, c, d) + _piecewise(i0 / qk, c, d)
+                  for vn, i0, qk, (c, d) in zip(v_now.tolist(), i_now.tolist(), q.tolist(),
+                                                tables, strict=True)]
+    i_pack, power, weakest = pack_limits(limits, which, cell_i, emf_h, r_h,
+                                         _per_cell(v_max_v, n), v_t, use_pulse)
     cell_limit = tuple(LIMIT_NAMES[k] for k in which.tolist())
-    return SopResult(
+    return unchecked(
+        SopResult,
         current_a=i_pack,
-        power_w=max(min(p_rated, p_sum), 0.0),
+        power_w=power,
         weakest_cell=weakest,
         limit=cell_limit[weakest],
         cell_current_a=cell_i,
@@ -240,6 +237,18 @@ def discharge_limits_from_ecm(
         horizon_s=horizon_s,
         resistance=PULSE if use_pulse else ECM,
     )
+
+
+_T = TypeVar("_T")
+
+
+def unchecked(cls: type[_T], **fields: object) -> _T:
+    """`cls(**fields)` of a frozen dataclass given every field, without its
+    object.__setattr__ per field: the estimator makes one a sample (its estimate) and one a
+    second (its SOP), where those calls were ~6 us of a 4-cell pack's ~40 us update."""
+    made = object.__new__(cls)
+    made.__dict__.update(fields)
+    return made
 
 
 def _per_cell(value: np.ndarray | float, n: int) -> np.ndarray:

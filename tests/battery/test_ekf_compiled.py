@@ -21,6 +21,8 @@ from battery.ekf_kernel import (
     drift_from_siblings,
     evaluate_table,
     first_lowest,
+    numpy_sum,
+    pack_limits,
     sop_inputs,
     step_cells,
     step_pack,
@@ -60,7 +62,7 @@ def test_the_step_takes_what_the_numpy_step_took_with_the_same_numbers(spec):
         np.testing.assert_array_equal(other.x, plain.x)
         np.testing.assert_array_equal(other.p, plain.p)
     for function in (step_cells, evaluate_table, drift_from_siblings, cell_limits,
-                     binding_limits, step_pack, sop_inputs):
+                     binding_limits, step_pack, sop_inputs, pack_limits):
         assert len(function.signatures) == 1, function
 
 
@@ -68,7 +70,8 @@ def test_the_first_live_sample_compiles_nothing(spec):
     """Compiled at import: a new estimator's first samples (every mode) find the machine
     code there; numba would otherwise add signatures as it compiled them."""
     before = {f: len(f.overloads) for f in (step_cells, evaluate_table, drift_from_siblings,
-                                            step_pack, sop_inputs, cell_limits, binding_limits)}
+                                            step_pack, sop_inputs, cell_limits, binding_limits,
+                                            pack_limits)}
     for current, cells in ((10.0, [3.9, 3.91, 3.9, 3.89]), (10.0, None), (None, [3.9] * 4)):
         est = PackEstimator(spec, initial_soc=0.8)
         for k in range(3):
@@ -112,6 +115,15 @@ def test_the_packed_step_is_the_step_then_the_sibling_check_and_the_readout(spec
         np.testing.assert_array_equal(found, want_found)
         total += count
     assert total >= 1 and found[1]  # the drifting cell was found
+
+
+def test_the_compiled_sum_is_numpys_to_the_bit():
+    """numpy_sum (the SOP's pack power) adds in np.sum's order: 8 partial sums from 8 values on."""
+    rng = np.random.default_rng(4)
+    for n in [*range(1, 41), 64, 127, 128]:
+        for _ in range(200):
+            a = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 3, n)
+            assert numpy_sum(a) == np.sum(a), n
 
 
 def test_first_lowest_is_numpys_argmin():
