@@ -164,16 +164,17 @@ def ecm_cases(spec: PackSpec, seed: int = 0, minutes: float = 6.0
     """
     rng = np.random.default_rng(seed)
     z0 = float(rng.uniform(0.75, 1.0))
+    matched = _ecm_truth(spec, seed, minutes, z0)  # one truth for the three sensors
     cases: list[tuple[str, PackTrace, dict[str, Any]]] = [
-        ("matched", _ecm_truth(spec, seed, minutes, z0), {}),
+        ("matched", matched, {}),
         ("resistance +30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=1.3)), {}),
         ("resistance -30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=0.7)), {}),
         ("capacity -20 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(capacity=0.8)), {}),
         ("start under load, 1C", _ecm_truth(spec, seed, minutes + 1.0, z0, current_c=1.0),
          {"start_s": 60.0}),
-        ("voltage noise 5 mV", _ecm_truth(spec, seed, minutes, z0),
+        ("voltage noise 5 mV", matched,
          {"sensor": SensorNoise(0.005, DEFAULT_SENSOR.current_sigma_a, 0.0, 0.2)}),
-        ("current offset +50 mA", _ecm_truth(spec, seed, minutes, z0),
+        ("current offset +50 mA", matched,
          {"sensor": SensorNoise(DEFAULT_SENSOR.cell_voltage_sigma_v,
                                 DEFAULT_SENSOR.current_sigma_a, 0.05, 0.2)}),
     ]
