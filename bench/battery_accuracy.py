@@ -180,7 +180,7 @@ def throughput_section(spec, sensor: SensorNoise, seed: int, batch_rate: float |
     rows = [
         (f"one {spec.ns}-cell pack: PackEstimator.update (incl. SOP)", "cell_steps_per_s",
          {k: v for k, v in update.items() if k != "generic"}, True),
-        ("  the same, its generic path (the update before step_pack)",
+        ("  the same, its generic path (no step_pack, no sop_inputs)",
          "generic_path_cell_steps_per_s",
          {"compiled": update["generic"]}, False),
         (f"one {spec.ns}-cell pack: EKF step", "ekf_step_cell_steps_per_s",
