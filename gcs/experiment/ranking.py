@@ -24,8 +24,9 @@ from gcs.errors import UserError
 from gcs.experiment.maps import random_map, to_obstacle_map
 from gcs.experiment.planning import PlannedExperiment, plan_map
 from gcs.experiment.results import ROUTES, FlightResult
-from gcs.experiment.runner import NOT_FLOWN, ExperimentConfig, make_jobs, run_jobs
+from gcs.experiment.runner import ExperimentConfig, make_jobs, run_jobs
 from gcs.experiment.stats import percent_difference
+from gcs.experiment.workers import NOT_FLOWN
 from planner.errors import PlanError
 from planner.profile import load_profile
 

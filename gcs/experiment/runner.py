@@ -4,22 +4,16 @@ For each repeat r the two routes are flown under the same conditions (vehicle se
 wind speed/direction drawn from r), so SPP and EEPP are compared pair by pair. Each flight
 runs in a worker process: it starts the built-in vehicle (`python -m sitl`), flies the
 mission through `MavsdkLink` with the live estimator, records a .tlog, and analyses the
-recording; `jobs` flights run at the same time.
+recording; `jobs` flights run at the same time, each worker process flying one after another.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
-import multiprocessing
-import os
-import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from multiprocessing.connection import Connection
-from multiprocessing.context import SpawnProcess
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +25,7 @@ from gcs.experiment.flown import analyse_recording
 from gcs.experiment.planning import PlannedExperiment, plan_experiment
 from gcs.experiment.results import ROUTES, ExperimentResult, FlightResult
 from gcs.experiment.vehicle import VehicleOptions
+from gcs.experiment.workers import fly_in_workers
 from planner.mission import Mission
 
 
@@ -160,73 +155,11 @@ def make_jobs(config: ExperimentConfig, planned: PlannedExperiment, tag: str = "
     return jobs
 
 
-def _worker(job: FlightJob, conn: Connection[FlightResult, object]) -> None:
-    conn.send(run_flight(job))
-    conn.close()
-
-
-def _kill_vehicle(workdir: Path) -> None:
-    """Stop a vehicle whose worker was killed before it could (its pid is in the workdir)."""
-    pid_file = workdir / "vehicle.pid"
-    try:
-        pid = int(pid_file.read_text())
-    except (OSError, ValueError):
-        return
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.kill(pid, signal.SIGKILL)
-
-
-NOT_FLOWN = "not flown: the time limit had passed"
-
-
 def run_jobs(jobs: list[FlightJob], n_workers: int, progress: Callable[[FlightResult], None] | None = None,
              time_limit_s: float | None = None) -> list[FlightResult]:
-    """Fly `jobs`, `n_workers` at a time, each in its own spawned process (MAVSDK's threads
-    and a forked asyncio loop do not mix) with a hard deadline; results in job order.
-    No job starts after `time_limit_s` (wall, from now): those are failed flights `NOT_FLOWN`."""
-    ctx = multiprocessing.get_context("spawn")
-    results: list[FlightResult | None] = [None] * len(jobs)
-    pending = list(enumerate(jobs))
-    running: dict[int, tuple[SpawnProcess, Connection[object, FlightResult], float]] = {}
-    stop_at = time.monotonic() + time_limit_s if time_limit_s is not None else math.inf
-    while pending or running:
-        if pending and time.monotonic() > stop_at:
-            for k, job in pending:
-                results[k] = FlightResult(job.route, job.repeat, job.seed, job.wind_mps, job.wind_dir_deg,
-                                          "", ok=False, error=NOT_FLOWN)
-            pending = []
-        while pending and len(running) < n_workers:
-            k, job = pending.pop(0)
-            parent, child = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_worker, args=(job, child), daemon=True)
-            proc.start()
-            child.close()
-            running[k] = (proc, parent, time.monotonic() + job.timeout_s + 30.0)
-        time.sleep(0.1)
-        for k, (proc, conn, deadline) in list(running.items()):
-            job = jobs[k]
-            result = None
-            if conn.poll():
-                try:
-                    result = conn.recv()
-                except EOFError:
-                    result = None
-            elif proc.is_alive() and time.monotonic() < deadline:
-                continue
-            proc.join(timeout=10.0)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(timeout=5.0)
-            if result is None:
-                _kill_vehicle(job.workdir)  # the worker could not stop it
-                why = "timed out" if proc.exitcode is None or proc.exitcode < 0 else f"worker exited {proc.exitcode}"
-                result = FlightResult(job.route, job.repeat, job.seed, job.wind_mps, job.wind_dir_deg,
-                                      "", ok=False, error=f"flight {why}")
-            results[k] = result
-            del running[k]
-            if progress:
-                progress(result)
-    return [r for r in results if r is not None]
+    """Fly `jobs` in `n_workers` worker processes (gcs.experiment.workers); results in job
+    order, `NOT_FLOWN` for those past `time_limit_s`."""
+    return fly_in_workers(run_flight, jobs, n_workers, progress, time_limit_s)
 
 
 def run_experiment(config: ExperimentConfig, progress: Callable[[FlightResult], None] | None = None) -> ExperimentResult:

@@ -19,7 +19,8 @@ import pytest
 from gcs.cli import main
 from gcs.experiment.ranking import PAPER_EEPP, _paired, mean_noise_pct, pooled_run_sd
 from gcs.experiment.results import FlightResult
-from gcs.experiment.runner import NOT_FLOWN, conditions
+from gcs.experiment.runner import conditions
+from gcs.experiment.workers import NOT_FLOWN
 
 
 def test_pooled_run_sd_is_the_within_map_spread():
