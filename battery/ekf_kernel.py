@@ -12,9 +12,12 @@ for the measured cold and warm costs. Numba's generic array routines (np.sort,
 np.searchsorted, array-to-array copies) are written out as loops where they made the
 first compile seconds longer.
 
-`discharge` is gcs.decision.usable's constant-power discharge on the same table: it lives
-here because it calls table_row and polynomial, and numba's cache of a function is not
-renewed when a compiled function it calls changes in another file.
+`step_pack` is PackEstimator's whole per-sample work on a CellEkf (the step, the sibling
+check, what the estimate reads) and `sop_inputs` what its SOP reads of the filter, each one
+call a sample or a second; the SOP's cell and pack limits (battery.sop) are here too, and
+`discharge` is gcs.decision.usable's constant-power discharge on the same table: they live
+here because they call table_row, polynomial and each other, and numba's cache of a
+function is not renewed when a compiled function it calls changes in another file.
 """
 
 from __future__ import annotations
