@@ -112,7 +112,12 @@ def fly_in_workers(fly: Callable[[FlightJob], FlightResult], jobs: list[FlightJo
                 if worker is None:
                     worker = workers[slot] = _spawn(ctx, fly)
                 k, job = pending.pop(0)
-                worker.conn.send(job)
+                try:
+                    worker.conn.send(job)
+                except OSError:  # it died after its last flight: a new one
+                    _stop(worker, kill=True)
+                    worker = workers[slot] = _spawn(ctx, fly)
+                    worker.conn.send(job)
                 worker.job, worker.deadline = k, time.monotonic() + job.timeout_s + HARD_DEADLINE_MARGIN_S
             time.sleep(0.1)
             for slot, worker in enumerate(workers):
