@@ -39,7 +39,7 @@ def sample_ulog_dir() -> Path:
 
 
 # The longest test files first (tests/module_seconds.json: seconds per file, from a CI run's
-# junit via bench/suite_cpu.py --write-order): with `--dist loadgroup` (./dev test) each file
+# junit via bench/suite_cpu.py --write-order): with `--dist loadfile` (./dev test) each file
 # runs whole on one worker, and longest-first leaves no long file alone at the end of the run
 # while the other core idles. A file missing there runs after the listed ones.
 _MODULE_SECONDS = REPO / "tests" / "module_seconds.json"
@@ -49,27 +49,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     import json
 
     _leave_out_known_gaps(config, items)
-    _px4_files_on_one_worker(items)
     try:
         seconds = json.loads(_MODULE_SECONDS.read_text())
     except (OSError, ValueError):
         return
-    items.sort(key=lambda item: -float(seconds.get(_file(item), 0.0)))  # stable
-
-
-def _file(item: pytest.Item) -> str:
-    return item.nodeid.split("::")[0]
-
-
-def _px4_files_on_one_worker(items: list[pytest.Item]) -> None:
-    """With `--dist loadgroup` (./dev test) each file runs whole on one worker, and every
-    file that flies PX4 SITL on the same one. A PX4 test waits on PX4's clock (2x real time)
-    for a third of its wall time: beside a busy test on the other worker that costs little,
-    beside another PX4 test both workers wait."""
-    px4_files = {_file(item) for item in items if item.get_closest_marker("px4") is not None}
-    for item in items:
-        f = _file(item)
-        item.add_marker(pytest.mark.xdist_group("px4" if f in px4_files else f))
+    items.sort(key=lambda item: -float(seconds.get(item.nodeid.split("::")[0], 0.0)))  # stable
 
 
 def _is_known_gap(item: pytest.Item) -> bool:
