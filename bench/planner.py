@@ -11,8 +11,8 @@ wherever enumeration finishes (each enumeration is cut at a time limit).
 
 Usage: .venv/bin/python bench/planner.py [--quick] [--skip-city] [--city N] [--speed-only [--px4] [--compare-old | --compare-rev REV]] [--json]
 (--px4: instead, planning time flown PX4's way, trajectory = "px4" at PX4's defaults, beside the
-paper's rule on the demo, 1000 obstacles and three study maps; with --compare-rev also PX4's
-way by that revision's planner.)
+paper's rule on the demo, 1000 obstacles, three study maps and the city (unless --skip-city);
+with --compare-rev also PX4's way by that revision's planner.)
 (--compare-old: the speed targets also with the visibility search as it was before issue 13's
 shadows and column bands, `old_search`, side by side; --compare-rev REV: the demo, 1000
 obstacles and the city also planned by the planner package of git revision REV, in a child
@@ -234,14 +234,24 @@ def old_search():
         freespace.FreeSpace.fan_ok, visibility._Grid._band = saved
 
 
-def city_run(footprints: int, old: bool = False) -> dict:
+def city_run(footprints: int, old: bool = False, px4: bool = False) -> dict:
     """Plan across the city once, in this process (run in a child process, so that its
-    peak resident memory is the plan's own); `old`: with `old_search`."""
+    peak resident memory is the plan's own); `old`: with `old_search`; `px4`: flown PX4's
+    way at PX4's defaults (`px4_profile`)."""
     with old_search() if old else contextlib.nullcontext():
-        return _city_run(footprints)
+        return _city_run(footprints, px4_profile(load_profile()) if px4 else load_profile())
 
 
-def _city_run(footprints: int) -> dict:
+def px4_profile(profile: VehicleProfile) -> VehicleProfile:
+    """`profile` flown PX4's way at PX4's defaults (planner.px4.px4_default_limits)."""
+    from dataclasses import replace
+
+    from planner.px4 import px4_default_limits
+
+    return replace(profile, flight=px4_default_limits(profile.flight))
+
+
+def _city_run(footprints: int, profile: VehicleProfile) -> dict:
     text, start, goal = city_geojson(footprints)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "district.geojson")
@@ -250,24 +260,24 @@ def _city_run(footprints: int) -> dict:
         t0, c0 = time.perf_counter(), time.process_time()
         m = load_map(path)
         t1, c1 = time.perf_counter(), time.process_time()
-        r = plan_routes(m, start, goal, load_profile())
+        r = plan_routes(m, start, goal, profile)
         t2, c2 = time.perf_counter(), time.process_time()
     return {"footprints": len(m.obstacles), "buffer_zones": len(r.free.pieces), "load_s": t1 - t0, "cpu_load_s": c1 - c0,
             "plan_s": t2 - t1, "cpu_plan_s": c2 - c1, "total_s": t2 - t0, "cpu_total_s": c2 - c0,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "spp_distance_m": r.spp.distance_m, "eepp_distance_m": r.eepp.distance_m,
-            "eepp_mission_wh": r.mission_energy_j(r.eepp) / 3600.0, "gap_pct": r.gap_pct,
+            "eepp_mission_wh": r.mission_energy_j(r.eepp) / 3600.0, "eepp_wh": r.eepp.energy_wh, "gap_pct": r.gap_pct,
             "timings_s": {k: v for k, v in r.timings_s.items() if k.startswith("cpu_")}, "notes": r.notes}
 
 
-def city_child(n: int, timeout_s: float, old: bool = False) -> dict:
+def city_child(n: int, timeout_s: float, old: bool = False, px4: bool = False) -> dict:
     """Plan across an n-footprint city in a child process (its own peak memory); prints
-    one line of figures. `old`: with `old_search`."""
+    one line of figures. `old`: with `old_search`; `px4`: flown PX4's way."""
     print(f"\nCity district, {n} building footprints from GeoJSON (default method, a child process"
-          f"{', the old visibility search' if old else ''})")
+          f"{', the old visibility search' if old else ''}{', flown PX4s way' if px4 else ''})")
     try:
         child = subprocess.run([sys.executable, os.path.abspath(__file__), "--city-only", str(n),
-                                *(["--old-search"] if old else [])],
+                                *(["--old-search"] if old else []), *(["--city-px4"] if px4 else [])],
                                capture_output=True, text=True, timeout=timeout_s, check=False)
     except subprocess.TimeoutExpired:
         print(f"did not finish within {timeout_s:g} s")
@@ -337,7 +347,10 @@ def _speed_child(folder: str, city_n: int | None, px4: bool = False) -> dict:
     if not os.path.abspath(planner.__file__).startswith(os.path.abspath(folder)):
         raise SystemExit(f"planner imported from {planner.__file__}, not from {folder}")
     if px4:
-        return {"px4": px4_rows(load_profile(), ("px4",))}
+        out = {"px4": px4_rows(load_profile(), ("px4",))}
+        if city_n:
+            out["city"] = city_run(city_n, px4=True)
+        return out
     demo, largest = _demo_and_largest(load_profile())
     out = {"demo": demo, "random_1000": largest}
     if city_n:
@@ -413,12 +426,8 @@ def _px4_maps() -> list[tuple[str, ObstacleMap, tuple, tuple, int]]:
 
 def px4_rows(profile: VehicleProfile, rules: tuple[str, ...] = ("paper", "px4")) -> dict:
     """Default method's planner CPU time and EEPP route flown each way on `_px4_maps`: "paper"
-    (the profile's rule) and "px4" (PX4's defaults: planner.px4.px4_default_limits)."""
-    from dataclasses import replace
-
-    from planner.px4 import px4_default_limits
-
-    profiles = {"paper": profile, "px4": replace(profile, flight=px4_default_limits(profile.flight))}
+    (the profile's rule) and "px4" (PX4's defaults: `px4_profile`)."""
+    profiles = {"paper": profile, "px4": px4_profile(profile)}
     demo = load_map("demo")
     for rule in rules:  # compiled code loaded (or compiled) before anything is timed
         plan_routes(demo, demo.takeoff, demo.landing, profiles[rule])
@@ -431,22 +440,34 @@ def px4_rows(profile: VehicleProfile, rules: tuple[str, ...] = ("paper", "px4"))
     return out
 
 
-def px4_speed(profile: VehicleProfile, compare_rev: str | None) -> dict:
+def px4_speed(profile: VehicleProfile, compare_rev: str | None, city_n: int | None = None,
+              city_timeout_s: float = 600.0) -> dict:
     """The PX4-way table: planner CPU time flown PX4's way beside the paper's rule (target:
-    the demo <= 50 ms, as the paper's rule), and with `compare_rev` PX4's way planned by that
-    revision's planner (same maps, route energy beside today's)."""
+    the demo <= 50 ms, as the paper's rule; the city of `city_n` footprints <= 10 s, its
+    time the whole process's, loading the map included), and with `compare_rev` PX4's way
+    planned by that revision's planner (same maps, route energy beside today's)."""
     now = px4_rows(profile)
     before = {}
     if compare_rev:
-        child = revision_child(compare_rev, px4=True, timeout_s=3600.0)
+        child = revision_child(compare_rev, city_n, px4=True, timeout_s=3600.0)
         before = child["px4"] if child else {}
+        if child and "city" in child:
+            before["city/px4"] = _city_row(child["city"])
+    names = [name for name, *_ in _px4_maps()]
+    if city_n:
+        for rule in ("paper", "px4"):
+            city = city_child(city_n, city_timeout_s, px4=rule == "px4")
+            if city.get("finished"):
+                now[f"city/{rule}"] = _city_row(city)
+        names += ["city"] if "city/px4" in now and "city/paper" in now else []
     print("\nFlown PX4's way (trajectory px4, PX4's defaults) beside the paper's rule: default method, "
           "planner CPU s; EEPP route energy")
     print(f"{'map':12} {'paper s':>8} {'px4 s':>8} {'rev px4 s':>9} {'px4 Wh':>8} {'rev px4 Wh':>10} {'met':>5}")
     out: dict = {}
-    for name, *_ in _px4_maps():
+    for name in names:
         paper, px4, old = now[f"{name}/paper"], now[f"{name}/px4"], before.get(f"{name}/px4")
-        met = px4["cpu_time_s"] <= 0.05 if name == "demo" else None
+        target = {"demo": 0.05, "city": 10.0}.get(name) if name != "city" or city_n == 10000 else None
+        met = px4["cpu_time_s"] <= target if target is not None else None
         old_s = "-" if old is None else f"{old['cpu_time_s']:.3f}"
         old_wh = "-" if old is None else f"{old['eepp_energy_wh']:.4f}"
         print(f"{name:12} {paper['cpu_time_s']:8.3f} {px4['cpu_time_s']:8.3f} {old_s:>9} {px4['eepp_energy_wh']:8.4f} "
@@ -457,8 +478,16 @@ def px4_speed(profile: VehicleProfile, compare_rev: str | None) -> dict:
             out[name].update(rev=compare_rev, rev_px4_cpu_time_s=old["cpu_time_s"],
                              rev_px4_eepp_energy_wh=old["eepp_energy_wh"])
         if met is not None:
-            out[name]["target_s"], out[name]["met"] = 0.05, met
+            out[name]["target_s"], out[name]["met"] = target, met
+        if "cpu_phases_s" in px4:  # the city: where its time goes
+            out[name]["px4_cpu_phases_s"] = px4["cpu_phases_s"]
     return out
+
+
+def _city_row(city: dict) -> dict:
+    """A city run (`city_run`) as a row of the PX4-way table."""
+    return {"cpu_time_s": city["cpu_total_s"], "eepp_energy_wh": city["eepp_wh"], "eepp_length_m": city["eepp_distance_m"],
+            "cpu_phases_s": city["timings_s"]}
 
 
 def main() -> None:
@@ -482,6 +511,7 @@ def main() -> None:
     ap.add_argument("--speed-child-px4", action="store_true", help=argparse.SUPPRESS)  # ... or px4_rows
     ap.add_argument("--city-only", type=int, metavar="N", help=argparse.SUPPRESS)  # the child process
     ap.add_argument("--old-search", action="store_true", help=argparse.SUPPRESS)  # ... with old_search
+    ap.add_argument("--city-px4", action="store_true", help=argparse.SUPPRESS)  # ... or flown PX4's way
     args = ap.parse_args()
     if (args.compare_old or args.compare_rev or args.px4) and not args.speed_only:
         ap.error("--compare-old, --compare-rev and --px4 go with --speed-only")
@@ -493,7 +523,7 @@ def main() -> None:
         print(json.dumps(_speed_child(args.speed_child, args.speed_child_city, args.speed_child_px4), default=_plain))
         return
     if args.city_only:
-        print(json.dumps(city_run(args.city_only, old=args.old_search)))
+        print(json.dumps(city_run(args.city_only, old=args.old_search, px4=args.city_px4)))
         return
     with contextlib.redirect_stdout(io.StringIO()) if args.json else contextlib.nullcontext():
         figures = run(args)
@@ -504,7 +534,8 @@ def run(args: argparse.Namespace) -> dict:
     """Every table (printed) and the figures behind them."""
     profile = load_profile()
     if args.speed_only and args.px4:
-        return {"px4": px4_speed(profile, args.compare_rev), "load_average_1min": os.getloadavg()[0]}
+        return {"px4": px4_speed(profile, args.compare_rev, None if args.skip_city else args.city, args.city_timeout),
+                "load_average_1min": os.getloadavg()[0]}
     if args.speed_only:
         figures = {"speed": speed_targets(profile, None, None, None if args.skip_city else args.city, args.city_timeout,
                                           compare_old=args.compare_old, compare_rev=args.compare_rev)}

@@ -90,13 +90,17 @@ def compiled(function: _F) -> _F:
 #
 # The Python reference's arithmetic in its order (the reference stays in
 # tests/planner/test_px4_pricing.py as the plain construction): times agree to the last
-# place or two, ramps' energies too (the 8-point Gauss rule, PowerModel.flight_power_w's
-# Newton steps stopped at their fixed point). A brake's energy is read from a table of its
-# integral by speed (`_brake_table`: PX4's braking law's deceleration is a function of the
-# speed), which is closer to the exact integral than the reference's Gauss rule over time
-# (within 1e-11 against 4e-7; the test holds both to a fine quadrature) and spares eight
-# solves of the law and eight power evaluations a brake; terms agree with the reference
-# within 1e-6. Ramps keep the quadrature: jerk-limited, their power depends on two things.
+# place or two. Energies are read from tables of their integrals, computed once per
+# airframe and limits, which are closer to the exact integrals than the reference's Gauss
+# rules (the tests hold both to fine quadratures) and spare the power evaluations:
+# - a brake by speed (`_brake_table`: PX4's braking law's deceleration is a function of the
+#   speed; within 1e-11 against the reference's 4e-7);
+# - a jerk-limited ramp piece by piece where its jerk is constant (planner.speed.ramp_pieces):
+#   each jerk phase from a table by (speed at its outer end, duration), the middle at a_max
+#   by speed (`_ramp_tables`; the reference's rule over the whole ramp, across the kinks,
+#   was off by up to 1.8e-3, now within 1e-9 of a fine quadrature);
+# - cruise power by speed (within 1e-12 of PowerModel).
+# Terms agree with the reference within 1e-6 (its brakes' Gauss rule).
 #
 # The terms take one float array (`px4_terms`): the flight limits, the braking law's b, the
 # corner rule and the airframe. planner.compiled passes it at the end of PhysicsModel's
@@ -109,9 +113,14 @@ def compiled(function: _F) -> _F:
 # px4_terms' layout
 A, VMAX, VMIN, CORNER_ACC, R_ACC, JERK, BRAKE_B, STOP = 0, 1, 2, 3, 4, 5, 6, 7
 MASS, ROTORS, TWO_RHO_AREA, PROFILE_SHARE, WEIGHT, KAPPA, TIP, MU_K, RHO, DRAG_AREA, ETA, AVIONICS = range(8, 20)
-HOVER, TABLE_DU, TABLE_N = 20, 21, 22  # the braking table: hover power, its step and size
-TERMS = 23  # then the table's H at each speed, then its slope g
+HOVER, TABLE_DU, TABLE_N = 20, 21, 22  # hover power; the tables by speed: step and size
+JERK_N, JERK_DV, JERK_NT, JERK_DT = 23, 24, 25, 26  # the jerk tables: speeds (0: none), times
+BRAKE_AT, CRUISE_AT, ACCEL_AT, UP_AT, DOWN_AT = 27, 28, 29, 30, 31  # where each table starts
+TERMS = 32  # then the tables
 TABLE_POINTS = 1001
+# the jerk tables' speeds (0 .. v_max) and durations (0 .. a / j): set by their error against
+# a fine quadrature (docs/planner.md, "Ramps from tables")
+JERK_SPEEDS, JERK_TIMES = 201, 33
 # phase kinds
 RAMP, BRAKE, CRUISE = 0, 1, 2
 NODES, WEIGHTS = GAUSS[0].copy(), GAUSS[1].copy()
@@ -133,9 +142,27 @@ def px4_terms(profile: VehicleProfile) -> np.ndarray:
     out[WEIGHT], out[KAPPA] = af.mass_kg * G, af.induced_power_factor
     out[TIP], out[MU_K], out[RHO] = af.tip_speed_mps, af.profile_mu_factor, af.air_density_kgpm3
     out[DRAG_AREA], out[ETA], out[AVIONICS] = af.drag_area_m2, af.motor_esc_efficiency, af.avionics_power_w
-    h, g = _brake_table(af, f.a_max_mps2, out[BRAKE_B], f.v_max_mps, TABLE_POINTS)
     out[HOVER], out[TABLE_DU], out[TABLE_N] = PowerModel(af).hover_power_w(), f.v_max_mps / (TABLE_POINTS - 1), TABLE_POINTS
-    return np.concatenate([out, h, g])
+    tables = [np.concatenate(_brake_table(af, f.a_max_mps2, out[BRAKE_B], f.v_max_mps, TABLE_POINTS)),
+              *_ramp_tables(af, f.a_max_mps2, f.jerk_mps3, f.v_max_mps)]
+    if f.jerk_mps3 > 0:
+        out[JERK_N], out[JERK_DV] = JERK_SPEEDS, f.v_max_mps / (JERK_SPEEDS - 1)
+        out[JERK_NT], out[JERK_DT] = JERK_TIMES, f.a_max_mps2 / f.jerk_mps3 / (JERK_TIMES - 1)
+    at = TERMS
+    for where, table in zip((BRAKE_AT, CRUISE_AT, ACCEL_AT, UP_AT, DOWN_AT), tables, strict=True):
+        out[where] = at
+        at += table.size
+    return np.concatenate([out, *tables])
+
+
+def _running_integral(f: Callable[[np.ndarray], np.ndarray], step: float, points: int) -> np.ndarray:
+    """The integral of a smooth f from 0 to k step, k = 0 .. points - 1: the 8-point Gauss rule
+    on each step (exact to rounding), added up. f takes the points of every step at once, an
+    array of shape (points - 1, 8), and gives its values in the last two axes (any before)."""
+    x, w = GAUSS
+    at = (np.arange(points - 1)[:, None] + 0.5 * (x + 1.0)) * step
+    cells = (f(at) * w).sum(axis=-1) * 0.5 * step
+    return np.concatenate([np.zeros(cells.shape[:-1] + (1,)), np.cumsum(cells, axis=-1)], axis=-1)
 
 
 @functools.lru_cache(maxsize=32)
@@ -156,33 +183,134 @@ def _brake_table(airframe: Airframe, a: float, b: float, v_max: float, points: i
         return p_s / a + (b / (2 * a)) * (p_s - hover) / s
 
     du = v_max / (points - 1)
-    x, w = GAUSS
-    left = np.arange(points - 1)[:, None] * du
-    cells = (slope(left + 0.5 * (x[None, :] + 1.0) * du) * w[None, :]).sum(axis=1) * 0.5 * du
-    h = np.concatenate([[0.0], np.cumsum(cells)])
     speeds = np.arange(points) * du
     speeds[0] = 1e-3 * du  # the slope's limit at rest, where it is 0/0 as written
-    return h, slope(speeds)
+    return _running_integral(slope, du, points), slope(speeds)
+
+
+@functools.lru_cache(maxsize=32)
+def _ramp_tables(airframe: Airframe, a: float, j: float, v_max: float) -> list[np.ndarray]:
+    """The tables of cruise and of a jerk-limited speed-up (planner.speed.ramp_pieces) by
+    speed: [cruise, accel, up, down], each one flat array (the last three empty without a
+    jerk limit j > 0: a ramp at constant acceleration keeps the Gauss rule, exact there).
+    - cruise: P(u, 0) at TABLE_POINTS speeds u from 0 to v_max (read back by a cubic through
+      the four nearest speeds);
+    - accel, the piece at a_max: from u to w it costs (G(w) - G(u)) / a, G(u) = integral_0^u
+      P(s, a) ds: G at the same speeds, then its slope P(u, a) (read back by cubic Hermite,
+      as the braking table);
+    - up, jerking up for tau from speed v: U(v, tau) = integral_0^tau P(v + j t^2 / 2, j t) dt;
+      down, jerking down for tau to speed v: D(v, tau) = integral_0^tau P(v - j t^2 / 2, j t) dt:
+      each at JERK_SPEEDS speeds 0 .. v_max by JERK_TIMES durations 0 .. a / j (a row a
+      speed), then its slope in tau, the power at tau (read back by cubic Hermite in tau,
+      cubic through the four nearest speeds).
+    Read-only: every model of this airframe and limits shares them."""
+    power = PowerModel(airframe)
+    du = v_max / (TABLE_POINTS - 1)
+    speeds = np.arange(TABLE_POINTS) * du
+    out = [power.flight_power_w(speeds)]
+    if j > 0:
+        out.append(np.concatenate([_running_integral(lambda s: power.flight_power_w(s, a), du, TABLE_POINTS),
+                                   power.flight_power_w(speeds, a)]))
+        v = np.linspace(0.0, v_max, JERK_SPEEDS)[:, None]
+        dt = a / j / (JERK_TIMES - 1)
+        tau = np.arange(JERK_TIMES) * dt
+
+        def jerk_power(t: np.ndarray, sign: float, v: np.ndarray) -> np.ndarray:
+            return power.flight_power_w(v + sign * 0.5 * j * t * t, j * t)
+
+        for sign in (1.0, -1.0):  # up from v, down to v
+            along = _running_integral(functools.partial(jerk_power, sign=sign, v=v[..., None]), dt, JERK_TIMES)
+            out.append(np.concatenate([along.ravel(), jerk_power(tau, sign, v).ravel()]))
+    else:
+        out += [np.zeros(0)] * 3
+    for table in out:
+        table.flags.writeable = False
+    return out
 
 
 @compiled
 def _brake_energy_j(top: float, end: float, p: np.ndarray) -> float:
     """Energy of braking by PX4's law from `top` down to `end` (> 0), from the table."""
-    e = _table_h(top, p) - _table_h(end, p)
+    at = int(p[BRAKE_AT])
+    e = _table_h(top, p, at) - _table_h(end, p, at)
     return e + p[BRAKE_B] / (2.0 * p[A]) * p[HOVER] * math.log(top / end) if p[BRAKE_B] > 0 else e
 
 
 @compiled
-def _table_h(u: float, p: np.ndarray) -> float:
-    """H(u) by cubic Hermite interpolation of the table (H and its slope g at each speed)."""
+def _table_h(u: float, p: np.ndarray, at: int) -> float:
+    """H(u) by cubic Hermite interpolation of a table by speed at p[at:] (H at each speed,
+    then its slope g)."""
     n, du = int(p[TABLE_N]), p[TABLE_DU]
     x = u / du
     i = min(int(x), n - 2)
     w = x - i
-    h0, h1 = p[TERMS + i], p[TERMS + i + 1]
-    g0, g1 = p[TERMS + n + i] * du, p[TERMS + n + i + 1] * du
+    h0, h1 = p[at + i], p[at + i + 1]
+    g0, g1 = p[at + n + i] * du, p[at + n + i + 1] * du
     w2, w3 = w * w, w * w * w
     return (h0 * (2 * w3 - 3 * w2 + 1) + g0 * (w3 - 2 * w2 + w) + h1 * (-2 * w3 + 3 * w2) + g1 * (w3 - w2))
+
+
+@compiled
+def _cubic_at(x: float, n: int) -> tuple[int, float, float, float, float]:
+    """x (in steps of a table of n >= 4 points) between table points: the first of the four
+    nearest points and their Lagrange weights (one-sided at the table's ends)."""
+    i = min(max(int(x) - 1, 0), n - 4)
+    s = x - i
+    a, b, c, d = s, s - 1.0, s - 2.0, s - 3.0
+    return i, -b * c * d / 6.0, a * c * d / 2.0, -a * b * d / 2.0, a * b * c / 6.0
+
+
+@compiled
+def _cruise_power_w(v: float, p: np.ndarray) -> float:
+    """PowerModel.flight_power_w(v) from the cruise table (a cubic through the four nearest
+    speeds: within 1e-12 of it)."""
+    i, l0, l1, l2, l3 = _cubic_at(v / p[TABLE_DU], int(p[TABLE_N]))
+    at = int(p[CRUISE_AT]) + i
+    return ((l0 * p[at] + l1 * p[at + 1]) + (l2 * p[at + 2] + l3 * p[at + 3]))
+
+
+@compiled
+def _jerk_energy_j(v: float, tau: float, p: np.ndarray, at: int) -> float:
+    """A jerk phase's energy from its table at p[at:] (`_ramp_tables`' up or down): jerking
+    up for tau from speed v, or down for tau to speed v."""
+    nv, nt, dt = int(p[JERK_N]), int(p[JERK_NT]), p[JERK_DT]
+    i, l0, l1, l2, l3 = _cubic_at(v / p[JERK_DV], nv)
+    y = tau / dt
+    k = min(int(y), nt - 2)
+    w = y - k
+    w2, w3 = w * w, w * w * w
+    b0, b1, b2, b3 = 2 * w3 - 3 * w2 + 1, (w3 - 2 * w2 + w) * dt, -2 * w3 + 3 * w2, (w3 - w2) * dt
+    row = at + i * nt + k
+    slope = nv * nt  # the slopes' table follows the values'
+    e = 0.0
+    for l_m in (l0, l1, l2, l3):
+        e += l_m * ((b0 * p[row] + b1 * p[row + slope]) + (b2 * p[row + 1] + b3 * p[row + 1 + slope]))
+        row += nt
+    return e
+
+
+@compiled
+def _ramp_energy_j(v0: float, v1: float, duration: float, p: np.ndarray) -> float:
+    """A ramp's energy piece by piece where its jerk is constant (planner.speed.ramp_pieces):
+    its jerk phases and the middle at a_max from the tables. A ramp at constant acceleration
+    (no jerk limit) and a slowing one (which no route has: slowing is a brake) by the
+    reference's Gauss rule on each piece."""
+    a, j = p[A], p[JERK]
+    t1 = min(a / j, duration / 2.0) if j > 0 else duration
+    if p[JERK_N] <= 0 or v1 < v0:
+        e = _ramp_gauss_j(v0, v1, duration, 0.0, t1, p)
+        if t1 < duration:
+            if duration - t1 > t1:
+                e += _ramp_gauss_j(v0, v1, duration, t1, duration - t1, p)
+            e += _ramp_gauss_j(v0, v1, duration, duration - t1, duration, p)
+        return e
+    e = _jerk_energy_j(v0, t1, p, int(p[UP_AT])) + _jerk_energy_j(v1, t1, p, int(p[DOWN_AT]))
+    if duration - t1 > t1:  # the middle at a_max (planner.speed._ramp_state's)
+        lo = v0 + 0.5 * j * t1 * t1
+        hi = lo + (j * t1) * (duration - 2.0 * t1)
+        at = int(p[ACCEL_AT])
+        e += (_table_h(hi, p, at) - _table_h(lo, p, at)) / a
+    return e
 
 
 @compiled
@@ -312,33 +440,37 @@ def _px4_brake_state(v0: float, v1: float, t: float, p: np.ndarray) -> tuple[flo
 
 
 @compiled
-def _px4_weighted_power(kind: int, v0: float, v1: float, duration: float, q: int, p: np.ndarray) -> float:
-    """Gauss point q of a ramp or brake: its weight times the power there."""
-    t = 0.5 * (NODES[q] + 1.0) * duration
-    if kind == RAMP:
-        v, acc = _px4_ramp_state(v0, v1, duration, t, p)
-    else:
-        v, acc = _px4_brake_state(v0, v1, t, p)
+def _ramp_weighted_power(v0: float, v1: float, duration: float, lo: float, hi: float, q: int,
+                         p: np.ndarray) -> float:
+    """Gauss point q on [lo, hi] of a ramp: its weight times the power there."""
+    t = lo + 0.5 * (NODES[q] + 1.0) * (hi - lo)
+    v, acc = _px4_ramp_state(v0, v1, duration, t, p)
     return WEIGHTS[q] * px4_power_w(v, acc, p)
 
 
 @compiled
+def _ramp_gauss_j(v0: float, v1: float, duration: float, lo: float, hi: float, p: np.ndarray) -> float:
+    """planner.speed.phase_energy_j's Gauss rule on the piece [lo, hi] of a ramp (the weighted
+    powers added as numpy's pairwise sum adds eight)."""
+    w0, w1 = _ramp_weighted_power(v0, v1, duration, lo, hi, 0, p), _ramp_weighted_power(v0, v1, duration, lo, hi, 1, p)
+    w2, w3 = _ramp_weighted_power(v0, v1, duration, lo, hi, 2, p), _ramp_weighted_power(v0, v1, duration, lo, hi, 3, p)
+    w4, w5 = _ramp_weighted_power(v0, v1, duration, lo, hi, 4, p), _ramp_weighted_power(v0, v1, duration, lo, hi, 5, p)
+    w6, w7 = _ramp_weighted_power(v0, v1, duration, lo, hi, 6, p), _ramp_weighted_power(v0, v1, duration, lo, hi, 7, p)
+    total = ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))
+    return total * 0.5 * (hi - lo)
+
+
+@compiled
 def px4_phase_energy_j(kind: int, v0: float, v1: float, duration: float, p: np.ndarray) -> float:
-    """planner.speed.phase_energy_j: cruise at v0, else the Gauss rule over the phase (the
-    weighted powers added as numpy's pairwise sum adds eight; no array: this runs some
-    twenty times a term)."""
+    """planner.speed.phase_energy_j from the tables: cruise at v0, a ramp piece by piece, a
+    brake down to where the phase ends (a short leg cuts it short)."""
     if duration <= 0:
         return 0.0
     if kind == CRUISE:
-        return px4_power_w(v0, 0.0, p) * duration
-    if kind == BRAKE:  # by the braking table, down to where the phase ends (short legs cut it)
+        return _cruise_power_w(v0, p) * duration
+    if kind == BRAKE:
         return _brake_energy_j(v0, _px4_brake_state(v0, v1, duration, p)[0], p)
-    w0, w1 = _px4_weighted_power(kind, v0, v1, duration, 0, p), _px4_weighted_power(kind, v0, v1, duration, 1, p)
-    w2, w3 = _px4_weighted_power(kind, v0, v1, duration, 2, p), _px4_weighted_power(kind, v0, v1, duration, 3, p)
-    w4, w5 = _px4_weighted_power(kind, v0, v1, duration, 4, p), _px4_weighted_power(kind, v0, v1, duration, 5, p)
-    w6, w7 = _px4_weighted_power(kind, v0, v1, duration, 6, p), _px4_weighted_power(kind, v0, v1, duration, 7, p)
-    total = ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))
-    return total * 0.5 * duration
+    return _ramp_energy_j(v0, v1, duration, p)
 
 
 @compiled
@@ -364,15 +496,21 @@ def _px4_half(t: float, e: float, length: float, v_vertex: float, cut: float, ou
         else:
             duration = (top - v) / a + b / (2.0 * a) * math.log(top / max(v, 1e-6))
             distance = (top * top - v * v + b * (top - v)) / (2.0 * a)
-    if distance > room:  # a short segment: the change scaled into the room it has
+    cut = distance > room
+    if cut:  # a short segment: the change scaled into the room it has
         duration *= room / distance
         distance = room
     cruise_s = (room - distance) / top
+    if kind == RAMP:
+        change = _ramp_energy_j(c0, c1, duration, p) if duration > 0 else 0.0
+    elif duration > 0:  # a brake: where it ends is solved for only when a short leg cuts it
+        change = _brake_energy_j(c0, _px4_brake_state(c0, c1, duration, p)[0] if cut else max(c1, 1e-6), p)
+    else:
+        change = 0.0
+    cruise = _cruise_power_w(top, p) * cruise_s if cruise_s > 0 else 0.0
     if outbound:
-        t, e = t + duration, e + px4_phase_energy_j(kind, c0, c1, duration, p)
-        return t + cruise_s, e + px4_phase_energy_j(CRUISE, top, top, cruise_s, p)
-    t, e = t + cruise_s, e + px4_phase_energy_j(CRUISE, top, top, cruise_s, p)
-    return t + duration, e + px4_phase_energy_j(kind, c0, c1, duration, p)
+        return t + duration + cruise_s, e + change + cruise
+    return t + cruise_s + duration, e + cruise + change
 
 
 @compiled
@@ -392,7 +530,7 @@ def px4_vertex_cost(len_in: float, turn: float, len_out: float, p: np.ndarray) -
     bend = min(max(turn, 0.0), math.pi)
     arc = 2.0 * cut if bend < 1e-6 else cut * bend / math.tan(bend / 2.0)
     if arc > 0 and v > 0:
-        t, e = t + arc / v, e + px4_phase_energy_j(CRUISE, v, v, arc / v, p)
+        t, e = t + arc / v, e + _cruise_power_w(v, p) * (arc / v)
     # the next leg starts from the old velocity's projection on it (PX4 smooths each axis)
     return _px4_half(t, e, len_out, v * max(math.cos(turn), 0.0), cut, True, p)
 

@@ -241,12 +241,31 @@ def phase_energy_j(phase: Phase, power_w: Callable[[np.ndarray, np.ndarray], np.
     if phase.kind in ("cruise", "hover"):
         return float(power_w(np.array([phase.v0]), np.array([0.0]))[0]) * phase.duration_s
     x, w = GAUSS
-    t = 0.5 * (x + 1.0) * phase.duration_s
     if phase.kind == "ramp":
-        v, a = _ramp_state(phase, t, flight)
-    else:  # brake: speed falls along the law, deceleration a(v) = 2 a v / (2 v + b)
-        v, a = _brake_state(phase, t, flight)
+        # The Gauss rule on each piece where the jerk is constant: a jerk-limited ramp's
+        # acceleration has kinks where the jerk stops and starts, and over the whole ramp the
+        # rule was off by up to 1.8e-3 (on each piece the power is smooth: exact to rounding).
+        total = 0.0
+        for lo, hi in ramp_pieces(phase, flight):
+            t = lo + 0.5 * (x + 1.0) * (hi - lo)
+            v, a = _ramp_state(phase, t, flight)
+            total += float(np.sum(w * power_w(v, a)) * 0.5 * (hi - lo))
+        return total
+    # brake: speed falls along the law, deceleration a(v) = 2 a v / (2 v + b)
+    t = 0.5 * (x + 1.0) * phase.duration_s
+    v, a = _brake_state(phase, t, flight)
     return float(np.sum(w * power_w(v, a)) * 0.5 * phase.duration_s)
+
+
+def ramp_pieces(phase: Phase, flight: FlightLimits) -> list[tuple[float, float]]:
+    """The time spans of a ramp on which its jerk is constant: jerk up, at a_max (if it gets
+    there), jerk down; one span when it is not jerk-limited."""
+    T, j = phase.duration_s, flight.jerk_mps3
+    if not is_px4(flight) or j <= 0:
+        return [(0.0, T)]
+    t1 = min(flight.a_max_mps2 / j, T / 2.0)  # as _ramp_state's
+    middle = [(t1, T - t1)] if T - t1 > t1 else []
+    return [(0.0, t1), *middle, (T - t1, T)]
 
 
 def _ramp_state(phase: Phase, t: np.ndarray, flight: FlightLimits) -> tuple[np.ndarray, np.ndarray]:

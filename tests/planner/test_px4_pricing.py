@@ -1,8 +1,9 @@
 """PX4's way priced compiled (planner.compiled's px4 terms) against the plain construction
 it replaces: planner.speed.vertex_phases, each phase priced by phase_energy_j with
 PowerModel.flight_power_w, added up in order (the Python path the planner took before).
-Times agree to rounding; energies within 1e-6 (brakes are read from a table of their exact
-integral, which a fine quadrature shows to be closer than the reference's Gauss rule)."""
+Times agree to rounding; energies within 1e-6 (brakes, ramps and cruise are read from tables
+of their integrals, which fine quadratures show to be closer than the reference's Gauss rules
+or within 1e-9 of them)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,16 @@ from planner.plan import plan_routes
 from planner.power import PowerModel
 from planner.profile import VehicleProfile, load_profile
 from planner.px4 import PX4_DEFAULTS, profile_from_px4
-from planner.speed import GAUSS, Phase, _brake, _brake_state, phase_energy_j, vertex_phases
+from planner.speed import (
+    GAUSS,
+    Phase,
+    _brake,
+    _brake_state,
+    _ramp,
+    _ramp_state,
+    phase_energy_j,
+    vertex_phases,
+)
 
 FIXTURE = Path(__file__).parents[1] / "px4" / "fixtures" / "px4_mission_flight.json"
 # PX4's defaults; the parameters PX4 SITL reported at boot (float32 on the wire); a slower,
@@ -168,3 +178,62 @@ def test_the_braking_table_is_closer_to_the_integral_than_the_reference(name):
         table = compiled.px4_phase_energy_j(compiled.BRAKE, phase.v0, phase.v1, phase.duration_s, terms)
         reference = phase_energy_j(phase, power.flight_power_w, f)
         assert abs(table - exact) <= max(1e-10 * exact, abs(reference - exact)), (phase, table, reference, exact)
+
+
+def _fine_ramp_j(phase: Phase, profile: VehicleProfile, pieces: int = 200) -> float:
+    """A ramp's energy by the 8-point Gauss rule on each of `pieces` slices of each span of
+    constant jerk (the kinks of its acceleration are slice edges, found here afresh)."""
+    power, x, w = PowerModel(profile.airframe), *GAUSS
+    f, T = profile.flight, phase.duration_s
+    t1 = min(f.a_max_mps2 / f.jerk_mps3, T / 2.0)
+    kinks = [0.0, t1, T - t1, T] if T - t1 > t1 else [0.0, t1, T]
+    total = 0.0
+    for lo, hi in zip(kinks[:-1], kinks[1:], strict=True):
+        edges = np.linspace(lo, hi, pieces + 1)
+        width = np.diff(edges)[:, None]
+        v, a = _ramp_state(phase, (edges[:-1, None] + 0.5 * (x + 1.0) * width).ravel(), f)
+        total += float(np.sum(w * power.flight_power_w(v, a).reshape(pieces, -1) * 0.5 * width))
+    return total
+
+
+def _whole_ramp_j(phase: Phase, profile: VehicleProfile) -> float:
+    """The rule the reference had: 8 Gauss points over the whole ramp, across its kinks."""
+    power, x, w = PowerModel(profile.airframe), *GAUSS
+    v, a = _ramp_state(phase, 0.5 * (x + 1.0) * phase.duration_s, profile.flight)
+    return float(np.sum(w * power.flight_power_w(v, a)) * 0.5 * phase.duration_s)
+
+
+@pytest.mark.parametrize("name", ["defaults", "gentle", "stiff"])
+def test_the_ramp_tables_are_the_integral_across_the_kinks(name):
+    """Speed-ups from any speed to any higher one, full (jerk-limited to a_max or not) and
+    squeezed into a short leg (the reference's quirk: its whole speed change in less time):
+    the tables' energy (and the reference's Gauss rule on each span of constant jerk) is
+    within 1e-9 of a fine quadrature; the old rule over the whole ramp was farther off."""
+    profile = PROFILES[name]
+    f, terms = profile.flight, compiled.px4_terms(profile)
+    power = PowerModel(profile.airframe)
+    rng = np.random.default_rng(11)
+    worse = 0
+    for _ in range(60):
+        v0 = rng.uniform(0.0, f.v_max_mps) * rng.choice([1.0, 0.0])
+        phase = _ramp(v0, rng.uniform(v0, f.v_max_mps), f)
+        if rng.uniform() < 0.3:
+            phase = Phase("ramp", phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
+        if phase.duration_s <= 0:
+            continue
+        exact = _fine_ramp_j(phase, profile)
+        table = compiled.px4_phase_energy_j(compiled.RAMP, phase.v0, phase.v1, phase.duration_s, terms)
+        reference = phase_energy_j(phase, power.flight_power_w, f)
+        assert table == pytest.approx(exact, rel=1e-9), phase
+        assert reference == pytest.approx(exact, rel=1e-9), phase
+        worse += abs(_whole_ramp_j(phase, profile) - exact) > 1e-9 * exact
+    assert worse >= 30
+
+
+@pytest.mark.parametrize("name", ["defaults", "stiff"])
+def test_cruise_power_from_its_table_is_the_power_model(name):
+    profile = PROFILES[name]
+    terms, power = compiled.px4_terms(profile), PowerModel(profile.airframe)
+    for v in [0.0, *np.random.default_rng(2).uniform(0.0, profile.flight.v_max_mps, 50), profile.flight.v_max_mps]:
+        got = compiled.px4_phase_energy_j(compiled.CRUISE, v, v, 2.0, terms)
+        assert got == pytest.approx(2.0 * power.flight_power_w(v), rel=1e-12)
