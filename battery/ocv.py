@@ -1,9 +1,10 @@
 """Open-circuit voltage as a function of SOC through a table, as given.
 
-Inside the table's SOC range the curve is, as the user chooses, scipy's PCHIP
-(`interpolation="pchip"`, the default: shape-preserving, no overshoot between table points,
-monotone where the table is) or straight lines between the points (`"linear"`: a measured
-table used exactly as measured). Outside it the curve continues as a
+Inside the table's SOC range the curve is, as the user chooses, PCHIP
+(`interpolation="pchip"`, the default: Fritsch-Carlson's shape-preserving cubic, as scipy's
+PchipInterpolator and MATLAB's pchip make it; no overshoot between table points, monotone as
+the table is) or straight lines between the points (`"linear"`: a measured table used
+exactly as measured). Outside it the curve continues as a
 straight line with the end slope, so an estimator whose SOC wanders slightly past 0 or 1
 still sees a finite voltage and a non-zero slope (an EKF needs both); callers decide
 whether such a SOC is acceptable. The inverse uses the same extension, so
@@ -15,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator, PPoly
 
 from battery.errors import BatteryInputError
 from battery.validate import increasing, series
@@ -43,20 +43,19 @@ class OcvCurve:
         self.soc_points = z
         self.voltage_points = v
         if interpolation == "pchip":
-            poly = PchipInterpolator(z, v, extrapolate=False)
+            coef = _hermite_coefficients(z, v, pchip_slopes(z, v))
         else:  # straight lines, as cubics with zero higher terms (one code path below)
-            c = np.zeros((4, z.size - 1))
-            c[2], c[3] = np.diff(v) / np.diff(z), v[:-1]
-            poly = PPoly(c, z, extrapolate=False)
-        self._poly = poly
-        self._breaks = poly.x
-        self._coef = poly.c  # (4, m): cubic coefficients per interval, highest power first
-        self._coef_rows = np.ascontiguousarray(poly.c.T)  # (m, 4): one lookup per point
+            coef = np.zeros((4, z.size - 1))
+            coef[2], coef[3] = np.diff(v) / np.diff(z), v[:-1]
+        self._breaks = z
+        self._coef = coef  # (4, m): cubic coefficients per interval, highest power first
+        self._coef_rows = np.ascontiguousarray(coef.T)  # (m, 4): one lookup per point
         self._z_lo, self._z_hi = float(z[0]), float(z[-1])
         self._v_lo, self._v_hi = float(v[0]), float(v[-1])
         # the end slopes of the curve itself (for "linear": of the first and last segment)
-        self._slope_lo = float(poly(z[0], 1))
-        self._slope_hi = float(poly(z[-1], 1))
+        h = float(z[-1] - z[-2])
+        self._slope_lo = float(coef[2, 0])
+        self._slope_hi = float((3.0 * coef[0, -1] * h + 2.0 * coef[1, -1]) * h + coef[2, -1])
         # dense samples for the inverse: the curve is monotone, so is this table
         self._dense_z = np.linspace(self._z_lo, self._z_hi, 4001)
         self._dense_v = self.voltage(self._dense_z)
@@ -112,3 +111,41 @@ class OcvCurve:
         z = z - (self.voltage(z) - v) / self.slope(z)  # one Newton step: exact to ~1e-12
         z = np.where(v < self._v_lo, self._z_lo + (v - self._v_lo) / self._slope_lo, z)
         return np.where(v > self._v_hi, self._z_hi + (v - self._v_hi) / self._slope_hi, z)
+
+
+def pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """PCHIP's slopes at the points of a strictly increasing table (x and y both), by the
+    formulas of scipy's PchipInterpolator in its order of operations: the weighted harmonic
+    mean of the neighbouring secants inside (Fritsch-Butland), the one-sided three-point
+    estimate at the ends, clipped at 0 (Moler, Numerical Computing with MATLAB, 3.6).
+
+    Written here rather than imported because scipy.interpolate costs about 1.4 s of CPU to
+    import (scipy.special and scipy.optimize with it), in every process that builds a cell: the
+    simulated vehicle imports nothing else of scipy. Checked against scipy's own
+    (tests/battery/test_ocv_pchip.py). With both x and y increasing every secant is positive,
+    so the sign cases of the general algorithm never arise."""
+    h = np.diff(x)
+    m = np.diff(y) / h
+    if x.size == 2:
+        return np.array([m[0], m[0]])
+    d = np.empty_like(y)
+    w1 = 2 * h[1:] + h[:-1]
+    w2 = h[1:] + 2 * h[:-1]
+    d[1:-1] = 1.0 / ((w1 / m[:-1] + w2 / m[1:]) / (w1 + w2))
+    d[0] = _end_slope(h[0], h[1], m[0], m[1])
+    d[-1] = _end_slope(h[-1], h[-2], m[-1], m[-2])
+    return d
+
+
+def _end_slope(h0: float, h1: float, m0: float, m1: float) -> float:
+    d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+    return d if d > 0 else 0.0  # m0 > 0: a slope of another sign would overshoot
+
+
+def _hermite_coefficients(x: np.ndarray, y: np.ndarray, dydx: np.ndarray) -> np.ndarray:
+    """(4, m) cubic coefficients per interval (highest power first) of the Hermite cubic
+    through the points with these slopes."""
+    dx = np.diff(x)
+    secant = np.diff(y) / dx
+    t = (dydx[:-1] + dydx[1:] - 2 * secant) / dx
+    return np.stack((t / dx, (secant - dydx[:-1]) / dx - t, dydx[:-1], y[:-1]))
