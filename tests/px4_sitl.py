@@ -40,12 +40,29 @@ ENV_LAUNCHER = "EEPP_PX4_SITL"
 ENV_REQUIRE = "EEPP_REQUIRE_PX4"
 # The demo map's takeoff point (planner's demo map), so demo missions start at home.
 DEMO_HOME = (35.0536, 126.7203, 0.0)
+# PX4 runs its sensor and link timeouts on the simulated clock, so at N x real time a
+# machine busy with the rest of the suite starves it N times harder ("MAG #0 failed:
+# TIMEOUT", then a failsafe landing: seen at a load of 4.8 on 2 cores). Where the runner may
+# (root, as on CI's machines), PX4 and all its threads run at this niceness, ahead of the
+# rest of the suite; elsewhere at the same priority as everything else.
+PX4_NICE = -10
 READY = "Ready for takeoff"
 BOOTED = "Startup script returned successfully"  # for a PX4 configured so it never gets ready
 API_PORT_BASE = 14540
 MAX_INSTANCES = 32
 HOW_TO_ENABLE = (f"set {ENV_LAUNCHER}=/path/to/run-sih (a PX4 SITL launcher) or place PX4 SITL at "
                  f"{DEFAULT_LAUNCHER}")
+
+
+def _px4_child_setup() -> None:
+    """In PX4's child before exec: die with the test, and the priority of PX4_NICE when
+    allowed (set before exec, so every thread PX4 starts has it; Linux nice is per thread)."""
+    if DIE_WITH_PARENT is not None:
+        DIE_WITH_PARENT()
+    try:
+        os.nice(PX4_NICE)
+    except PermissionError:
+        pass
 
 
 def find_launcher() -> Path | None:
@@ -225,7 +242,7 @@ class Px4Sitl:
         self.command = cmd
         self.process = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, errors="replace", start_new_session=True, preexec_fn=DIE_WITH_PARENT)
+            text=True, errors="replace", start_new_session=True, preexec_fn=_px4_child_setup)
         threading.Thread(target=self._read_console, daemon=True).start()
         deadline = time.monotonic() + self.ready_timeout_s
         while not self._ready.wait(0.2):
