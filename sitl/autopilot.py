@@ -360,7 +360,7 @@ class Autopilot:
                           p["MPC_ACC_HOR"], jerk=p["MPC_JERK_AUTO"], a_up=p["MPC_ACC_UP_MAX"],
                           corner_accel=p["MPC_XY_TRAJ_P"] * p["MPC_ACC_HOR"], v_takeoff=p["MPC_TKO_SPEED"],
                           takeoff_slow_alt=p["MPC_LAND_ALT1"], takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
-                          alt_accept=p["NAV_MC_ALT_RAD"])
+                          alt_accept=p["NAV_MC_ALT_RAD"], xy_err_max=p["MPC_XY_ERR_MAX"])
 
     def _climb(self, start: tuple[float, float, float], alt: float, accept_radius: float) -> list[nav.Task]:
         """A take-off from the ground: PX4's spool-up wait (COM_SPOOLUP_TIME) when it starts

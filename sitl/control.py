@@ -4,7 +4,12 @@ The paper's eq. 17 writes each channel as one PID on the angle (or altitude) err
 on the angle feeding a PI loop on its rate is the same controller written as a cascade
 (k_p on the angle error, k_d on the rate error), and the cascade is what PX4 flies, so we
 use PX4's structure and its default gains where they carry over (MPC_XY_P 0.95,
-MPC_XY_VEL_P_ACC 1.8, MPC_Z_P 1, MPC_Z_VEL_P_ACC 4, MPC_Z_VEL_I_ACC 2). The attitude and
+MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4, MPC_XY_VEL_D_ACC 0.2 on the velocity's derivative
+low-passed at MPC_VELD_LP 5 Hz, MPC_Z_P 1, MPC_Z_VEL_P_ACC 4, MPC_Z_VEL_I_ACC 2;
+PositionControl::_velocityControl). Without the D term the cascade overshot a 3 m/s^2
+speed-up: the attitude loop's lag leaves the vehicle behind its setpoint, the P terms add
+to the acceleration feed-forward, and it reached 5.36 m/s for a 5 m/s cruise (docs/sitl.md,
+"Cruise speed at PX4's defaults"). The attitude and
 rate gains are chosen for this airframe's motor lag (tau_m = 0.03 s: rate loop
 s^2 tau_m + s + k_r, k_r = 18 gives damping 0.68) rather than copied, because PX4's
 normalised rate gains depend on its own mixer scaling. The hover thrust term of eq. 17
@@ -22,6 +27,8 @@ POS_XY_P = 0.95
 POS_Z_P = 1.0
 VEL_XY_P = 1.8
 VEL_XY_I = 0.4
+VEL_XY_D = 0.2  # PX4 MPC_XY_VEL_D_ACC, on the velocity's derivative
+VEL_D_LP_HZ = 5.0  # PX4 MPC_VELD_LP: that derivative's low-pass cut-off
 VEL_Z_P = 4.0
 VEL_Z_I = 2.0
 ATT_P = 5.0
@@ -71,6 +78,8 @@ class Controller:
         self.ix = self.iy = self.iz = 0.0
         self.irx = self.iry = 0.0
         self.thrust_cmd_n = 0.0
+        self._v_prev: tuple[float, float] | None = None
+        self.dvx = self.dvy = 0.0
 
     def rotor_commands(self, sp: Setpoint, dt: float, armed: bool) -> list[float]:
         b = self.body
@@ -98,8 +107,13 @@ class Controller:
             self.ix = _clamp(self.ix + VEL_XY_I * ex * dt, _INT_LIMIT)
             self.iy = _clamp(self.iy + VEL_XY_I * ey * dt, _INT_LIMIT)
         self.iz = _clamp(self.iz + VEL_Z_I * ez * dt, _INT_LIMIT)
-        ax_c = sp.ax + VEL_XY_P * ex + self.ix
-        ay_c = sp.ay + VEL_XY_P * ey + self.iy
+        if self._v_prev is not None:
+            k = 1.0 - math.exp(-2.0 * math.pi * VEL_D_LP_HZ * dt)
+            self.dvx += k * ((b.vx - self._v_prev[0]) / dt - self.dvx)
+            self.dvy += k * ((b.vy - self._v_prev[1]) / dt - self.dvy)
+        self._v_prev = (b.vx, b.vy)
+        ax_c = sp.ax + VEL_XY_P * ex + self.ix - VEL_XY_D * self.dvx
+        ay_c = sp.ay + VEL_XY_P * ey + self.iy - VEL_XY_D * self.dvy
         az_c = sp.az + VEL_Z_P * ez + self.iz
 
         # Acceleration -> thrust vector, tilt limited (PX4 keeps altitude first).

@@ -9,6 +9,9 @@ when it is done. A leg follows PX4's auto flight task (PX4-Autopilot 02e73e3b, t
 - the setpoint's speed follows that target jerk-limited (MPC_JERK_AUTO) within the
   acceleration limit (MPC_ACC_HOR; MPC_ACC_UP_MAX climbing), bang-bang on the jerk as
   VelocitySmoothing does (src/lib/motion_planning/VelocitySmoothing.cpp);
+- while the vehicle is behind its setpoint the setpoint's clock runs slower, by
+  1 - e / MPC_XY_ERR_MAX with e the horizontal distance between them
+  (PositionSmoothing::_generateTrajectory's time stretch, one factor for the whole leg);
 - the waypoint's speed is the corner speed PX4 aims at, computeMaxSpeedInWaypoint with
   MPC_XY_TRAJ_P * MPC_ACC_HOR and the acceptance radius (TrajectoryConstraints.hpp), capped
   by the speed from which it could stop on the next leg;
@@ -48,6 +51,7 @@ class Limits:
     takeoff_slow_alt: float = 0.0  # MPC_LAND_ALT1
     takeoff_ramp_s: float = 0.0  # MPC_TKO_RAMP_T
     alt_accept: float = ALT_ACCEPT_M  # NAV_MC_ALT_RAD
+    xy_err_max: float = 0.0  # MPC_XY_ERR_MAX (0: the setpoint never waits for the vehicle)
 
 
 def brake_speed(distance: float, v_end: float, a: float, jerk: float) -> float:
@@ -125,10 +129,27 @@ class Leg(Task):
             return min(self.a_max, lim.v_takeoff / lim.takeoff_ramp_s)  # PX4's take-off ramp
         return self.a_max
 
+    def _time_stretch(self, body: RigidBody) -> float:
+        """PositionSmoothing::_generateTrajectory's time stretch: while the vehicle is behind
+        the setpoint, the setpoint advances 1 - e / MPC_XY_ERR_MAX as fast (e its horizontal
+        distance from the vehicle), so it waits for a vehicle that lags instead of leaving it
+        to catch up at more than the setpoint's speed."""
+        err_max = self.limits.xy_err_max
+        if err_max <= 0.0:
+            return 1.0
+        u = self.u
+        ex = self.a[0] + u[0] * self.s - body.x
+        ey = self.a[1] + u[1] * self.s - body.y
+        if (ex * u[0] + ey * u[1]) * self.speed < 0.0:
+            return 1.0  # the vehicle is ahead of its setpoint
+        return 1.0 - min(math.hypot(ex, ey) / err_max, 1.0)
+
     def _track(self, target: float, dt: float, a_lim: float) -> None:
         """Move speed and acceleration towards `target`: jerk-limited (VelocitySmoothing's
         direction rule: accelerate towards the target unless cancelling the acceleration now
         would already overshoot it), else acceleration-limited."""
+        if dt <= 0.0:
+            return
         j = self.jerk
         if j <= 0:
             dv = max(-a_lim * dt, min(a_lim * dt, target - self.speed))
@@ -155,8 +176,9 @@ class Leg(Task):
             self.v_cruise = self._cruise(z_now)
             remaining = self.length - self.s
             v_brake = brake_speed(remaining, self.v_end, self.a_max, self.jerk)
-            self._track(min(self.v_cruise, v_brake), dt, self._accel_limit(z_now))
-            self.s = max(self.s + self.speed * dt, -1.0)
+            dt_traj = dt * self._time_stretch(body)
+            self._track(min(self.v_cruise, v_brake), dt_traj, self._accel_limit(z_now))
+            self.s = max(self.s + self.speed * dt_traj, -1.0)
             if self.s >= self.length:
                 self.s = self.length
                 self.setpoint_done = True

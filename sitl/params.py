@@ -144,6 +144,7 @@ def default_params(flight: FlightLimits, n_cells: int, capacity_mah: float) -> P
             "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2", "MPC_YAWRAUTO_MAX")},
         "MPC_Z_VEL_MAX_UP": (max(3.0, fp["MPC_Z_V_AUTO_UP"]), f),
         "MPC_YAW_MODE": (0, i),
+        "MPC_XY_ERR_MAX": (2.0, f),  # the trajectory's time stretch (sitl.navigator)
         # PX4's land detector has fixed stages (0.35 + 0.25 + 0.3 s, MulticopterLandDetector.h);
         # ours is one timer of their sum.
         "LNDMC_TRIG_TIME": (LAND_DETECTOR_S, f),
