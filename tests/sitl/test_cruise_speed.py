@@ -1,0 +1,111 @@
+"""The built-in vehicle flies PX4's speeds (issue 13's flight model), in-process at full rate.
+
+At PX4's defaults it overshot its 5 m/s cruise by 7 % (11 % on a leg from a corner) and sped
+up faster than MPC_ACC_HOR allows: its cascade lacked PX4's velocity D term and the
+trajectory's time stretch (docs/sitl.md, "Cruise speed at PX4's defaults"). The mission and
+its figures are tests/px4/cruise_mission.py's; tests/px4/test_cruise_speed.py flies the
+same mission on PX4 SITL beside it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from planner.px4 import PX4_DEFAULTS
+from sitl.autopilot import MISSION
+from sitl.mission import MissionItem
+from sitl.navigator import Leg, Limits
+from sitl.options import parse_options
+from sitl.simulation import Simulation
+from tests.px4.cruise_mission import leg_figures, rows, setpoint_rise_s
+from tests.px4.mavlink_flight import Sample
+from tests.vehicle import free_udp_port
+
+MAX_STEPS = 40_000  # 400 s of vehicle time; the mission takes about 90 s
+PX4_PARAMS = [arg for k, v in PX4_DEFAULTS.items() for arg in ("--param", f"{k}={v:g}")]
+# PX4 SITL overshot by 2.7-2.9 % on this mission (its SIH airframe given our drag,
+# tests/px4/test_cruise_speed.py); the built-in vehicle did 7.2 % and 10.6 % before the fix
+PEAK_OVER_CRUISE = 1.04
+
+
+def fly(*options: str) -> list[Sample]:
+    """The mission at --speed max, the vehicle's true state at every 10 ms step."""
+    args = parse_options(["--connect", f"udpout://127.0.0.1:{free_udp_port()}", "--speed", "max", *options])
+    sim = Simulation(args)
+    try:
+        sim.missions.stores[mavlink.MAV_MISSION_TYPE_MISSION] = [
+            MissionItem(r.seq, r.frame, r.command, r.current, r.autocontinue, r.param1, r.param2, r.param3,
+                        r.param4, r.x, r.y, r.z) for r in rows((sim.home.lat_deg, sim.home.lon_deg, sim.home.alt_m))]
+        sim.autopilot.mission_changed()
+        track: list[Sample] = []
+        ap, b = sim.autopilot, sim.body
+        for _ in range(MAX_STEPS):
+            sim.step()
+            if ap.gps_fix and not ap.armed and not track:
+                assert ap.set_mode(*MISSION) == mavlink.MAV_RESULT_ACCEPTED
+                assert ap.arm() == mavlink.MAV_RESULT_ACCEPTED
+            if ap.armed:
+                track.append(Sample(sim.t, b.x, b.y, b.z, b.vx, b.vy, b.vz))
+            elif track:
+                return track
+        raise AssertionError(f"the mission did not end within {MAX_STEPS} steps")
+    finally:
+        sim.close()
+
+
+@pytest.fixture(scope="module")
+def at_px4_defaults() -> list[Sample]:
+    return fly(*PX4_PARAMS)
+
+
+@pytest.mark.parametrize("leg", [1, 2])
+def test_cruise_speed_at_px4_defaults_is_not_overshot(at_px4_defaults, leg):
+    f = leg_figures(at_px4_defaults, leg, PX4_DEFAULTS["MPC_XY_CRUISE"])
+    cruise = PX4_DEFAULTS["MPC_XY_CRUISE"]
+    assert cruise * 0.98 < f.peak_mps < cruise * PEAK_OVER_CRUISE, f.row()
+    assert f.plateau_mps == pytest.approx(cruise, abs=0.1), f.row()
+
+
+@pytest.mark.parametrize("leg", [1, 2])
+def test_it_speeds_up_no_faster_than_px4s_setpoint(at_px4_defaults, leg):
+    """Before the fix the vehicle went from 2 to 4.5 m/s in 0.70 s, faster than its
+    setpoint (0.875 s at MPC_ACC_HOR 3, MPC_JERK_AUTO 4): the P terms added to the
+    acceleration feed-forward. It may lag the setpoint (PX4 SITL: 1.13-1.20 s), not lead it."""
+    p = PX4_DEFAULTS
+    f = leg_figures(at_px4_defaults, leg, p["MPC_XY_CRUISE"])
+    ideal = setpoint_rise_s(p["MPC_XY_CRUISE"], p["MPC_ACC_HOR"], p["MPC_JERK_AUTO"])
+    assert ideal == pytest.approx(0.875, abs=1e-6)
+    assert ideal - 0.06 < f.rise_s < ideal + 0.5, f.row()
+
+
+def test_the_bundled_profile_still_reaches_cruise_and_no_more():
+    """The profile's paper acceleration (0.5 m/s^2): peak 5.06 m/s before the fix, 5.02 after."""
+    track = fly()
+    for leg in (1, 2):
+        f = leg_figures(track, leg, 5.0)
+        assert 4.95 < f.peak_mps < 5.0 * 1.01, f.row()
+
+
+def test_the_setpoint_waits_for_a_vehicle_that_lags_it():
+    """PositionSmoothing's time stretch: 1 - e / MPC_XY_ERR_MAX while the vehicle is behind."""
+    class Body:
+        x = y = z = 0.0
+
+    leg = Leg((0.0, 0.0, 10.0), (100.0, 0.0, 10.0), Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0, xy_err_max=2.0))
+    leg.s, leg.speed = 1.0, 5.0
+    body = Body()
+    assert leg._time_stretch(body) == pytest.approx(0.5)  # 1 m behind
+    body.x = 3.0
+    assert leg._time_stretch(body) == 1.0  # ahead: the setpoint does not wait
+    body.x, body.y = 1.0, -3.0
+    assert leg._time_stretch(body) == 0.0  # 3 m off to the side: it stops until the vehicle is back
+    before = leg.s
+    leg.setpoint(body, 0.01)
+    assert leg.s == before
+    body.x, body.y = 1.0, 0.0
+    leg.setpoint(body, 0.01)
+    assert leg.s == pytest.approx(before + 5.0 * 0.01, rel=0.01)
+    assert math.isfinite(leg.speed)
