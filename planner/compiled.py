@@ -377,23 +377,22 @@ def _px4_plateau_speed(length_m: float, p: np.ndarray) -> float:
 
 
 @compiled
-def _px4_node_speed(len_in: float, turn: float, len_out: float, p: np.ndarray) -> float:
-    """planner.speed.node_speed (px4)."""
+def _px4_node_speed(len_in: float, top_in: float, half: float, len_out: float, top_out: float,
+                    p: np.ndarray) -> float:
+    """planner.speed.node_speed (px4), given both legs' plateaus and half = tan(turn / 2)."""
     r = p[R_ACC]
     cap = _px4_brake_speed(len_out, 0.0, p) if len_out >= r else _px4_brake_speed(r, 0.0, p)
     if p[STOP] > 0:
         corner = p[VMIN]
+    elif half <= 1e-12:
+        corner = p[VMAX]
     else:
-        half = math.tan(min(max(turn, 0.0), math.pi) / 2.0)
-        if half <= 1e-12:
-            corner = p[VMAX]
-        else:
-            corner = min(max(math.sqrt(p[CORNER_ACC] * r / half), p[VMIN]), p[VMAX])
+        corner = min(max(math.sqrt(p[CORNER_ACC] * r / half), p[VMIN]), p[VMAX])
     v = min(corner, cap)
     if len_in >= 2.0 * r:
-        v = min(v, _px4_plateau_speed(len_in, p))
+        v = min(v, top_in)
     if len_out >= 2.0 * r:
-        v = min(v, _px4_plateau_speed(len_out, p))
+        v = min(v, top_out)
     return v
 
 
@@ -474,10 +473,10 @@ def px4_phase_energy_j(kind: int, v0: float, v1: float, duration: float, p: np.n
 
 
 @compiled
-def _px4_half(t: float, e: float, length: float, v_vertex: float, cut: float, outbound: bool,
-          p: np.ndarray) -> tuple[float, float]:
-    """planner.speed.half_phases, each phase's time and energy added to (t, e) in flying order."""
-    top = _px4_plateau_speed(length, p)
+def _px4_half(t: float, e: float, length: float, top: float, v_vertex: float, cut: float, outbound: bool,
+              p: np.ndarray) -> tuple[float, float]:
+    """planner.speed.half_phases, each phase's time and energy added to (t, e) in flying order
+    (`top`: the leg's plateau)."""
     room = max(0.5 * length - cut, 0.0)
     if top <= 0 or room <= 0:
         return t, e
@@ -517,22 +516,33 @@ def _px4_half(t: float, e: float, length: float, v_vertex: float, cut: float, ou
 def px4_vertex_cost(len_in: float, turn: float, len_out: float, p: np.ndarray) -> tuple[float, float]:
     """(time, energy) a vertex owns, flown PX4's way (planner.speed.vertex_phases priced by
     phase_energy_j); len_in or len_out NONE (< 0): the route's start or end."""
+    top_in = _px4_plateau_speed(len_in, p) if len_in >= 0 else 0.0
+    top_out = _px4_plateau_speed(max(len_out, 0.0), p)
+    return _px4_vertex(len_in, top_in, turn, len_out, top_out, p)
+
+
+@compiled
+def _px4_vertex(len_in: float, top_in: float, turn: float, len_out: float, top_out: float,
+                p: np.ndarray) -> tuple[float, float]:
+    """px4_vertex_cost given both legs' plateaus (a polyline's legs are each two vertices'
+    and are priced in many windows: px4_vertices_cost works each out once)."""
     r = p[R_ACC]
     if len_in < 0:  # start: from rest after the take-off
-        return _px4_half(0.0, 0.0, max(len_out, 0.0), 0.0, 0.0, True, p)
+        return _px4_half(0.0, 0.0, max(len_out, 0.0), top_out, 0.0, 0.0, True, p)
     if len_out < 0:  # end: braking to the acceptance circle of the last waypoint
-        end_v = min(_px4_brake_speed(r, 0.0, p), _px4_plateau_speed(len_in, p))
-        return _px4_half(0.0, 0.0, len_in, end_v, r, False, p)
-    v = _px4_node_speed(len_in, turn, len_out, p)
-    cut = min(r, 0.5 * len_in, 0.5 * len_out)
-    t, e = _px4_half(0.0, 0.0, len_in, v, cut, False, p)
-    # the arc through the vertex (planner.speed.corner_phases)
+        end_v = min(_px4_brake_speed(r, 0.0, p), top_in)
+        return _px4_half(0.0, 0.0, len_in, top_in, end_v, r, False, p)
     bend = min(max(turn, 0.0), math.pi)
-    arc = 2.0 * cut if bend < 1e-6 else cut * bend / math.tan(bend / 2.0)
+    half = math.tan(bend / 2.0)
+    v = _px4_node_speed(len_in, top_in, half, len_out, top_out, p)
+    cut = min(r, 0.5 * len_in, 0.5 * len_out)
+    t, e = _px4_half(0.0, 0.0, len_in, top_in, v, cut, False, p)
+    # the arc through the vertex (planner.speed.corner_phases)
+    arc = 2.0 * cut if bend < 1e-6 else cut * bend / half
     if arc > 0 and v > 0:
         t, e = t + arc / v, e + _cruise_power_w(v, p) * (arc / v)
     # the next leg starts from the old velocity's projection on it (PX4 smooths each axis)
-    return _px4_half(t, e, len_out, v * max(math.cos(turn), 0.0), cut, True, p)
+    return _px4_half(t, e, len_out, top_out, v * max(math.cos(turn), 0.0), cut, True, p)
 
 
 @compiled
@@ -549,20 +559,22 @@ def px4_vertices_cost(xy: np.ndarray, first: int, last: int, p: np.ndarray) -> t
     moves one vertex k needs only k - 1..k + 1: the others' terms do not change)."""
     n = xy.shape[0]
     t, e = 0.0, 0.0
-    dx0 = dy0 = len_in = 0.0
+    dx0 = dy0 = len_in = top_in = 0.0
     if first > 0:
         dx0, dy0, len_in = _px4_leg(xy, first - 1)
+        top_in = _px4_plateau_speed(len_in, p)
     for k in range(first, last + 1):
         if k == n - 1:
-            ct, ce = px4_vertex_cost(len_in, 0.0, NONE, p)
+            ct, ce = _px4_vertex(len_in, top_in, 0.0, NONE, 0.0, p)
         else:
             dx1, dy1, len_out = _px4_leg(xy, k)
+            top_out = _px4_plateau_speed(len_out, p)
             if k == 0:
-                ct, ce = px4_vertex_cost(NONE, 0.0, len_out, p)
+                ct, ce = _px4_vertex(NONE, 0.0, 0.0, len_out, top_out, p)
             else:
                 turn = abs(math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1))
-                ct, ce = px4_vertex_cost(len_in, turn, len_out, p)
-            dx0, dy0, len_in = dx1, dy1, len_out
+                ct, ce = _px4_vertex(len_in, top_in, turn, len_out, top_out, p)
+            dx0, dy0, len_in, top_in = dx1, dy1, len_out, top_out
         t, e = t + ct, e + ce
     return t, e
 
