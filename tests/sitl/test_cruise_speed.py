@@ -58,7 +58,10 @@ def fly(*options: str) -> list[Sample]:
 
 @pytest.fixture(scope="module")
 def at_px4_defaults() -> list[Sample]:
-    return fly(*PX4_PARAMS)
+    track = fly(*PX4_PARAMS)
+    for leg in (1, 2):  # the figures of docs/sitl.md (pytest -s shows them)
+        print(f"PX4 defaults, leg {leg}: {leg_figures(track, leg, PX4_DEFAULTS['MPC_XY_CRUISE']).row()}")
+    return track
 
 
 @pytest.mark.parametrize("leg", [1, 2])
@@ -86,6 +89,7 @@ def test_the_bundled_profile_still_reaches_cruise_and_no_more():
     track = fly()
     for leg in (1, 2):
         f = leg_figures(track, leg, 5.0)
+        print(f"bundled profile, leg {leg}: {f.row()}")
         assert 4.95 < f.peak_mps < 5.0 * 1.01, f.row()
 
 
