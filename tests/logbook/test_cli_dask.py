@@ -55,8 +55,10 @@ def test_analyze_dask_same_figures(tmp_path, few_logs, capsys):
     assert remote["flights"] == local["flights"]
 
 
-def test_dask_unreachable_is_one_line(tmp_path, few_logs, capsys):
-    # port 9 (discard) on 127.0.0.1: nothing listens there
+def test_dask_unreachable_is_one_line(tmp_path, few_logs, capsys, monkeypatch):
+    # port 9 (discard) on 127.0.0.1: nothing listens there. Dask retries a refused connection
+    # until its timeout (10 s waited for nothing here): 1 s says the same
+    monkeypatch.setattr("gcs.analysis.parallel.DASK_CONNECT_TIMEOUT_S", 1.0)
     assert main(["logbook", "import", str(few_logs[0]), "--logbook", str(tmp_path / "l.sqlite"),
                  "--dask", "tcp://127.0.0.1:9"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
