@@ -11,7 +11,8 @@ when it is done. A leg follows PX4's auto flight task (PX4-Autopilot 02e73e3b, t
   VelocitySmoothing does (src/lib/motion_planning/VelocitySmoothing.cpp);
 - while the vehicle is behind its setpoint the setpoint's clock runs slower, by
   1 - e / MPC_XY_ERR_MAX with e the horizontal distance between them
-  (PositionSmoothing::_generateTrajectory's time stretch, one factor for the whole leg);
+  (PositionSmoothing::_generateTrajectory's time stretch, one factor for the whole leg, none
+  for a vertical leg);
 - the waypoint's speed is the corner speed PX4 aims at, computeMaxSpeedInWaypoint with
   MPC_XY_TRAJ_P * MPC_ACC_HOR and the acceptance radius (TrajectoryConstraints.hpp), capped
   by the speed from which it could stop on the next leg;
@@ -135,9 +136,10 @@ class Leg(Task):
         distance from the vehicle), so it waits for a vehicle that lags instead of leaving it
         to catch up at more than the setpoint's speed."""
         err_max = self.limits.xy_err_max
-        if err_max <= 0.0:
-            return 1.0
         u = self.u
+        if err_max <= 0.0 or math.hypot(u[0], u[1]) < 1e-6:
+            return 1.0  # a climb or descent: horizontal drift does not hold it up (as in PX4's
+            # newer per-axis stretch)
         ex = self.a[0] + u[0] * self.s - body.x
         ey = self.a[1] + u[1] * self.s - body.y
         if (ex * u[0] + ey * u[1]) * self.speed < 0.0:

@@ -113,3 +113,6 @@ def test_the_setpoint_waits_for_a_vehicle_that_lags_it():
     leg.setpoint(body, 0.01)
     assert leg.s == pytest.approx(before + 5.0 * 0.01, rel=0.01)
     assert math.isfinite(leg.speed)
+    climb = Leg((0.0, 0.0, 0.0), (0.0, 0.0, 30.0), Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0, xy_err_max=2.0))
+    body.x, body.y = 3.0, 0.0  # blown off to the side while climbing
+    assert climb._time_stretch(body) == 1.0
