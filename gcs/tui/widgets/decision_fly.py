@@ -155,6 +155,7 @@ class DecisionPanel(Vertical):
         self.add_class("panel")
         self.border_title = "Go / no-go, point of no return"
         self._shown: Any = None
+        self._lines = 0
         self.compact = False  # a narrow terminal: two lines (the fly screen sets it)
 
     def show(self, flight: FlightDriver) -> None:
@@ -163,7 +164,12 @@ class DecisionPanel(Vertical):
         if key != self._shown:  # redrawn when the decision moved, not 5 times a second
             self._shown = key
             render = render_compact if self.compact else render_decision
-            self.query_one("#decision-rows", Static).update(render(flight))
+            text = render(flight)
+            lines = text.plain.count("\n") + 1  # its rows never wrap: the height
+            # a new layout of the whole screen (76 ms of CPU on the Fly screen) only when the
+            # height changed: the point of no return moves once a second in flight
+            self.query_one("#decision-rows", Static).update(text, layout=lines != self._lines)
+            self._lines = lines
         box = self.query_one("#auto-return", Checkbox)
         if box.value != flight.auto_return:  # the driver's, once the operator confirmed
             with box.prevent(Checkbox.Changed):
