@@ -29,10 +29,13 @@ SIH_MASS_KG = 1.0  # PX4's default SIH_MASS, as PX4 SITL reports it
 CRUISE = PX4_DEFAULTS["MPC_XY_CRUISE"]
 READ = ("MPC_XY_CRUISE", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_ERR_MAX", "MPC_XY_VEL_D_ACC", "SIH_KDV",
         "SIH_MASS")
-# Measured (docs/sitl.md, "Cruise speed at PX4's defaults"): on PX4 SITL peak 5.01-5.14 /
-# 5.19-5.20 m/s (legs 1 / 2, three runs), plateau 4.86-4.99 m/s, braking 6.8-7.9 m before the
-# leg's end; on the built-in vehicle 5.17 / 5.10 m/s (5.36 / 5.54 before the fix, which the
-# 5 % bound alone refuses), 5.01 m/s, 7.6-7.9 m
+# Measured (docs/sitl.md, "Cruise speed at PX4's defaults"): on PX4 SITL peak 5.01-5.20 /
+# 5.19-5.25 m/s (legs 1 / 2, four runs: at 2x it is not lockstepped, its loops' timing
+# varies), plateau 4.84-5.04 m/s, braking 6.8-7.9 m before the leg's end; on the built-in
+# vehicle 5.17 / 5.10 m/s (5.36 / 5.54 before the fix, which the 5 % bound alone refuses),
+# 5.01 m/s, 7.6-7.9 m
+OURS_PEAK_OVER = 1.05
+PX4_PEAK_OVER = 1.08
 PEAK_TOL_MPS = 0.25
 PLATEAU_TOL_MPS = 0.25
 BRAKE_TOL_M = 1.5
@@ -74,7 +77,7 @@ def _both(figures, leg: int) -> tuple[LegFigures, LegFigures, str]:
 @pytest.mark.parametrize("leg", [1, 2])
 def test_peak_speed_as_px4s(figures, leg):
     px4, ours, why = _both(figures, leg)
-    assert px4.peak_mps < 1.05 * CRUISE and ours.peak_mps < 1.05 * CRUISE, why
+    assert ours.peak_mps < OURS_PEAK_OVER * CRUISE and px4.peak_mps < PX4_PEAK_OVER * CRUISE, why
     assert ours.peak_mps == pytest.approx(px4.peak_mps, abs=PEAK_TOL_MPS), why
     assert ours.plateau_mps == pytest.approx(px4.plateau_mps, abs=PLATEAU_TOL_MPS), why
 
@@ -99,7 +102,7 @@ def test_braking_before_the_corner_as_px4s(figures):
 
 @pytest.mark.xfail(strict=True, reason="the built-in vehicle brakes the old leg's velocity at once where PX4 "
                    "smooths each axis on its own (docs/sitl.md, 'Cruise speed at PX4's defaults'): 0.4 m/s "
-                   "at the corner against PX4's 1.3")
+                   "at the corner against PX4's 1.0-1.4")
 def test_corner_speed_as_px4s(figures):
     px4, ours, why = _both(figures, 1)
-    assert ours.corner_mps == pytest.approx(px4.corner_mps, abs=0.4), why
+    assert ours.corner_mps == pytest.approx(px4.corner_mps, abs=0.25), why
