@@ -1563,16 +1563,22 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
 
 
 def warm_up() -> None:
-    """Compile every kernel (or load it from the cache) by planning the demo map once. On a
-    fresh cache compiling takes tens of seconds of CPU: a setup step (`python -m
+    """Compile every kernel (or load it from the cache) by planning the demo map once, and
+    once more flown PX4's way (its scalar terms, px4_vertex_cost, are called from Python).
+    On a fresh cache compiling takes tens of seconds of CPU: a setup step (`python -m
     planner.compiled`) keeps that out of a user's first plan."""
+    from dataclasses import replace
+
     from planner.maps import load_map
     from planner.plan import plan_routes
     from planner.profile import load_profile
+    from planner.px4 import px4_default_limits
 
     demo = load_map("demo")
     assert demo.takeoff is not None and demo.landing is not None  # the demo map names both
-    plan_routes(demo, demo.takeoff, demo.landing, load_profile())
+    profile = load_profile()
+    for flight in (profile.flight, px4_default_limits(profile.flight)):
+        plan_routes(demo, demo.takeoff, demo.landing, replace(profile, flight=flight))
 
 
 if __name__ == "__main__":
