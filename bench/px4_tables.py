@@ -29,22 +29,8 @@ import numpy as np  # noqa: E402
 
 from planner import compiled  # noqa: E402
 from planner.power import PowerModel  # noqa: E402
-from planner.speed import Phase, _ramp, phase_energy_j  # noqa: E402
-from tests.planner.test_px4_pricing import PROFILES, _fine_ramp_j, _whole_ramp_j  # noqa: E402
-
-
-def ramps(profile, n: int, seed: int = 5) -> list[Phase]:
-    f = profile.flight
-    rng = np.random.default_rng(seed)
-    out: list[Phase] = []
-    while len(out) < n:
-        v0 = rng.uniform(0.0, f.v_max_mps) * rng.choice([1.0, 0.0])
-        phase = _ramp(v0, rng.uniform(v0, f.v_max_mps), f)
-        if rng.uniform() < 0.3:
-            phase = Phase("ramp", phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
-        if phase.duration_s > 0:
-            out.append(phase)
-    return out
+from planner.speed import phase_energy_j  # noqa: E402
+from tests.planner.test_px4_pricing import PROFILES, _fine_ramp_j, _whole_ramp_j, drawn_phases  # noqa: E402
 
 
 def main() -> None:
@@ -60,7 +46,7 @@ def main() -> None:
         for name in ("defaults", "gentle", "stiff"):
             profile = PROFILES[name]
             power = PowerModel(profile.airframe)
-            phases = ramps(profile, args.ramps)
+            phases = drawn_phases(profile, "ramp", args.ramps, seed=5)
             exact = np.array([_fine_ramp_j(ph, profile) for ph in phases])
             rules = {"reference (spans)": [phase_energy_j(ph, power.flight_power_w, profile.flight) for ph in phases],
                      "whole ramp (old)": [_whole_ramp_j(ph, profile) for ph in phases]}

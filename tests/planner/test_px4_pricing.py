@@ -158,6 +158,28 @@ def _fine_brake_j(phase: Phase, profile: VehicleProfile, pieces: int = 400) -> f
     return float(np.sum(w * power.flight_power_w(v, a).reshape(pieces, -1) * 0.5 * width))
 
 
+def drawn_phases(profile: VehicleProfile, kind: str, count: int, seed: int) -> list[Phase]:
+    """Up to `count` brakes from any speed to any lower one (down to 1/50 of it: long, slow
+    tails), or ramps from any speed (or rest) to any higher one; three in ten squeezed into a
+    short leg's room (the whole change in part of its time, as planner.speed.half_phases
+    does)."""
+    f = profile.flight
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        if kind == "brake":
+            v0 = rng.uniform(0.05, f.v_max_mps)
+            phase = _brake(v0, v0 * rng.choice([rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.02)]), f)
+        else:
+            v0 = rng.uniform(0.0, f.v_max_mps) * rng.choice([1.0, 0.0])
+            phase = _ramp(v0, rng.uniform(v0, f.v_max_mps), f)
+        if rng.uniform() < 0.3:
+            phase = Phase(kind, phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
+        if phase.duration_s > 0:
+            out.append(phase)
+    return out
+
+
 @pytest.mark.parametrize("name", ["defaults", "gentle"])
 def test_the_braking_table_is_closer_to_the_integral_than_the_reference(name):
     """Brakes from any speed to any lower one (down to 1/50 of it: long, slow tails) and cut
@@ -166,14 +188,7 @@ def test_the_braking_table_is_closer_to_the_integral_than_the_reference(name):
     profile = PROFILES[name]
     f, terms = profile.flight, compiled.px4_terms(profile)
     power = PowerModel(profile.airframe)
-    rng = np.random.default_rng(5)
-    for _ in range(60):
-        v0 = rng.uniform(0.05, f.v_max_mps)
-        phase = _brake(v0, v0 * rng.choice([rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.02)]), f)
-        if rng.uniform() < 0.3:
-            phase = Phase("brake", phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
-        if phase.duration_s <= 0:
-            continue
+    for phase in drawn_phases(profile, "brake", 60, seed=5):
         exact = _fine_brake_j(phase, profile)
         table = compiled.px4_phase_energy_j(compiled.BRAKE, phase.v0, phase.v1, phase.duration_s, terms)
         reference = phase_energy_j(phase, power.flight_power_w, f)
@@ -212,15 +227,8 @@ def test_the_ramp_tables_are_the_integral_across_the_kinks(name):
     profile = PROFILES[name]
     f, terms = profile.flight, compiled.px4_terms(profile)
     power = PowerModel(profile.airframe)
-    rng = np.random.default_rng(11)
     worse = 0
-    for _ in range(60):
-        v0 = rng.uniform(0.0, f.v_max_mps) * rng.choice([1.0, 0.0])
-        phase = _ramp(v0, rng.uniform(v0, f.v_max_mps), f)
-        if rng.uniform() < 0.3:
-            phase = Phase("ramp", phase.v0, phase.v1, phase.duration_s * rng.uniform(0.05, 1.0), 0.0)
-        if phase.duration_s <= 0:
-            continue
+    for phase in drawn_phases(profile, "ramp", 60, seed=11):
         exact = _fine_ramp_j(phase, profile)
         table = compiled.px4_phase_energy_j(compiled.RAMP, phase.v0, phase.v1, phase.duration_s, terms)
         reference = phase_energy_j(phase, power.flight_power_w, f)
