@@ -467,18 +467,8 @@ def px4_phase_energy_j(kind: int, v0: float, v1: float, duration: float, p: np.n
         return 0.0
     if kind == CRUISE:
         return _cruise_power_w(v0, p) * duration
-    return _change_energy_j(kind, v0, v1, duration, True, p)
-
-
-@compiled
-def _change_energy_j(kind: int, v0: float, v1: float, duration: float, solve_end: bool, p: np.ndarray) -> float:
-    """A ramp's or a brake's energy from the tables. A brake ends where the braking law is
-    after `duration`, solved for when `solve_end` (a short leg cuts it short), else at v1."""
-    if duration <= 0:
-        return 0.0
     if kind == BRAKE:
-        end = _px4_brake_state(v0, v1, duration, p)[0] if solve_end else max(v1, 1e-6)
-        return _brake_energy_j(v0, end, p)
+        return _brake_energy_j(v0, _px4_brake_state(v0, v1, duration, p)[0], p)
     return _ramp_energy_j(v0, v1, duration, p)
 
 
@@ -505,13 +495,18 @@ def _px4_half(t: float, e: float, length: float, top: float, v_vertex: float, cu
         else:
             duration = (top - v) / a + b / (2.0 * a) * math.log(top / max(v, 1e-6))
             distance = (top * top - v * v + b * (top - v)) / (2.0 * a)
-    shortened = distance > room
-    if shortened:  # a short segment: the change scaled into the room it has
+    cut = distance > room
+    if cut:  # a short segment: the change scaled into the room it has
         duration *= room / distance
         distance = room
     cruise_s = (room - distance) / top
-    change = _change_energy_j(kind, c0, c1, duration, shortened, p)
-    cruise = px4_phase_energy_j(CRUISE, top, top, cruise_s, p)
+    if kind == RAMP:
+        change = _ramp_energy_j(c0, c1, duration, p) if duration > 0 else 0.0
+    elif duration > 0:  # a brake: where it ends is solved for only when a short leg cuts it
+        change = _brake_energy_j(c0, _px4_brake_state(c0, c1, duration, p)[0] if cut else max(c1, 1e-6), p)
+    else:
+        change = 0.0
+    cruise = _cruise_power_w(top, p) * cruise_s if cruise_s > 0 else 0.0
     if outbound:
         return t + duration + cruise_s, e + change + cruise
     return t + cruise_s + duration, e + cruise + change

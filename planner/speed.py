@@ -241,18 +241,20 @@ def phase_energy_j(phase: Phase, power_w: Callable[[np.ndarray, np.ndarray], np.
     if phase.kind in ("cruise", "hover"):
         return float(power_w(np.array([phase.v0]), np.array([0.0]))[0]) * phase.duration_s
     x, w = GAUSS
-
-    def gauss_j(lo: float, hi: float, state: Callable[..., tuple[np.ndarray, np.ndarray]]) -> float:
-        v, a = state(phase, lo + 0.5 * (x + 1.0) * (hi - lo), flight)
-        return float(np.sum(w * power_w(v, a)) * 0.5 * (hi - lo))
-
     if phase.kind == "ramp":
         # The Gauss rule on each piece where the jerk is constant: a jerk-limited ramp's
         # acceleration has kinks where the jerk stops and starts, and over the whole ramp the
         # rule was off by up to 1.8e-3 (on each piece the power is smooth: exact to rounding).
-        return sum(gauss_j(lo, hi, _ramp_state) for lo, hi in ramp_pieces(phase, flight))
+        total = 0.0
+        for lo, hi in ramp_pieces(phase, flight):
+            t = lo + 0.5 * (x + 1.0) * (hi - lo)
+            v, a = _ramp_state(phase, t, flight)
+            total += float(np.sum(w * power_w(v, a)) * 0.5 * (hi - lo))
+        return total
     # brake: speed falls along the law, deceleration a(v) = 2 a v / (2 v + b)
-    return gauss_j(0.0, phase.duration_s, _brake_state)
+    t = 0.5 * (x + 1.0) * phase.duration_s
+    v, a = _brake_state(phase, t, flight)
+    return float(np.sum(w * power_w(v, a)) * 0.5 * phase.duration_s)
 
 
 def ramp_pieces(phase: Phase, flight: FlightLimits) -> list[tuple[float, float]]:
