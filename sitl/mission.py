@@ -183,6 +183,7 @@ class MissionProtocol:
         self._finished: tuple[tuple[int, int], int, int] | None = None  # partner, type, count
         self._ack_repeats: list[tuple[float, tuple[int, int], int]] = []  # (when, partner, type)
         self.on_fence_changed: Callable[[], None] | None = None  # the autopilot re-checks
+        self.forget_missions = 0  # fault: mission uploads emptied right after their ACK
 
     @property
     def items(self) -> list[MissionItem]:
@@ -287,6 +288,9 @@ class MissionProtocol:
             self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mtype)
             t = self.now()
             self._ack_repeats = [(t + dt, partner, mtype) for dt in ACK_REPEATS_S]
+            if mtype == mavlink.MAV_MISSION_TYPE_MISSION and self.forget_missions > 0:
+                self.forget_missions -= 1
+                self.stores[mtype] = []
             self._changed(mtype)
         else:
             self._request(up)

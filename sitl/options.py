@@ -158,6 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicle time (s) at which the link goes down")
     p.add_argument("--drop-link-for", type=_non_negative("--drop-link-for"), default=10.0, metavar="N",
                    help="how long the link stays down, vehicle seconds (default 10)")
+    p.add_argument("--forget-mission", type=int, default=0, metavar="N",
+                   help="empty the mission store right after ACCEPTING each of the first N mission "
+                   "uploads (PX4 SITL did so under load: its read-back held 0 items)")
     p.add_argument("--fail-sensor", type=_sensor, action="append", default=[], metavar="NAME[@T]",
                    help=f"a sensor that fails at boot or at vehicle time T: {', '.join(SENSORS)}")
     p.add_argument("--duration", type=_non_negative("--duration"), metavar="S",
@@ -171,6 +174,8 @@ def parse_options(argv: Sequence[str] | None = None) -> argparse.Namespace:
         args.connect = [DEFAULT_CONNECT]
     if args.battery_rate is None:
         args.battery_rate = 0.5 if args.battery == "px4sitl" else 5.0
+    if args.forget_mission < 0:
+        raise OptionError(f"--forget-mission must be >= 0, got {args.forget_mission}")
     if not 0 < args.battery_rate <= 50:
         raise OptionError(f"--battery-rate must be in (0, 50] Hz, got {args.battery_rate:g}")
     return args

@@ -73,6 +73,7 @@ class Simulation:
         mav = encoder(self.link)
         status = functools.partial(send_statustext, mav)
         self.missions = MissionProtocol(mav, mav.send, status, self._mission_changed)
+        self.missions.forget_missions = args.forget_mission
         self.autopilot = Autopilot(self.body, self.controller, self.params, self.home, self.missions,
                                    status, f.v_max_mps, self.health)
         self.endpoint = Endpoint(mav, self.link, self.body, self.autopilot, self.power, self.params, self.home,

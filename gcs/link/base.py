@@ -72,7 +72,7 @@ class UploadReport:
 
     items: int
     verified: bool
-    mismatches: list[str] = field(default_factory=list)
+    mismatches: list[str] = field(default_factory=list)  # a first read-back's, sent again
     time_s: float = 0.0
 
 

@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 
 GROUND_SYSID = 245
 UPLOAD_ATTEMPTS = 2
+READBACK_ATTEMPTS = 2  # uploads of a mission whose read-back differed
 RESTARTED_UPLOAD_RESULTS = ("TIMEOUT", "PROTOCOL_ERROR")
 PARAM_TIMEOUT_S = 10.0
 PARAM_ATTEMPTS = 2
@@ -293,30 +294,42 @@ class MavsdkLink(VehicleLink):
     # -- mission ---------------------------------------------------------------------------
 
     async def upload(self, mission: Mission, progress: ProgressCallback | None = None) -> UploadReport:
-        from mavsdk.asyncio.plugins.mission_raw import MissionRawError
-
+        """Upload `mission`, read it back and compare item for item. A read-back that
+        differs is uploaded once more: PX4 SITL under load once held 0 items right after
+        ACCEPTING 6, just after the fence's upload (the cause in PX4 is not known). The
+        report keeps what the first read-back found."""
         self._require_vehicle()
         rows = raw_items(mission)
         if not rows:
             raise LinkError("the mission has no items to upload")
         t0 = time.monotonic()
-        since = time.time()
-        await self._restarted("mission upload", lambda: self._upload_once(rows, progress))
+        first: list[str] = []
+        for attempt in range(1, READBACK_ATTEMPTS + 1):
+            since = time.time()
+            await self._restarted("mission upload", lambda: self._upload_once(rows, progress))
+            mismatches = compare_items(rows, await self._read_back(len(rows), since))
+            if not mismatches:
+                break
+            if attempt == READBACK_ATTEMPTS:
+                raise LinkError(
+                    f"mission read-back differs from the upload: {'; '.join(mismatches[:3])}"
+                )
+            log.warning("mission read-back differs (%s): uploading again", "; ".join(mismatches[:3]))
+            first = mismatches
         if progress is not None:
             progress(1.0)
+        return UploadReport(len(rows), True, first, time.monotonic() - t0)
+
+    async def _read_back(self, count: int, since: float) -> list[Any]:
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawError
+
         try:
-            got = await asyncio.wait_for(self._mission.download_mission(), 20.0 + len(rows))
+            return list(await asyncio.wait_for(self._mission.download_mission(), 20.0 + count))
         except MissionRawError as exc:
             raise self._refusal("mission read-back", exc.result.name, since) from None
         except TimeoutError:
             await asyncio.shield(self._cancel_download())
             raise LinkError("mission read-back timed out: the upload is not verified") from None
-        mismatches = compare_items(rows, list(got))
-        if mismatches:
-            raise LinkError(
-                f"mission read-back differs from the upload: {'; '.join(mismatches[:3])}"
-            )
-        return UploadReport(len(rows), True, [], time.monotonic() - t0)
 
     async def _restarted(self, name: str, transfer: Callable[[], Awaitable[None]]) -> None:
         """`transfer()`, started over once when a lossy link defeated MAVSDK's own per-item

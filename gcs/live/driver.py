@@ -433,7 +433,8 @@ class FlightDriver:
                 await self._shows(lambda s: s.vehicle_s is not None, CLOCK_WAIT_S)
             sent_at = state.vehicle_s
             report = await link.upload(mission, moved)
-            if sent_at is not None and state.vehicle_s is not None and self._returning_home is None:
+            if (sent_at is not None and state.vehicle_s is not None and self._returning_home is None
+                    and not report.mismatches):  # one upload's turn-around, not two
                 self._link_upload = (state.vehicle_s - sent_at, int(report.items))  # the turn-around's
             state.upload_fraction = None
             refusal = await self._mission_verdict(texts_before)
@@ -460,6 +461,9 @@ class FlightDriver:
         if self.estimator is not None:
             self.estimator.profile = self._profile()
             self.estimator.set_mission(mission)
+        if report.mismatches:
+            self._say(f"the vehicle's first read-back differed ({report.mismatches[0]}): "
+                      "uploaded again")
         self._say(f"mission uploaded and verified: {report.items} items")
         return report
 

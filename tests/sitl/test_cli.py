@@ -33,6 +33,7 @@ def run_sitl(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess
     (["--noise", "volts=1"], "--noise: 'volts=1' is not NAME=VALUE"),
     (["--profile", "/nonexistent/profile.toml"], "cannot read the vehicle profile"),
     (["--battery-rate", "80"], "--battery-rate must be in (0, 50]"),
+    (["--forget-mission", "-1"], "--forget-mission must be >= 0, got -1"),
     (["--truth", "/nonexistent/dir/truth.csv"], "--truth /nonexistent/dir/truth.csv: cannot write it"),
     (["--fail-sensor", "lidar"], "NAME[@T] with NAME one of gps"),
     (["--profile", "BAD_DYNAMICS"], "[dynamics]: unknown key 'rotor_inertia'"),
