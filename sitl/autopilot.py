@@ -107,6 +107,7 @@ class Autopilot:
         self._touchdown_age: float | None = None  # seconds on the ground since a landing
         self._armed_at = 0.0
         self._item_tasks_built = False
+        self._carry: nav.Carry | None = None  # the trajectory a waypoint switch hands on
         self._setpoint = Setpoint(idle=True)
         self.fence = Geofence([], self._local_xy)
         self.fence_violations: list[int] = []  # mission items outside the fence (seq)
@@ -429,6 +430,7 @@ class Autopilot:
             return
         item = items[self.mission_index]
         start = self._setpoint_position()
+        carry, self._carry = self._carry, None
         cmd = item.command
         lim = self._limits()
         if self.landed and cmd not in (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND):
@@ -454,13 +456,14 @@ class Autopilot:
                 # PX4 caps it by the speed from which it could stop on the next leg
                 # (computeXYSpeedFromWaypoints).
                 v_end = min(v_end, nav.brake_speed(math.dist(target, after), 0.0, lim.a_max, lim.jerk))
-            # PX4 smooths each axis on its own: the speed along the new leg starts from the
-            # velocity's projection on it (the sideways part is braked, not turned).
+            # Past a waypoint PX4's trajectory goes on from its own state, each axis smoothed on
+            # its own (nav.Leg's carry); a leg started otherwise (a mission begun in flight)
+            # starts from the vehicle's velocity projected on it.
             dx, dy = target[0] - start[0], target[1] - start[1]
             d = math.hypot(dx, dy)
             v_start = max((b.vx * dx + b.vy * dy) / d, 0.0) if (d > 1e-6 and not self.landed) else 0.0
             leg = nav.Leg(start, target, lim, v_start=min(v_start, lim.v_xy), v_end=v_end,
-                          accept_radius=self._accept_radius(item))
+                          accept_radius=self._accept_radius(item), carry=None if self.landed else carry)
             self.tasks.append(leg)
             if hold_s > 0:
                 self.tasks.append(nav.Hold(target, leg.yaw if leg.yaw is not None else b.yaw, hold_s))
@@ -550,9 +553,11 @@ class Autopilot:
     def _task_done(self) -> None:
         finished = self.tasks.popleft()
         if self.mode == MISSION and not self.tasks and self._item_tasks_built and not self.mission_done:
+            self._carry = finished.carry() if isinstance(finished, nav.Leg) else None
             self._item_complete()
             if not self.mission_done:
                 self._build_item_tasks()
+            self._carry = None
         elif self.mode == TAKEOFF and not self.tasks:
             # PX4 (navigator takeoff.cpp) then loiters at the take-off altitude, not where the
             # climb was accepted (within NAV_MC_ALT_RAD of it)

@@ -13,12 +13,22 @@ comparison one of PX4's trajectory and controllers against ours, not of the two 
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from planner.profile import load_profile
 from planner.px4 import PX4_DEFAULTS
 from tests.px4.conftest import SPEED
-from tests.px4.cruise_mission import LegFigures, leg_figures, rows, setpoint_rise_s
+from tests.px4.cruise_mission import (
+    ACCEPT_M,
+    ALT_M,
+    CORNERS,
+    LegFigures,
+    leg_figures,
+    rows,
+    setpoint_rise_s,
+)
 from tests.px4.mavlink_flight import fly
 from tests.px4_sitl import DEMO_HOME, Px4Sitl
 from tests.vehicle import running_vehicle
@@ -39,7 +49,21 @@ PX4_PEAK_OVER = 1.08
 PEAK_TOL_MPS = 0.25
 PLATEAU_TOL_MPS = 0.25
 BRAKE_TOL_M = 1.5
+# PX4 SITL's lowest speed at the corner over eight runs of this mission (docs/sitl.md; seven
+# with SIH_KDV 0.087, one with SIH's own drag): 0.83-1.47 m/s, 1.2 on average; one run
+# differs from another by up to 0.64 m/s (at 2x it is not lockstepped), so a run is compared
+# with ours within about half that spread
+PX4_CORNER_MPS = (0.83, 1.47)
+CORNER_TOL_MPS = 0.35
 SAMPLE_S = 0.1  # the built-in vehicle sends LOCAL_POSITION_NED at 10 Hz (PX4: 30 Hz)
+
+
+def legs_s(track) -> float:
+    """Seconds from leaving the take-off point to within the acceptance radius of the last
+    corner (both legs and the corner between them)."""
+    (x0, y0), (x2, y2) = CORNERS[0], CORNERS[-1]
+    start = next(s.t_s for s in track if s.z_m > ALT_M - 1.0 and math.hypot(s.x_m - x0, s.y_m - y0) > ACCEPT_M)
+    return next(s.t_s for s in track if s.t_s > start and math.hypot(s.x_m - x2, s.y_m - y2) < ACCEPT_M) - start
 
 
 def sih_drag() -> float:
@@ -66,6 +90,7 @@ def figures(px4_launcher) -> dict[str, dict[int, LegFigures]]:
            for name, rec in (("px4", theirs), ("builtin", ours))}
     for leg in (1, 2):
         print(f"leg {leg}: PX4 SITL {out['px4'][leg].row()}; built-in {out['builtin'][leg].row()}")
+    print(f"legs 1 + 2: PX4 SITL {legs_s(theirs.track):.2f} s; built-in {legs_s(ours.track):.2f} s")
     return out
 
 
@@ -100,9 +125,11 @@ def test_braking_before_the_corner_as_px4s(figures):
     assert ours.brake_m == pytest.approx(px4.brake_m, abs=BRAKE_TOL_M), why
 
 
-@pytest.mark.xfail(strict=True, reason="the built-in vehicle brakes the old leg's velocity at once where PX4 "
-                   "smooths each axis on its own (docs/sitl.md, 'Cruise speed at PX4's defaults'): 0.4 m/s "
-                   "at the corner against PX4's 1.0-1.4")
 def test_corner_speed_as_px4s(figures):
+    """Through the right-angle corner PX4's trajectory goes on from its state, each axis on
+    its own; the built-in vehicle braked the old leg's velocity at once and fell to 0.39 m/s
+    before it modelled that (docs/sitl.md, "The corner")."""
     px4, ours, why = _both(figures, 1)
-    assert ours.corner_mps == pytest.approx(px4.corner_mps, abs=0.25), why
+    low, high = PX4_CORNER_MPS
+    assert low <= ours.corner_mps <= high, why
+    assert ours.corner_mps == pytest.approx(px4.corner_mps, abs=CORNER_TOL_MPS), why

@@ -17,11 +17,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from planner.px4 import PX4_DEFAULTS
 from sitl.autopilot import MISSION
 from sitl.mission import MissionItem
-from sitl.navigator import Leg, Limits
+from sitl.navigator import Carry, Leg, Limits, follow_plan, plan_axis
 from sitl.options import parse_options
 from sitl.simulation import Simulation
 from tests.px4.cruise_mission import leg_figures, rows, setpoint_rise_s
 from tests.px4.mavlink_flight import Sample
+from tests.px4.test_cruise_speed import PX4_CORNER_MPS
 from tests.vehicle import free_udp_port
 
 MAX_STEPS = 40_000  # 400 s of vehicle time; the mission takes about 90 s
@@ -116,3 +117,69 @@ def test_the_setpoint_waits_for_a_vehicle_that_lags_it():
     climb = Leg((0.0, 0.0, 0.0), (0.0, 0.0, 30.0), Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0, xy_err_max=2.0))
     body.x, body.y = 3.0, 0.0  # blown off to the side while climbing
     assert climb._time_stretch(body) == 1.0
+
+
+def test_the_corner_is_flown_at_px4s_speed(at_px4_defaults):
+    """PX4 SITL's lowest speed at this corner: 0.83-1.47 m/s over eight runs; the built-in
+    vehicle's was 0.39 m/s while a new leg braked the old one's velocity at once."""
+    f = leg_figures(at_px4_defaults, 1, PX4_DEFAULTS["MPC_XY_CRUISE"])
+    low, high = PX4_CORNER_MPS
+    assert low <= f.corner_mps <= high, f.row()
+
+
+PX4_LIMITS = Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0, corner_accel=1.5, xy_err_max=2.0)
+
+
+class _At:
+    """A vehicle exactly on its setpoint (no time stretch)."""
+
+    def __init__(self) -> None:
+        self.x = self.y = self.z = 0.0
+
+    def follow(self, sp) -> None:
+        self.x, self.y, self.z = sp.x, sp.y, sp.z
+
+
+def test_a_leg_after_a_right_angle_takes_over_the_old_velocity():
+    """Heading east at the corner speed (1.73 m/s), then north: the east velocity decays while
+    the north one builds (PX4's per-axis smoothing), instead of stopping at once."""
+    corner = (100.0, 0.0, 15.0)
+    start = (98.0, 0.0, 15.0)  # the setpoint when the vehicle is accepted at the waypoint
+    carry = Carry(corner, (1.73, 0.0, 0.0), (0.0, 0.0, 0.0), 1.73)
+    leg = Leg(start, (100.0, 100.0, 15.0), PX4_LIMITS, accept_radius=2.0, carry=carry)
+    body = _At()
+    body.x, body.y, body.z = start
+    sp = leg.setpoint(body, 0.01)
+    assert (sp.vx, sp.vy) == pytest.approx((1.73, 0.0), abs=0.01)  # not braked at once
+    speeds, east = [], []
+    for _ in range(300):
+        body.follow(sp)
+        sp = leg.setpoint(body, 0.01)
+        speeds.append(math.hypot(sp.vx, sp.vy))
+        east.append(sp.x)
+    assert min(speeds) > 1.2  # the setpoint's speed through the turn
+    assert speeds[-1] > 4.0  # then on to cruise along the new leg
+    # the L1 point brings it back onto the leg from the waypoint (x = 100), past it by less
+    # than the old velocity would carry it
+    assert 99.0 < max(east) < 101.0 and abs(sp.x - 100.0) < 1.0
+
+
+def test_a_leg_straight_on_keeps_one_axis():
+    """Collinear waypoints: the new leg takes over the speed and acceleration along it, and no
+    cross-track axis (the straight-leg trajectory, bit for bit as before)."""
+    carry = Carry((50.0, 0.0, 15.0), (4.0, 0.0, 0.0), (-1.0, 0.0, 0.0), 4.0)
+    leg = Leg((49.0, 0.0, 15.0), (150.0, 0.0, 15.0), PX4_LIMITS, carry=carry)
+    assert not leg.crossing and leg.speed == 4.0 and leg.accel == -1.0
+    assert leg.a == (49.0, 0.0, 15.0)
+
+
+def test_axes_end_together():
+    """timeSynchronization: the axis with less to change is planned over the other's time."""
+    fast = plan_axis(-1.7, 0.0, 0.0, 3.0, 4.0)
+    slow = plan_axis(0.0, 0.0, 4.0, 3.0, 4.0)
+    assert fast.total < slow.total
+    stretched = plan_axis(-1.7, 0.0, 0.0, 3.0, 4.0, slow.total)
+    assert stretched.total == pytest.approx(slow.total)
+    for plan, v, target in ((fast, -1.7, 0.0), (slow, 0.0, 4.0), (stretched, -1.7, 0.0)):
+        _, v_end, a_end = follow_plan(plan, v, 0.0, plan.total + 0.5, 4.0)
+        assert v_end == pytest.approx(target, abs=1e-6) and a_end == 0.0
