@@ -1201,21 +1201,26 @@ def _near_shadows(hx: float, hy: float, xs: np.ndarray, verts: np.ndarray, centr
     for p in range(first, last):
         if boxes[p, 0] > hx + reach or boxes[p, 2] < hx - reach or boxes[p, 1] > hy + reach or boxes[p, 3] < hy - reach:
             continue
-        cx, cy = centres[p, 0] - hx, centres[p, 1] - hy
-        lo_a, hi_a = math.inf, -math.inf
+        # The piece is convex and the point outside it, so its vertices span less than half a
+        # turn as seen from the point: one vertex is clockwise of another exactly when their
+        # cross product is negative, and the extreme ones are found without angles (libm's
+        # atan2 and hypot, once a vertex, were a fifth of a city plan's CPU). Rounding may
+        # pick a vertex a hair inside the true extreme: the shadow only gets narrower.
         lo, hi = 0, 0
-        far = 0.0
+        lo_x, lo_y = verts[p, 0, 0] - hx, verts[p, 0, 1] - hy
+        hi_x, hi_y = lo_x, lo_y
+        far2 = 0.0
         for v in range(verts.shape[1]):
             vx, vy = verts[p, v, 0] - hx, verts[p, v, 1] - hy
-            a = math.atan2(cx * vy - cy * vx, cx * vx + cy * vy)
-            if a < lo_a:
-                lo_a, lo = a, v
-            if a > hi_a:
-                hi_a, hi = a, v
-            far = max(far, math.hypot(vx, vy))
+            if lo_x * vy - lo_y * vx < 0.0:
+                lo, lo_x, lo_y = v, vx, vy
+            if hi_x * vy - hi_y * vx > 0.0:
+                hi, hi_x, hi_y = v, vx, vy
+            far2 = max(far2, vx * vx + vy * vy)
         out[m, 0], out[m, 1] = verts[p, lo, 0] - hx, verts[p, lo, 1] - hy
         out[m, 2], out[m, 3] = verts[p, hi, 0] - hx, verts[p, hi, 1] - hy
-        out[m, 4] = far * (1.0 + 1e-9) + 1e-9
+        # the square root of the largest square is within a rounding of the largest distance
+        out[m, 4] = math.sqrt(far2) * (1.0 + 1e-9) + 1e-9
         out[m, 5], out[m, 6] = math.hypot(out[m, 0], out[m, 1]), math.hypot(out[m, 2], out[m, 3])
         m += 1
     return m
@@ -1274,7 +1279,7 @@ def _cell_shadow(cx: float, cy: float, radius: float, shadows: np.ndarray, m: in
     at most `radius` from its centre c: cross(lo, p) >= cross(lo, c) - |lo| radius, and its
     tolerance is at most that of the disc's farthest point. Twice the tolerance, a grown
     radius and a micrometre more than the farthest vertex leave room for rounding."""
-    length = math.hypot(cx, cy)
+    length = math.sqrt(cx * cx + cy * cy)  # within a rounding of hypot's: far inside the margins
     radius = radius * (1.0 + 1e-9) + 1e-6
     for n in range(-1, m):
         q = first if n < 0 else n
@@ -1293,23 +1298,34 @@ def _cell_shadow(cx: float, cy: float, radius: float, shadows: np.ndarray, m: in
 
 @compiled
 def _take_cell(c: int, hx: float, hy: float, wedge: bool, wrap: float, ax: float, ay: float, bx: float, by: float,
-               budget: float, radius: float, cell_centre: np.ndarray, cell_to_goal: np.ndarray,
-               cell_start: np.ndarray, cell_stop: np.ndarray, cand: np.ndarray, m: int) -> int:
+               slack_a: float, slack_b: float, budget: float, radius: float, cell_centre: np.ndarray,
+               cell_to_goal: np.ndarray, cell_start: np.ndarray, cell_stop: np.ndarray, cand: np.ndarray,
+               m: int) -> int:
     """planner.visibility._Grid.candidates' tests of cell c: its nodes appended to cand[m:]
     when it may hold a point within the budget's ellipse (and, `wedge`, on the side a taut
-    path leaves the node by); the new count."""
+    path leaves the node by, `slack_a` and `slack_b` its sides' slacks: `_wedge_slack`); the
+    new count. The side tests come first: they need no square root, and the order does not
+    change which cells pass."""
     rx, ry = cell_centre[c, 0] - hx, cell_centre[c, 1] - hy
+    if wedge:
+        if not rx * (wrap * ay) - ry * (wrap * ax) >= -slack_a:
+            return m
+        if not rx * (wrap * by) - ry * (wrap * bx) >= -slack_b:
+            return m
     if not max(math.hypot(rx, ry) - radius, 0.0) + cell_to_goal[c] <= budget:
         return m
-    if wedge:
-        if not rx * (wrap * ay) - ry * (wrap * ax) >= -radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) - 1e-9:
-            return m
-        if not rx * (wrap * by) - ry * (wrap * bx) >= -radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) - 1e-9:
-            return m
     for k in range(cell_start[c], cell_stop[c]):
         cand[m] = k
         m += 1
     return m
+
+
+@compiled
+def _wedge_slack(radius: float, vx: float, vy: float) -> float:
+    """How far (as a cross product with (vx, vy)) a cell's centre may lie outside a side of
+    the wedge while the cell, of this radius, still reaches into it: -slack is the Python
+    test's -radius |v| (1 + 1e-9) - 1e-9, negated exactly."""
+    return radius * math.hypot(vx, vy) * (1 + 1e-9) + 1e-9
 
 
 @compiled
@@ -1341,7 +1357,7 @@ def _polygon_shadow(hx: float, hy: float, edges: np.ndarray, lo: int, hi: int, o
     for e in range(lo, hi):
         px, py = edges[e, 0] - hx, edges[e, 1] - hy
         qx, qy = edges[e, 2] - hx, edges[e, 3] - hy
-        far = max(far, math.hypot(px, py))
+        far = max(far, px * px + py * py)  # squared: the root once, below
         turned += math.atan2(px * qy - py * qx, px * qx + py * qy)
         if e + 1 < hi:
             if turned < least:
@@ -1352,7 +1368,7 @@ def _polygon_shadow(hx: float, hy: float, edges: np.ndarray, lo: int, hi: int, o
         return False
     out[row, 0], out[row, 1] = edges[lo_v, 0] - hx, edges[lo_v, 1] - hy
     out[row, 2], out[row, 3] = edges[hi_v, 0] - hx, edges[hi_v, 1] - hy
-    out[row, 4] = far * (1.0 + 1e-9) + 1e-9
+    out[row, 4] = math.sqrt(far) * (1.0 + 1e-9) + 1e-9
     return True
 
 
@@ -1438,10 +1454,12 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
             cand[0] = 1
             m = 1
             budget = bound - gj
+            slack_a = _wedge_slack(radius, wrap * ax, wrap * ay)
+            slack_b = _wedge_slack(radius, wrap * bx, wrap * by)
             if not math.isfinite(budget):
                 for c in range(len(cell_start)):
-                    m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, budget, radius, cell_centre,
-                                   cell_to_goal, cell_start, cell_stop, cand, m)
+                    m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, slack_a, slack_b, budget, radius,
+                                   cell_centre, cell_to_goal, cell_start, cell_stop, cand, m)
             else:
                 # only the cells of the columns and rows a cell passing _take_cell's tests can be
                 # in: its centre lies within the bounding box of the ellipse of foci here and goal
@@ -1453,8 +1471,6 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                 half_y = math.sqrt(max(half_a * half_a - 0.25 * (hx - goal_x) ** 2, 0.0)) + size
                 first = max(math.floor((mid_x - half_x - lo_x) / size), 0)
                 last = min(math.floor((mid_x + half_x - lo_x) / size), len(column_first) - 2)
-                slack_a = radius * math.hypot(wrap * ax, wrap * ay) * (1 + 1e-9) + 1e-9
-                slack_b = radius * math.hypot(wrap * bx, wrap * by) * (1 + 1e-9) + 1e-9
                 for i in range(first, last + 1):
                     c0, c1 = column_first[i], column_first[i + 1]
                     if c0 == c1:
@@ -1482,8 +1498,8 @@ def visibility_search(nodes: np.ndarray, to_goal: np.ndarray, rel_before: np.nda
                             if hit >= 0:  # each of its nodes would be found in that shadow
                                 last_near = hit
                                 continue
-                        m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, budget, radius, cell_centre,
-                                       cell_to_goal, cell_start, cell_stop, cand, m)
+                        m = _take_cell(c, hx, hy, j >= 2, wrap, ax, ay, bx, by, slack_a, slack_b, budget, radius,
+                                       cell_centre, cell_to_goal, cell_start, cell_stop, cand, m)
         scale_in = 0.0
         if j >= 2:
             scale_in = math.hypot(inx, iny)
