@@ -5,7 +5,8 @@ when it is done. A leg follows PX4's auto flight task (PX4-Autopilot 02e73e3b, t
 ../shared/px4-sitl/README.md; read, not copied):
 - the speed target along the leg is min(cruise, the speed from which it can still slow to
   the waypoint's speed): math::trajectory::computeMaxSpeedFromDistance (TrajMath.hpp),
-  v^2 + (4 a^2 / j) v = 2 a d + v_end^2, as PositionSmoothing::_getMaxXYSpeed/_getMaxZSpeed;
+  v^2 + (4 a^2 / j) v = 2 a d + v_end^2 and never below v_end, as
+  PositionSmoothing::_getMaxXYSpeed/_getMaxZSpeed;
 - the setpoint's speed follows that target jerk-limited (MPC_JERK_AUTO) within the
   acceleration limit (MPC_ACC_HOR; MPC_ACC_UP_MAX climbing), bang-bang on the jerk as
   VelocitySmoothing does (src/lib/motion_planning/VelocitySmoothing.cpp);
@@ -17,14 +18,18 @@ when it is done. A leg follows PX4's auto flight task (PX4-Autopilot 02e73e3b, t
   MPC_XY_TRAJ_P * MPC_ACC_HOR and the acceptance radius (TrajectoryConstraints.hpp), capped
   by the speed from which it could stop on the next leg;
 - the leg is done when the vehicle is within the acceptance radius (and NAV_MC_ALT_RAD) of
-  the waypoint, as navigator's mission_block.cpp decides; the next leg starts from the
-  setpoint there, so the corner is cut as PX4 cuts it;
+  the waypoint, as navigator's mission_block.cpp decides; the next leg takes over the
+  trajectory there (`Carry`), so the corner is cut as PX4 cuts it: each axis goes on from its
+  own state, synchronised (VelocitySmoothing::timeSynchronization), and while it still turns
+  the trajectory aims at the L1 point on the new leg at the speed it had
+  (PositionSmoothing::_isTurning, _getL1Point);
 - a take-off climbs at MPC_TKO_SPEED below MPC_LAND_ALT1, then MPC_Z_V_AUTO_UP
   (FlightTaskAuto::_updateTrajConstraints), starting from 0.7 m/s downwards with the
   MPC_TKO_SPEED / MPC_TKO_RAMP_T ramp (FlightTaskAuto::reActivate);
 - landing descends at MPC_Z_VEL_MAX_DN, blending down to MPC_LAND_SPEED between MPC_LAND_ALT1
   and MPC_LAND_ALT2 (FlightTaskAuto::_prepareLandSetpoints).
-The planner predicts the same flight (planner.speed, trajectory = "px4").
+The planner predicts the same flight (planner.speed, trajectory = "px4"), but for the turn
+at a corner (docs/sitl.md, "The corner").
 """
 
 from __future__ import annotations
@@ -387,7 +392,9 @@ class Leg(Task):
                 self.speed_limit = target
                 self.speed, self.accel = smooth_axis(self.speed, self.accel, target, dt_traj, a_lim, self.jerk)
                 self.s = max(self.s + self.speed * dt_traj, -1.0)
-            if self.s >= self.length:
+            # a turning trajectory that passes the waypoint's abeam point wide of it goes on
+            # towards it (_turn) until it is within the acceptance radius
+            if self.s >= self.length and (not self.crossing or abs(self.c) < self.accept_radius):
                 self.s = self.length
                 self.setpoint_done = True
         u, n = self.u, self.n
@@ -396,7 +403,7 @@ class Leg(Task):
         a, b = self.a, body
         px = a[0] + u[0] * self.s + n[0] * self.c
         py = a[1] + u[1] * self.s + n[1] * self.c
-        pz = a[2] + u[2] * self.s
+        pz = a[2] + u[2] * min(self.s, self.length)
         horiz = math.hypot(b.x - self.b[0], b.y - self.b[1])
         within = horiz <= self.accept_radius and abs(b.z - self.b[2]) <= self.limits.alt_accept
         if self.accept_radius >= UNTIL_SETPOINT_M:
