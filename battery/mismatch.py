@@ -155,9 +155,14 @@ def _scale_all(capacity: float = 1.0, resistance: float = 1.0) -> Callable[[Pack
     return change
 
 
+ECM_CASE_NAMES = ("matched", "resistance +30 %", "resistance -30 %", "capacity -20 %",
+                  "start under load, 1C", "voltage noise 5 mV", "current offset +50 mA")
+
+
 def ecm_cases(spec: PackSpec, seed: int = 0, minutes: float = 6.0
               ) -> list[tuple[str, PackTrace, dict[str, Any]]]:
-    """The cases our ECM can be the truth of: (name, truth, run_case keywords).
+    """The cases our ECM can be the truth of: (name, truth, run_case keywords), named as
+    ECM_CASE_NAMES.
 
     Every case starts from rest at a seeded SOC between 75 and 100 % (the filter reads its
     first voltage) unless it says otherwise; the sensor is DEFAULT_SENSOR unless changed.
@@ -165,17 +170,14 @@ def ecm_cases(spec: PackSpec, seed: int = 0, minutes: float = 6.0
     rng = np.random.default_rng(seed)
     z0 = float(rng.uniform(0.75, 1.0))
     matched = _ecm_truth(spec, seed, minutes, z0)  # one truth for the three sensors
-    cases: list[tuple[str, PackTrace, dict[str, Any]]] = [
-        ("matched", matched, {}),
-        ("resistance +30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=1.3)), {}),
-        ("resistance -30 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=0.7)), {}),
-        ("capacity -20 %", _ecm_truth(spec, seed, minutes, z0, _scale_all(capacity=0.8)), {}),
-        ("start under load, 1C", _ecm_truth(spec, seed, minutes + 1.0, z0, current_c=1.0),
-         {"start_s": 60.0}),
-        ("voltage noise 5 mV", matched,
-         {"sensor": SensorNoise(0.005, DEFAULT_SENSOR.current_sigma_a, 0.0, 0.2)}),
-        ("current offset +50 mA", matched,
-         {"sensor": SensorNoise(DEFAULT_SENSOR.cell_voltage_sigma_v,
-                                DEFAULT_SENSOR.current_sigma_a, 0.05, 0.2)}),
+    runs: list[tuple[PackTrace, dict[str, Any]]] = [
+        (matched, {}),
+        (_ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=1.3)), {}),
+        (_ecm_truth(spec, seed, minutes, z0, _scale_all(resistance=0.7)), {}),
+        (_ecm_truth(spec, seed, minutes, z0, _scale_all(capacity=0.8)), {}),
+        (_ecm_truth(spec, seed, minutes + 1.0, z0, current_c=1.0), {"start_s": 60.0}),
+        (matched, {"sensor": SensorNoise(0.005, DEFAULT_SENSOR.current_sigma_a, 0.0, 0.2)}),
+        (matched, {"sensor": SensorNoise(DEFAULT_SENSOR.cell_voltage_sigma_v,
+                                         DEFAULT_SENSOR.current_sigma_a, 0.05, 0.2)}),
     ]
-    return cases
+    return [(name, trace, kw) for name, (trace, kw) in zip(ECM_CASE_NAMES, runs, strict=True)]

@@ -6,10 +6,13 @@ the truth (parameters changed, a start under load, noise, a current offset) and 
 another chemistry: PyBaMM's Chen2020 NMC811/graphite SPMe read through our LiPo table.
 """
 
+import functools
+
 import numpy as np
 import pytest
 
 from battery.mismatch import (
+    ECM_CASE_NAMES,
     TARGET_INSIDE_3SIGMA,
     TARGET_RMSE,
     ecm_cases,
@@ -20,7 +23,12 @@ from battery.pack import load_pack_spec
 from tests.battery import pybamm_truth
 
 SPEC = load_pack_spec()
-CASES = ecm_cases(SPEC, seed=0)
+
+
+@functools.cache
+def _seed_0_cases() -> list:
+    """Simulated when a case first runs, not at collection (every worker collects)."""
+    return ecm_cases(SPEC, seed=0)
 
 
 def _assert_targets(r):
@@ -29,9 +37,9 @@ def _assert_targets(r):
     assert r.inside_3sigma >= TARGET_INSIDE_3SIGMA, r.as_dict()
 
 
-@pytest.mark.parametrize("case", range(len(CASES)), ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("case", range(len(ECM_CASE_NAMES)), ids=ECM_CASE_NAMES)
 def test_ecm_mismatch_case_meets_the_targets(case):
-    name, trace, kwargs = CASES[case]
+    name, trace, kwargs = _seed_0_cases()[case]
     _assert_targets(run_case(name, SPEC, trace, seed=0, **kwargs))
 
 

@@ -8,6 +8,7 @@ those of planner.speed's functions on numpy scalars, as they were."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -16,7 +17,7 @@ import pytest
 from gcs.experiment.maps import random_map, to_obstacle_map
 from planner import optimal
 from planner.energy import EnergyModel, make_model
-from planner.maps import load_map
+from planner.maps import ObstacleMap, load_map
 from planner.plan import plan_routes
 from planner.profile import load_profile
 from planner.speed import heading_change, node_speed, plateau_speed, stop_turn_s
@@ -120,14 +121,14 @@ def _reference_simplify(xy, check, model, max_run=12):
     return np.array(out)
 
 
-def _maps():
-    demo = load_map("demo")
-    yield "demo", demo
-    for seed in (0, 4, 7, 13, 21, 29):
-        yield f"seed {seed}", to_obstacle_map(random_map(seed))
+@functools.cache
+def _maps() -> list[tuple[str, ObstacleMap]]:
+    """Made once for the three tests that take them (at collection, in every worker)."""
+    return [("demo", load_map("demo"))] + [(f"seed {seed}", to_obstacle_map(random_map(seed)))
+                                           for seed in (0, 4, 7, 13, 21, 29)]
 
 
-@pytest.mark.parametrize("label,om", list(_maps()), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("label,om", _maps(), ids=lambda v: v if isinstance(v, str) else "")
 def test_fast_optimiser_finds_the_same_routes_as_the_plain_one(label, om, monkeypatch):
     fast = plan_routes(om, om.takeoff, om.landing, PROFILE)
     # the plain loops, one route at a time (the fast ones run every candidate together)
@@ -270,7 +271,7 @@ def _near_misses(check, rng, n):
     return np.stack([pick[:, :2] + shift, pick[:, 2:] + shift], axis=1)
 
 
-@pytest.mark.parametrize("label,om", list(_maps()), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("label,om", _maps(), ids=lambda v: v if isinstance(v, str) else "")
 def test_compiled_clearance_answers_as_geos(label, om):
     """The optimiser's safety check answers from compiled distances where they are sure and
     asks GEOS the rest: every answer is GEOS's, and GEOS is asked about few segments."""
@@ -316,7 +317,7 @@ def test_compiled_clearance_with_holes_and_multipolygons():
     assert check.segments_ok(inside_yard[:, 0], inside_yard[:, 1])[0]
 
 
-@pytest.mark.parametrize("label,om", list(_maps())[:4], ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("label,om", _maps()[:4], ids=lambda v: v if isinstance(v, str) else "")
 def test_free_space_segments_answer_as_geos(label, om):
     """FreeSpace.segments_ok (every roadmap edge, sight line and shortcut) from compiled
     distances gives GEOS's answers, on the buffers and on the corner space grown from them,
