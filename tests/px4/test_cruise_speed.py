@@ -39,17 +39,17 @@ SIH_MASS_KG = 1.0  # PX4's default SIH_MASS, as PX4 SITL reports it
 CRUISE = PX4_DEFAULTS["MPC_XY_CRUISE"]
 READ = ("MPC_XY_CRUISE", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_ERR_MAX", "MPC_XY_VEL_D_ACC", "SIH_KDV",
         "SIH_MASS")
-# Measured (docs/sitl.md, "Cruise speed at PX4's defaults"): on PX4 SITL peak 5.01-5.20 /
-# 5.19-5.25 m/s (legs 1 / 2, four runs: at 2x it is not lockstepped, its loops' timing
-# varies), plateau 4.84-5.04 m/s, braking 6.8-7.9 m before the leg's end; on the built-in
-# vehicle 5.17 / 5.10 m/s (5.36 / 5.54 before the fix, which the 5 % bound alone refuses),
-# 5.01 m/s, 7.6-7.9 m
+# Measured (docs/sitl.md, "Cruise speed at PX4's defaults"): on PX4 SITL peak 5.01-5.24 /
+# 5.15-5.35 m/s (legs 1 / 2, nine runs: at 2x it is not lockstepped, its loops' timing
+# varies), plateau 4.84-5.04 m/s, braking 6.5-7.9 m before the leg's end; on the built-in
+# vehicle 5.17 / 5.14 m/s (5.36 / 5.54 before the cruise fix, which the 5 % bound alone
+# refuses), 5.01 m/s, 7.5-7.9 m
 OURS_PEAK_OVER = 1.05
 PX4_PEAK_OVER = 1.08
 PEAK_TOL_MPS = 0.25
 PLATEAU_TOL_MPS = 0.25
 BRAKE_TOL_M = 1.5
-# PX4 SITL's lowest speed at the corner over eight runs of this mission (docs/sitl.md; seven
+# PX4 SITL's lowest speed at the corner over ten runs of this mission (docs/sitl.md; nine
 # with SIH_KDV 0.087, one with SIH's own drag): 0.83-1.47 m/s, 1.2 on average; one run
 # differs from another by up to 0.64 m/s (at 2x it is not lockstepped), so a run is compared
 # with ours within about half that spread

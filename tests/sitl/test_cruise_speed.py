@@ -120,7 +120,7 @@ def test_the_setpoint_waits_for_a_vehicle_that_lags_it():
 
 
 def test_the_corner_is_flown_at_px4s_speed(at_px4_defaults):
-    """PX4 SITL's lowest speed at this corner: 0.83-1.47 m/s over eight runs; the built-in
+    """PX4 SITL's lowest speed at this corner: 0.83-1.47 m/s over ten runs; the built-in
     vehicle's was 0.39 m/s while a new leg braked the old one's velocity at once."""
     f = leg_figures(at_px4_defaults, 1, PX4_DEFAULTS["MPC_XY_CRUISE"])
     low, high = PX4_CORNER_MPS
