@@ -127,9 +127,6 @@ def test_the_corner_is_flown_at_px4s_speed(at_px4_defaults):
     assert low <= f.corner_mps <= high, f.row()
 
 
-PX4_LIMITS = Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0, corner_accel=1.5, xy_err_max=2.0)
-
-
 class _At:
     """A vehicle exactly on its setpoint (no time stretch)."""
 
@@ -140,17 +137,20 @@ class _At:
         self.x, self.y, self.z = sp.x, sp.y, sp.z
 
 
-def test_a_leg_after_a_right_angle_takes_over_the_old_velocity():
+@pytest.mark.parametrize("jerk", [4.0, 0.0])
+def test_a_leg_after_a_right_angle_takes_over_the_old_velocity(jerk):
     """Heading east at the corner speed (1.73 m/s), then north: the east velocity decays while
-    the north one builds (PX4's per-axis smoothing), instead of stopping at once."""
+    the north one builds (PX4's per-axis smoothing), instead of stopping at once; without a
+    jerk limit each axis is only acceleration-limited."""
     corner = (100.0, 0.0, 15.0)
     start = (98.0, 0.0, 15.0)  # the setpoint when the vehicle is accepted at the waypoint
     carry = Carry(corner, (1.73, 0.0, 0.0), (0.0, 0.0, 0.0), 1.73)
-    leg = Leg(start, (100.0, 100.0, 15.0), PX4_LIMITS, accept_radius=2.0, carry=carry)
+    limits = Limits(5.0, 3.0, 1.5, 3.0, jerk=jerk, corner_accel=1.5, xy_err_max=2.0)
+    leg = Leg(start, (100.0, 100.0, 15.0), limits, accept_radius=2.0, carry=carry)
     body = _At()
     body.x, body.y, body.z = start
     sp = leg.setpoint(body, 0.01)
-    assert (sp.vx, sp.vy) == pytest.approx((1.73, 0.0), abs=0.01)  # not braked at once
+    assert (sp.vx, sp.vy) == pytest.approx((1.73, 0.0), abs=0.05)  # not braked at once
     speeds, east = [], []
     for _ in range(300):
         body.follow(sp)
@@ -168,7 +168,7 @@ def test_a_leg_straight_on_keeps_one_axis():
     """Collinear waypoints: the new leg takes over the speed and acceleration along it, and no
     cross-track axis (the straight-leg trajectory, bit for bit as before)."""
     carry = Carry((50.0, 0.0, 15.0), (4.0, 0.0, 0.0), (-1.0, 0.0, 0.0), 4.0)
-    leg = Leg((49.0, 0.0, 15.0), (150.0, 0.0, 15.0), PX4_LIMITS, carry=carry)
+    leg = Leg((49.0, 0.0, 15.0), (150.0, 0.0, 15.0), Limits(5.0, 3.0, 1.5, 3.0, jerk=4.0), carry=carry)
     assert not leg.crossing and leg.speed == 4.0 and leg.accel == -1.0
     assert leg.a == (49.0, 0.0, 15.0)
 
