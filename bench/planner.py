@@ -303,13 +303,37 @@ def _visibility_cpu(t: dict) -> float:
 def _demo_and_largest(profile) -> tuple[dict, dict]:
     """The demo map (best of 7) and 1000 random obstacles (best of 2), default method."""
     d = load_map("demo")
-    _, t = timed_plan(d, d.takeoff, d.landing, profile, "physics", 7, method="optimal")
-    demo = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"], "cpu_phases_s": t}
+    r, t = timed_plan(d, d.takeoff, d.landing, profile, "physics", 7, method="optimal")
+    demo = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"], "cpu_phases_s": t,
+            "eepp_mission_wh": r.mission_energy_j(r.eepp) / 3600.0}
     m, s, g = random_map(1000, seed=1000)
-    _, t = timed_plan(m, s, g, profile, "physics", repeats=2, method="optimal")
+    r, t = timed_plan(m, s, g, profile, "physics", repeats=2, method="optimal")
     largest = {"cpu_eepp_time_s": t["cpu_eepp_s"], "eepp_time_s": t["eepp_s"],
-               "cpu_visibility_searches_s": _visibility_cpu(t)}
+               "cpu_visibility_searches_s": _visibility_cpu(t), "eepp_mission_wh": r.mission_energy_j(r.eepp) / 3600.0}
     return demo, largest
+
+
+def maps_mission_wh(profile: VehicleProfile) -> dict[str, float]:
+    """The default EEPP's predicted mission energy (Wh) on `seeded_maps` (the demo, the 30
+    study maps and the untuned ones): what `--compare-rev` puts beside the revision's."""
+    out = {}
+    for name, m, s, g in seeded_maps(False):
+        r = plan_routes(m, s, g, profile)
+        out[name] = r.mission_energy_j(r.eepp) / 3600.0
+    return out
+
+
+def _compare_maps_wh(rev: str, before: dict[str, float], now: dict[str, float]) -> dict:
+    """Prints the seeded maps' EEPP mission energies by the revision and today side by side."""
+    print(f"\nDefault EEPP's predicted mission energy, Wh: {rev} beside today's")
+    print(f"{'map':12} {rev[:10]:>10} {'now':>10} {'change %':>9}")
+    for name, wh in now.items():
+        old = before.get(name)
+        change = "-" if old is None else f"{100.0 * (wh - old) / old:+.4f}"
+        print(f"{name:12} {'-' if old is None else f'{old:.4f}':>10} {wh:10.4f} {change:>9}")
+    worse = [name for name, wh in now.items() if name in before and wh > before[name]]
+    print(f"dearer than {rev} on {len(worse)} of {len(now)} maps{': ' + ', '.join(worse) if worse else ''}")
+    return {"rev": rev, "rev_wh": before, "now_wh": now, "dearer": worse}
 
 
 def revision_child(rev: str, city_n: int | None = None, timeout_s: float = 1500.0, px4: bool = False) -> dict | None:
@@ -352,7 +376,7 @@ def _speed_child(folder: str, city_n: int | None, px4: bool = False) -> dict:
             out["city"] = city_run(city_n, px4=True)
         return out
     demo, largest = _demo_and_largest(load_profile())
-    out = {"demo": demo, "random_1000": largest}
+    out = {"demo": demo, "random_1000": largest, "maps_wh": maps_mission_wh(load_profile())}
     if city_n:
         out["city"] = city_run(city_n)
     return out
@@ -371,13 +395,19 @@ def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int 
     if city is None and city_n:
         city = city_child(city_n, city_timeout_s or 600.0)
     old: dict[str, float | None] = {}
+    old_wh: dict[str, float] = {}  # the revision's EEPP mission energy, beside today's
+    maps_wh: dict = {}  # ... and on the seeded maps
     if compare_rev:
         before_rev = revision_child(compare_rev, city_n)
         if before_rev is not None:
             old = {"demo": before_rev["demo"]["cpu_eepp_time_s"],
                    "random_1000": before_rev["random_1000"]["cpu_eepp_time_s"]}
+            old_wh = {name: before_rev[name]["eepp_mission_wh"] for name in ("demo", "random_1000")
+                      if "eepp_mission_wh" in before_rev[name]}
             if "city" in before_rev:
                 old[f"city_{city_n}"] = before_rev["city"]["cpu_total_s"]
+                old_wh[f"city_{city_n}"] = before_rev["city"]["eepp_mission_wh"]
+            maps_wh = _compare_maps_wh(compare_rev, before_rev.get("maps_wh", {}), maps_mission_wh(profile))
     if compare_old:
         with old_search():
             old_demo, old_largest = _demo_and_largest(profile)
@@ -385,34 +415,42 @@ def speed_targets(profile, demo: dict | None, largest: dict | None, city_n: int 
         if city_n:
             old_city = city_child(city_n, city_timeout_s or 600.0, old=True)
             old[f"city_{city_n}"] = old_city["cpu_total_s"] if old_city.get("finished") else None
-    rows = {"demo": (7, demo["cpu_eepp_time_s"], demo["eepp_time_s"], _visibility_cpu(demo["cpu_phases_s"]), 0.05),
+    rows = {"demo": (7, demo["cpu_eepp_time_s"], demo["eepp_time_s"], _visibility_cpu(demo["cpu_phases_s"]), 0.05,
+                     demo.get("eepp_mission_wh")),
             "random_1000": (1000, largest["cpu_eepp_time_s"], largest["eepp_time_s"],
-                            largest["cpu_visibility_searches_s"], 2.0)}
+                            largest["cpu_visibility_searches_s"], 2.0, largest.get("eepp_mission_wh"))}
     if city and city.get("finished"):
         rows[f"city_{city['footprints']}"] = (city["footprints"], city["cpu_total_s"], city["total_s"],
-                                              _visibility_cpu(city["timings_s"]), 10.0)
-    print("\nSpeed targets, default method (CPU time of the planner; wall time on a shared machine)")
-    print(f"{'map':12} {'obstacles':>9} {'old CPU s':>9} {'CPU s':>8} {'wall s':>8} {'visib. s':>8} {'target s':>8} {'met':>5}")
+                                              _visibility_cpu(city["timings_s"]), 10.0, city.get("eepp_mission_wh"))
+    print("\nSpeed targets, default method (CPU time of the planner; wall time on a shared machine; EEPP's "
+          "predicted mission energy, and with --compare-rev the revision's)")
+    print(f"{'map':12} {'obstacles':>9} {'old CPU s':>9} {'CPU s':>8} {'wall s':>8} {'visib. s':>8} {'target s':>8} "
+          f"{'met':>5} {'old Wh':>9} {'EEPP Wh':>9}")
     out: dict = {}
-    for name, (n, cpu, wall, vis, target) in rows.items():
+    for name, (n, cpu, wall, vis, target, wh) in rows.items():
         # the city's target is for 10,000 footprints: a smaller district only shows the trend
         met = cpu <= target if not name.startswith("city") or n >= 10000 else None
         before = old.get(name)
         before_text = "-" if before is None else f"{before:.3f}"
+        wh_text = "-" if wh is None else f"{wh:.4f}"
+        old_wh_text = f"{old_wh[name]:.4f}" if name in old_wh else "-"
         print(f"{name:12} {n:9d} {before_text:>9} {cpu:8.3f} {wall:8.3f} {vis:8.3f} {target:8.2f} "
-              f"{'-' if met is None else str(met):>5}")
+              f"{'-' if met is None else str(met):>5} {old_wh_text:>9} {wh_text:>9}")
         out[name] = {"obstacles": n, "cpu_time_s": cpu, "wall_time_s": wall, "cpu_visibility_searches_s": vis,
-                     "target_s": target, "met": met}
+                     "target_s": target, "met": met, "eepp_mission_wh": wh}
         if compare_old:
             out[name]["old_search_cpu_time_s"] = before
         if compare_rev:
             out[name]["rev_cpu_time_s"] = before
             out[name]["rev"] = compare_rev
+            out[name]["rev_eepp_mission_wh"] = old_wh.get(name)
     if city is not None and not city.get("finished"):
         print(f"city_{city['footprints']:<7} {city['footprints']:9d}  did not finish")
         out[f"city_{city['footprints']}"] = {"obstacles": city["footprints"], "finished": False}
     elif city:
         out[f"city_{city['footprints']}"]["peak_rss_mb"] = city["peak_rss_mb"]
+    if maps_wh:
+        out["maps_mission_wh"] = maps_wh
     return out
 
 
