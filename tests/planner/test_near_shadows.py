@@ -5,6 +5,8 @@ ever block lines crossing the piece (GEOS)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 import shapely
@@ -34,17 +36,25 @@ def _pieces(rng: np.random.Generator, count: int) -> tuple[np.ndarray, ...]:
     return mid[order], verts[order], centres[order], boxes[order], half, np.array(polys, dtype=object)[order]
 
 
+def _shadows_at(points: np.ndarray, pieces: tuple[np.ndarray, ...]) -> Iterator[tuple[np.ndarray, int, np.ndarray]]:
+    """(point, row count, rows) of `_near_shadows` at each of the points outside every piece."""
+    xs, verts, centres, boxes, half, polys = pieces
+    union = shapely.union_all(polys)
+    for here in points:
+        if shapely.intersects_xy(union, *here):
+            continue
+        out = np.empty((len(xs), 7))
+        yield here, compiled._near_shadows(here[0], here[1], xs, verts, centres, boxes, half, REACH_M, out), out
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_extreme_vertices_are_those_of_the_angles(seed):
     rng = np.random.default_rng(seed)
-    xs, verts, centres, boxes, half, polys = _pieces(rng, 40)
-    out = np.empty((len(xs), 7))
+    pieces = _pieces(rng, 40)
+    _, verts, centres, boxes, _, _ = pieces
     rows = 0
-    for here in rng.uniform(-100, 100, (200, 2)):
-        if shapely.intersects_xy(shapely.union_all(polys), *here):
-            continue
-        m = compiled._near_shadows(here[0], here[1], xs, verts, centres, boxes, half, REACH_M, out)
-        near = [p for p in range(len(xs)) if boxes[p, 0] <= here[0] + REACH_M and boxes[p, 2] >= here[0] - REACH_M
+    for here, m, out in _shadows_at(rng.uniform(-100, 100, (200, 2)), pieces):
+        near = [p for p in range(len(boxes)) if boxes[p, 0] <= here[0] + REACH_M and boxes[p, 2] >= here[0] - REACH_M
                 and boxes[p, 1] <= here[1] + REACH_M and boxes[p, 3] >= here[1] - REACH_M]
         assert m == len(near)
         for row, p in enumerate(near):
@@ -62,16 +72,13 @@ def test_extreme_vertices_are_those_of_the_angles(seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_near_shadows_block_only_lines_that_cross(seed):
     rng = np.random.default_rng(100 + seed)
-    xs, verts, centres, boxes, half, polys = _pieces(rng, 40)
-    out = np.empty((len(xs), 7))
+    pieces = _pieces(rng, 40)
+    union = shapely.union_all(pieces[-1])
     blocked = 0
-    for here in rng.uniform(-100, 100, (60, 2)):
-        if shapely.intersects_xy(shapely.union_all(polys), *here):
-            continue
-        m = compiled._near_shadows(here[0], here[1], xs, verts, centres, boxes, half, REACH_M, out)
+    for here, m, out in _shadows_at(rng.uniform(-100, 100, (60, 2)), pieces):
         targets = here + rng.uniform(-150, 150, (200, 2))
         lines = shapely.linestrings(np.stack([np.repeat(here[None], len(targets), 0), targets], axis=1))
-        crosses = shapely.intersects(shapely.union_all(polys), lines)
+        crosses = shapely.intersects(union, lines)
         shadow = np.array([compiled._shadow_hit(dx, dy, float(np.hypot(dx, dy)), out, m, freespace.SHADOW_MARGIN, -1)
                            >= 0 for dx, dy in targets - here])
         assert not np.any(shadow & ~crosses)
