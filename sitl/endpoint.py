@@ -63,10 +63,11 @@ DEFAULT_INTERVALS = {
     "VFR_HUD": 0.25,
     "EXTENDED_SYS_STATE": 0.2,  # PX4 SITL: 5 Hz
     # Sent by PX4 and used by clients (MAVSDK's telemetry/imu, our decoder); PX4 sends them at
-    # 10-50 Hz, 10 Hz is enough to exercise every client path.
-    "HIGHRES_IMU": 0.1,
-    "ATTITUDE_QUATERNION": 0.1,
-    "ALTITUDE": 0.1,
+    # 10-50 Hz. 2 Hz exercises every client path: at 10 Hz they were 30 of the 88 messages a
+    # vehicle second, encoded, sent, relayed, parsed and recorded by every flight's processes.
+    "HIGHRES_IMU": 0.5,
+    "ATTITUDE_QUATERNION": 0.5,
+    "ALTITUDE": 0.5,
     "ESTIMATOR_STATUS": 1.0,
     "SYSTEM_TIME": 1.0,
     "MISSION_CURRENT": 1.0,

@@ -94,6 +94,7 @@ class Link:
                 s.setblocking(False)
                 self.sockets.append(s)
         self.peers: dict[tuple[int, Address], socket.socket] = {}
+        self._targets: list[tuple[socket.socket, Address]] | None = None
         self._delayed: list[tuple[float, int, str, socket.socket, Address, bytes]] = []
         self._held: tuple[str, socket.socket, Address, bytes] | None = None
         self._counter = 0
@@ -105,14 +106,16 @@ class Link:
             s.close()
 
     def targets(self) -> list[tuple[socket.socket, Address]]:
-        seen = set()
-        out = []
-        for sock, addr in self.fixed + [(s, a) for (_, a), s in self.peers.items()]:
-            key = (sock.fileno(), addr)
-            if key not in seen:
-                seen.add(key)
-                out.append((sock, addr))
-        return out
+        if self._targets is None:  # made again only when a peer is new: every datagram asks
+            seen = set()
+            out = []
+            for sock, addr in self.fixed + [(s, a) for (_, a), s in self.peers.items()]:
+                key = (sock.fileno(), addr)
+                if key not in seen:
+                    seen.add(key)
+                    out.append((sock, addr))
+            self._targets = out
+        return self._targets
 
     # -- sending -------------------------------------------------------------------------
     def broadcast(self, data: bytes) -> None:
@@ -192,3 +195,4 @@ class Link:
         key = (sock.fileno(), addr)
         if key not in self.peers:
             self.peers[key] = sock
+            self._targets = None
