@@ -147,9 +147,10 @@ class PhysicsModel(EnergyModel):
         return t_ramp + t_cruise, (at_p - at_v) + cruise_w * t_cruise
 
     def _px4(self, len_in: float | None, turn_rad: float, len_out: float | None) -> Cost:
-        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases,
-        priced by planner.compiled.px4_vertex_cost (the quadrature of planner.speed.vertex_phases and
-        phase_energy_j compiled: the compiled routes add up these very floats)."""
+        """PX4's way of flying (planner.speed, trajectory = "px4"): the vertex's phases
+        (planner.speed.vertex_phases), priced by planner.compiled.px4_vertex_cost from tables
+        of each jerk phase's energy by speed and duration and of the cruise powers (within
+        1e-9 of a fine quadrature); the compiled routes add up these very floats."""
         return px4_vertex_cost(NONE if len_in is None else len_in, turn_rad, NONE if len_out is None else len_out,
                                self._px4_terms)
 
