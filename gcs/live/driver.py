@@ -742,6 +742,8 @@ class FlightDriver:
             result = "ACCEPTED, yet not in Mission mode"
         self.outcome = f"refused to start the mission: {reason}"
         self.note("start_refused", {"result": result, "reason": reason})
+        if not s.armed:  # its arm was acknowledged: a HEARTBEAT can be slower to show it
+            await self._shows(lambda st: st.armed)
         if s.armed and s.on_ground:  # not `flew`: PX4's land detector can flicker at arming
             # seen disarmed before the error goes up: the operator's screen shows it so
             if await self._safely("disarm") and not await self._shows(lambda st: not st.armed):

@@ -158,7 +158,7 @@ def test_a_start_the_vehicle_refuses_ends_in_one_line_and_a_disarm(udp_port):
     assert isinstance(error, StartRefused), (error, messages)
     assert str(error) == "refused to start the mission: Switching to Mission is currently not available"
     assert summary["outcome"] == str(error)
-    assert not driver.state.armed and not driver.state.flew
+    assert not driver.state.armed and not driver.state.flew, (messages, driver.state.landed, driver.state.mode)
 
 
 def test_a_leg_across_an_exclusion_is_flown_until_the_breach_then_holds(udp_port):
