@@ -107,7 +107,6 @@ class Autopilot:
         self._touchdown_age: float | None = None  # seconds on the ground since a landing
         self._armed_at = 0.0
         self._item_tasks_built = False
-        self._carry: nav.Carry | None = None  # the trajectory a waypoint switch hands on
         self._setpoint = Setpoint(idle=True)
         self.fence = Geofence([], self._local_xy)
         self.fence_violations: list[int] = []  # mission items outside the fence (seq)
@@ -415,8 +414,9 @@ class Autopilot:
                 return item
         return None
 
-    def _build_item_tasks(self) -> None:
-        """Tasks for the current mission item; DO items are applied on the way."""
+    def _build_item_tasks(self, carry: nav.Carry | None = None) -> None:
+        """Tasks for the current mission item; DO items are applied on the way. `carry`: the
+        trajectory the waypoint switch hands on (the finished leg's)."""
         items = self.missions.items
         b = self.body
         while self.mission_index < len(items) and not items[self.mission_index].is_nav:
@@ -430,7 +430,6 @@ class Autopilot:
             return
         item = items[self.mission_index]
         start = self._setpoint_position()
-        carry, self._carry = self._carry, None
         cmd = item.command
         lim = self._limits()
         if self.landed and cmd not in (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND):
@@ -553,11 +552,10 @@ class Autopilot:
     def _task_done(self) -> None:
         finished = self.tasks.popleft()
         if self.mode == MISSION and not self.tasks and self._item_tasks_built and not self.mission_done:
-            self._carry = finished.carry() if isinstance(finished, nav.Leg) else None
+            carry = finished.carry() if isinstance(finished, nav.Leg) else None
             self._item_complete()
             if not self.mission_done:
-                self._build_item_tasks()
-            self._carry = None
+                self._build_item_tasks(carry)
         elif self.mode == TAKEOFF and not self.tasks:
             # PX4 (navigator takeoff.cpp) then loiters at the take-off altitude, not where the
             # climb was accepted (within NAV_MC_ALT_RAD of it)

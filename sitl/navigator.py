@@ -270,22 +270,20 @@ class Leg(Task):
         _getL1Point aims it back onto the leg), at the altitude where it is."""
         (vx, vy, vz), (ax, ay, az) = carry.velocity, carry.accel
         n = self.n
-        if abs(vx * n[0] + vy * n[1]) <= 1e-6 and abs(ax * n[0] + ay * n[1]) <= 1e-6:
-            u = self.u  # straight on (or from rest): one axis, as on any leg
-            self.speed = min(vx * u[0] + vy * u[1] + vz * u[2], self.v_cruise)
-            self.accel = ax * u[0] + ay * u[1] + az * u[2]
-            return
-        start = self.a
-        self._line_from((carry.waypoint[0], carry.waypoint[1], start[2]))
-        self.v_cruise = self._cruise(start[2])
-        u, n = self.u, self.n
-        ox, oy = start[0] - self.a[0], start[1] - self.a[1]
-        self.s, self.c = ox * u[0] + oy * u[1], ox * n[0] + oy * n[1]
+        # straight on (or from rest) it is one axis, as on any leg
+        if abs(vx * n[0] + vy * n[1]) > 1e-6 or abs(ax * n[0] + ay * n[1]) > 1e-6:
+            start = self.a
+            self._line_from((carry.waypoint[0], carry.waypoint[1], start[2]))
+            self.v_cruise = self._cruise(start[2])
+            u, n = self.u, self.n
+            ox, oy = start[0] - self.a[0], start[1] - self.a[1]
+            self.s, self.c = ox * u[0] + oy * u[1], ox * n[0] + oy * n[1]
+            self.vc, self.ac = vx * n[0] + vy * n[1], ax * n[0] + ay * n[1]
+            self.crossing = True
+            self.speed_limit = carry.speed_limit
+        u = self.u
         self.speed = min(vx * u[0] + vy * u[1] + vz * u[2], self.v_cruise)
         self.accel = ax * u[0] + ay * u[1] + az * u[2]
-        self.vc, self.ac = vx * n[0] + vy * n[1], ax * n[0] + ay * n[1]
-        self.crossing = True
-        self.speed_limit = carry.speed_limit
 
     def carry(self) -> Carry:
         """The trajectory's state for the leg that takes over from this one."""
