@@ -31,6 +31,9 @@ ALT_M = 15.0  # above home: above MPC_LAND_ALT1 (10 m), so the climb's end is PX
 LEG_M = 100.0  # 20 s at 5 m/s: long enough for a plateau between the speed-up and the braking
 CORNERS = ((0.0, 0.0), (LEG_M, 0.0), (LEG_M, LEG_M))  # ENU from home: east, then north
 ACCEPT_M = 2.0  # each waypoint's acceptance radius (param 2), PX4's NAV_ACC_RAD default
+# PX4 SITL's lowest speed at the corner over ten runs of this mission (docs/sitl.md; nine
+# with SIH_KDV 0.087, one with SIH's own drag): 0.83-1.47 m/s, 1.2 on average
+PX4_CORNER_MPS = (0.83, 1.47)
 RISE_FROM, RISE_TO = 0.4, 0.9  # fractions of cruise that time the speed-up
 BRAKE_BELOW = 0.9  # fraction of the plateau that marks the braking
 CORNER_WITHIN_M = 3.0

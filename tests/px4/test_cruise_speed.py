@@ -24,6 +24,7 @@ from tests.px4.cruise_mission import (
     ACCEPT_M,
     ALT_M,
     CORNERS,
+    PX4_CORNER_MPS,
     LegFigures,
     leg_figures,
     rows,
@@ -49,11 +50,8 @@ PX4_PEAK_OVER = 1.08
 PEAK_TOL_MPS = 0.25
 PLATEAU_TOL_MPS = 0.25
 BRAKE_TOL_M = 1.5
-# PX4 SITL's lowest speed at the corner over ten runs of this mission (docs/sitl.md; nine
-# with SIH_KDV 0.087, one with SIH's own drag): 0.83-1.47 m/s, 1.2 on average; one run
-# differs from another by up to 0.64 m/s (at 2x it is not lockstepped), so a run is compared
-# with ours within about half that spread
-PX4_CORNER_MPS = (0.83, 1.47)
+# one PX4 SITL run's corner speed differs from another's by up to 0.64 m/s (at 2x it is not
+# lockstepped), so a run is compared with ours within about half that spread
 CORNER_TOL_MPS = 0.35
 SAMPLE_S = 0.1  # the built-in vehicle sends LOCAL_POSITION_NED at 10 Hz (PX4: 30 Hz)
 

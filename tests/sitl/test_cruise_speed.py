@@ -20,9 +20,8 @@ from sitl.mission import MissionItem
 from sitl.navigator import Carry, Leg, Limits, follow_plan, plan_axis
 from sitl.options import parse_options
 from sitl.simulation import Simulation
-from tests.px4.cruise_mission import leg_figures, rows, setpoint_rise_s
+from tests.px4.cruise_mission import PX4_CORNER_MPS, leg_figures, rows, setpoint_rise_s
 from tests.px4.mavlink_flight import Sample
-from tests.px4.test_cruise_speed import PX4_CORNER_MPS
 from tests.vehicle import free_udp_port
 
 MAX_STEPS = 40_000  # 400 s of vehicle time; the mission takes about 90 s
